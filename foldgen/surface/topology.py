@@ -1,0 +1,83 @@
+"""Mesh topology shared by every stage: the canonical edge list and its face incidence.
+
+Every stage (expansion, solver, metrics, remesh) indexes per-edge arrays by the edge order that
+:func:`mesh_edges` returns, so there is exactly one definition of it here.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def mesh_edges(faces):
+    """Unique undirected edges of a triangle mesh and each face's edges.
+
+    Parameters
+    ----------
+    faces : (m, 3) int array
+
+    Returns
+    -------
+    edges : (E, 2) int32
+        Vertex pairs with ``edges[:, 0] < edges[:, 1]``, sorted lexicographically.
+    face_edges : (m, 3) int32
+        ``face_edges[f, k]`` is the edge joining ``faces[f, k]`` and ``faces[f, (k + 1) % 3]``.
+    """
+    faces = np.asarray(faces, dtype=np.int64)
+    half = np.stack([faces, np.roll(faces, -1, axis=1)], axis=-1).reshape(-1, 2)
+    undirected = np.sort(half, axis=1)
+    edges, inverse = np.unique(undirected, axis=0, return_inverse=True)
+    return edges.astype(np.int32), inverse.reshape(-1, 3).astype(np.int32)
+
+
+def edge_face_counts(faces, n_edges=None):
+    """Number of faces on each canonical edge, shape (E,) int64."""
+    _, face_edges = mesh_edges(faces)
+    n = int(face_edges.max()) + 1 if n_edges is None else n_edges
+    return np.bincount(face_edges.ravel(), minlength=n)
+
+
+def boundary_edges(faces):
+    """Canonical edges with exactly one incident face, shape (B, 2) int32."""
+    edges, face_edges = mesh_edges(faces)
+    counts = np.bincount(face_edges.ravel(), minlength=len(edges))
+    return edges[counts == 1]
+
+
+def boundary_vertex_mask(faces, n_vertices):
+    """(n,) bool: True for vertices on a boundary edge."""
+    mask = np.zeros(n_vertices, dtype=bool)
+    mask[boundary_edges(faces).ravel()] = True
+    return mask
+
+
+def face_normals_and_areas(vertices, faces):
+    """Unit face normals (m, 3) and face areas (m,) of a triangle mesh."""
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    cross = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    double_area = np.linalg.norm(cross, axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        normals = cross / double_area[:, None]
+    normals[double_area == 0] = 0.0
+    return normals, 0.5 * double_area
+
+
+def vertex_normals(vertices, faces):
+    """Area-weighted unit vertex normals, shape (n, 3) float64 (zero for isolated vertices)."""
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    cross = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    acc = np.zeros_like(v)
+    for k in range(3):
+        np.add.at(acc, f[:, k], cross)
+    norm = np.linalg.norm(acc, axis=1)
+    out = np.zeros_like(acc)
+    ok = norm > 0
+    out[ok] = acc[ok] / norm[ok, None]
+    return out
+
+
+def euler_characteristic(n_vertices, faces):
+    """V - E + F of the mesh (counting only referenced vertices is the caller's choice)."""
+    edges, _ = mesh_edges(faces)
+    return int(n_vertices) - len(edges) + len(faces)
