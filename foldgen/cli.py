@@ -1,0 +1,116 @@
+"""The ``foldgen`` command: run, validate, demo, keys.
+
+Every user error (a foldgen.errors.FoldgenError) is printed as one message and ends the process
+with exit status 2; nothing is written in that case because every stage writes into a temporary
+folder that is renamed into place only on success.
+"""
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from pathlib import Path
+
+import foldgen
+from foldgen.errors import FoldgenError
+
+log = logging.getLogger("foldgen")
+
+DEMO_RECIPE = "tarp.toml"
+
+
+def _recipes_dir() -> Path:
+    """The recipes shipped with the source tree (the demo's home)."""
+    return Path(__file__).resolve().parent.parent / "recipes"
+
+
+def _add_run_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("-o", "--out", default="out", help="output root (default: out)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a recipe key, e.g. --set folds.wavelength=0.03 (repeatable)")
+    p.add_argument("--force", action="store_true", help="re-run variants whose output exists")
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="foldgen",
+        description="Folds, wrinkles, gathers and blisters from expansion textures.")
+    parser.add_argument("--version", action="version", version=f"foldgen {foldgen.__version__}")
+    parser.add_argument("-q", "--quiet", action="store_true", help="only errors")
+    parser.add_argument("-v", "--verbose", action="store_true", help="debug output")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p_run = sub.add_parser("run", help="run a recipe (every variant)")
+    p_run.add_argument("recipe", type=Path)
+    _add_run_options(p_run)
+
+    p_demo = sub.add_parser("demo", help=f"run recipes/{DEMO_RECIPE}")
+    _add_run_options(p_demo)
+
+    p_val = sub.add_parser("validate", help="check recipes without running them")
+    p_val.add_argument("recipes", type=Path, nargs="+")
+    p_val.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+
+    p_keys = sub.add_parser("keys", help="list every recipe key with type, default and meaning")
+    p_keys.add_argument("--markdown", action="store_true", help="markdown tables (docs page)")
+    return parser
+
+
+def _configure_logging(quiet: bool, verbose: bool) -> None:
+    level = logging.ERROR if quiet else logging.DEBUG if verbose else logging.INFO
+    logging.basicConfig(level=level, format="%(message)s", stream=sys.stderr)
+
+
+def _cmd_validate(args) -> int:
+    from foldgen.recipe import expand_variants, load_recipe
+
+    failures = []
+    for path in args.recipes:
+        try:
+            recipe = load_recipe(path, args.overrides)
+            n = len(expand_variants(recipe))
+            print(f"{path}: ok ({n} variant{'s' if n != 1 else ''})")
+        except FoldgenError as exc:
+            failures.append(str(exc))
+    if failures:
+        print("\n".join(failures), file=sys.stderr)
+        return 2
+    return 0
+
+
+def _cmd_run(recipe_path: Path, args) -> int:
+    from foldgen.pipeline import run_recipe
+    from foldgen.recipe import load_recipe
+
+    recipe = load_recipe(recipe_path, args.overrides)
+    results = run_recipe(recipe, Path(args.out), force=args.force, progress=not args.quiet)
+    for res in results:
+        log.info("%s", res.summary_line())
+    return 0
+
+
+def main(argv=None) -> int:
+    args = _parser().parse_args(argv)
+    _configure_logging(args.quiet, args.verbose)
+    try:
+        if args.command == "validate":
+            return _cmd_validate(args)
+        if args.command == "keys":
+            from foldgen.recipe import keys_reference
+
+            print(keys_reference(markdown=args.markdown))
+            return 0
+        if args.command == "demo":
+            return _cmd_run(_recipes_dir() / DEMO_RECIPE, args)
+        return _cmd_run(args.recipe, args)
+    except FoldgenError as exc:
+        print(f"foldgen: error: {exc}", file=sys.stderr)
+        return exc.exit_status
+    except KeyboardInterrupt:
+        print("foldgen: interrupted; finished variants are kept, the unfinished one is not",
+              file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
