@@ -1,0 +1,273 @@
+"""Force model of the fold solver (paper §4.3, eqs. 4.1–4.6).
+
+Per vertex i, with current vertex area A_i, unit normal N_i, rest area A0_i and ν_i = λ_i/2π:
+
+    F_i = P_i(F_membrane)                                   tangent projection (paper §4.3)
+        + A_i [ −c_κ k_κ μ (κ_i − κ0_i)                       curvature restoring (4.4)
+                + (k_p S(κ*_i) + k_pi,i) (μ/ν_i) C_a,i ] N_i   fold pressure (4.5, 4.6)
+        + ρ A0_i g + A_i q                                   gravity, load per unit area
+
+The membrane force is −∂W/∂x of W = Σ a0 (λ/2 tr(E)² + μ tr(E²)), E = ½(FᵀF − I), which is
+exactly the paper's eq. 4.3 with its ½-less strain (σ_paper = 2S). The normal terms are force
+densities times the vertex area, so refining the mesh does not change them; μ/ν_i is the
+normal force per area of a membrane under tension μ·C_a bent at the fold curvature 1/ν, which
+makes k_p and k_κ dimensionless and independent of λ. S(x) = tanh(x ν_i / w), w =
+``SIGMOID_WIDTH``. See docs/solver.md.
+
+Two backends: ``numba`` (kernels.py, fused) and ``numpy`` (vectorised, below).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from foldgen.errors import SolverError
+
+# k_κ = 1 in a recipe means c_κ·μ: with it the equilibrium compression left in the folds,
+# C_a ≈ c_κ (k_κ/k_p) ν κ ≈ c_κ · 1.3 for 1.5× growth, stays at about 1 %.
+CURVATURE_SCALE = 0.01
+# Width of the sigmoid S in units of the dimensionless curvature ν κ*: folds of 1.5× growth
+# reach ν κ ≈ 1.3, far in the saturated part, as the paper asks (only the side matters).
+SIGMOID_WIDTH = 0.1
+
+
+@dataclass(frozen=True)
+class Loads:
+    """Constant loads: ``gravity`` (3,) m/s² on areal density ``density`` kg/m² (per rest
+    area), ``load`` (3,) N/m² per current area."""
+
+    gravity: tuple = (0.0, 0.0, 0.0)
+    density: float = 0.2
+    load: tuple = (0.0, 0.0, 0.0)
+
+    @classmethod
+    def from_any(cls, value):
+        if value is None:
+            return cls()
+        if isinstance(value, cls):
+            return value
+        if isinstance(value, dict):
+            unknown = set(value) - {"gravity", "density", "load"}
+            if unknown:
+                raise SolverError(f"forces: unknown keys {sorted(unknown)}; expected "
+                                  "gravity, density, load")
+            return cls(**{k: (tuple(float(c) for c in v) if k != "density" else float(v))
+                          for k, v in value.items()})
+        raise SolverError(f"forces must be a Loads, a dict or None; received {type(value)!r}")
+
+
+# ---------------------------------------------------------------------------------- numpy
+def membrane_force(x, faces, grad, a0, lam, mu):
+    """Unprojected membrane force −∂W/∂x (n,3) and energy W (vectorised numpy)."""
+    xf = x[faces]                                            # (m,3,3)
+    F = np.einsum("mjc,mja->mca", xf, grad)                  # (m,3,2)
+    E = 0.5 * (np.einsum("mca,mcb->mab", F, F) - np.eye(2))
+    tr = E[:, 0, 0] + E[:, 1, 1]
+    S = 2.0 * mu * E
+    S[:, 0, 0] += lam * tr
+    S[:, 1, 1] += lam * tr
+    P = np.einsum("mca,mab->mcb", F, S)
+    fc = -a0[:, None, None] * np.einsum("mcb,mjb->mjc", P, grad)
+    out = np.zeros_like(x)
+    for k in range(3):
+        np.add.at(out, faces[:, k], fc[:, k])
+    energy = float(np.sum(a0 * (0.5 * lam * tr**2 + mu * np.einsum("mab,mab->m", E, E))))
+    return out, energy
+
+
+def mixed_vertex_area(corner_points):
+    """Mixed Voronoi area per face corner (Meyer et al. 2003), (m,3).
+
+    ``corner_points`` (m,3,d): triangle corners in 2D or 3D.
+    """
+    p = np.asarray(corner_points, dtype=np.float64)
+    if p.shape[2] == 2:
+        p = np.concatenate([p, np.zeros(p.shape[:2] + (1,))], axis=2)
+    dbl = np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
+    safe = np.where(dbl > 0, dbl, 1.0)
+    cot = np.empty(p.shape[:2])
+    len2 = np.empty(p.shape[:2])
+    for k in range(3):
+        a, b, c = p[:, k], p[:, (k + 1) % 3], p[:, (k + 2) % 3]
+        cot[:, k] = np.einsum("mc,mc->m", b - a, c - a) / safe
+        len2[:, k] = np.einsum("mc,mc->m", b - c, b - c)
+    area = 0.5 * dbl
+    out = np.empty(p.shape[:2])
+    obtuse = cot < 0
+    any_obtuse = obtuse.any(axis=1)
+    for k in range(3):
+        k1, k2 = (k + 1) % 3, (k + 2) % 3
+        voronoi = 0.125 * (len2[:, k1] * cot[:, k1] + len2[:, k2] * cot[:, k2])
+        out[:, k] = np.where(any_obtuse, np.where(obtuse[:, k], 0.5 * area, 0.25 * area), voronoi)
+    return np.where(dbl[:, None] > 0, out, 0.0)
+
+
+def mean_curvature(x, faces, boundary_neighbour):
+    """Mean curvature κ along the area-weighted normal (cotangent formula, Desbrun 1999).
+
+    Sign: κ = +1/r on a sphere with outward normals; κ > 0 on a crest towards N. The cotangent
+    sum is divided by twice the mixed Voronoi area. Boundary vertices use half the normal
+    curvature of the boundary polyline (see kernels.py).
+
+    Returns
+    -------
+    kappa (n,), normal (n,3), vertex_area (n,) (mixed Voronoi area of the current surface).
+    """
+    x = np.asarray(x, dtype=np.float64)
+    faces = np.asarray(faces, dtype=np.int64)
+    n = len(x)
+    cross = np.cross(x[faces[:, 1]] - x[faces[:, 0]], x[faces[:, 2]] - x[faces[:, 0]])
+    dbl = np.linalg.norm(cross, axis=1)
+    normal = np.zeros((n, 3))
+    area = np.zeros(n)
+    lap = np.zeros((n, 3))
+    safe = np.where(dbl > 0, dbl, 1.0)
+    corner_area = mixed_vertex_area(x[faces])
+    for k in range(3):
+        np.add.at(normal, faces[:, k], cross)
+        area += np.bincount(faces[:, k], weights=corner_area[:, k], minlength=n)
+        ik, ia, ib = faces[:, k], faces[:, (k + 1) % 3], faces[:, (k + 2) % 3]
+        dot = np.einsum("mc,mc->m", x[ia] - x[ik], x[ib] - x[ik])
+        w = np.where(dbl > 0, 0.5 * dot / safe, 0.0)
+        d = w[:, None] * (x[ia] - x[ib])
+        np.add.at(lap, ia, d)
+        np.add.at(lap, ib, -d)
+    nn = np.linalg.norm(normal, axis=1)
+    normal = np.where(nn[:, None] > 0, normal / np.where(nn > 0, nn, 1.0)[:, None], 0.0)
+    kappa = np.where(area > 0, np.einsum("nc,nc->n", lap, normal)
+                     / (2.0 * np.where(area > 0, area, 1.0)), 0.0)
+    b = np.flatnonzero((boundary_neighbour[:, 0] >= 0) & (boundary_neighbour[:, 1] >= 0))
+    if len(b):
+        dp = x[boundary_neighbour[b, 0]] - x[b]
+        dq = x[boundary_neighbour[b, 1]] - x[b]
+        lp = np.linalg.norm(dp, axis=1)
+        lq = np.linalg.norm(dq, axis=1)
+        ok = (lp > 0) & (lq > 0)
+        t = dp / np.where(ok, lp, 1.0)[:, None] + dq / np.where(ok, lq, 1.0)[:, None]
+        kappa[b] = np.where(ok, -np.einsum("bc,bc->b", t, normal[b]) / np.where(ok, lp + lq, 1.0),
+                            0.0)
+    return kappa, normal, area
+
+
+def areal_compression(x, faces, tri_rest_area):
+    """C_a (n,) = Σ_ring (a0 − a) / Σ_ring a0 over each vertex's incident triangles (4.6)."""
+    x = np.asarray(x, dtype=np.float64)
+    faces = np.asarray(faces, dtype=np.int64)
+    n = len(x)
+    a = 0.5 * np.linalg.norm(np.cross(x[faces[:, 1]] - x[faces[:, 0]],
+                                      x[faces[:, 2]] - x[faces[:, 0]]), axis=1)
+    sa = np.zeros(n)
+    sa0 = np.zeros(n)
+    for k in range(3):
+        sa += np.bincount(faces[:, k], weights=a, minlength=n)
+        sa0 += np.bincount(faces[:, k], weights=tri_rest_area, minlength=n)
+    return np.where(sa0 > 0, (sa0 - sa) / np.where(sa0 > 0, sa0, 1.0), 0.0)
+
+
+# ------------------------------------------------------------------------------ the model
+@dataclass
+class Geometry:
+    """Everything one force evaluation measures on the current positions."""
+
+    membrane: np.ndarray     # (n,3) unprojected membrane force
+    normal: np.ndarray       # (n,3)
+    area: np.ndarray         # (n,)
+    kappa: np.ndarray        # (n,)
+    compression: np.ndarray  # (n,) C_a
+    energy: float            # membrane energy
+
+
+class ForceModel:
+    """Forces of one rest model, with precomputed per-vertex coefficients.
+
+    Parameters
+    ----------
+    rest : RestModel
+    stretch_stiffness, incompressibility : float
+        μ and λ of Hooke's law (4.2), Lamé parameters of the membrane (N/m).
+    curvature_stiffness, pressure : float
+        k_κ and k_p, relative (see module docstring).
+    vertex_wavelength : (n,) float64
+        λ per vertex (m); ν = λ/2π sets the pressure scale and the sigmoid width.
+    vertex_bias : (n,) float64
+        k_pi per vertex, relative (side·side_bias, or a seeded random value).
+    loads : Loads or None
+    backend : "numba" or "numpy"
+    """
+
+    def __init__(self, rest, *, stretch_stiffness, incompressibility, curvature_stiffness,
+                 pressure, vertex_wavelength, vertex_bias, loads=None, backend="numba"):
+        if backend not in ("numba", "numpy"):
+            raise SolverError(f"solver.backend must be 'numba' or 'numpy'; received {backend!r}")
+        self.rest = rest
+        self.backend = backend
+        self.mu = float(stretch_stiffness)
+        self.lam = float(incompressibility)
+        n = len(rest.base_vertices)
+        wl = np.broadcast_to(np.asarray(vertex_wavelength, dtype=np.float64), (n,))
+        if not (np.isfinite(wl).all() and (wl > 0).all()):
+            raise SolverError("vertex_wavelength must be finite and > 0 at every vertex")
+        nu = wl / (2.0 * np.pi)
+        self.vertex_nu = nu
+        self.curv_coef = CURVATURE_SCALE * float(curvature_stiffness) * self.mu
+        self.press_coef = float(pressure) * self.mu / nu
+        self.bias_coef = np.broadcast_to(np.asarray(vertex_bias, dtype=np.float64),
+                                         (n,)) * self.mu / nu
+        self.inv_width = nu / SIGMOID_WIDTH
+        loads = Loads.from_any(loads)
+        self.gravity = np.asarray(loads.gravity, dtype=np.float64) * loads.density
+        self.load = np.asarray(loads.load, dtype=np.float64)
+        self._buf = [np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n), np.zeros(n),
+                     np.zeros(n), np.zeros((n, 3)), np.zeros(n), np.zeros(n)]
+
+    def geometry(self, x):
+        """Membrane force and current geometry at positions ``x`` (n,3).
+
+        The returned arrays are reused by the next call with the numba backend.
+        """
+        r = self.rest
+        if self.backend == "numba":
+            from foldgen.solver import kernels
+
+            fm, nrm, area, kappa, ca, lap, fa, fa0 = self._buf
+            energy = kernels.geometry_and_membrane(
+                x, r.faces, r.tri_shape_gradient, r.tri_rest_area, self.lam, self.mu,
+                r.vertex_boundary_neighbour, fm, nrm, area, kappa, ca, lap, fa, fa0)
+            return Geometry(fm, nrm, area, kappa, ca, float(energy))
+        fm, energy = membrane_force(x, r.faces, r.tri_shape_gradient, r.tri_rest_area,
+                                    self.lam, self.mu)
+        kappa, nrm, area = mean_curvature(x, r.faces, r.vertex_boundary_neighbour)
+        ca = areal_compression(x, r.faces, r.tri_rest_area)
+        return Geometry(fm, nrm, area, kappa, ca, energy)
+
+    def total(self, geom, kstar, out=None):
+        """Total force (n,3) from a :class:`Geometry` and the filtered curvature κ* (n,)."""
+        r = self.rest
+        if out is None:
+            out = np.empty_like(geom.membrane)
+        if self.backend == "numba":
+            from foldgen.solver import kernels
+
+            kernels.assemble_total(geom.membrane, geom.normal, geom.area, geom.kappa,
+                                   r.vertex_kappa0, kstar, geom.compression, self.curv_coef,
+                                   self.press_coef, self.bias_coef, self.inv_width,
+                                   r.vertex_rest_area, self.gravity, self.load, out)
+            return out
+        fm, nrm = geom.membrane, geom.normal
+        dot = np.einsum("nc,nc->n", fm, nrm)
+        s = np.tanh(kstar * self.inv_width)
+        normal = geom.area * (-self.curv_coef * (geom.kappa - r.vertex_kappa0)
+                              + (self.press_coef * s + self.bias_coef) * geom.compression)
+        out[:] = (fm + (normal - dot)[:, None] * nrm + r.vertex_rest_area[:, None] * self.gravity
+                  + geom.area[:, None] * self.load)
+        return out
+
+
+def vertex_side_bias(vertex_side, side_bias, seed):
+    """k_pi per vertex (relative): ``side_bias·side`` where a side is preferred (±1), else
+    ``side_bias·u`` with u uniform in [−1, 1] from ``numpy.random.default_rng(seed)``."""
+    side = np.asarray(vertex_side, dtype=np.float64)
+    rng = np.random.default_rng(seed)
+    u = rng.uniform(-1.0, 1.0, size=side.shape)
+    return float(side_bias) * np.where(side != 0, np.sign(side), u)

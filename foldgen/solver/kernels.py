@@ -1,0 +1,222 @@
+"""Fused numba kernels of the fold solver (float64, serial).
+
+One pass over the faces accumulates everything a force evaluation needs — membrane force
+(eq. 4.3), current vertex areas and area-weighted normals, the cotangent Laplacian of the
+positions (Desbrun et al. 1999) and the rest / current one-ring areas for C_a (eq. 4.6); a pass
+over the vertices then finishes normals, curvature and compression. Measured here (2 cores)
+this is several times faster than the vectorised numpy backend in ``forces.py``, which is kept
+as the readable, backend-independent definition and is checked against these kernels in tests.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, fastmath=False)
+def geometry_and_membrane(x, faces, grad, a0, lam, mu, bnbr,
+                          fm, nrm, varea, kappa, ca, lap, fa, fa0):
+    """Membrane force, normals, areas, mean curvature and areal compression.
+
+    Outputs are written into the given buffers: ``fm`` (n,3) unprojected membrane force
+    −∂W/∂x, ``nrm`` (n,3) unit area-weighted normals, ``varea`` (n,) mixed Voronoi current area,
+    ``kappa`` (n,) mean curvature along ``nrm``, ``ca`` (n,) areal compression; ``lap``, ``fa``
+    and ``fa0`` are scratch. Returns the membrane energy W.
+    """
+    n = x.shape[0]
+    m = faces.shape[0]
+    for i in range(n):
+        for c in range(3):
+            fm[i, c] = 0.0
+            nrm[i, c] = 0.0
+            lap[i, c] = 0.0
+        varea[i] = 0.0
+        fa[i] = 0.0
+        fa0[i] = 0.0
+    energy = 0.0
+    F = np.empty((3, 2))
+    for f in range(m):
+        i0 = faces[f, 0]
+        i1 = faces[f, 1]
+        i2 = faces[f, 2]
+        # Deformation gradient F = sum_j x_j grad_j^T (3x2).
+        for c in range(3):
+            F[c, 0] = (x[i0, c] * grad[f, 0, 0] + x[i1, c] * grad[f, 1, 0]
+                       + x[i2, c] * grad[f, 2, 0])
+            F[c, 1] = (x[i0, c] * grad[f, 0, 1] + x[i1, c] * grad[f, 1, 1]
+                       + x[i2, c] * grad[f, 2, 1])
+        c00 = F[0, 0] * F[0, 0] + F[1, 0] * F[1, 0] + F[2, 0] * F[2, 0]
+        c01 = F[0, 0] * F[0, 1] + F[1, 0] * F[1, 1] + F[2, 0] * F[2, 1]
+        c11 = F[0, 1] * F[0, 1] + F[1, 1] * F[1, 1] + F[2, 1] * F[2, 1]
+        e00 = 0.5 * (c00 - 1.0)
+        e01 = 0.5 * c01
+        e11 = 0.5 * (c11 - 1.0)
+        tr = e00 + e11
+        s00 = lam * tr + 2.0 * mu * e00
+        s01 = 2.0 * mu * e01
+        s11 = lam * tr + 2.0 * mu * e11
+        area0 = a0[f]
+        energy += area0 * (0.5 * lam * tr * tr + mu * (e00 * e00 + 2.0 * e01 * e01 + e11 * e11))
+        for c in range(3):
+            p0 = F[c, 0] * s00 + F[c, 1] * s01
+            p1 = F[c, 0] * s01 + F[c, 1] * s11
+            fm[i0, c] -= area0 * (p0 * grad[f, 0, 0] + p1 * grad[f, 0, 1])
+            fm[i1, c] -= area0 * (p0 * grad[f, 1, 0] + p1 * grad[f, 1, 1])
+            fm[i2, c] -= area0 * (p0 * grad[f, 2, 0] + p1 * grad[f, 2, 1])
+        # Current geometry.
+        ux = x[i1, 0] - x[i0, 0]
+        uy = x[i1, 1] - x[i0, 1]
+        uz = x[i1, 2] - x[i0, 2]
+        vx = x[i2, 0] - x[i0, 0]
+        vy = x[i2, 1] - x[i0, 1]
+        vz = x[i2, 2] - x[i0, 2]
+        cx = uy * vz - uz * vy
+        cy = uz * vx - ux * vz
+        cz = ux * vy - uy * vx
+        dbl = math.sqrt(cx * cx + cy * cy + cz * cz)
+        area = 0.5 * dbl
+        for i in (i0, i1, i2):
+            nrm[i, 0] += cx
+            nrm[i, 1] += cy
+            nrm[i, 2] += cz
+            fa[i] += area
+            fa0[i] += area0
+        if dbl > 0.0:
+            # Corner k opposite edge (a, b): cot = (xa-xk).(xb-xk) / |cross|.
+            cot = np.empty(3)
+            len2 = np.empty(3)
+            for k in range(3):
+                ik = faces[f, k]
+                ia = faces[f, (k + 1) % 3]
+                ib = faces[f, (k + 2) % 3]
+                dot = 0.0
+                l2 = 0.0
+                for c in range(3):
+                    dot += (x[ia, c] - x[ik, c]) * (x[ib, c] - x[ik, c])
+                    l2 += (x[ia, c] - x[ib, c]) ** 2
+                cot[k] = dot / dbl
+                len2[k] = l2
+                w = 0.5 * cot[k]
+                for c in range(3):
+                    d = w * (x[ia, c] - x[ib, c])
+                    lap[ia, c] += d
+                    lap[ib, c] -= d
+            # Mixed Voronoi areas (Meyer et al. 2003): the cotangent sum is a Voronoi-area
+            # integral, and a barycentric area would bias κ by the vertex valence.
+            obtuse = -1
+            for k in range(3):
+                if cot[k] < 0.0:
+                    obtuse = k
+            for k in range(3):
+                if obtuse < 0:
+                    va = 0.125 * (len2[(k + 1) % 3] * cot[(k + 1) % 3]
+                                  + len2[(k + 2) % 3] * cot[(k + 2) % 3])
+                elif obtuse == k:
+                    va = 0.5 * area
+                else:
+                    va = 0.25 * area
+                varea[faces[f, k]] += va
+
+
+    for i in range(n):
+        nn = math.sqrt(nrm[i, 0] ** 2 + nrm[i, 1] ** 2 + nrm[i, 2] ** 2)
+        if nn > 0.0:
+            for c in range(3):
+                nrm[i, c] /= nn
+        if fa0[i] > 0.0:
+            ca[i] = (fa0[i] - fa[i]) / fa0[i]
+        else:
+            ca[i] = 0.0
+        p = bnbr[i, 0]
+        q = bnbr[i, 1]
+        if p >= 0 and q >= 0:
+            # Boundary vertex: the cotangent sum is dominated by the in-plane pull of the
+            # open fan, whose projection on a tilted normal is not a curvature (design.md
+            # trap 1). Use half the normal curvature of the boundary polyline instead: one-sided,
+            # restoring, and the free-edge estimate of H (no bending moment across the edge).
+            lp = 0.0
+            lq = 0.0
+            for c in range(3):
+                lp += (x[p, c] - x[i, c]) ** 2
+                lq += (x[q, c] - x[i, c]) ** 2
+            lp = math.sqrt(lp)
+            lq = math.sqrt(lq)
+            s = 0.0
+            if lp > 0.0 and lq > 0.0:
+                for c in range(3):
+                    s += ((x[p, c] - x[i, c]) / lp + (x[q, c] - x[i, c]) / lq) * nrm[i, c]
+                kappa[i] = -s / (lp + lq)
+            else:
+                kappa[i] = 0.0
+        elif varea[i] > 0.0:
+            s = 0.0
+            for c in range(3):
+                s += lap[i, c] * nrm[i, c]
+            kappa[i] = s / (2.0 * varea[i])
+        else:
+            kappa[i] = 0.0
+    return energy
+
+
+@njit(cache=True, fastmath=False)
+def assemble_total(fm, nrm, varea, kappa, kappa0, kstar, ca, curv_coef, press_coef,
+                   bias_coef, inv_width, rest_area, gravity, load, out):
+    """Total force: tangent-projected membrane + normal curvature/pressure + loads.
+
+    ``press_coef``, ``bias_coef`` and ``inv_width`` are per vertex (they carry μ/ν_i and the
+    sigmoid width 1/w_i); ``gravity`` is density·g per rest area, ``load`` per current area.
+    """
+    n = fm.shape[0]
+    for i in range(n):
+        dot = fm[i, 0] * nrm[i, 0] + fm[i, 1] * nrm[i, 1] + fm[i, 2] * nrm[i, 2]
+        s = math.tanh(kstar[i] * inv_width[i])
+        normal = varea[i] * (-curv_coef * (kappa[i] - kappa0[i])
+                             + (press_coef[i] * s + bias_coef[i]) * ca[i])
+        for c in range(3):
+            out[i, c] = (fm[i, c] + (normal - dot) * nrm[i, c]
+                         + gravity[c] * rest_area[i] + load[c] * varea[i])
+
+
+@njit(cache=True, fastmath=False)
+def fire_power(force, vel, inv_mass):
+    """Returns (F·v, |v|², |a|²) with a = F/m."""
+    p = 0.0
+    vv = 0.0
+    aa = 0.0
+    for i in range(force.shape[0]):
+        for c in range(3):
+            p += force[i, c] * vel[i, c]
+            vv += vel[i, c] * vel[i, c]
+            a = force[i, c] * inv_mass[i]
+            aa += a * a
+    return p, vv, aa
+
+
+@njit(cache=True, fastmath=False)
+def fire_update(x, vel, force, inv_mass, dt, alpha, scale):
+    """FIRE mixing then semi-implicit Euler: v = (1−α)v + α·scale·a + dt·a; x += dt·v.
+
+    ``scale`` = |v|/|a| from :func:`fire_power`, so the mixing keeps the speed and turns the
+    velocity towards the (preconditioned) force a = F/m.
+    """
+    for i in range(x.shape[0]):
+        for c in range(3):
+            a = force[i, c] * inv_mass[i]
+            v = (1.0 - alpha) * vel[i, c] + alpha * scale * a + dt * a
+            vel[i, c] = v
+            x[i, c] += dt * v
+
+
+@njit(cache=True, fastmath=False)
+def max_norm_rows(force, mask):
+    """Largest row norm over rows where ``mask`` is False."""
+    best = 0.0
+    for i in range(force.shape[0]):
+        if mask[i]:
+            continue
+        s = force[i, 0] ** 2 + force[i, 1] ** 2 + force[i, 2] ** 2
+        if s > best:
+            best = s
+    return math.sqrt(best)
