@@ -1,0 +1,484 @@
+"""Quick studio previews of a surface: auto-framed camera, grazing key light, clay or colours.
+
+The look: a two-sided diffuse material (grey clay, or the mesh's per-vertex colours), one
+directional key light low over the surface from the camera's side — grazing light is what makes
+folds read, each ridge lit on one flank and shadowed on the other — plus a dim constant
+environment so shadowed flanks keep some shape (the path tracer turns it into ambient
+occlusion). Emitters are hidden from the camera, so the film's alpha is the asset's coverage
+and the background colour is composited afterwards, in linear light.
+
+:class:`PreviewScene` holds a loaded scene and re-renders it from other viewpoints by moving the
+sensor (and the camera-relative key light) through ``mi.traverse`` — what a turntable needs;
+:func:`render_preview` is the one-shot form. Coordinates: z is up; ``azimuth`` is measured in
+the xy-plane from +x towards +y, ``elevation`` from the xy-plane towards +z, both in degrees.
+"""
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from foldgen.errors import MeshError, RenderError
+from foldgen.render.colormap import DIVERGING_NAMES, colormap, linear_to_srgb, srgb_to_linear
+from foldgen.render.mesh import VERTEX_COLOR_ATTRIBUTE, check_mesh_arrays, to_mitsuba_mesh
+from foldgen.render.variants import variant_scope
+
+CLAY_COLOR = (0.72, 0.72, 0.70)  # sRGB; a warm light grey that keeps highlights off the clip
+
+
+@dataclass(frozen=True)
+class Lighting:
+    """Studio light rig; directions are relative to the camera so every view reads the same.
+
+    ``key_azimuth`` is degrees from the camera direction around the up axis (positive: to the
+    camera's left), ``key_elevation`` degrees above the horizontal plane (low = grazing).
+    ``key_irradiance`` and ``ambient`` are linear RGB intensities (``ambient`` is the constant
+    environment's radiance).
+    """
+
+    key_azimuth: float = 80.0
+    key_elevation: float = 20.0
+    key_irradiance: float = 3.4
+    ambient: float = 0.35
+    max_depth: int = 3
+
+
+# Colour-mapped fields need their hues to stay readable, so less grazing contrast: the key
+# comes from higher and nearer the camera and the ambient is stronger.
+FIELD_LIGHTING = Lighting(key_azimuth=40.0, key_elevation=45.0, key_irradiance=2.2, ambient=0.6)
+
+
+@dataclass(frozen=True)
+class CameraPose:
+    """A perspective camera looking at ``target``; ``distance`` and clip planes in metres."""
+
+    origin: tuple
+    target: tuple
+    up: tuple
+    fov: float
+    near_clip: float
+    far_clip: float
+
+
+def _direction(elevation, azimuth):
+    el, az = math.radians(elevation), math.radians(azimuth)
+    return np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
+
+
+def _up_for(view_dir):
+    # The z axis is up unless we look (almost) straight along it.
+    return (0.0, 0.0, 1.0) if abs(view_dir[2]) < 0.999 else (0.0, 1.0, 0.0)
+
+
+def frame_camera(bbox_min, bbox_max, *, elevation=30.0, azimuth=-60.0, fov=35.0):
+    """Pose a camera at the bounding box centre's sphere so the bounding sphere fills the view.
+
+    Parameters
+    ----------
+    bbox_min, bbox_max : (3,) float
+        Axis-aligned bounds of the asset.
+    elevation, azimuth : float
+        Degrees; see the module docstring.
+    fov : float
+        Full field of view in degrees along the image's smaller side.
+
+    Returns
+    -------
+    CameraPose
+        At distance ``r / sin(fov / 2)`` from the centre, ``r`` the bounding sphere's radius, so
+        the sphere is tangent to the frame's shorter edges.
+    """
+    lo = np.asarray(bbox_min, dtype=np.float64)
+    hi = np.asarray(bbox_max, dtype=np.float64)
+    radius = 0.5 * float(np.linalg.norm(hi - lo))
+    if not radius > 0.0:
+        raise MeshError(f"cannot frame a mesh of zero extent (bounds {lo.tolist()} .. {hi.tolist()})")
+    if not 0.0 < fov < 180.0:
+        raise RenderError(f"fov must be in (0, 180) degrees; got {fov}")
+    centre = 0.5 * (lo + hi)
+    view = _direction(elevation, azimuth)
+    distance = radius / math.sin(math.radians(0.5 * fov))
+    origin = centre + distance * view
+    return CameraPose(
+        origin=tuple(origin.tolist()),
+        target=tuple(centre.tolist()),
+        up=_up_for(view),
+        fov=float(fov),
+        near_clip=0.5 * (distance - radius),
+        far_clip=2.0 * (distance + radius),
+    )
+
+
+def _key_direction(elevation, azimuth, lighting):
+    """Unit direction the key light travels (from the light towards the scene)."""
+    towards_light = _direction(lighting.key_elevation, azimuth + lighting.key_azimuth)
+    return -towards_light
+
+
+def _sampler_for(spp):
+    # Low-discrepancy samples halve the pixel noise of the ambient occlusion at 16 spp
+    # (measured rms 0.018 vs 0.035 for independent), but Mitsuba rounds ldsampler up to powers
+    # of four (at least 4) and stratified to squares; keep the asked count exact otherwise.
+    root = math.isqrt(spp)
+    if root * root == spp:
+        return "ldsampler" if spp >= 4 and spp & (spp - 1) == 0 else "stratified"
+    return "independent"
+
+
+def _check_resolution(resolution, spp):
+    try:
+        width, height = (int(r) for r in resolution)
+    except (TypeError, ValueError):
+        raise RenderError(f"resolution must be (width, height); got {resolution!r}") from None
+    if width < 1 or height < 1:
+        raise RenderError(f"resolution must be positive; got {resolution!r}")
+    if int(spp) < 1:
+        raise RenderError(f"spp must be at least 1; got {spp!r}")
+    return width, height
+
+
+def _check_color(name, color):
+    c = np.asarray(color, dtype=np.float64)
+    if c.shape != (3,) or not np.all((c >= 0.0) & (c <= 1.0)):
+        raise RenderError(f"{name} must be three sRGB values in [0, 1]; got {color!r}")
+    return c
+
+
+class PreviewScene:
+    """A loaded preview scene that renders the asset from any (elevation, azimuth).
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+    vertex_color : (n, 3) float, optional
+        sRGB display colours in [0, 1] (what :func:`~foldgen.render.colormap.colormap`
+        returns); converted to linear reflectance. Default: grey clay.
+    resolution : (width, height)
+    spp : int
+        Samples per pixel.
+    fov : float
+        Degrees along the image's smaller side.
+    variant : str, optional
+        Mitsuba variant; default :func:`~foldgen.render.variants.choose_variant`.
+    background : (3,) float
+        sRGB colour behind the asset.
+    lighting : Lighting
+    """
+
+    def __init__(self, vertices, faces, *, vertex_color=None, resolution=(512, 512), spp=16,
+                 fov=35.0, variant=None, background=(1.0, 1.0, 1.0), lighting=Lighting()):
+        self.vertices, self.faces = check_mesh_arrays(vertices, faces)
+        self.width, self.height = _check_resolution(resolution, spp)
+        self.spp = int(spp)
+        self.fov = float(fov)
+        self.background = _check_color("background", background)
+        self.lighting = lighting
+        self.bbox_min = self.vertices.min(axis=0)
+        self.bbox_max = self.vertices.max(axis=0)
+        frame_camera(self.bbox_min, self.bbox_max, fov=self.fov)  # fail early on bad extent/fov
+        if vertex_color is not None:
+            vc = np.asarray(vertex_color, dtype=np.float64)
+            if vc.shape != (len(self.vertices), 3) or not np.all(np.isfinite(vc)):
+                raise MeshError(
+                    f"vertex_color must be finite with shape ({len(self.vertices)}, 3); "
+                    f"got shape {vc.shape}"
+                )
+            self.vertex_albedo = srgb_to_linear(vc)
+        else:
+            self.vertex_albedo = None
+        with variant_scope(variant) as name:
+            self.variant = name
+            self._scene = self._build_scene()
+            self._params = None
+
+    def _build_scene(self):
+        import mitsuba as mi
+
+        if self.vertex_albedo is not None:
+            reflectance = {"type": "mesh_attribute", "name": VERTEX_COLOR_ATTRIBUTE}
+        else:
+            reflectance = {"type": "rgb", "value": srgb_to_linear(CLAY_COLOR).tolist()}
+        bsdf = mi.load_dict({"type": "twosided",
+                             "material": {"type": "diffuse", "reflectance": reflectance}})
+        mesh = to_mitsuba_mesh(self.vertices, self.faces, vertex_color=self.vertex_albedo,
+                               name="asset", bsdf=bsdf)
+        pose = frame_camera(self.bbox_min, self.bbox_max, fov=self.fov)
+        light = self.lighting
+        return mi.load_dict({
+            "type": "scene",
+            "integrator": {"type": "path", "max_depth": int(light.max_depth),
+                           "hide_emitters": True},
+            "sensor": {
+                "type": "perspective",
+                "fov": pose.fov,
+                "fov_axis": "smaller",
+                "near_clip": pose.near_clip,
+                "far_clip": pose.far_clip,
+                "to_world": mi.ScalarTransform4f().look_at(
+                    origin=pose.origin, target=pose.target, up=pose.up),
+                "film": {"type": "hdrfilm", "width": self.width, "height": self.height,
+                         "pixel_format": "rgba", "rfilter": {"type": "gaussian"}},
+                "sampler": {"type": _sampler_for(self.spp), "sample_count": self.spp},
+            },
+            "environment": {"type": "constant",
+                            "radiance": {"type": "rgb", "value": float(light.ambient)}},
+            "key": {"type": "directional",
+                    "direction": _key_direction(30.0, -60.0, light).tolist(),
+                    "irradiance": {"type": "rgb", "value": float(light.key_irradiance)}},
+            "asset": mesh,
+        })
+
+    def _pose(self, elevation, azimuth):
+        import mitsuba as mi
+
+        if self._params is None:
+            self._params = mi.traverse(self._scene)
+        pose = frame_camera(self.bbox_min, self.bbox_max, elevation=elevation, azimuth=azimuth,
+                            fov=self.fov)
+        key = _key_direction(elevation, azimuth, self.lighting)
+        self._params["sensor.to_world"] = mi.ScalarTransform4f().look_at(
+            origin=pose.origin, target=pose.target, up=pose.up)
+        # look_at maps local +z onto (target - origin): the direction the key light travels.
+        self._params["key.to_world"] = mi.ScalarTransform4f().look_at(
+            origin=[0.0, 0.0, 0.0], target=key.tolist(), up=list(_up_for(key)))
+        self._params.update()
+
+    def render_linear(self, *, elevation=30.0, azimuth=-60.0, seed=0):
+        """Render one view; returns (height, width, 4) float32: linear RGB and coverage alpha."""
+        import mitsuba as mi
+
+        with variant_scope(self.variant):
+            self._pose(elevation, azimuth)
+            image = mi.render(self._scene, spp=self.spp, seed=int(seed))
+            return np.array(image, dtype=np.float32)
+
+    def render_srgb(self, *, elevation=30.0, azimuth=-60.0, seed=0):
+        """Render one view composited over the background; (height, width, 3) uint8 sRGB."""
+        rgba = self.render_linear(elevation=elevation, azimuth=azimuth, seed=seed)
+        return composite_srgb(rgba, self.background)
+
+    def render_png(self, out_png, *, elevation=30.0, azimuth=-60.0, seed=0):
+        """Render one view to an 8-bit sRGB PNG (written atomically); returns a summary dict."""
+        start = time.perf_counter()
+        pixels = self.render_srgb(elevation=elevation, azimuth=azimuth, seed=seed)
+        path = atomic_save_png(pixels, out_png)
+        return {"variant": self.variant, "seconds": time.perf_counter() - start,
+                "path": str(path)}
+
+
+def atomic_save_png(pixels, out_png):
+    """Write (h, w, 3) or (h, w, 4) uint8 pixels as a PNG via a temp file renamed into place.
+
+    A reader never sees a half-written file, and a failed write leaves nothing behind.
+    Missing parent folders are created. Returns the path as :class:`pathlib.Path`.
+    """
+    from PIL import Image
+
+    path = Path(out_png)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            Image.fromarray(np.ascontiguousarray(pixels, dtype=np.uint8)).save(fh, format="PNG")
+        os.chmod(tmp, 0o644)  # mkstemp makes it owner-only; a render is for everyone to read
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def composite_srgb(rgba, background=(1.0, 1.0, 1.0)):
+    """Linear premultiplied RGBA (h, w, 4) over an sRGB background → (h, w, 3) uint8 sRGB."""
+    rgba = np.asarray(rgba, dtype=np.float64)
+    alpha = np.clip(rgba[..., 3:4], 0.0, 1.0)
+    bg = srgb_to_linear(_check_color("background", background))
+    # The film averages zero radiance where rays miss, so its RGB is already premultiplied.
+    linear = rgba[..., :3] + (1.0 - alpha) * bg
+    return np.round(linear_to_srgb(linear) * 255.0).astype(np.uint8)
+
+
+def render_preview(vertices, faces, out_png, *, vertex_color=None, resolution=(512, 512), spp=16,
+                   elevation=30.0, azimuth=-60.0, fov=35.0, variant=None,
+                   background=(1.0, 1.0, 1.0), lighting=Lighting(), seed=0):
+    """Render a studio preview of a mesh to an 8-bit sRGB PNG.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+    out_png : str or Path
+        Written through a temporary file in the same folder, renamed into place.
+    vertex_color : (n, 3) float, optional
+        sRGB colours in [0, 1]; default grey clay.
+    resolution : (width, height)
+    spp : int
+    elevation, azimuth : float
+        Camera direction from the bounding-box centre, degrees (z up).
+    fov : float
+        Degrees along the smaller image side; the bounding sphere fits it.
+    variant : str, optional
+        Mitsuba variant; default the first of cuda_ad_rgb, llvm_ad_rgb, scalar_rgb that loads.
+        The previously active variant is restored afterwards.
+    background : (3,) float
+        sRGB.
+    lighting : Lighting
+    seed : int
+
+    Returns
+    -------
+    dict
+        ``variant`` (str), ``seconds`` (scene build + render + write), ``path`` (str).
+    """
+    start = time.perf_counter()
+    scene = PreviewScene(vertices, faces, vertex_color=vertex_color, resolution=resolution,
+                         spp=spp, fov=fov, variant=variant, background=background,
+                         lighting=lighting)
+    info = scene.render_png(out_png, elevation=elevation, azimuth=azimuth, seed=seed)
+    info["seconds"] = time.perf_counter() - start
+    return info
+
+
+def render_field_preview(vertices, faces, values, out_png, *, vmin=None, vmax=None,
+                         cmap="viridis", center=None, **kw):
+    """Preview with a per-vertex scalar colour-mapped over the surface.
+
+    Parameters
+    ----------
+    values : (n,) float
+        E.g. the expansion factor per vertex.
+    vmin, vmax : float, optional
+        Colour range (default the data range).
+    cmap : str
+        A map name from :mod:`foldgen.render.colormap`; with ``"diverging"`` the scale is
+        symmetric about ``center`` (default 0).
+    **kw
+        Passed to :func:`render_preview` (``lighting`` defaults to :data:`FIELD_LIGHTING`).
+
+    Returns
+    -------
+    dict
+        :func:`render_preview`'s, plus ``vmin`` and ``vmax`` used.
+    """
+    v = np.asarray(values, dtype=np.float64).reshape(-1)
+    n = len(np.asarray(vertices))
+    if v.shape != (n,):
+        raise MeshError(f"values must have one entry per vertex ({n}); got shape {np.shape(values)}")
+    finite = v[np.isfinite(v)]
+    if cmap in DIVERGING_NAMES:
+        c = 0.0 if center is None else float(center)
+        if vmin is None and vmax is None:
+            limit = float(np.abs(finite - c).max()) if finite.size else 0.0
+        else:
+            limit = max(abs(float(x) - c) for x in (vmin, vmax) if x is not None)
+        lo, hi = c - limit, c + limit
+    else:
+        lo = float(vmin) if vmin is not None else (float(finite.min()) if finite.size else 0.0)
+        hi = float(vmax) if vmax is not None else (float(finite.max()) if finite.size else 1.0)
+    colors = colormap(v, vmin=lo, vmax=hi, name=cmap)
+    kw.setdefault("lighting", FIELD_LIGHTING)
+    info = render_preview(vertices, faces, out_png, vertex_color=colors, **kw)
+    info.update(vmin=float(lo), vmax=float(hi))
+    return info
+
+
+def render_height_preview(vertices, faces, out_png, *, axis=2, cmap="viridis", **kw):
+    """Preview coloured by the coordinate along ``axis`` (0, 1 or 2; default z, the height)."""
+    if axis not in (0, 1, 2):
+        raise RenderError(f"axis must be 0, 1 or 2; got {axis!r}")
+    height = np.asarray(vertices, dtype=np.float64)[:, axis]
+    return render_field_preview(vertices, faces, height, out_png, cmap=cmap, **kw)
+
+
+def _load_font(size):
+    from PIL import ImageFont
+
+    try:
+        return ImageFont.load_default(size=size)
+    except TypeError:  # Pillow < 10.1 has only the fixed bitmap font
+        return ImageFont.load_default()
+
+
+def _fit_label(draw, text, max_width, font_size):
+    """Shrink the font (down to 8 px), then cut the text with an ellipsis, to fit ``max_width``."""
+    size = font_size
+    font = _load_font(size)
+    while draw.textlength(text, font=font) > max_width and size > 8:
+        size -= 1
+        font = _load_font(size)
+    if draw.textlength(text, font=font) > max_width:
+        while text and draw.textlength(text + "…", font=font) > max_width:
+            text = text[:-1]
+        text += "…"
+    return font, text
+
+
+def contact_sheet(png_paths, out_png, labels=None, columns=None, *, background=(255, 255, 255),
+                  padding=8):
+    """Tile images on a grid, each above a label strip; written atomically as a PNG.
+
+    Parameters
+    ----------
+    png_paths : sequence of str or Path
+        Images of any size; each cell is as large as the largest, images centred in it.
+    out_png : str or Path
+    labels : sequence of str, optional
+        One per image (default the file names).
+    columns : int, optional
+        Default ``ceil(sqrt(k))``.
+    background : (3,) int
+        8-bit sRGB colour of the sheet.
+    padding : int
+        Pixels between cells and around the sheet.
+
+    Returns
+    -------
+    pathlib.Path
+    """
+    from PIL import Image, ImageDraw
+
+    paths = [Path(p) for p in png_paths]
+    if not paths:
+        raise RenderError("contact_sheet needs at least one image; got none")
+    if labels is None:
+        labels = [p.name for p in paths]
+    labels = [str(s) for s in labels]
+    if len(labels) != len(paths):
+        raise RenderError(f"contact_sheet got {len(paths)} images but {len(labels)} labels")
+    columns = math.ceil(math.sqrt(len(paths))) if columns is None else int(columns)
+    if columns < 1:
+        raise RenderError(f"columns must be at least 1; got {columns}")
+    images = []
+    for p in paths:
+        try:
+            with Image.open(p) as im:
+                images.append(im.convert("RGB"))
+        except (OSError, ValueError) as exc:
+            raise RenderError(f"contact_sheet cannot read image {str(p)!r}: {exc}") from None
+    cell_w = max(im.width for im in images)
+    cell_h = max(im.height for im in images)
+    font_size = max(10, min(32, cell_w // 22))
+    label_h = int(font_size * 1.6)
+    rows = math.ceil(len(images) / columns)
+    sheet_w = padding + columns * (cell_w + padding)
+    sheet_h = padding + rows * (cell_h + label_h + padding)
+    sheet = Image.new("RGB", (sheet_w, sheet_h), tuple(int(c) for c in background))
+    draw = ImageDraw.Draw(sheet)
+    for k, (im, text) in enumerate(zip(images, labels)):
+        r, c = divmod(k, columns)
+        x0 = padding + c * (cell_w + padding)
+        y0 = padding + r * (cell_h + label_h + padding)
+        sheet.paste(im, (x0 + (cell_w - im.width) // 2, y0 + (cell_h - im.height) // 2))
+        tx = x0 + cell_w / 2
+        ty = y0 + cell_h + label_h / 2
+        font, text = _fit_label(draw, text, cell_w - 4, font_size)
+        draw.text((tx, ty), text, fill=(40, 40, 40), font=font, anchor="mm")
+    return atomic_save_png(np.asarray(sheet), out_png)
