@@ -159,16 +159,18 @@ def _produce(variant, tmp: Path, *, progress: bool) -> dict:
 def _previews(surface, folded, factor, height, folder: Path, data: dict) -> dict:
     """Quick Mitsuba previews: the expansion field on the rest surface, and the folded surface."""
     from foldgen.render.preview import render_field_preview, render_preview
+    from foldgen.render.variants import choose_variant
 
     render = data.get("render") or {}
     if not render.get("enabled", True):
         return {}
     folder.mkdir(parents=True, exist_ok=True)
     prefs = tuple(render.get("variants") or ("cuda_ad_rgb", "llvm_ad_rgb", "scalar_rgb"))
-    info = render_field_preview(surface.vertices, surface.faces, factor, folder / "expansion.png",
-                                resolution=(384, 384), spp=8, variants=prefs)
+    variant = choose_variant(prefs)
+    render_field_preview(surface.vertices, surface.faces, factor, folder / "expansion.png",
+                         resolution=(384, 384), spp=16, variant=variant)
     info = render_preview(folded, surface.faces, folder / "folded.png", resolution=(512, 512),
-                          spp=16, variants=prefs)
+                          spp=16, variant=variant)
     return info
 
 

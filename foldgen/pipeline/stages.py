@@ -55,8 +55,15 @@ def build_surface(section: dict):
     from foldgen.surface.primitives import make_primitive
 
     if section.get("file"):
+        from foldgen.surface.refine import refine_to_edge_length
+
         surface, report = load_mesh(section["file"], scale=section.get("scale", 1.0),
                                     repair=section.get("repair", True))
+        surface, levels = refine_to_edge_length(surface, section["edge_length"])
+        if levels:
+            report = list(report) + [
+                f"subdivided {levels}x (1-to-4) to reach edge_length {section['edge_length']} m: "
+                f"{surface.n_vertices} vertices, {surface.n_faces} faces"]
         return surface, report
     kind = section["primitive"]
     params = {k: section[k] for k in _PRIMITIVE_PARAMS[kind] if section.get(k) is not None}
