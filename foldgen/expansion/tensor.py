@@ -58,9 +58,8 @@ def principal_operator(s1, d1, s2, d2):
 def unidirectional_operator(s, d):
     """Stretch by ``s`` along the unit tangent ``d``, 1 across: ``I + (s - 1) d dᵀ`` (k, 3, 3)."""
     d = _unit(d)
-    k = len(d)
-    out = np.broadcast_to(np.eye(3), (k, 3, 3)).copy()
-    out += (_broadcast_scalar(s, k) - 1.0)[:, None, None] * _outer(d, d)
+    out = (_broadcast_scalar(s, len(d)) - 1.0)[:, None, None] * _outer(d, d)
+    out += np.eye(3)
     return out
 
 
