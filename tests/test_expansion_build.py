@@ -250,3 +250,42 @@ def test_no_layers_and_degenerate_direction_report():
     assert any("degenerate at 9 vertices" in line for line in res.report)
     _, _, along_x, _ = edge_kinds(surf)
     np.testing.assert_allclose(res.edge_growth[along_x], 1.5)  # fell back to the u direction
+
+
+def test_with_the_real_surface_and_selections_on_schema_shaped_dicts():
+    mesh = pytest.importorskip("foldgen.surface.mesh")
+    pytest.importorskip("foldgen.surface.selections")
+    stand_in = grid_surface(4, 4)
+    surf = mesh.Surface(stand_in.vertices, stand_in.faces, stand_in.corner_uv, stand_in.vertex_uv,
+                        {"left": stand_in.vertex_groups["left"]}, {}, "grid")
+    # Shaped like a schema dump: every selection / direction key present, unset ones None.
+    mask = {"group": "left", "groups": None, "boundary": None, "box": None, "sphere": None,
+            "halfspace": None, "image": None, "invert": False}
+    direction = {"uv_angle": None, "vector": [0.0, 1.0, 0.0], "around": None, "along": None,
+                 "radial": None, "center": None, "map": None, "follow_stroke": None}
+    layer = {"type": "unidirectional", "factor": 1.4, "factors": None, "angle": 0.0,
+             "direction": direction, "magnitude": {"scale_by": 1.0, "add": 0.0,
+                                                   "type": "uniform", "value": 1.0},
+             "mask": mask, "samples": 3, "name": "left side"}
+    res = evaluate_expansion(surf, [layer], {"wavelength": 0.03, "regularity": 0.02,
+                                             "side": "random", "side_bias": 0.02}, seed=0)
+    left = stand_in.vertex_groups["left"]
+    np.testing.assert_allclose(res.vertex_factor, np.where(left, 1.4, 1.0), rtol=1e-14)
+    edges, _, _, along_y = edge_kinds(stand_in)
+    both = left[edges].all(axis=1)
+    np.testing.assert_allclose(res.edge_growth[both & along_y], 1.4, rtol=1e-14)
+
+
+def test_errors_name_the_layer_and_key_without_uvs():
+    stand_in = grid_surface(2, 2)
+    surf = SimpleNamespace(**{**vars(stand_in), "corner_uv": None, "vertex_uv": None})
+    res = evaluate_expansion(surf, [{"factor": 1.5}], {}, seed=0)
+    assert any("no UVs" in line for line in res.report)
+    _, _, along_x, _ = edge_kinds(stand_in)  # the world axis least aligned with +z is x
+    np.testing.assert_allclose(res.edge_growth[along_x], 1.5, rtol=1e-14)
+    with pytest.raises(FieldError, match=r"expansion\[0\]\.mask: .*without UVs"):
+        evaluate_expansion(surf, [{"mask": {"type": "bands", "period": 0.5, "width": 0.1}}], {},
+                           seed=0)
+    with pytest.raises(FieldError, match=r"expansion\[0\]\.direction: .*exactly one"):
+        evaluate_expansion(surf, [{"direction": {"vector": [1, 0, 0], "along": [0, 1, 0]}}], {},
+                           seed=0)

@@ -87,6 +87,8 @@ def _select(surface, spec, where, base_dir):
     """Vertex selection via foldgen.surface.selections (imported late: a test seam)."""
     from foldgen.surface.selections import select_vertices
 
+    # A schema dump carries every selection key, unset ones as None; the selector wants one.
+    spec = {k: v for k, v in spec.items() if v is not None}
     return select_vertices(surface, spec, where=where, base_dir=base_dir)
 
 
@@ -102,13 +104,25 @@ class _Points:
         return f.evaluate(self.positions, self.uv, self.footprint)
 
 
-def _layer_operator(layer, index, magnitude, mask, direction, points, surface, base_dir):
+def _layer_operator(layer, index, magnitude, mask, direction, points):
     """F_i at the given points and the number of direction fallbacks."""
-    w = points.field(magnitude)
-    if mask is not None:
-        w = w * (points.vertex_weights(mask) if isinstance(mask, np.ndarray) else points.field(mask))
-    d, n_fallback = direction.evaluate(points.positions, points.normals, points.uv, points.dpdu,
-                                       points.dpdv)
+    where = f"expansion[{index}]"
+    try:
+        w = points.field(magnitude)
+    except FieldError as exc:
+        raise FieldError(f"{where}.magnitude: {exc}") from exc
+    if isinstance(mask, np.ndarray):
+        w = w * points.vertex_weights(mask)
+    elif mask is not None:
+        try:
+            w = w * points.field(mask)
+        except FieldError as exc:
+            raise FieldError(f"{where}.mask: {exc}") from exc
+    try:
+        d, n_fallback = direction.evaluate(points.positions, points.normals, points.uv,
+                                           points.dpdu, points.dpdv)
+    except FieldError as exc:
+        raise FieldError(f"{where}.direction: {exc}") from exc
     kind = layer["type"]
     if kind == "isotropic":
         s = 1.0 + w * (float(layer["factor"]) - 1.0)
@@ -123,7 +137,7 @@ def _layer_operator(layer, index, magnitude, mask, direction, points, surface, b
         factors = [1.0 + w * (s1 - 1.0), 1.0 + w * (s2 - 1.0)]
         F = tensor.ellipse_operator(factors[0], factors[1], d, float(layer["angle"]),
                                     points.normals)
-    label = f"expansion[{index}]" + (f" ({layer['name']})" if layer["name"] else "")
+    label = where + (f" ({layer['name']})" if layer["name"] else "")
     bad = int(np.count_nonzero(~np.isfinite(F).all(axis=(1, 2)))) + int(
         np.count_nonzero(~np.isfinite(w)))
     if bad:
@@ -151,6 +165,43 @@ def _validate_layer(layer, index):
     samples = layer["samples"]
     if int(samples) != samples or not 1 <= samples <= 64:
         raise FieldError(f"{where}.samples: expected an integer 1..64, got {samples!r}")
+
+
+def _apply_layer(layer, i, surface, seed, base_dir, at_edges, at_vertices, edge_F, vertex_F,
+                 report):
+    """Compose layer i onto the edge-sample and vertex operators; returns both."""
+    where = f"expansion[{i}]"
+
+    def field_of(key):
+        try:
+            return make_field(layer[key], seed=seed, surface=surface, base_dir=base_dir)
+        except FieldError as exc:
+            raise FieldError(f"{where}.{key}: {exc}") from exc
+
+    magnitude = field_of("magnitude")
+    mask = None
+    if layer["mask"] is not None:
+        if _is_selection(layer["mask"]):
+            mask = np.asarray(_select(surface, layer["mask"], f"{where}.mask", base_dir),
+                              dtype=np.float64)
+        else:
+            mask = field_of("mask")
+    try:
+        direction = make_direction(layer["direction"], magnitude=magnitude, base_dir=base_dir)
+    except FieldError as exc:
+        raise FieldError(f"{where}.direction: {exc}") from exc
+    for f in (magnitude, mask):
+        for note in getattr(f, "notes", []):
+            report.append(f"{where}: {note}")
+    F, fallback_e = _layer_operator(layer, i, magnitude, mask, direction, at_edges)
+    edge_F = np.matmul(F, edge_F)
+    F, fallback_v = _layer_operator(layer, i, magnitude, mask, direction, at_vertices)
+    vertex_F = np.matmul(F, vertex_F)
+    if layer["type"] != "isotropic" and (fallback_e or fallback_v):
+        report.append(f"{where}: direction {direction.kind} degenerate at {fallback_v} "
+                      f"vertices and {fallback_e} edge samples; used the UV frame's u "
+                      "direction there")
+    return edge_F, vertex_F
 
 
 def evaluate_expansion(surface, layers, folds, *, seed, normals=None, base_dir=None):
@@ -210,33 +261,18 @@ def evaluate_expansion(surface, layers, folds, *, seed, normals=None, base_dir=N
 
     edge_F = np.broadcast_to(np.eye(3), (len(samples.positions), 3, 3)).copy()
     vertex_F = np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
+    if corner_uv is None and layers:
+        report.append("expansion: the surface has no UVs; the UV frame (uv_angle, fallbacks) is "
+                      "the world axis least aligned with each normal")
     for i, layer in enumerate(layers):
         where = f"expansion[{i}]"
-        magnitude = make_field(layer["magnitude"], seed=seed, surface=surface, base_dir=base_dir)
-        mask = None
-        if layer["mask"] is not None:
-            if _is_selection(layer["mask"]):
-                mask = np.asarray(_select(surface, layer["mask"], f"{where}.mask", base_dir),
-                                  dtype=np.float64)
-            else:
-                mask = make_field(layer["mask"], seed=seed, surface=surface, base_dir=base_dir)
         try:
-            direction = make_direction(layer["direction"], magnitude=magnitude, base_dir=base_dir)
+            edge_F, vertex_F = _apply_layer(layer, i, surface, seed, base_dir, at_edges,
+                                            at_vertices, edge_F, vertex_F, report)
         except FieldError as exc:
+            if str(exc).startswith(where):
+                raise
             raise FieldError(f"{where}: {exc}") from exc
-        for f in (magnitude, mask):
-            for note in getattr(f, "notes", []):
-                report.append(f"{where}: {note}")
-        F, fallback_e = _layer_operator(layer, i, magnitude, mask, direction, at_edges, surface,
-                                        base_dir)
-        edge_F = np.matmul(F, edge_F)
-        F, fallback_v = _layer_operator(layer, i, magnitude, mask, direction, at_vertices,
-                                        surface, base_dir)
-        vertex_F = np.matmul(F, vertex_F)
-        if layer["type"] != "isotropic" and (fallback_e or fallback_v):
-            report.append(f"{where}: direction {direction.kind} degenerate at {fallback_v} "
-                          f"vertices and {fallback_e} edge samples; used the UV frame's u "
-                          "direction there")
 
     # Without layers the growth is exactly 1 (normalising diagonal edges would round it).
     edge_growth = integrate_edge_growth(samples, edge_F) if layers else np.ones(len(samples.edges))
