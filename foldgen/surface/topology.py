@@ -81,3 +81,73 @@ def euler_characteristic(n_vertices, faces):
     """V - E + F of the mesh (counting only referenced vertices is the caller's choice)."""
     edges, _ = mesh_edges(faces)
     return int(n_vertices) - len(edges) + len(faces)
+
+
+def boundary_loops(faces):
+    """Ordered boundary loops of a triangle mesh.
+
+    Each loop follows the faces' own direction along their boundary sides (the surface on the
+    left, so the outer rim of a +z grid runs counter-clockwise), starts at its smallest vertex id,
+    and the loops are listed by that id. Where two loops touch at one vertex (a bow-tie, which
+    :func:`foldgen.surface.checks.check_surface` refuses) the split between them is arbitrary.
+
+    Parameters
+    ----------
+    faces : (m, 3) int array
+
+    Returns
+    -------
+    loops : list of (k,) int32 arrays
+    """
+    faces = np.asarray(faces, dtype=np.int64)
+    if len(faces) == 0:
+        return []
+    _, face_edges = mesh_edges(faces)
+    counts = np.bincount(face_edges.ravel())
+    on_boundary = counts[face_edges] == 1
+    start = faces[on_boundary]
+    end = np.roll(faces, -1, axis=1)[on_boundary]
+    following = {}
+    for a, b in zip(start.tolist(), end.tolist()):
+        following.setdefault(a, []).append(b)
+    loops = []
+    for first in sorted(following):
+        while following.get(first):
+            loop = [first]
+            current = following[first].pop()
+            while current != first:
+                loop.append(current)
+                nexts = following.get(current)
+                if not nexts:
+                    break  # an open chain can only come from a non-manifold mesh
+                current = nexts.pop()
+            loops.append(np.array(loop, dtype=np.int32))
+    return loops
+
+
+def face_components(faces):
+    """Connected components of faces sharing an edge.
+
+    Returns
+    -------
+    n_components : int
+    face_component : (m,) int64 component label of each face, labels in order of first face
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    faces = np.asarray(faces, dtype=np.int64)
+    m = len(faces)
+    if m == 0:
+        return 0, np.zeros(0, dtype=np.int64)
+    _, face_edges = mesh_edges(faces)
+    slot_edge = face_edges.ravel()
+    slot_face = np.repeat(np.arange(m), 3)
+    # Faces joined through an edge node: a bipartite face–edge graph has the same components.
+    n_edges = int(slot_edge.max()) + 1
+    graph = coo_matrix((np.ones(3 * m), (slot_face, m + slot_edge)), shape=(m + n_edges, m + n_edges))
+    _, labels = connected_components(graph, directed=False)
+    labels = labels[:m]
+    _, first, inverse = np.unique(labels, return_index=True, return_inverse=True)
+    rank = np.argsort(np.argsort(first))
+    return len(first), rank[inverse.ravel()].astype(np.int64)
