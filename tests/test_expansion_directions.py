@@ -46,7 +46,7 @@ def test_uv_angle(angle):
     d, fb = make_direction({"uv_angle": angle}).evaluate(p, n, uv, du, dv)
     a = np.deg2rad(angle)
     np.testing.assert_allclose(d, np.tile([np.cos(a), np.sin(a), 0], (10, 1)), atol=1e-15)
-    assert fb == 0
+    assert fb.sum() == 0
     # mirrored chart (dp/dv = -y): 90 degrees still follows +v
     d, _ = make_direction({"uv_angle": 90.0}).evaluate(p, n, uv, du, -dv)
     np.testing.assert_allclose(d, np.tile([0, -1.0, 0], (10, 1)), atol=1e-15)
@@ -56,9 +56,9 @@ def test_vector_along_and_parallel_fallback():
     p, n, uv, du, dv = _flat(6)
     d, fb = make_direction({"vector": [1.0, 1.0, 5.0]}).evaluate(p, n, uv, du, dv)
     np.testing.assert_allclose(d, np.tile([np.sqrt(.5), np.sqrt(.5), 0], (6, 1)), atol=1e-15)
-    assert fb == 0
+    assert fb.sum() == 0
     d, fb = make_direction({"along": [0.0, 0.0, 2.0]}).evaluate(p, n, uv, du, dv)
-    assert fb == 6
+    assert fb.sum() == 6
     np.testing.assert_allclose(d, np.tile([1.0, 0, 0], (6, 1)), atol=1e-15)  # UV u direction
 
 
@@ -70,11 +70,11 @@ def test_around_and_radial_with_centre_and_axis_points():
     d, fb = make_direction({"around": [0, 0, 1], "center": c.tolist()}).evaluate(
         p, n, None, du, dv)
     np.testing.assert_allclose(d[[0, 1, 3]], [[0, 1, 0], [-1, 0, 0], [0, -1, 0]], atol=1e-15)
-    assert fb == 1 and np.allclose(d[2], [1, 0, 0])
+    assert fb.tolist() == [False, False, True, False] and np.allclose(d[2], [1, 0, 0])
     d, fb = make_direction({"radial": [0, 0, 1], "center": c.tolist()}).evaluate(
         p, n, None, du, dv)
     np.testing.assert_allclose(d[[0, 1, 3]], [[1, 0, 0], [0, 1, 0], [-1, 0, 0]], atol=1e-15)
-    assert fb == 1
+    assert fb.sum() == 1
     # on a cylinder around z, 'around' gives the circumferential direction
     th = RNG.uniform(0, 2 * np.pi, 20)
     pc = np.column_stack([np.cos(th), np.sin(th), RNG.uniform(-1, 1, 20)])
@@ -83,7 +83,7 @@ def test_around_and_radial_with_centre_and_axis_points():
                                                           np.zeros((20, 3)))
     np.testing.assert_allclose(d, np.column_stack([-np.sin(th), np.cos(th), np.zeros(20)]),
                                atol=1e-14)
-    assert fb == 0
+    assert fb.sum() == 0
 
 
 def test_direction_map(tmp_path):
@@ -98,7 +98,7 @@ def test_direction_map(tmp_path):
     g = 2 * 128 / 255 - 1  # 8-bit 128 is not exactly 0.5
     np.testing.assert_allclose(d[0], np.array([1.0, g, 0]) / np.hypot(1, g), atol=1e-12)
     np.testing.assert_allclose(d[1], np.array([g, 1.0, 0]) / np.hypot(1, g), atol=1e-12)
-    assert fb == 0
+    assert fb.sum() == 0
 
 
 def test_follow_stroke_maps_uv_tangent_through_the_jacobian():

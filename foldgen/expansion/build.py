@@ -105,7 +105,7 @@ class _Points:
 
 
 def _layer_operator(layer, index, magnitude, mask, direction, points):
-    """F_i at the given points and the number of direction fallbacks."""
+    """F_i at the given points and the number of direction fallbacks where w != 0."""
     where = f"expansion[{index}]"
     try:
         w = points.field(magnitude)
@@ -119,7 +119,7 @@ def _layer_operator(layer, index, magnitude, mask, direction, points):
         except FieldError as exc:
             raise FieldError(f"{where}.mask: {exc}") from exc
     try:
-        d, n_fallback = direction.evaluate(points.positions, points.normals, points.uv,
+        d, fallback = direction.evaluate(points.positions, points.normals, points.uv,
                                            points.dpdu, points.dpdv)
     except FieldError as exc:
         raise FieldError(f"{where}.direction: {exc}") from exc
@@ -148,7 +148,8 @@ def _layer_operator(layer, index, magnitude, mask, direction, points):
         count = sum(int(np.count_nonzero(s <= 0)) for s in factors)
         raise FieldError(f"{label}: effective factor 1 + w (s - 1) reaches {low:.4g} at {count} "
                          "point(s); expected > 0 (lower the magnitude or raise the factor)")
-    return F, n_fallback
+    # Only fallbacks where the layer acts are worth reporting.
+    return F, int(np.count_nonzero(fallback & (w != 0)))
 
 
 def _validate_layer(layer, index):
@@ -278,9 +279,10 @@ def evaluate_expansion(surface, layers, folds, *, seed, normals=None, base_dir=N
     edge_growth = integrate_edge_growth(samples, edge_F) if layers else np.ones(len(samples.edges))
     t_u, _, _ = orthonormal_uv_frame(vertex_dpdu, vertex_dpdv, vn)
     s_max, s_min, d_max, isotropic = tensor.principal_stretches(vertex_F, vn, fallback=t_u)
-    if layers and np.any(isotropic) and not np.all(isotropic):
-        report.append(f"expansion: growth is isotropic at {int(np.count_nonzero(isotropic))} of "
-                      f"{n} vertices; their fold direction is the UV frame's u direction")
+    grown_isotropic = isotropic & (np.abs(s_max - 1.0) > 1e-12)
+    if np.any(grown_isotropic) and not np.all(isotropic):
+        report.append(f"expansion: growth is isotropic at {int(np.count_nonzero(grown_isotropic))}"
+                      f" grown vertices of {n}; their fold direction is the UV frame's u direction")
     anisotropy = np.where(s_max > 0, 1.0 - s_min / np.where(s_max > 0, s_max, 1.0), 0.0)
     anisotropy = np.where(isotropic, 0.0, anisotropy)
 

@@ -8,8 +8,8 @@ part)``, so ``uv_angle = 90`` follows +v even on mirrored charts.
 
 Where a direction degenerates -- a vector parallel to the normal, a point on the axis of
 ``around``/``radial``, a zero vector in a direction map, a point where a stroke has no
-direction -- the UV frame's ``t_u`` is used instead and the point is counted; the caller reports
-the count. Where the UV frame itself is undefined (no UVs, a triangle of zero UV area) ``t_u``
+direction -- the UV frame's ``t_u`` is used instead and the point is flagged; the caller reports
+how many flagged points the layer actually acts on. Where the UV frame itself is undefined (no UVs, a triangle of zero UV area) ``t_u``
 is the world axis least aligned with the normal, projected (also counted).
 """
 from __future__ import annotations
@@ -130,7 +130,7 @@ class Direction:
         -------
         directions : (k, 3) float64
             Unit tangents.
-        n_fallback : int
+        fallback : (k,) bool
             Points where the direction (or the UV frame it is defined in) degenerated and the
             UV frame's ``t_u`` (or a world axis) was used.
         """
@@ -141,7 +141,7 @@ class Direction:
         d, small = _normalise(_project(raw, n), 0.0)
         bad = bad | small
         d[bad] = t_u[bad]
-        return d, int(np.count_nonzero(bad | (bad_frame & self.uses_uv_frame)))
+        return d, bad | (bad_frame & self.uses_uv_frame)
 
     uses_uv_frame = True
 
