@@ -300,6 +300,10 @@ def _check(texture, uv, channel, wrap):
 def _axis_weights(coord, size, wrap):
     """Texel indices (lo, hi) and weight of hi for 1D linear interpolation between centres."""
     x = coord * size - 0.5
+    # Snap to texel centres that rounding (e.g. (i + .5) / W * W) missed by an ulp or so, so a
+    # centre returns its texel's value exactly.
+    nearest = np.rint(x)
+    x = np.where(np.abs(x - nearest) < 1e-9, nearest, x)
     lo = np.floor(x)
     t = x - lo
     lo = lo.astype(np.int64)

@@ -213,3 +213,13 @@ def test_bad_channel_and_wrap():
         sample_texture(tex, [[0.5, 0.5]], channel="x")
     with pytest.raises(FieldError, match="wrap"):
         sample_texture(tex, [[0.5, 0.5]], wrap="mirror")
+
+
+def test_every_texel_centre_is_exact_for_many_widths():
+    # (i + 0.5) / W * W is not always i + 0.5 in floating point; centres must still be exact.
+    for w in range(1, 120):
+        img = np.random.default_rng(w).uniform(size=(2, w))
+        u = (np.arange(w) + 0.5) / w
+        uv = np.column_stack([np.tile(u, 2), np.repeat([0.75, 0.25], w)])
+        got = sample_texture(texture_from_array(img), uv)
+        np.testing.assert_array_equal(got, img.ravel())
