@@ -74,7 +74,7 @@ def load_recipe(path: str | os.PathLike, overrides: Iterable[str] = (), *,
     top = Path(os.path.abspath(os.fspath(path)))
     tree, sources = _read_chain(top, display)
     lines: list[str] = []
-    tree = apply_overrides(tree, list(overrides), lines)
+    tree = apply_overrides(tree, list(overrides or ()), lines)
     tree.setdefault("name", top.stem)
     return build_recipe(tree, path=top, display=display, sources=sources,
                         check_files=check_files, lines=lines)
