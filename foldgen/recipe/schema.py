@@ -32,8 +32,9 @@ class Surface(Table):
                                                                     "(exclusive with file)")
     file: PathStr | None = Field(None, description="OBJ, PLY, STL, GLB/GLTF mesh, relative to "
                                                    "the recipe (exclusive with primitive)")
-    edge_length: float = Field(0.02, gt=0, description="target edge length of the primitive's "
-                                                       "triangulation")
+    edge_length: float = Field(0.02, gt=0, description="target edge length: a primitive's "
+                                   "triangulation; a mesh file is subdivided 1-to-4 until no "
+                                   "edge is longer")
     size: vector(2, positive=True) = Field([1.0, 1.0], description="grid: extent in x and y "
                                                                    "(z = 0, centred)")
     radius: float = Field(0.5, gt=0, description="disk, cylinder, sphere, capsule radius; "
