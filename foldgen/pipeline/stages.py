@@ -93,7 +93,7 @@ def build_constraints(surface, data: dict):
                 f"constraint[{index}] ({item.get('name') or item['type']}): its selection "
                 f"{item['select']!r} picks no vertex of the surface; expected at least one")
         specs.append(ConstraintSpec(
-            type=item["type"], mask=mask,
+            type=item["type"], vertex_mask=mask,
             axis=None if item.get("axis") is None else np.asarray(item["axis"], float),
             normal=None if item.get("normal") is None else np.asarray(item["normal"], float),
             name=item.get("name") or f"constraint[{index}]"))
