@@ -18,8 +18,10 @@ def _square(**kwargs):
     return Surface(v, [[0, 1, 2], [0, 2, 3]], **kwargs)
 
 
-def test_clean_primitive_passes_unchanged():
-    s = make_primitive("sphere", 0.1)
+@pytest.mark.parametrize("kind, params", [(k, {}) for k in ("grid", "disk", "annulus", "cylinder", "torus", "sphere", "capsule", "box")]
+                         + [("cylinder", {"capped": True})])
+def test_every_primitive_passes_unchanged_without_repair(kind, params):
+    s = make_primitive(kind, 0.1, **params)
     out, report = check_surface(s, repair=False)
     assert out is s and report == []
 

@@ -125,3 +125,19 @@ def test_file_errors(tmp_path):
         save_mesh(tmp_path / "x.stl", make_primitive("grid", 0.5))
     with pytest.raises(MeshError, match=r"vertex attribute 'a' must have shape \(9,\)"):
         save_mesh(tmp_path / "x.ply", make_primitive("grid", 0.5), {"a": np.zeros(3)})
+
+
+def test_gltf_with_separate_buffer_loads(tmp_path):
+    s = make_primitive("box", 0.25)
+    glb = tmp_path / "b.glb"
+    save_mesh(glb, s)
+    scene = trimesh.load(glb, process=False)
+    files = trimesh.exchange.gltf.export_gltf(scene, include_normals=False)
+    for name, blob in files.items():
+        (tmp_path / name).write_bytes(blob)
+    loaded, report = load_mesh(tmp_path / "model.gltf")
+    index = _match(s, loaded, 1e-7)
+    assert loaded.n_faces == s.n_faces
+    assert set(loaded.vertex_groups) == set(s.vertex_groups)
+    for name in s.vertex_groups:
+        np.testing.assert_array_equal(loaded.vertex_groups[name], s.vertex_groups[name][index])

@@ -137,6 +137,9 @@ def test_cylinder_closed_form_counts_rims_and_balance():
     assert np.array_equal(s.vertex_groups["bottom"], np.isclose(s.vertices[:, 2], -0.5))
     assert np.array_equal(s.vertex_groups["top"], np.isclose(s.vertices[:, 2], 0.5))
     assert s.vertex_groups["bottom"].sum() == n_theta
+    normals, _ = face_normals_and_areas(s.vertices, s.faces)
+    centroid = s.vertices[s.faces].mean(axis=1)
+    assert np.all(np.einsum("ij,ij->i", normals[:, :2], centroid[:, :2]) > 0)  # outward
     # Side diagonals alternate (checkerboard): as many rising with θ as falling.
     v = s.vertices
     a, b = v[s.edges[:, 0]], v[s.edges[:, 1]]

@@ -6,7 +6,6 @@ from foldgen.surface.topology import boundary_loops, face_components, mesh_edges
 
 
 def test_boundary_loops_of_a_square_run_counter_clockwise():
-    v = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], float)
     loops = boundary_loops([[0, 1, 2], [0, 2, 3]])
     assert [loop.tolist() for loop in loops] == [[0, 1, 2, 3]]
     assert loops[0].dtype == np.int32
@@ -41,3 +40,24 @@ def test_face_components_are_labelled_in_order_of_first_face():
     assert n == 2 and label.tolist() == [0, 1, 1, 0]
     n, label = face_components(make_primitive("torus", 0.1).faces)
     assert n == 1 and np.all(label == 0)
+
+
+def _mesh_edges_reference(faces):
+    """The original np.unique(axis=0) definition of the canonical edge order."""
+    faces = np.asarray(faces, dtype=np.int64)
+    half = np.stack([faces, np.roll(faces, -1, axis=1)], axis=-1).reshape(-1, 2)
+    edges, inverse = np.unique(np.sort(half, axis=1), axis=0, return_inverse=True)
+    return edges.astype(np.int32), inverse.reshape(-1, 3).astype(np.int32)
+
+
+def test_mesh_edges_matches_the_reference_order_exactly():
+    rng = np.random.default_rng(3)
+    cases = [make_primitive("torus", 0.1).faces, make_primitive("grid", 0.2).faces,
+             rng.integers(0, 50, size=(200, 3)), np.array([[5, 2, 9]]), np.zeros((0, 3), int)]
+    for faces in cases:
+        edges, face_edges = mesh_edges(faces)
+        ref_edges, ref_face_edges = _mesh_edges_reference(faces)
+        assert edges.dtype == np.int32 and face_edges.dtype == np.int32
+        np.testing.assert_array_equal(edges, ref_edges)
+        np.testing.assert_array_equal(face_edges, ref_face_edges)
+        assert edges.shape[1:] == (2,) and face_edges.shape == (len(faces), 3)

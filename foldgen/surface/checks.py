@@ -27,7 +27,7 @@ from scipy.sparse.csgraph import connected_components
 
 from foldgen.errors import MeshError
 from foldgen.surface.mesh import Surface
-from foldgen.surface.topology import face_components, face_normals_and_areas, mesh_edges
+from foldgen.surface.topology import face_components, face_normals_and_areas, mesh_edges, unique_rows
 
 __all__ = ["check_surface", "nonmanifold_edges", "nonmanifold_vertices"]
 
@@ -107,18 +107,21 @@ def nonmanifold_edges(faces):
     return edges[counts > 2]
 
 
-def nonmanifold_vertices(faces):
+def nonmanifold_vertices(faces, face_edges=None):
     """Vertices whose faces form more than one fan (bow-ties), sorted (k,) int64.
 
-    Meaningful once no edge has more than two faces.
+    Meaningful once no edge has more than two faces. ``face_edges`` (from :func:`mesh_edges`)
+    may be passed to save recomputing it.
     """
     faces = np.asarray(faces, dtype=np.int64)
     if len(faces) == 0:
         return np.zeros(0, dtype=np.int64)
-    _, face_edges = mesh_edges(faces)
+    if face_edges is None:
+        _, face_edges = mesh_edges(faces)
     labels, _ = _corner_graph_components(faces, face_edges)
-    wedges = np.unique(np.column_stack([faces.ravel(), labels]), axis=0)
-    fans = np.bincount(wedges[:, 0])
+    # Distinct (vertex, fan) pairs; labels < 3m so the pair packs into one int64.
+    wedges = np.unique(faces.ravel() * (3 * len(faces)) + labels)
+    fans = np.bincount(wedges // (3 * len(faces)))
     return np.flatnonzero(fans > 1)
 
 
@@ -225,7 +228,7 @@ def check_surface(surface: Surface, *, repair=True, source="<surface>"):
 
     if len(faces) == 0:
         raise MeshError(f"{source}: no face is left after removing degenerate faces; expected a triangle surface")
-    _, first, inverse = np.unique(np.sort(faces, axis=1), axis=0, return_index=True, return_inverse=True)
+    first, _ = unique_rows(np.sort(faces, axis=1))
     duplicate_face = np.ones(len(faces), bool)
     duplicate_face[first] = False
     if duplicate_face.any():
@@ -262,7 +265,7 @@ def check_surface(surface: Surface, *, repair=True, source="<surface>"):
             f"{int(counts.max())}) at vertex ids {_first(ids)}; expected each edge on one or two faces. "
             "This is not repaired: split or delete the extra faces in a modelling tool"
         )
-    bowties = nonmanifold_vertices(faces)
+    bowties = nonmanifold_vertices(faces, face_edges)
     if len(bowties):
         raise MeshError(
             f"{source}: {_plural(len(bowties), 'non-manifold vertex', 'non-manifold vertices')} where separate fans of faces touch "
@@ -287,7 +290,7 @@ def check_surface(surface: Surface, *, repair=True, source="<surface>"):
         report.append(f"flipped {_plural(n_flip, 'face')} whose orientation disagreed with their neighbours")
         changed = True
 
-    n_components, face_component = face_components(faces)
+    n_components, face_component = face_components(faces, face_edges)
     open_component = np.zeros(n_components, bool)
     open_component[face_component[np.flatnonzero((counts[face_edges] == 1).any(axis=1))]] = True
     volume = _signed_volumes(vertices_kept, faces, face_component, n_components)

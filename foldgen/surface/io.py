@@ -39,6 +39,7 @@ import numpy as np
 from foldgen.errors import MeshError
 from foldgen.surface.checks import check_surface
 from foldgen.surface.mesh import Surface
+from foldgen.surface.topology import unique_rows
 
 __all__ = ["LOAD_FORMATS", "SAVE_FORMATS", "load_mesh", "save_mesh"]
 
@@ -68,8 +69,7 @@ def _weld_exact(loaded, report):
     vertices = loaded.vertices
     if len(vertices) == 0:
         return loaded
-    _, first, inverse = np.unique(vertices, axis=0, return_index=True, return_inverse=True)
-    inverse = inverse.ravel()
+    first, inverse = unique_rows(vertices)
     n_copies = len(vertices) - len(first)
     if n_copies == 0:
         return loaded
@@ -369,7 +369,9 @@ def _write_obj(path, surface):
     lines += [f"v {x:.17g} {y:.17g} {z:.17g}" for x, y, z in surface.vertices]
     faces = surface.faces + 1
     if surface.corner_uv is not None:
-        uv, uv_index = np.unique(surface.corner_uv.reshape(-1, 2), axis=0, return_inverse=True)
+        corners = surface.corner_uv.reshape(-1, 2)
+        first, uv_index = unique_rows(corners)
+        uv = corners[first]
         uv_index = uv_index.reshape(-1, 3) + 1
         lines += [f"vt {u:.17g} {v:.17g}" for u, v in uv]
         lines += [f"f {a}/{p} {b}/{q} {c}/{r}" for (a, b, c), (p, q, r) in zip(faces.tolist(), uv_index.tolist())]
@@ -384,7 +386,8 @@ def _write_glb(path, surface, columns):
     if surface.corner_uv is not None:
         # glTF has one UV per vertex: one vertex per distinct (vertex, UV) corner.
         corner_key = np.column_stack([faces.reshape(-1, 1).astype(np.float64), surface.corner_uv.reshape(-1, 2)])
-        unique, inverse = np.unique(corner_key, axis=0, return_inverse=True)
+        first, inverse = unique_rows(corner_key)
+        unique = corner_key[first]
         source = unique[:, 0].astype(np.int64)
         split_faces = inverse.reshape(-1, 3)
         visual = trimesh.visual.TextureVisuals(uv=unique[:, 1:])

@@ -25,7 +25,14 @@ def mesh_edges(faces):
     faces = np.asarray(faces, dtype=np.int64)
     half = np.stack([faces, np.roll(faces, -1, axis=1)], axis=-1).reshape(-1, 2)
     undirected = np.sort(half, axis=1)
-    edges, inverse = np.unique(undirected, axis=0, return_inverse=True)
+    if len(undirected) and undirected.min() >= 0:
+        # Packing (lo, hi) into one int64 sorts exactly like the rows do, and a 1-D unique is
+        # about ten times faster than np.unique(axis=0) (1.0 s -> 0.1 s at 220k faces).
+        base = int(undirected.max()) + 1
+        keys, inverse = np.unique(undirected[:, 0] * base + undirected[:, 1], return_inverse=True)
+        edges = np.column_stack([keys // base, keys % base])
+    else:
+        edges, inverse = np.unique(undirected.reshape(-1, 2), axis=0, return_inverse=True)
     return edges.astype(np.int32), inverse.reshape(-1, 3).astype(np.int32)
 
 
@@ -125,8 +132,38 @@ def boundary_loops(faces):
     return loops
 
 
-def face_components(faces):
+def unique_rows(rows):
+    """Group equal rows of a 2-D array (a fast stand-in for ``np.unique(rows, axis=0)``).
+
+    Parameters
+    ----------
+    rows : (k, c) array
+
+    Returns
+    -------
+    first : (u,) int64
+        Index of the first occurrence of each distinct row, distinct rows in lexicographic order.
+    inverse : (k,) int64
+        ``rows[first][inverse] == rows``.
+    """
+    rows = np.asarray(rows)
+    k = len(rows)
+    if k == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    # lexsort is stable, so the first row of each run is the earliest occurrence.
+    order = np.lexsort(rows.T[::-1])
+    ordered = rows[order]
+    starts = np.ones(k, dtype=bool)
+    starts[1:] = np.any(ordered[1:] != ordered[:-1], axis=1)
+    inverse = np.empty(k, dtype=np.int64)
+    inverse[order] = np.cumsum(starts) - 1
+    return order[starts].astype(np.int64), inverse
+
+
+def face_components(faces, face_edges=None):
     """Connected components of faces sharing an edge.
+
+    ``face_edges`` (from :func:`mesh_edges`) may be passed to save recomputing it.
 
     Returns
     -------
@@ -140,7 +177,8 @@ def face_components(faces):
     m = len(faces)
     if m == 0:
         return 0, np.zeros(0, dtype=np.int64)
-    _, face_edges = mesh_edges(faces)
+    if face_edges is None:
+        _, face_edges = mesh_edges(faces)
     slot_edge = face_edges.ravel()
     slot_face = np.repeat(np.arange(m), 3)
     # Faces joined through an edge node: a bipartite face–edge graph has the same components.
