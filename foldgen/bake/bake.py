@@ -1,0 +1,301 @@
+"""The bake stage end to end: LOD, UVs, tangents, maps, files.
+
+See docs/bake.md for the conventions (UV origin, tangent frames, normal-map handedness, map
+channels and units) and the measured figures.
+"""
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from foldgen.bake import cast as _cast
+from foldgen.bake.exr import encode_png, write_exr, write_png
+from foldgen.bake.export import write_glb, write_mtl, write_obj, write_ply
+from foldgen.bake.lod import check_mesh, simplify
+from foldgen.bake.maps import Maps, auto_max_distance, bake_maps
+from foldgen.bake.raster import rasterise
+from foldgen.bake.tangents import vertex_tangents
+from foldgen.bake.uv import split_corner_uv, unwrap
+from foldgen.errors import MeshError, RecipeError
+from foldgen.surface.topology import vertex_normals
+
+LOD_KINDS = ("simplified", "base")
+FORMATS = ("ply", "obj", "glb")
+DEFAULT_VARIANTS = ("cuda_ad_rgb", "llvm_ad_rgb", "scalar_rgb")
+
+
+@dataclass(eq=False)
+class BakeResult:
+    """What :func:`bake` produced.
+
+    Attributes
+    ----------
+    paths : dict of str -> Path
+        Files written, by role ("folded_ply", "lod_glb", "normal_exr", ...).
+    lod_vertices : (k, 3) float64, lod_faces : (l, 3) int32
+        The LOD (welded: one vertex per position).
+    lod_normals : (k, 3) float64
+        Its unit vertex normals (continuous across UV seams).
+    split_vertex_index : (s,) int32, split_faces : (l, 3) int32, split_uv : (s, 2) float64,
+    split_tangents : (s, 4) float64
+        The LOD as written to the GLB: vertices split at UV seams (``split_vertex_index`` maps them
+        to LOD vertices), UVs in the OpenGL convention, MikkTSpace tangents.
+    maps : Maps
+        The baked arrays (row 0 at v = 0).
+    covered_texels, missed_texels : int
+    miss_fraction : float
+    max_distance : float
+        Ray length used, metres.
+    chart_count : int
+    variant : str
+        Mitsuba variant that cast the rays.
+    timings : dict of str -> float
+        Seconds per part: simplify, unwrap, tangents, rasterise, scene, distance, cast, encode,
+        pad, write, total.
+    others : list of BakeResult
+        Further LODs when ``lod_faces`` listed several counts.
+    """
+
+    paths: dict
+    lod_vertices: np.ndarray
+    lod_faces: np.ndarray
+    lod_normals: np.ndarray
+    split_vertex_index: np.ndarray
+    split_faces: np.ndarray
+    split_uv: np.ndarray
+    split_tangents: np.ndarray
+    maps: Maps
+    max_distance: float
+    chart_count: int
+    variant: str
+    timings: dict
+    others: list = field(default_factory=list)
+
+    @property
+    def covered_texels(self):
+        return self.maps.covered_texels
+
+    @property
+    def missed_texels(self):
+        return self.maps.missed_texels
+
+    @property
+    def miss_fraction(self):
+        return self.maps.miss_fraction
+
+    def manifest(self, root=None):
+        """JSON-ready summary; paths relative to ``root`` when given."""
+        def rel(p):
+            return str(Path(p).relative_to(root)) if root is not None else str(p)
+
+        return {
+            "files": {k: rel(p) for k, p in self.paths.items()},
+            "lod_faces": int(len(self.lod_faces)),
+            "lod_vertices": int(len(self.lod_vertices)),
+            "chart_count": self.chart_count,
+            "resolution": list(self.maps.displacement.shape[::-1]),
+            "covered_texels": self.covered_texels,
+            "missed_texels": self.missed_texels,
+            "miss_fraction": self.miss_fraction,
+            "max_distance": self.max_distance,
+            "mitsuba_variant": self.variant,
+            "timings": {k: round(v, 4) for k, v in self.timings.items()},
+            "others": [o.manifest(root) for o in self.others],
+        }
+
+
+def _check_options(lod, lod_faces, resolution, padding, max_distance, formats):
+    if lod not in LOD_KINDS:
+        raise RecipeError(f"bake.lod must be one of {LOD_KINDS}; got {lod!r}")
+    counts = [lod_faces] if np.isscalar(lod_faces) else list(lod_faces)
+    if not counts or any(not isinstance(c, (int, np.integer)) or isinstance(c, bool) or c < 4 for c in counts):
+        raise RecipeError(f"bake.lod_faces must be an integer >= 4 or a non-empty list of them; got {lod_faces!r}")
+    if not isinstance(resolution, (int, np.integer)) or not 16 <= resolution <= 16384:
+        raise RecipeError(f"bake.resolution must be an integer in [16, 16384]; got {resolution!r}")
+    if not isinstance(padding, (int, np.integer)) or not 0 <= padding <= 64:
+        raise RecipeError(f"bake.padding must be an integer number of texels in [0, 64]; got {padding!r}")
+    if not (max_distance == "auto" or (isinstance(max_distance, (int, float)) and max_distance > 0)):
+        raise RecipeError(f"bake.max_distance must be \"auto\" or a float > 0 (metres); got {max_distance!r}")
+    bad = [f for f in formats if f not in FORMATS]
+    if bad:
+        raise RecipeError(f"bake.formats entries must be among {FORMATS}; got {bad!r}")
+    return [int(c) for c in counts]
+
+
+def bake(folded_vertices, faces, *, base_vertices=None, base_faces=None, base_corner_uv=None,
+         lod="simplified", lod_faces=5000, resolution=2048, padding=8, max_distance="auto",
+         fixed_mask=None, out_dir, formats=("ply", "glb"), variants=DEFAULT_VARIANTS,
+         vertex_attributes=None, glb_normal_bits=8):
+    """Bake a folded high-res surface onto a LOD and write the maps and meshes.
+
+    Parameters
+    ----------
+    folded_vertices : (n, 3) float
+    faces : (m, 3) int
+        The folded high-res surface.
+    base_vertices : (n0, 3) float, optional
+        The unfolded base surface (needed for ``lod="base"``).
+    base_faces : (m0, 3) int, optional
+        Its faces; default ``faces`` (the solver kept the topology).
+    base_corner_uv : (m0, 3, 2) float, optional
+        The primitive's UVs, kept when ``lod="base"`` (otherwise the base is unwrapped, which is
+        refused above 200k faces).
+    lod : "simplified" or "base"
+    lod_faces : int or sequence of int
+        Target face counts of simplified LODs; the first gets the canonical file names
+        (``lod.glb``, ``maps/normal.exr``...), others ``lod_<count>.glb``, ``maps/lod_<count>/``.
+    resolution : int
+        Map width and height.
+    padding : int
+        Texels of gutter around charts, filled by dilation.
+    max_distance : "auto" or float
+        Ray length each way (metres); "auto" measures the high-res surface's distance from the LOD
+        (:func:`foldgen.bake.maps.auto_max_distance`).
+    fixed_mask : (n,) bool, optional
+        Pinned vertices, kept by the simplifier.
+    out_dir : Path
+        Folder to write into (created).
+    formats : sequence of "ply", "obj", "glb"
+        ``ply``/``obj``: the folded surface as folded.ply / folded.obj; ``glb``: lod.glb. The LOD's
+        OBJ + MTL and the maps are always written.
+    variants : sequence of str
+        Mitsuba variants, best first; only vectorised ones (cuda_*, llvm_*) cast rays.
+    vertex_attributes : dict of str -> (n,) or (n, k), optional
+        Extra per-vertex data for folded.ply (expansion, strain, ...).
+    glb_normal_bits : 8 or 16
+        Bit depth of the PNG embedded in the GLB (8 is what every viewer reads; the 16-bit PNG is
+        in maps/ regardless).
+
+    Returns
+    -------
+    BakeResult
+    """
+    t_start = time.perf_counter()
+    hi_v, hi_f = check_mesh(folded_vertices, faces, "folded surface")
+    counts = _check_options(lod, lod_faces, resolution, padding, max_distance, formats)
+    if glb_normal_bits not in (8, 16):
+        raise RecipeError(f"bake: glb_normal_bits must be 8 or 16; got {glb_normal_bits!r}")
+    if fixed_mask is not None and np.asarray(fixed_mask).shape != (len(hi_v),):
+        raise MeshError(f"bake: fixed_mask must have shape ({len(hi_v)},); got {np.asarray(fixed_mask).shape}")
+    out = Path(out_dir)
+    (out / "maps").mkdir(parents=True, exist_ok=True)
+    diagonal = float(np.linalg.norm(hi_v.max(axis=0) - hi_v.min(axis=0)))
+    hi_n = vertex_normals(hi_v, hi_f)
+
+    timings = {}
+    t = time.perf_counter()
+    caster_hi = _cast.RayCaster(hi_v, hi_f, variants)
+    timings["scene"] = time.perf_counter() - t
+
+    paths = {}
+    t = time.perf_counter()
+    if "ply" in formats:
+        paths["folded_ply"] = write_ply(out / "folded.ply", hi_v, hi_f, vertex_attributes)
+    if "obj" in formats:
+        paths["folded_obj"] = write_obj(out / "folded.obj", hi_v, hi_f, normals=hi_n)
+    t_geometry = time.perf_counter() - t
+
+    if lod == "base":
+        if base_vertices is None:
+            raise RecipeError("bake.lod = \"base\" needs the base surface (base_vertices); none was given")
+        bf = hi_f if base_faces is None else base_faces
+        base_v, base_f = check_mesh(base_vertices, bf, "base surface")
+        jobs = [("", None, (base_v, base_f))]
+    else:
+        jobs = [("" if k == 0 else f"lod_{c}", c, None) for k, c in enumerate(counts)]
+
+    results = []
+    for prefix, count, given in jobs:
+        res = _bake_one(hi_v, hi_f, hi_n, caster_hi, diagonal, out, prefix, count, given, base_corner_uv,
+                        int(resolution), int(padding), max_distance, fixed_mask, "glb" in formats,
+                        glb_normal_bits, dict(timings))
+        results.append(res)
+    main = results[0]
+    main.others = results[1:]
+    main.paths.update(paths)
+    main.timings["write"] += t_geometry
+    main.timings["total"] = time.perf_counter() - t_start
+    summary = out / "bake.json"
+    summary.write_text(json.dumps(main.manifest(out), indent=2))
+    main.paths["bake_json"] = summary
+    return main
+
+
+def _bake_one(hi_v, hi_f, hi_n, caster_hi, diagonal, out, prefix, count, given, base_corner_uv,
+              resolution, padding, max_distance, fixed_mask, want_glb, glb_bits, timings):
+    t = time.perf_counter()
+    if given is None:
+        lod_mesh = simplify(hi_v, hi_f, count, fixed_mask=fixed_mask)
+        lod_v, lod_f = lod_mesh.vertices, lod_mesh.faces
+    else:
+        lod_v, lod_f = given
+    timings["simplify"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    if given is not None and base_corner_uv is not None:
+        atlas = split_corner_uv(lod_f, base_corner_uv)
+    else:
+        atlas = unwrap(lod_v, lod_f, resolution=resolution, padding=padding)
+    timings["unwrap"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    lod_n = vertex_normals(lod_v, lod_f)
+    pos = lod_v[atlas.vertex_index]
+    nrm = lod_n[atlas.vertex_index]
+    tan = vertex_tangents(pos, nrm, atlas.uv, atlas.faces)
+    timings["tangents"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    raster = rasterise(atlas.uv, atlas.faces, resolution)
+    timings["rasterise"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    if max_distance == "auto":
+        caster_lod = _cast.RayCaster(lod_v, lod_f, (caster_hi.variant,))
+        distance = auto_max_distance(caster_lod, hi_v, hi_n, diagonal)
+    else:
+        distance = float(max_distance)
+    timings["distance"] = time.perf_counter() - t
+
+    maps, part = bake_maps(raster, pos, nrm, tan, atlas.faces, caster_hi, hi_f, hi_n, distance, padding)
+    timings.update(part)
+
+    t = time.perf_counter()
+    paths = _write_maps(out, prefix, maps, lod_v, lod_f, lod_n, atlas, pos, nrm, tan, want_glb, glb_bits)
+    timings["write"] = time.perf_counter() - t
+    return BakeResult(paths, lod_v, lod_f, lod_n, atlas.vertex_index, atlas.faces, atlas.uv, tan, maps,
+                      distance, atlas.chart_count, caster_hi.variant, timings)
+
+
+def _write_maps(out, prefix, maps, lod_v, lod_f, lod_n, atlas, pos, nrm, tan, want_glb, glb_bits):
+    maps_dir = out / "maps" / prefix if prefix else out / "maps"
+    maps_dir.mkdir(parents=True, exist_ok=True)
+    stem = prefix or "lod"
+    paths = {}
+    common = {"foldgen_space": "tangent (MikkTSpace, +Y up / OpenGL, bitangent = w cross(N, T))",
+              "foldgen_uv_origin": "bottom-left (OpenGL); file row 0 is v = 1"}
+    n = maps.normal
+    write_exr(maps_dir / "normal.exr", {"R": n[..., 0], "G": n[..., 1], "B": n[..., 2], "A": maps.coverage},
+              {**common, "foldgen_map": "normal: unit tangent-space vector, components in [-1, 1]; A = chart coverage"})
+    paths["normal_exr"] = maps_dir / "normal.exr"
+    write_exr(maps_dir / "displacement.exr", {"Y": maps.displacement, "A": maps.coverage},
+              {**common, "foldgen_map": "displacement: signed distance along the LOD normal", "foldgen_units": "metres"})
+    paths["displacement_exr"] = maps_dir / "displacement.exr"
+    vd = maps.vector_displacement
+    write_exr(maps_dir / "vector_displacement.exr", {"R": vd[..., 0], "G": vd[..., 1], "B": vd[..., 2]},
+              {**common, "foldgen_map": "vector displacement: x T + y B + z N", "foldgen_units": "metres"})
+    paths["vector_displacement_exr"] = maps_dir / "vector_displacement.exr"
+    encoded = 0.5 * (n.astype(np.float64) + 1.0)
+    paths["normal_png"] = write_png(maps_dir / "normal.png", encoded, bits=16)
+    rel_png = (maps_dir / "normal.png").relative_to(out)
+    paths["lod_obj"] = write_obj(out / f"{stem}.obj", pos, atlas.faces, uv=atlas.uv, normals=nrm,
+                                 mtl_name=f"{stem}.mtl", material="folded")
+    paths["lod_mtl"] = write_mtl(out / f"{stem}.mtl", "folded", str(rel_png))
+    if want_glb:
+        png = encode_png(encoded, bits=glb_bits)
+        paths["lod_glb"] = write_glb(out / f"{stem}.glb", pos, nrm, tan, atlas.uv, atlas.faces, png, name=stem)
+    return paths
