@@ -109,8 +109,10 @@ def _produce(variant, tmp: Path, *, progress: bool) -> dict:
         vertex_wavelength=expansion.vertex_wavelength,
         vertex_regularity=expansion.vertex_regularity,
         vertex_side=expansion.vertex_side,
+        vertex_anisotropy=expansion.vertex_anisotropy,
         params=params, constraints=constraints, colliders=colliders,
-        forces=forces_of(data), seed=int(data.get("seed", 0)), progress=progress)
+        forces=forces_of(data), seed=int(data.get("seed", 0)),
+        progress=_progress_bar(f"{recipe.name}/{variant.id}") if progress else None)
     folded = result.vertex_position
 
     lam = float(np.median(expansion.vertex_wavelength))
@@ -172,6 +174,25 @@ def _previews(surface, folded, factor, height, folder: Path, data: dict) -> dict
     info = render_preview(folded, surface.faces, folder / "folded.png", resolution=(512, 512),
                           spp=16, variant=variant)
     return info
+
+
+def _progress_bar(label):
+    """A solver progress callback drawing a tqdm bar of the residual's way to the tolerance."""
+    from tqdm import tqdm
+
+    state = {"bar": None, "stage": None}
+
+    def update(stage, iteration, residual):
+        if state["stage"] != stage:
+            if state["bar"] is not None:
+                state["bar"].close()
+            state["bar"] = tqdm(desc=f"{label} stage {stage}", unit="it", leave=False)
+            state["stage"] = stage
+        bar = state["bar"]
+        bar.update(max(0, iteration - bar.n))
+        bar.set_postfix(residual=f"{residual:.2e}", refresh=False)
+
+    return update
 
 
 def _normals(surface):

@@ -81,8 +81,8 @@ def build_expansion(surface, data: dict):
 
 
 def build_constraints(surface, data: dict):
-    """ConstraintSpec list for the solver from ``[[constraint]]`` tables (selections resolved)."""
-    from foldgen.solver.constraints import ConstraintSpec
+    """Solver constraints from ``[[constraint]]`` tables (selections resolved), or None."""
+    from foldgen.solver.constraints import Constraints, ConstraintSpec
     from foldgen.surface.selections import select_vertices
 
     specs = []
@@ -97,7 +97,9 @@ def build_constraints(surface, data: dict):
             axis=None if item.get("axis") is None else np.asarray(item["axis"], float),
             normal=None if item.get("normal") is None else np.asarray(item["normal"], float),
             name=item.get("name") or f"constraint[{index}]"))
-    return specs
+    if not specs:
+        return None
+    return Constraints(surface.vertices, specs, faces=surface.faces)
 
 
 def build_colliders(data: dict):
