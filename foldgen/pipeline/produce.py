@@ -1,0 +1,205 @@
+"""The stages' work for one variant: solve, bake, render.
+
+Each function writes its outputs under ``tmp`` (a staged folder) and returns a JSON-ready record.
+A stage reads what it needs from ``memory`` when the stage before it ran in this process, and
+from that stage's folder on disk otherwise (so a cached solve can be baked or rendered anew).
+"""
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import numpy as np
+
+from foldgen.pipeline.stages import (StageTimer, build_colliders, build_constraints,
+                                     build_expansion, build_surface, forces_of, solver_params)
+
+log = logging.getLogger("foldgen")
+
+
+def solve_stage(variant, tmp: Path, upstream: dict, memory: dict, *, progress: bool) -> dict:
+    """Surface → expansion → equilibrium; writes rest.ply, folded.ply, expansion.npz."""
+    from foldgen import metrics as fold_metrics
+    from foldgen.solver.solve import solve
+    from foldgen.surface.io import save_mesh
+    from foldgen.surface.topology import mesh_edges, vertex_normals
+
+    recipe, data = variant.recipe, variant.recipe.data
+    timer = StageTimer()
+    surface, report = timer.run("surface", build_surface, data["surface"])
+    for line in report:
+        log.info("surface: %s", line)
+    expansion = timer.run("expansion", build_expansion, surface, data)
+    for line in getattr(expansion, "report", []):
+        log.debug("expansion: %s", line)
+    edges, _ = mesh_edges(surface.faces)
+    base_length = np.linalg.norm(surface.vertices[edges[:, 1]] - surface.vertices[edges[:, 0]], axis=1)
+    edge_rest_length = base_length * expansion.edge_growth
+    constraints = timer.run("constraints", build_constraints, surface, data)
+    colliders = timer.run("colliders", build_colliders, data)
+    log.info("%s/%s: solving %d vertices, %d faces", recipe.name, variant.id,
+             surface.n_vertices, surface.n_faces)
+    result = timer.run(
+        "solve", solve, surface.vertices, surface.faces, edge_rest_length,
+        vertex_direction=expansion.vertex_direction,
+        vertex_wavelength=expansion.vertex_wavelength,
+        vertex_regularity=expansion.vertex_regularity,
+        vertex_side=expansion.vertex_side,
+        vertex_anisotropy=expansion.vertex_anisotropy,
+        params=solver_params(data), constraints=constraints, colliders=colliders,
+        forces=forces_of(data), seed=int(data.get("seed", 0)),
+        progress=_progress_bar(f"{recipe.name}/{variant.id}") if progress else None)
+    folded = result.vertex_position
+
+    lam = float(np.median(expansion.vertex_wavelength))
+    direction = _mean_direction(expansion.vertex_direction, expansion.vertex_anisotropy)
+    m = timer.run("metrics", fold_metrics.fold_metrics, surface.vertices, surface.faces, folded,
+                  expected_direction=direction, requested_wavelength=lam,
+                  edge_rest_length=edge_rest_length)
+    m["requested_wavelength"] = lam
+    m["residual"] = float(result.residual)
+    m["iterations"] = int(result.iterations)
+
+    normals = vertex_normals(surface.vertices, surface.faces)
+    height = np.einsum("ij,ij->i", folded - surface.vertices, normals)
+    growth = _vertex_mean(surface.n_vertices, edges, expansion.edge_growth)
+    attrs = {"expansion_factor": expansion.vertex_factor, "edge_growth_mean": growth}
+    timer.run("write", save_mesh, tmp / "rest.ply", surface, vertex_attributes=attrs)
+    strain = _vertex_area_ratio(surface.faces, folded, edges, result.edge_rest_length)
+    timer.run("write", save_mesh, tmp / "folded.ply", surface.with_vertices(folded),
+              vertex_attributes=dict(attrs, height=height, area_strain=strain))
+    np.savez_compressed(tmp / "expansion.npz", edges=edges, edge_growth=expansion.edge_growth,
+                        edge_rest_length=result.edge_rest_length)
+    fixed = None if constraints is None else np.asarray(constraints.fixed_mask, bool)
+    memory.update(surface=surface, folded=folded, factor=expansion.vertex_factor,
+                  height=height, fixed=fixed)
+    return {
+        "surface": {"vertices": surface.n_vertices, "faces": surface.n_faces, "report": report},
+        "solver": {"iterations": int(result.iterations), "residual": float(result.residual),
+                   "stages": int(result.stages), "converged": bool(result.converged),
+                   "timings": {k: round(float(v), 4) for k, v in result.timings.items()}},
+        "timings": timer.seconds,
+        "metrics": m,
+    }
+
+
+def _load_solved(upstream: dict, memory: dict) -> dict:
+    """The solve stage's surfaces, from memory or from its folder."""
+    if "folded" in memory:
+        return memory
+    from foldgen.surface.io import load_mesh
+
+    rest, _ = load_mesh(upstream["solve"] / "rest.ply", repair=False)
+    folded, _ = load_mesh(upstream["solve"] / "folded.ply", repair=False)
+    memory.update(surface=rest, folded=folded.vertices,
+                  factor=rest.vertex_attributes.get("expansion_factor"),
+                  height=folded.vertex_attributes.get("height"), fixed=None)
+    return memory
+
+
+def bake_stage(variant, tmp: Path, upstream: dict, memory: dict, *, progress: bool) -> dict:
+    """LOD, UVs, maps and exports (foldgen.bake) when ``[bake] enabled``."""
+    section = variant.recipe.data.get("bake") or {}
+    if not section.get("enabled", True):
+        return {"bake": None}
+    from foldgen.bake import bake
+
+    solved = _load_solved(upstream, memory)
+    surface = solved["surface"]
+    prefs = tuple((variant.recipe.data.get("render") or {}).get("variants")
+                  or ("cuda_ad_rgb", "llvm_ad_rgb", "scalar_rgb"))
+    result = bake(solved["folded"], surface.faces, base_vertices=surface.vertices,
+                  base_corner_uv=surface.corner_uv, lod=section.get("lod", "simplified"),
+                  lod_faces=section.get("lod_faces", 5000),
+                  resolution=section.get("resolution", 2048), padding=section.get("padding", 8),
+                  max_distance=section.get("max_distance", "auto"), fixed_mask=solved.get("fixed"),
+                  out_dir=tmp, formats=tuple(f for f in section.get("formats", ("ply", "glb"))
+                                             if f != "ply"),
+                  variants=prefs)
+    memory["bake"] = result
+    summary = result.summary() if hasattr(result, "summary") else {}
+    return {"bake": summary, "timings": {f"bake_{k}": v for k, v in
+                                         (getattr(result, "timings", {}) or {}).items()},
+            "mitsuba_variant": getattr(result, "variant", None)}
+
+
+def render_stage(variant, tmp: Path, upstream: dict, memory: dict, *, progress: bool) -> dict:
+    """Previews: the expansion field over the rest surface, and the folded surface."""
+    section = variant.recipe.data.get("render") or {}
+    if not section.get("enabled", True):
+        return {"render": None}
+    from foldgen.render.preview import render_field_preview, render_preview
+    from foldgen.render.variants import choose_variant
+
+    solved = _load_solved(upstream, memory)
+    surface = solved["surface"]
+    folder = tmp / "previews"
+    folder.mkdir(parents=True, exist_ok=True)
+    prefs = tuple(section.get("variants") or ("cuda_ad_rgb", "llvm_ad_rgb", "scalar_rgb"))
+    mi_variant = choose_variant(prefs)
+    timer = StageTimer()
+    if solved.get("factor") is not None:
+        timer.run("preview_expansion", render_field_preview, surface.vertices, surface.faces,
+                  solved["factor"], folder / "expansion.png", resolution=(384, 384), spp=16,
+                  variant=mi_variant)
+    timer.run("preview_folded", render_preview, solved["folded"], surface.faces,
+              folder / "folded.png", resolution=(512, 512), spp=16, variant=mi_variant)
+    return {"render": {"previews": ["previews/expansion.png", "previews/folded.png"]},
+            "mitsuba_variant": mi_variant, "timings": timer.seconds}
+
+
+STAGE_FUNCTIONS = {"solve": solve_stage, "bake": bake_stage, "render": render_stage}
+
+
+def _progress_bar(label):
+    """A solver progress callback drawing a tqdm bar of iterations with the residual."""
+    from tqdm import tqdm
+
+    state = {"bar": None, "stage": None}
+
+    def update(stage, iteration, residual):
+        if state["stage"] != stage:
+            if state["bar"] is not None:
+                state["bar"].close()
+            state["bar"] = tqdm(desc=f"{label} stage {stage}", unit="it", leave=False)
+            state["stage"] = stage
+        bar = state["bar"]
+        bar.update(max(0, iteration - bar.n))
+        bar.set_postfix(residual=f"{residual:.2e}", refresh=False)
+
+    return update
+
+
+def _vertex_mean(n, edges, values):
+    acc = np.bincount(edges.ravel(), weights=np.repeat(values, 2), minlength=n)
+    cnt = np.bincount(edges.ravel(), minlength=n)
+    return acc / np.maximum(cnt, 1)
+
+
+def _vertex_area_ratio(faces, positions, edges, edge_rest_length):
+    """Per-vertex current/rest one-ring area ratio (1 = unstrained area)."""
+    from foldgen.surface.topology import face_normals_and_areas, mesh_edges
+
+    _, face_edges = mesh_edges(faces)
+    l = edge_rest_length[face_edges]
+    s = 0.5 * l.sum(1)
+    rest = np.sqrt(np.clip(s * (s - l[:, 0]) * (s - l[:, 1]) * (s - l[:, 2]), 0, None))
+    cur = face_normals_and_areas(positions, faces)[1]
+    n = len(positions)
+    acc_c = np.zeros(n)
+    acc_r = np.zeros(n)
+    for k in range(3):
+        np.add.at(acc_c, faces[:, k], cur)
+        np.add.at(acc_r, faces[:, k], rest)
+    return acc_c / np.maximum(acc_r, 1e-300)
+
+
+def _mean_direction(vertex_direction, anisotropy):
+    """Dominant growth axis (sign-free, through the structure tensor), None if isotropic."""
+    d = np.asarray(vertex_direction, float)
+    w = np.asarray(anisotropy, float) if anisotropy is not None else np.ones(len(d))
+    if not np.any(d) or w.max() <= 0.05:
+        return None
+    tensor = (d * w[:, None]).T @ d
+    _, vecs = np.linalg.eigh(tensor)
+    return vecs[:, -1]
