@@ -1,4 +1,4 @@
-"""The ``foldgen`` command: run, validate, demo, keys.
+"""The ``foldgen`` command: run, batch, validate, demo, keys.
 
 Every user error (a foldgen.errors.FoldgenError) is printed as one message and ends the process
 with exit status 2; nothing is written in that case because every stage writes into a temporary
@@ -47,6 +47,14 @@ def _parser() -> argparse.ArgumentParser:
     p_demo = sub.add_parser("demo", help=f"run recipes/{DEMO_RECIPE}")
     _add_run_options(p_demo)
 
+    p_batch = sub.add_parser("batch", help="run every variant of several recipes in parallel")
+    p_batch.add_argument("recipes", type=Path, nargs="+")
+    _add_run_options(p_batch)
+    p_batch.add_argument("-j", "--jobs", type=int, default=1, help="parallel processes (local)")
+    p_batch.add_argument("--executor", choices=("local", "dask"), default="local")
+    p_batch.add_argument("--scheduler", help="Dask scheduler address (with --executor dask); "
+                         "workers must see the output folder at the same path")
+
     p_val = sub.add_parser("validate", help="check recipes without running them")
     p_val.add_argument("recipes", type=Path, nargs="+")
     p_val.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
@@ -89,6 +97,34 @@ def _cmd_run(recipe_path: Path, args) -> int:
     return 0
 
 
+def _cmd_batch(args) -> int:
+    from tqdm import tqdm
+
+    from foldgen.batch import execute, plan_jobs, summary_table, update_batch_manifest
+    from foldgen.recipe import load_recipe
+
+    if args.jobs < 1:
+        raise FoldgenError(f"-j/--jobs must be at least 1, got {args.jobs}")
+    recipes = [(load_recipe(path, args.overrides), args.overrides) for path in args.recipes]
+    jobs = plan_jobs(recipes, Path(args.out), force=args.force)
+    bar = tqdm(total=len(jobs), desc="variants", unit="variant", disable=args.quiet)
+
+    def done(rec):
+        bar.update(1)
+        line = f"{rec['recipe']}/{rec['variant_id']}: {rec['status']} ({rec['seconds']:.1f} s)"
+        if rec["status"] == "failed":
+            line += f": {rec.get('error')} (log: {rec['log']})"
+        bar.write(line, file=sys.stderr)
+
+    records = execute(jobs, workers=args.jobs, executor=args.executor,
+                      scheduler=args.scheduler, on_done=done)
+    bar.close()
+    update_batch_manifest(Path(args.out), records)
+    if not args.quiet:
+        print(summary_table(records))
+    return 2 if any(r["status"] == "failed" for r in records) else 0
+
+
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     _configure_logging(args.quiet, args.verbose)
@@ -100,6 +136,8 @@ def main(argv=None) -> int:
 
             print(keys_reference(markdown=args.markdown))
             return 0
+        if args.command == "batch":
+            return _cmd_batch(args)
         if args.command == "demo":
             return _cmd_run(_recipes_dir() / DEMO_RECIPE, args)
         return _cmd_run(args.recipe, args)
