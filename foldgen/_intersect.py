@@ -193,6 +193,9 @@ def _axis_separates(axis, ref_len, t1, t2, scale):
     tol = _EPS * axis_len * scale
     a_lo, a_hi = np.minimum(np.minimum(a0, a1), a2), np.maximum(np.maximum(a0, a1), a2)
     b_lo, b_hi = np.minimum(np.minimum(b0, b1), b2), np.maximum(np.maximum(b0, b1), b2)
+    # Both intervals flat: the axis is normal to coplanar triangles, which the in-plane axes
+    # decide; "touching" along it would wrongly separate two overlapping coplanar triangles.
+    usable &= (a_hi - a_lo > tol) | (b_hi - b_lo > tol)
     return usable & ((a_hi <= b_lo + tol) | (b_hi <= a_lo + tol))
 
 
