@@ -223,10 +223,13 @@ class Box(Collider):
         local, q = self._local(points)
         sign = np.where(local < 0.0, -1.0, 1.0)
         out_vec = np.maximum(q, 0.0) * sign
-        out_len = np.linalg.norm(out_vec, axis=1)
-        axis = np.argmax(q, axis=1)
-        inside_normal = np.zeros_like(points)
+        out_len = np.sqrt(sum(out_vec[:, k] ** 2 for k in range(3)))
+        # nearest face inside: the axis of largest q (columns; ties go to the lowest axis)
+        axis = np.where(q[:, 0] >= q[:, 1], 0, 1)
+        qa = np.where(axis == 0, q[:, 0], q[:, 1])
+        axis = np.where(q[:, 2] > qa, 2, axis)
         rows = np.arange(len(points))
+        inside_normal = np.zeros_like(points)
         inside_normal[rows, axis] = sign[rows, axis]
         is_out = out_len > 0.0
         normal = np.where(is_out[:, None], out_vec / np.where(is_out, out_len, 1.0)[:, None],
@@ -549,6 +552,15 @@ class MeshCollider(Collider):
              for dx in (0, 1) for dy in (0, 1) for dz in (0, 1)], axis=0)
         self._node_tri = node_tri
         self._cell_error = self._second_difference_error(values.reshape(self.shape))
+        # Per node, a lower bound of (trilinear value - cell error) over the cells touching it:
+        # a point whose nearest node has a bound >= margin cannot be a contact, so the hot
+        # path skips its trilinear lookup (a single gather instead of eight).
+        cell_lb = (self._corner_values.min(axis=0) - self._cell_error).reshape(
+            tuple(s - 1 for s in self.shape))
+        padded = np.pad(cell_lb, 1, constant_values=np.inf)
+        node_lb = ndimage.minimum_filter(padded, size=2, mode="nearest", origin=-1)
+        self._node_bound = np.ascontiguousarray(
+            node_lb[:self.shape[0], :self.shape[1], :self.shape[2]]).ravel()
         self.grid_error = self._measure_grid_error()
 
     @staticmethod
@@ -695,11 +707,17 @@ class MeshCollider(Collider):
 
     def _contacts(self, points):
         margin = self.margin
-        value, _, cell = self._lookup(points)
-        suspect = value - self._cell_error[cell] < margin
-        idx = np.flatnonzero(suspect)
+        inv_h = 1.0 / self.spacing
+        node = 0
+        for k in range(3):
+            uk = np.rint((points[:, k] - self.origin[k]) * inv_h)
+            node = node + np.clip(uk, 0, self._top[k]).astype(np.int64) * self._strides[k]
+        maybe = np.flatnonzero(np.take(self._node_bound, node) < margin)
+        value, _, cell = self._lookup(points[maybe])
+        keep = value - self._cell_error[cell] < margin
+        idx = maybe[keep]
         sub = points[idx]
-        val = value[idx]
+        val = value[keep]
         moved_rows = val < margin
         # Newton steps on the grid towards value = margin for the points inside the margin
         # (3 steps reach 1e-15 for points near the surface; deep points take a few more).
@@ -767,41 +785,52 @@ class ColliderSet:
         if out.ndim != 2 or out.shape[1] != 3:
             raise ValueError(f"positions must be (n, 3), got shape {out.shape}")
         n, n_col = len(out), len(self.colliders)
-        touched = np.zeros((n, n_col), dtype=bool)
-        col_normal = np.zeros((n, n_col, 3))
-        moved = []
+        contact = np.zeros(n, dtype=bool)
+        hits = []                      # (collider, rows, normals) of every move
         for j, col in enumerate(self.colliders):
             mask, new, nrm = col._contacts(out)
             if mask.any():
                 idx = np.flatnonzero(mask)
                 out[idx] = new
-                touched[idx, j] = True
-                col_normal[idx, j] = nrm
-                moved.append(idx)
-        if n_col > 1 and moved:
-            self._joint_steps(out, np.unique(np.concatenate(moved)), touched, col_normal)
-        contact = touched.any(axis=1)
-        normal, _ = _normalise_rows(col_normal.sum(axis=1), col_normal[:, -1])
-        friction = (touched * np.array([c.friction for c in self.colliders])).max(axis=1) \
-            if n_col else np.zeros(n)
+                contact[idx] = True
+                hits.append((j, idx, nrm))
+        rows = np.flatnonzero(contact)
+        # Per-contact bookkeeping on the contact rows only (full (n, C) reductions are slow).
+        slot = np.full(n, -1, dtype=np.int64)
+        slot[rows] = np.arange(len(rows))
+        touched = np.zeros((len(rows), n_col), dtype=bool)
+        col_normal = np.zeros((len(rows), n_col, 3))
+        for j, idx, nrm in hits:
+            touched[slot[idx], j] = True
+            col_normal[slot[idx], j] = nrm
+        if n_col > 1 and len(hits) > 1:
+            self._joint_steps(out, rows, touched, col_normal)
+        normal = np.zeros((n, 3))
+        friction = np.zeros(n)
+        if len(rows):
+            normal[rows], _ = _normalise_rows(col_normal.sum(axis=1), col_normal[:, -1])
+            mu = np.array([c.friction for c in self.colliders])
+            friction[rows] = (touched * mu).max(axis=1)
         return out, contact, normal, friction
 
-    def _joint_steps(self, out, active, touched, col_normal):
+    def _joint_steps(self, out, rows, touched, col_normal):
+        """Joint Gauss-Newton steps on the contact rows (``touched``/``col_normal`` per row)."""
         margin = np.array([c.margin for c in self.colliders])
         slack = 1e-12 * (1.0 + margin)
+        local = np.arange(len(rows))
         for _ in range(self.iterations):
-            p = out[active]
+            p = out[rows[local]]
             sd = np.stack([c.signed_distance(p) for c in self.colliders], axis=1)
             bad = np.any(sd < margin - slack, axis=1)
             if not bad.any():
                 return
-            active, p, sd = active[bad], p[bad], sd[bad]
+            local, p, sd = local[bad], p[bad], sd[bad]
             on = sd < margin + 1e-9
             normals = np.zeros((len(p), len(margin), 3))
             for j, col in enumerate(self.colliders):
-                rows = np.flatnonzero(on[:, j])
-                if len(rows):
-                    normals[rows, j] = col._distance_normal(p[rows])[1]
+                sel = np.flatnonzero(on[:, j])
+                if len(sel):
+                    normals[sel, j] = col._distance_normal(p[sel])[1]
             for _attempt in range(2):       # a constraint asking to pull back is let go
                 rhs = np.where(on, margin - sd, 0.0)
                 nn = normals * on[:, :, None]
@@ -811,9 +840,9 @@ class ColliderSet:
                 if not release.any():
                     break
                 on &= ~release
-            out[active] = p + np.einsum("qc,qcd->qd", alpha, nn)
-            touched[active] |= on
-            col_normal[active] = np.where(on[:, :, None], nn, col_normal[active])
+            out[rows[local]] = p + np.einsum("qc,qcd->qd", alpha, nn)
+            touched[local] |= on
+            col_normal[local] = np.where(on[:, :, None], nn, col_normal[local])
 
     def resolve(self, positions):
         """Resolve every collider.

@@ -58,7 +58,8 @@ class ConstraintSpec:
 
 
 def _label(index, spec):
-    return f"constraint[{index}]" + (f" '{spec.name}'" if spec.name else "")
+    label = f"constraint[{index}]"
+    return label + (f" '{spec.name}'" if spec.name and spec.name != label else "")
 
 
 def _unit_vector(value, index, spec, key):
