@@ -272,30 +272,55 @@ def _bake_one(hi_v, hi_f, hi_n, caster_hi, diagonal, out, prefix, count, given, 
 
 
 def _write_maps(out, prefix, maps, lod_v, lod_f, lod_n, atlas, pos, nrm, tan, want_glb, glb_bits):
+    from concurrent.futures import ThreadPoolExecutor
+
     maps_dir = out / "maps" / prefix if prefix else out / "maps"
     maps_dir.mkdir(parents=True, exist_ok=True)
     stem = prefix or "lod"
-    paths = {}
     common = {"foldgen_space": "tangent (MikkTSpace, +Y up / OpenGL, bitangent = w cross(N, T))",
               "foldgen_uv_origin": "bottom-left (OpenGL); file row 0 is v = 1"}
     n = maps.normal
-    write_exr(maps_dir / "normal.exr", {"R": n[..., 0], "G": n[..., 1], "B": n[..., 2], "A": maps.coverage},
-              {**common, "foldgen_map": "normal: unit tangent-space vector, components in [-1, 1]; A = chart coverage"})
-    paths["normal_exr"] = maps_dir / "normal.exr"
-    write_exr(maps_dir / "displacement.exr", {"Y": maps.displacement, "A": maps.coverage},
-              {**common, "foldgen_map": "displacement: signed distance along the LOD normal", "foldgen_units": "metres"})
-    paths["displacement_exr"] = maps_dir / "displacement.exr"
     vd = maps.vector_displacement
-    write_exr(maps_dir / "vector_displacement.exr", {"R": vd[..., 0], "G": vd[..., 1], "B": vd[..., 2]},
-              {**common, "foldgen_map": "vector displacement: x T + y B + z N", "foldgen_units": "metres"})
-    paths["vector_displacement_exr"] = maps_dir / "vector_displacement.exr"
-    encoded = 0.5 * (n.astype(np.float64) + 1.0)
-    paths["normal_png"] = write_png(maps_dir / "normal.png", encoded, bits=16)
+    encoded = 0.5 * (n + np.float32(1.0))
     rel_png = (maps_dir / "normal.png").relative_to(out)
-    paths["lod_obj"] = write_obj(out / f"{stem}.obj", pos, atlas.faces, uv=atlas.uv, normals=nrm,
-                                 mtl_name=f"{stem}.mtl", material="folded")
-    paths["lod_mtl"] = write_mtl(out / f"{stem}.mtl", "folded", str(rel_png))
-    if want_glb:
+
+    def glb():
         png = encode_png(encoded, bits=glb_bits)
-        paths["lod_glb"] = write_glb(out / f"{stem}.glb", pos, nrm, tan, atlas.uv, atlas.faces, png, name=stem)
+        return write_glb(out / f"{stem}.glb", pos, nrm, tan, atlas.uv, atlas.faces, png, name=stem)
+
+    def obj():
+        write_mtl(out / f"{stem}.mtl", "folded", str(rel_png))
+        return write_obj(out / f"{stem}.obj", pos, atlas.faces, uv=atlas.uv, normals=nrm,
+                         mtl_name=f"{stem}.mtl", material="folded")
+
+    jobs = {
+        "normal_exr": lambda: write_exr(
+            maps_dir / "normal.exr", {"R": n[..., 0], "G": n[..., 1], "B": n[..., 2], "A": maps.coverage},
+            {**common, "foldgen_map": "normal: unit tangent-space vector, components in [-1, 1]; A = chart coverage"}),
+        "displacement_exr": lambda: write_exr(
+            maps_dir / "displacement.exr", {"Y": maps.displacement, "A": maps.coverage},
+            {**common, "foldgen_map": "displacement: signed distance along the LOD normal", "foldgen_units": "metres"}),
+        "vector_displacement_exr": lambda: write_exr(
+            maps_dir / "vector_displacement.exr", {"R": vd[..., 0], "G": vd[..., 1], "B": vd[..., 2]},
+            {**common, "foldgen_map": "vector displacement: x T + y B + z N", "foldgen_units": "metres"}),
+        "normal_png": lambda: write_png(maps_dir / "normal.png", encoded, bits=16),
+        "lod_obj": obj,
+    }
+    if want_glb:
+        jobs["lod_glb"] = glb
+    # zlib and the EXR encoder release the GIL: two writers overlap on two cores.
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        futures = {k: pool.submit(job) for k, job in jobs.items()}
+        for future in futures.values():
+            future.result()
+    paths = {
+        "normal_exr": maps_dir / "normal.exr",
+        "displacement_exr": maps_dir / "displacement.exr",
+        "vector_displacement_exr": maps_dir / "vector_displacement.exr",
+        "normal_png": maps_dir / "normal.png",
+        "lod_obj": out / f"{stem}.obj",
+        "lod_mtl": out / f"{stem}.mtl",
+    }
+    if want_glb:
+        paths["lod_glb"] = out / f"{stem}.glb"
     return paths

@@ -65,9 +65,11 @@ class RayCaster:
 
     def __init__(self, vertices, faces, variants=("cuda_ad_rgb", "llvm_ad_rgb")):
         self.variant = choose_cast_variant(variants)
+        import drjit as dr
         import mitsuba as mi
 
         self._mi = mi
+        self._dr = dr
         v = np.ascontiguousarray(vertices, dtype=np.float32)
         f = np.ascontiguousarray(faces, dtype=np.uint32)
         mesh = mi.Mesh("target", vertex_count=len(v), face_count=len(f),
@@ -87,8 +89,11 @@ class RayCaster:
                        mi.Vector3f(mi.Float(d[:, 0]), mi.Float(d[:, 1]), mi.Float(d[:, 2])))
         ray.maxt = mi.Float(np.broadcast_to(np.asarray(max_distance, dtype=np.float32), (len(o),)).copy())
         pi = self.scene.ray_intersect_preliminary(ray, coherent=False)
+        valid_dr = pi.is_valid()
+        # One kernel for all outputs: converting them one by one would re-trace the rays.
+        self._dr.eval(pi.t, pi.prim_index, pi.prim_uv, valid_dr)
         t = np.array(pi.t, dtype=np.float64)
-        valid = np.array(pi.is_valid(), dtype=bool)
+        valid = np.array(valid_dr, dtype=bool)
         face = np.where(valid, np.array(pi.prim_index, dtype=np.int64), -1)
         uv = np.array(pi.prim_uv, dtype=np.float64).reshape(2, -1)
         # Mitsuba's prim_uv (u, v) weighs corners 1 and 2: p = (1 - u - v) p0 + u p1 + v p2.

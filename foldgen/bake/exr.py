@@ -66,19 +66,28 @@ def _chunk(kind, payload):
     return struct.pack(">I", len(payload)) + kind + payload + struct.pack(">I", zlib.crc32(kind + payload) & 0xFFFFFFFF)
 
 
-def encode_png(values, bits=16, level=3):
-    """PNG bytes of an (H, W) or (H, W, 3) array of values in [0, 1] (row 0 at the bottom)."""
-    arr = np.asarray(values, dtype=np.float64)
+def encode_png(values, bits=16, level=1):
+    """PNG bytes of an (H, W) or (H, W, 3) array of values in [0, 1] (row 0 at the bottom).
+
+    ``level`` is zlib's: 1 (the default) writes a 2048² 16-bit map in half the time of level 3
+    for a file about 10 % larger.
+    """
+    arr = np.asarray(values)
+    if arr.dtype != np.float32:
+        arr = arr.astype(np.float64)
     if arr.ndim == 2:
         arr = arr[..., None]
     h, w, c = arr.shape
     if c not in (1, 3) or bits not in (8, 16):
         raise FoldgenError(f"encode_png: need 1 or 3 channels and 8 or 16 bits; got {c} channels, {bits} bits")
     top = np.clip(arr[::-1], 0.0, 1.0)
+    peak = 65535.0 if bits == 16 else 255.0
+    # Rounding half up (values are >= 0); float32 keeps 16-bit steps exact below 2**24.
+    quant = (top * arr.dtype.type(peak) + arr.dtype.type(0.5)).astype(np.uint16 if bits == 16 else np.uint8)
     if bits == 16:
-        raw = np.round(top * 65535.0).astype(">u2").view(np.uint8).reshape(h, w * c * 2)
+        raw = quant.astype(">u2").view(np.uint8).reshape(h, w * c * 2)
     else:
-        raw = np.round(top * 255.0).astype(np.uint8).reshape(h, w * c)
+        raw = quant.reshape(h, w * c)
     up = raw.copy()
     up[1:] -= raw[:-1]  # "Up" filter: byte minus the byte above, modulo 256
     rows = np.concatenate([np.full((h, 1), 2, dtype=np.uint8), up], axis=1)
@@ -90,7 +99,7 @@ def encode_png(values, bits=16, level=3):
             + _chunk(b"IDAT", zlib.compress(rows.tobytes(), level)) + _chunk(b"IEND", b""))
 
 
-def write_png(path, values, bits=16, level=3):
+def write_png(path, values, bits=16, level=1):
     """Write :func:`encode_png` bytes to ``path``; return the path."""
     Path(path).write_bytes(encode_png(values, bits=bits, level=level))
     return Path(path)

@@ -23,10 +23,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from foldgen.bake.raster import dilate
-from foldgen.bake.tangents import encode_in_frames, pixel_frames
 
 
 @dataclass(frozen=True, eq=False)
@@ -84,6 +84,77 @@ def auto_max_distance(caster_lod, hi_vertices, hi_normals, diagonal, sample=200_
     return float(np.clip(d, 2e-3 * diagonal, 0.1 * diagonal))
 
 
+@numba.njit(cache=True)
+def _texel_frames(jj, ii, face_grid, bary_grid, pos, nrm, tan, faces):
+    """LOD position, unit normal and MikkTSpace (vT, vB, vN) at each listed texel centre."""
+    n_tex = len(jj)
+    p = np.empty((n_tex, 3))
+    n = np.empty((n_tex, 3))
+    frame = np.empty((n_tex, 3, 3))
+    for q in range(n_tex):
+        f = face_grid[jj[q], ii[q]]
+        for k in range(3):
+            p[q, k] = 0.0
+            frame[q, 0, k] = 0.0
+            frame[q, 2, k] = 0.0
+        for c in range(3):
+            v = faces[f, c]
+            b = bary_grid[jj[q], ii[q], c]
+            for k in range(3):
+                p[q, k] += b * pos[v, k]
+                frame[q, 0, k] += b * tan[v, k]
+                frame[q, 2, k] += b * nrm[v, k]
+        w = tan[faces[f, 0], 3]
+        t0, t1, t2 = frame[q, 0, 0], frame[q, 0, 1], frame[q, 0, 2]
+        n0, n1, n2 = frame[q, 2, 0], frame[q, 2, 1], frame[q, 2, 2]
+        frame[q, 1, 0] = w * (n1 * t2 - n2 * t1)
+        frame[q, 1, 1] = w * (n2 * t0 - n0 * t2)
+        frame[q, 1, 2] = w * (n0 * t1 - n1 * t0)
+        ln = max(np.sqrt(n0 * n0 + n1 * n1 + n2 * n2), 1e-300)
+        n[q, 0], n[q, 1], n[q, 2] = n0 / ln, n1 / ln, n2 / ln
+    return p, n, frame
+
+
+@numba.njit(cache=True)
+def _solve3(frame, q, v0, v1, v2, out):
+    """out = coefficients (x, y, z) with x T + y B + z N = v (Cramer, rows of the inverse)."""
+    t0, t1, t2 = frame[q, 0, 0], frame[q, 0, 1], frame[q, 0, 2]
+    b0, b1, b2 = frame[q, 1, 0], frame[q, 1, 1], frame[q, 1, 2]
+    n0, n1, n2 = frame[q, 2, 0], frame[q, 2, 1], frame[q, 2, 2]
+    c0, c1, c2 = b1 * n2 - b2 * n1, b2 * n0 - b0 * n2, b0 * n1 - b1 * n0  # B x N
+    d0, d1, d2 = n1 * t2 - n2 * t1, n2 * t0 - n0 * t2, n0 * t1 - n1 * t0  # N x T
+    e0, e1, e2 = t1 * b2 - t2 * b1, t2 * b0 - t0 * b2, t0 * b1 - t1 * b0  # T x B
+    det = t0 * c0 + t1 * c1 + t2 * c2
+    out[0] = (c0 * v0 + c1 * v1 + c2 * v2) / det
+    out[1] = (d0 * v0 + d1 * v1 + d2 * v2) / det
+    out[2] = (e0 * v0 + e1 * v1 + e2 * v2) / det
+
+
+@numba.njit(cache=True)
+def _encode(jj, ii, n, frame, s, hit_face, hit_bary, hi_faces, hi_normals, stack, known):
+    """Write normal coefficients, displacement and vector displacement into ``stack``."""
+    coeff = np.empty(3)
+    for q in range(len(jj)):
+        j, i = jj[q], ii[q]
+        if hit_face[q] < 0:
+            stack[j, i, 0], stack[j, i, 1], stack[j, i, 2] = 0.0, 0.0, 1.0
+            continue
+        h0 = h1 = h2 = 0.0
+        for c in range(3):
+            v = hi_faces[hit_face[q], c]
+            b = hit_bary[q, c]
+            h0 += b * hi_normals[v, 0]
+            h1 += b * hi_normals[v, 1]
+            h2 += b * hi_normals[v, 2]
+        _solve3(frame, q, h0, h1, h2, coeff)
+        ln = max(np.sqrt(coeff[0] ** 2 + coeff[1] ** 2 + coeff[2] ** 2), 1e-300)
+        stack[j, i, 0], stack[j, i, 1], stack[j, i, 2] = coeff[0] / ln, coeff[1] / ln, coeff[2] / ln
+        stack[j, i, 3] = s[q]
+        _solve3(frame, q, s[q] * n[q, 0], s[q] * n[q, 1], s[q] * n[q, 2], coeff)
+        stack[j, i, 4], stack[j, i, 5], stack[j, i, 6] = coeff[0], coeff[1], coeff[2]
+        known[j, i] = True
+
+
 def bake_maps(raster, split_positions, split_normals, split_tangents, split_faces,
               caster_hi, hi_faces, hi_normals, max_distance, padding):
     """Cast the texels' rays and build the maps.
@@ -113,37 +184,27 @@ def bake_maps(raster, split_positions, split_normals, split_tangents, split_face
 
     h, w = raster.face.shape
     jj, ii = np.nonzero(raster.filled)
-    face = raster.face[jj, ii]
-    bary = raster.bary[jj, ii]
-    p = interpolate(split_positions, split_faces, face, bary)
-    vT, vB, vN = pixel_frames(split_normals, split_tangents, split_faces, face, bary)
-    n = vN / np.maximum(np.linalg.norm(vN, axis=1, keepdims=True), 1e-300)
+    p, n, frame = _texel_frames(jj, ii, raster.face, raster.bary, np.ascontiguousarray(split_positions, dtype=np.float64),
+                                np.ascontiguousarray(split_normals, dtype=np.float64),
+                                np.ascontiguousarray(split_tangents, dtype=np.float64),
+                                np.ascontiguousarray(split_faces, dtype=np.int64))
 
     t0 = time.perf_counter()
     hits = caster_hi.nearest_both_ways(p, n, max_distance)
     t1 = time.perf_counter()
     ok = hits.hit
-    s = np.where(ok, hits.t, 0.0)
-    hit_normal = interpolate(hi_normals, hi_faces, np.where(ok, hits.face, 0), hits.bary)
-    hit_normal /= np.maximum(np.linalg.norm(hit_normal, axis=1, keepdims=True), 1e-300)
-    hit_normal[~ok] = n[~ok]
-    coeff_n = encode_in_frames(hit_normal, vT, vB, vN)
-    coeff_n /= np.maximum(np.linalg.norm(coeff_n, axis=1, keepdims=True), 1e-300)
-    coeff_d = encode_in_frames(s[:, None] * n, vT, vB, vN)
-    t2 = time.perf_counter()
-
     stack = np.zeros((h, w, 7), dtype=np.float32)
     stack[..., 2] = 1.0  # neutral normal outside charts
-    stack[jj, ii, 0:3] = coeff_n
-    stack[jj, ii, 3] = s
-    stack[jj, ii, 4:7] = coeff_d
     known = np.zeros((h, w), dtype=bool)
-    known[jj[ok], ii[ok]] = True
+    _encode(jj, ii, n, frame, np.where(ok, hits.t, 0.0), hits.face, hits.bary,
+            np.ascontiguousarray(hi_faces, dtype=np.int64), np.ascontiguousarray(hi_normals, dtype=np.float64),
+            stack, known)
+    t2 = time.perf_counter()
     # Misses inside the band are refilled from neighbours like the gutter; so are holes.
     rings = int(np.ceil(padding)) + 2
     stack, _ = dilate(stack, known, rings)
     normal = stack[..., 0:3]
-    normal /= np.maximum(np.linalg.norm(normal, axis=2, keepdims=True), 1e-300)
+    normal /= np.maximum(np.linalg.norm(normal, axis=2, keepdims=True), 1e-30)
     t3 = time.perf_counter()
 
     covered = raster.covered

@@ -117,39 +117,36 @@ def rasterise(uv, faces, resolution, band=1.5):
 
 
 @numba.njit(cache=True)
-def _dilate_kernel(values, known, rings):
+def _dilate_kernel(values, ring, order):
     h, w, c = values.shape
-    current = known.copy()
     acc = np.zeros(c)
-    for _ in range(rings):
-        grown = current.copy()
-        for j in range(h):
-            for i in range(w):
-                if current[j, i]:
+    for q in order:
+        j, i = q // w, q % w
+        r = ring[j, i]
+        n = 0
+        acc[:] = 0.0
+        for dj in range(-1, 2):
+            jj = j + dj
+            if jj < 0 or jj >= h:
+                continue
+            for di in range(-1, 2):
+                ii = i + di
+                if ii < 0 or ii >= w or ring[jj, ii] >= r:
                     continue
-                n = 0
-                acc[:] = 0.0
-                for dj in range(-1, 2):
-                    jj = j + dj
-                    if jj < 0 or jj >= h:
-                        continue
-                    for di in range(-1, 2):
-                        ii = i + di
-                        if ii < 0 or ii >= w or not current[jj, ii]:
-                            continue
-                        n += 1
-                        for k in range(c):
-                            acc[k] += values[jj, ii, k]
-                if n > 0:
-                    for k in range(c):
-                        values[j, i, k] = acc[k] / n
-                    grown[j, i] = True
-        current = grown
-    return current
+                n += 1
+                for k in range(c):
+                    acc[k] += values[jj, ii, k]
+        if n > 0:
+            for k in range(c):
+                values[j, i, k] = acc[k] / n
 
 
 def dilate(values, known, rings):
     """Grow known texels outward by ``rings`` rings (8-neighbour average), on a copy.
+
+    Ring r holds the texels at chessboard distance r from the known ones; each takes the mean of
+    its neighbours in earlier rings. Only those texels are visited (ordered by ring), not the
+    whole image once per ring.
 
     Parameters
     ----------
@@ -163,10 +160,20 @@ def dilate(values, known, rings):
     filled : (H, W) bool
         Known after dilation.
     """
+    from scipy.ndimage import distance_transform_cdt
+
     arr = np.array(values, dtype=np.float32 if np.asarray(values).dtype == np.float32 else np.float64)
     flat = arr.ndim == 2
     if flat:
         arr = arr[..., None]
     out = np.ascontiguousarray(arr)
-    filled = _dilate_kernel(out, np.ascontiguousarray(known, dtype=np.bool_), int(rings))
-    return (out[..., 0] if flat else out), filled
+    known = np.asarray(known, dtype=bool)
+    if not known.any():
+        return (out[..., 0] if flat else out), known.copy()
+    ring = distance_transform_cdt(~known, metric="chessboard").astype(np.int32)
+    grow = (ring > 0) & (ring <= int(rings))
+    flat_ring = ring.ravel()
+    cand = np.nonzero(grow.ravel())[0]
+    order = cand[np.argsort(flat_ring[cand], kind="stable")]
+    _dilate_kernel(out, ring, order.astype(np.int64))
+    return (out[..., 0] if flat else out), known | grow

@@ -59,8 +59,8 @@ def unwrap(vertices, faces, *, resolution, padding=8, max_chart_fraction=0.02, t
     max_chart_fraction : float
         Largest chart area, as a fraction of the surface area.
     tries : int
-        Packing attempts (the density is corrected until the atlas spans 90-100 % of the
-        texture) before the last atlas is used, scaled down if it overflows.
+        Packing attempts while the atlas overflows the texture; the last one is used, scaled
+        down if it still overflows.
 
     Returns
     -------
@@ -82,9 +82,10 @@ def unwrap(vertices, faces, *, resolution, padding=8, max_chart_fraction=0.02, t
     res = int(resolution)
     chart = xatlas.ChartOptions()
     chart.max_chart_area = max_chart_fraction * total
-    # About 62 % of the square ends up inside charts with padding 8 at 2048² (measured); start a
-    # little below so the first packing usually fits.
-    density = np.sqrt(0.5 * res * res / total)
+    # Aim at an atlas ~85 % of the texture (about 62 % of the square ends up in charts with
+    # padding 8 at 2048², measured), then scale the UVs up to fill it: that only widens the
+    # padding. Re-pack only when the atlas overflows, since shrinking would narrow the padding.
+    density = 0.85 * np.sqrt(0.5 * res * res / total)
     for attempt in range(tries):
         pack = xatlas.PackOptions()
         pack.padding = int(padding)
@@ -94,20 +95,20 @@ def unwrap(vertices, faces, *, resolution, padding=8, max_chart_fraction=0.02, t
         atlas.add_mesh(v.astype(np.float32), f.astype(np.uint32))
         atlas.generate(chart_options=chart, pack_options=pack)
         size = max(atlas.width, atlas.height)
-        if 0.9 * res <= size <= res or attempt == tries - 1:
+        if size <= res or attempt == tries - 1:
             break
         # Padding is fixed in texels, so size is not proportional to density: aim a bit low.
-        density *= 0.98 * res / size
+        density *= 0.9 * res / size
     vmap, idx, uv = atlas.get_mesh(0)
-    # xatlas normalises by its own (possibly oblong) atlas size; go back to texels, then to the
-    # square texture, shrinking only if the last attempt still overflowed.
+    # xatlas normalises by its own (possibly oblong) atlas size; go back to its texels, then
+    # scale the atlas's longer side to the texture's.
     pix = uv.astype(np.float64) * np.array([atlas.width, atlas.height], dtype=np.float64)
-    scale = 1.0 / max(res, size)
+    scale = 1.0 / size
     out_faces = idx.reshape(-1, 3).astype(np.int32)
     vertex_index = vmap.astype(np.int32)
     if not np.array_equal(vertex_index[out_faces], f):
         raise MeshError("bake: xatlas changed the LOD's face order; cannot keep per-face data aligned")
-    return Unwrap(vertex_index, out_faces, pix * scale, int(atlas.chart_count), float(padding) * min(1.0, res / size))
+    return Unwrap(vertex_index, out_faces, pix * scale, int(atlas.chart_count), float(padding) * res / size)
 
 
 def split_corner_uv(faces, corner_uv):
