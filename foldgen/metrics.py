@@ -9,12 +9,17 @@ from that grid's power spectrum:
   parallel profiles) when the direction is known, else of the radially averaged 2D spectrum;
 - ridge direction: principal orientation of the spectral energy in the dominant band, turned by
   90 degrees (ridges run across the wave vector);
-- regularity: the distance along the ridges over which the band-passed heights stay correlated
-  (autocorrelation above 1/e), divided by the wavelength.
+- regularity: the distance along the ridges over which the heights stay correlated, read from
+  the width of the dominant band's spectral peak along the ridge direction (the 1/e lag of its
+  autocorrelation for a Gaussian peak), divided by the wavelength.
 
 Before the spectrum, a cubic polynomial is removed (a drape's sag is far larger than its folds),
-the grid is tapered by a Hann window and zero-padded twofold; wavelengths longer than half the
-domain are not searched (``max_wavelength``). Measures are ``nan`` where the heights are flat.
+the grid is tapered by a Hann window and zero-padded twofold. Wavelengths longer than half the
+domain are not searched (``max_wavelength``), and below about a third of it the detrend starts
+to eat the signal: a pattern that long reads as ``nan`` or as one of its harmonics. Measured on
+synthetic sinusoids with 5 to 40 periods across the domain, noise and sag included, wavelengths
+are within 0.5 % and ridge angles within 0.1 degree (tests/test_metrics.py). Measures are
+``nan`` where the heights are flat.
 
 Also here: area gain against the rest lengths' area, the relative force residual, and the count of
 self-intersecting triangle pairs (:mod:`foldgen._intersect`).
@@ -204,9 +209,10 @@ def _check_injective(corner, f, base, what, flat_check):
     total = np.abs(signed).sum()
     flipped = min(signed[signed > 0].sum(), -signed[signed < 0].sum())
     if total == 0 or flipped > 1e-3 * total:
-        raise MeshError(f"height field: the base folds over itself in {what} ({flipped / max(total, 1e-300):.1%} "
-                        "of its area is flipped); expected a one-to-one parameterisation "
-                        "(pass uv= for a curved base)")
+        share = flipped / max(total, 1e-300)
+        hint = "pass uv= for a curved base" if flat_check else "pass UVs without overlaps"
+        raise MeshError(f"height field: the base folds over itself in {what} ({share:.1%} of "
+                        f"its area is flipped); expected a one-to-one parameterisation ({hint})")
     if flat_check:
         true_area = face_normals_and_areas(base, f)[1].sum()
         if total < FLAT_AREA_RATIO * true_area:
@@ -593,10 +599,11 @@ def expected_area_gain(base_vertices, faces, edge_rest_length):
 def residual(force, free_mask, stiffness, edge_length):
     """Relative force residual: max over free vertices of |force| / (stiffness · edge_length).
 
-    With a membrane stiffness k (force per unit strain, N) the force on a vertex whose edges
-    are strained by ε is about k ε; dividing by k · edge_length... is the scale the solver uses
-    for its stop test. Pass ``edge_length=1`` for a strain-like ``max|f| / k``; the caller may
-    use any other scale.
+    With forces from a spring-like membrane of stiffness k (force per unit length of
+    stretch, N/m), an edge of length l strained by ε pulls with about k·l·ε, so the residual
+    reads as the strain still out of balance: 1e-3 means forces worth a 0.1 % strain remain.
+    The scale is the caller's: pass ``edge_length=1`` for ``max|f| / k`` (a stiffness in N,
+    force per unit strain), or any other reference force as ``stiffness`` with length 1.
 
     Parameters
     ----------

@@ -110,6 +110,10 @@ def test_height_field_uv_on_a_cylinder_gives_world_lengths():
     assert spectrum.dominant_wavelength() == pytest.approx(lam, rel=0.01)
     assert spectrum.dominant_wavelength([1.0, 0.0]) == pytest.approx(lam, rel=0.01)
     assert M.angle_difference(spectrum.ridge_direction()[0], 90.0) < 0.5
+    # Per-corner UVs (what a seam needs) give the same grid as per-vertex ones.
+    corner = M.height_field(base, f, folded, uv=v[:, :2][f], base_normals=radial, resolution=400)
+    np.testing.assert_allclose(corner.height, hf.height, atol=1e-12)
+    assert corner.vertex_coord is None
 
 
 def test_height_field_refuses_bad_input(grid128):
@@ -122,8 +126,6 @@ def test_height_field_refuses_bad_input(grid128):
         M.height_field(bad, f, v)
     with pytest.raises(MeshError, match=r"indices in \[0, 16641\)"):
         M.height_field(v, f + 1, v)
-    flipped = f.copy()
-    flipped[:100] = flipped[:100, ::-1]
     v2 = v.copy()
     v2[:, 0] = np.where(v[:, 0] > 0.5, 1.0 - v[:, 0], v[:, 0])   # the base folds onto itself
     with pytest.raises(MeshError, match="folds over itself"):
@@ -138,7 +140,7 @@ CASES = [(5.0, 0.0), (7.3, 30.0), (8.0, 45.0), (12.5, 117.0), (20.0, 90.0)]
 def test_wavelength_of_clean_sinusoids(grid128, periods, angle):
     v, f = grid128
     lam = 1.0 / periods
-    hf = M.height_field(v, f, lifted(v, wave(v, lam, angle)), resolution=320)
+    hf = M.height_field(v, f, lifted(v, wave(v, lam, angle)), resolution=256)
     spectrum = M.FoldSpectrum(hf)
     assert spectrum.dominant_wavelength() == pytest.approx(lam, rel=0.01)
     assert spectrum.dominant_wavelength(angle) == pytest.approx(lam, rel=0.005)
@@ -155,7 +157,7 @@ def test_wavelength_with_noise_and_sag(grid128, periods, angle):
     z = (wave(v, lam, angle) + 5.0 * ((x - 0.5) ** 2 + (y - 0.4) ** 2) * 4
          + 3.0 * np.exp(-((x - 0.3) ** 2 + (y - 0.6) ** 2) / 0.08)
          + 0.3 * rng.normal(size=len(v)))
-    spectrum = M.FoldSpectrum(M.height_field(v, f, lifted(v, z), resolution=320))
+    spectrum = M.FoldSpectrum(M.height_field(v, f, lifted(v, z), resolution=256))
     assert spectrum.dominant_wavelength() == pytest.approx(lam, rel=0.015)
     assert spectrum.dominant_wavelength(angle) == pytest.approx(lam, rel=0.01)
     assert M.angle_difference(spectrum.ridge_direction()[0], angle + 90.0) < 0.5
