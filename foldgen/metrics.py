@@ -258,8 +258,8 @@ def _rasterise(corner, corner_value, origin, spacing, shape, chunk=4_000_000):
         stop = max(int(np.searchsorted(cum, cum[start] - count[start] + chunk, side="right")),
                    start + 1)
         t = np.repeat(np.arange(start, stop), count[start:stop])
-        local = np.arange(len(t)) - np.repeat(cum[start:stop] - count[start:stop] - (cum[start] - count[start]),
-                                              count[start:stop])
+        first = cum[start:stop] - count[start:stop] - (cum[start] - count[start])
+        local = np.arange(len(t)) - np.repeat(first, count[start:stop])
         px = ix0[t] + local % width[t]
         py = iy0[t] + local // width[t]
         rx, ry = px - q[t, 0, 0], py - q[t, 0, 1]
@@ -415,7 +415,8 @@ class FoldSpectrum:
             with np.errstate(invalid="ignore", divide="ignore"):
                 inv = np.where(self.k > 0, 1.0 / self.k, 0.0)
             cx, cy = self.kx * inv, self.ky * inv
-            txx, tyy, txy = (weight * cx * cx).sum(), (weight * cy * cy).sum(), (weight * cx * cy).sum()
+            txx, tyy = (weight * cx * cx).sum(), (weight * cy * cy).sum()
+            txy = (weight * cx * cy).sum()
             wave = 0.5 * math.degrees(math.atan2(2.0 * txy, txx - tyy))
             aniso = math.hypot(txx - tyy, 2.0 * txy) / max(txx + tyy, 1e-300)
             self._ridge = ((wave + 90.0) % 180.0, float(aniso))
@@ -543,15 +544,17 @@ def ridge_direction(base_vertices, faces, folded_vertices, **kw):
     """Angle of the fold ridges (lines of constant height), degrees in [0, 180) from the grid's
     x axis (world x for a base in z = const); ``nan`` when flat. ``**kw`` as :func:`height_field`.
     """
-    return FoldSpectrum(height_field(base_vertices, faces, folded_vertices, **kw)).ridge_direction()[0]
+    field = height_field(base_vertices, faces, folded_vertices, **kw)
+    return FoldSpectrum(field).ridge_direction()[0]
 
 
 def regularity(base_vertices, faces, folded_vertices, **kw):
     """Ridge coherence length along the ridge direction divided by the dominant wavelength.
 
-    About 0.3 for random blobs, about 0.2 / σ for ridges whose orientation spreads by σ
-    radians; straight ridges saturate at the largest lag the domain supports (about a third to
-    half of the domain's width over λ). ``**kw`` as :func:`height_field`.
+    Measured on random-phase wave sums: about 0.27 for isotropic blobs, about 0.225 / σ for
+    ridges whose orientation spreads by σ radians (Gaussian); straight ridges saturate at the
+    window's resolution, about 0.4 of the domain's width over λ (``FoldSpectrum.
+    coherence_length`` says when). ``**kw`` as :func:`height_field`.
     """
     return FoldSpectrum(height_field(base_vertices, faces, folded_vertices, **kw)).regularity()
 
@@ -567,7 +570,8 @@ def area_gain(base_vertices, folded_vertices, faces):
     base = _as_vertices("base_vertices", base_vertices)
     folded = _as_vertices("folded_vertices", folded_vertices, len(base))
     f = _as_faces(faces, len(base))
-    return float(face_normals_and_areas(folded, f)[1].sum() / face_normals_and_areas(base, f)[1].sum())
+    folded_area = face_normals_and_areas(folded, f)[1].sum()
+    return float(folded_area / face_normals_and_areas(base, f)[1].sum())
 
 
 def expected_area_gain(base_vertices, faces, edge_rest_length):
@@ -664,7 +668,8 @@ def fold_metrics(base_vertices, faces, folded_vertices, *, expected_direction=No
     field = height_field(base_vertices, faces, folded_vertices, **kw)
     spectrum = FoldSpectrum(field)
     lam_radial = spectrum.dominant_wavelength()
-    lam = spectrum.dominant_wavelength(expected_direction) if expected_direction is not None else lam_radial
+    lam = (lam_radial if expected_direction is None
+           else spectrum.dominant_wavelength(expected_direction))
     ridge, aniso = spectrum.ridge_direction()
     coherence, saturated = spectrum.coherence_length()
     out = {

@@ -79,7 +79,8 @@ def test_height_field_tilted_plane_measures_in_plane_lengths():
     v, f = grid(96, 96)
     lam = 1.0 / 9.0
     h = 0.02 * wave(v, lam, 0.0)
-    rot = np.array([[1, 0, 0], [0, math.cos(0.6), -math.sin(0.6)], [0, math.sin(0.6), math.cos(0.6)]])
+    c, s = math.cos(0.6), math.sin(0.6)
+    rot = np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
     base = v @ rot.T
     normal = rot @ np.array([0.0, 0.0, 1.0])
     folded = base + h[:, None] * normal
@@ -305,7 +306,8 @@ def test_self_intersections_of_triangle_pairs():
     assert M.self_intersections(*two(TRI, fan, share=True)) == 0
     # Coplanar: overlapping counts, meeting along an edge does not.
     assert M.self_intersections(*two(TRI, TRI * 0.5 + [0.1, 0.1, 0.0])) == 1
-    assert M.self_intersections(*two(TRI, np.array([[1.0, 0.0, 0], [1.0, 1.0, 0], [0.5, 0.5, 0]]))) == 0
+    beside = np.array([[1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.5, 0.5, 0.0]])
+    assert M.self_intersections(*two(TRI, beside)) == 0
     # A vertex resting on the other's face is contact, not intersection.
     resting = np.array([[0.2, 0.2, 0.0], [0.3, 0.2, 0.5], [0.25, 0.9, 0.5]])
     assert M.self_intersections(*two(TRI, resting)) == 0
@@ -324,7 +326,8 @@ def test_self_intersections_match_a_brute_force_segment_test():
         n = np.cross(b - a, c - a)
         dp, dq = ((p - a) * n).sum(1), ((q - a) * n).sum(1)
         x = p + (dp / (dp - dq))[:, None] * (q - p)
-        inside = [((np.cross(e1 - e0, x - e0)) * n).sum(1) > 0 for e0, e1 in ((a, b), (b, c), (c, a))]
+        inside = [(np.cross(e1 - e0, x - e0) * n).sum(1) > 0
+                  for e0, e1 in ((a, b), (b, c), (c, a))]
         return (dp * dq < 0) & inside[0] & inside[1] & inside[2]
 
     hit = np.zeros(len(i), dtype=bool)
