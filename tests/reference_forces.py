@@ -147,3 +147,24 @@ def areal_compression_reference(x, faces, face_rest_area):
                 a0 += face_rest_area[f]
         out[v] = (a0 - a) / a0 if a0 > 0 else 0.0
     return out
+
+
+def tarp_problem(wavelength=0.1, per_wavelength=8, factor=1.5, angle_deg=0.0, size=1.0):
+    """The paper's tarp (Fig. 6 left): square grid in z = 0, left/right edges to pin,
+    unidirectional growth ×``factor`` along the direction at ``angle_deg`` from x.
+
+    Returns vertices, faces, edge_rest_length, vertex_direction (n,3), pin mask (n,).
+    """
+    from foldgen.surface.topology import mesh_edges
+
+    h = wavelength / per_wavelength
+    n = int(round(size / h)) + 1
+    v, f = grid_mesh(n, n, size=(size, size))
+    edges, _ = mesh_edges(f)
+    d = np.array([np.cos(np.radians(angle_deg)), np.sin(np.radians(angle_deg)), 0.0])
+    e = v[edges[:, 1]] - v[edges[:, 0]]
+    length = np.linalg.norm(e, axis=1)
+    cos = (e @ d) / length
+    rest = length * np.sqrt(1.0 + (factor**2 - 1.0) * cos**2)
+    pins = np.isclose(np.abs(v[:, 0]), size / 2)
+    return v, f, rest, np.tile(d, (len(v), 1)), pins

@@ -35,7 +35,7 @@ def strip():
 
 def _mesh_gain(v, f, u, direction=(1.0, 0.0, 0.0), regularity=0.01):
     filt = BandPassFilter(v, f, np.tile(direction, (len(v), 1)), LAMBDA, regularity)
-    out = filt.apply(u, rtol=1e-10)
+    out = filt.apply(u)
     core = (np.abs(v[:, 0]) < 0.2) & (np.abs(v[:, 1]) < 0.08)
     return np.dot(out[core], u[core]) / np.dot(u[core], u[core])
 
@@ -67,12 +67,12 @@ def test_isotropic_band_pass_passes_every_direction(strip):
                       direction=(0.0, 0.0, 0.0)) < 0.4
 
 
-def test_warm_start_reaches_same_answer(strip):
+def test_filter_solves_its_system_and_is_linear(strip):
     v, f = strip
     filt = BandPassFilter(v, f, np.tile((1.0, 0, 0), (len(v), 1)), LAMBDA, 0.05)
-    u = np.random.default_rng(1).normal(size=len(v))
-    cold = filt.apply(u, rtol=1e-10)
-    cold_iters = filt.last_iterations
-    warm = filt.apply(u * 1.01, x0=cold * 1.01, rtol=1e-10)
-    np.testing.assert_allclose(warm, cold * 1.01, atol=1e-6 * np.abs(cold).max())
-    assert filt.last_iterations < cold_iters
+    rng = np.random.default_rng(1)
+    u, w = rng.normal(size=len(v)), rng.normal(size=len(v))
+    out = filt.apply(u)
+    residual = filt.matrix @ out - filt.mass * u
+    assert np.abs(residual).max() < 1e-10 * np.abs(filt.mass * u).max()
+    np.testing.assert_allclose(filt.apply(2 * u - w), 2 * out - filt.apply(w), atol=1e-10)

@@ -87,7 +87,8 @@ def test_rigid_motion_rotates_forces():
     g2 = model.geometry(moved)
     np.testing.assert_allclose(g2.kappa, base_kappa, atol=1e-9)
     np.testing.assert_allclose(g2.compression, base_ca, atol=1e-12)
-    np.testing.assert_allclose(model.total(g2, kstar), base_total @ R.T, atol=1e-10)
+    np.testing.assert_allclose(model.total(g2, kstar), base_total @ R.T,
+                               atol=1e-10)
     assert np.abs(base_total).max() > 1e-3
 
 
@@ -141,6 +142,7 @@ def test_numba_kernels_equal_numpy_backend():
     ga, gb = fast.geometry(x), slow.geometry(x)
     for name in ("membrane", "normal", "area", "kappa", "compression"):
         np.testing.assert_allclose(getattr(ga, name), getattr(gb, name), rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(fast.fold_drive(kstar), slow.fold_drive(kstar))
     np.testing.assert_allclose(fast.total(ga, kstar), slow.total(gb, kstar), rtol=1e-10,
                                atol=1e-12)
     ref_ca = areal_compression_reference(x, f, RestModel(v, f, rest_len).tri_rest_area)

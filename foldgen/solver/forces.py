@@ -3,16 +3,28 @@
 Per vertex i, with current vertex area A_i, unit normal N_i, rest area A0_i and ν_i = λ_i/2π:
 
     F_i = P_i(F_membrane)                                   tangent projection (paper §4.3)
-        + A_i [ −c_κ k_κ μ (κ_i − κ0_i)                       curvature restoring (4.4)
+        + A_i [ −c_κ k_κ μ (κ_i − κ0_i − κ*_i)                curvature restoring (4.4)
                 + (k_p S(κ*_i) + k_pi,i) (μ/ν_i) C_a,i ] N_i   fold pressure (4.5, 4.6)
         + ρ A0_i g + A_i q                                   gravity, load per unit area
+
+Departure from (4.4): the curvature force restores only the part of κ − κ0 that the fold
+filter rejects (κ* is the band-passed κ − κ0). With the paper's full κ − κ0 the same force
+has to be weak, or the folds keep a compression C_a ≈ (k_κ/k_p) ν κ and miss their area;
+weak, it leaves mesh-scale normal modes with no restoring force at all (the membrane force is
+tangent-projected), and the early pressure, at C_a ≈ 1/3, crumples the sheet. Restoring the
+rejected part can be stiff — it smooths everything but the fold band — and lets the pressure
+take up all the slack: at equilibrium C_a → 0 and the fold shape is band-limited at λ.
 
 The membrane force is −∂W/∂x of W = Σ a0 (λ/2 tr(E)² + μ tr(E²)), E = ½(FᵀF − I), which is
 exactly the paper's eq. 4.3 with its ½-less strain (σ_paper = 2S). The normal terms are force
 densities times the vertex area, so refining the mesh does not change them; μ/ν_i is the
 normal force per area of a membrane under tension μ·C_a bent at the fold curvature 1/ν, which
-makes k_p and k_κ dimensionless and independent of λ. S(x) = tanh(x ν_i / w), w =
-``SIGMOID_WIDTH``. See docs/solver.md.
+makes k_p and k_κ dimensionless and independent of λ. S(κ*) = tanh(κ*/w_i) with
+w_i = SIGMOID_WIDTH/ν_i, narrowed to RELATIVE_WIDTH·rms(κ*) while the mean compression is
+large (NARROW_FROM..NARROW_FULL): sharp at 0 as the paper asks, and saturated when the
+pattern is still tiny, so that a flat compressed sheet (an equilibrium of the membrane alone)
+starts folding at full pressure (measured: 1,790 instead of 3,847 iterations on the λ = 0.05
+tarp). See docs/solver.md.
 
 Two backends: ``numba`` (kernels.py, fused) and ``numpy`` (vectorised, below).
 """
@@ -24,12 +36,19 @@ import numpy as np
 
 from foldgen.errors import SolverError
 
-# k_κ = 1 in a recipe means c_κ·μ: with it the equilibrium compression left in the folds,
-# C_a ≈ c_κ (k_κ/k_p) ν κ ≈ c_κ · 1.3 for 1.5× growth, stays at about 1 %.
-CURVATURE_SCALE = 0.01
+# k_κ = 1 in a recipe means c_κ·μ per unit curvature: a normal stiffness of a few μ per vertex
+# for mesh-scale bumps, as stiff as the membrane is in-plane.
+CURVATURE_SCALE = 1.0
 # Width of the sigmoid S in units of the dimensionless curvature ν κ*: folds of 1.5× growth
 # reach ν κ ≈ 1.3, far in the saturated part, as the paper asks (only the side matters).
 SIGMOID_WIDTH = 0.1
+# ... and never wider than this fraction of the pattern's rms (see the module docstring).
+RELATIVE_WIDTH = 0.5
+# ... but only while the surface is still strongly compressed: the narrow width ramps in
+# between these mean compressions. Near equilibrium (C_a → 0) the fixed width gives a smooth
+# drive; a narrow one there chatters where κ* is small (a sheet sagging under gravity
+# never settled with it: residual 0.06 after 3,000 iterations against 97 to 1e-3 without).
+NARROW_FROM, NARROW_FULL = 0.05, 0.1
 
 
 @dataclass(frozen=True)
@@ -194,10 +213,16 @@ class ForceModel:
         k_pi per vertex, relative (side·side_bias, or a seeded random value).
     loads : Loads or None
     backend : "numba" or "numpy"
+    tangent_projection : bool
+        Project the membrane force into the tangent plane as the paper does. Off by default:
+        measured on the 1 m tarp (λ = 0.1, 6.5k vertices) the projected model never settled
+        (residual 0.5–2 after 3,000 FIRE iterations, local flutter where the fold pattern has
+        defects), the full membrane force converged to 1e-3 in 660 (docs/solver.md).
     """
 
     def __init__(self, rest, *, stretch_stiffness, incompressibility, curvature_stiffness,
-                 pressure, vertex_wavelength, vertex_bias, loads=None, backend="numba"):
+                 pressure, vertex_wavelength, vertex_bias, loads=None, backend="numba",
+                 tangent_projection=False):
         if backend not in ("numba", "numpy"):
             raise SolverError(f"solver.backend must be 'numba' or 'numpy'; received {backend!r}")
         self.rest = rest
@@ -215,6 +240,7 @@ class ForceModel:
         self.bias_coef = np.broadcast_to(np.asarray(vertex_bias, dtype=np.float64),
                                          (n,)) * self.mu / nu
         self.inv_width = nu / SIGMOID_WIDTH
+        self.project = 1.0 if tangent_projection else 0.0
         loads = Loads.from_any(loads)
         self.gravity = np.asarray(loads.gravity, dtype=np.float64) * loads.density
         self.load = np.asarray(loads.load, dtype=np.float64)
@@ -241,8 +267,27 @@ class ForceModel:
         ca = areal_compression(x, r.faces, r.tri_rest_area)
         return Geometry(fm, nrm, area, kappa, ca, energy)
 
-    def total(self, geom, kstar, out=None):
-        """Total force (n,3) from a :class:`Geometry` and the filtered curvature κ* (n,)."""
+    def fold_drive(self, kstar, compression=None):
+        """S(κ*) (n,) in [−1, 1]: the side each vertex is pushed to (module docstring).
+
+        ``compression`` (n,) is C_a; its rest-area-weighted mean decides how narrow S is.
+        """
+        kstar = np.asarray(kstar, dtype=np.float64)
+        inv_width = self.inv_width
+        if compression is not None:
+            w = self.rest.vertex_rest_area
+            mean = float(np.dot(w, compression) / w.sum())
+            ramp = min(max((mean - NARROW_FROM) / (NARROW_FULL - NARROW_FROM), 0.0), 1.0)
+            rms = float(np.sqrt(np.mean(kstar**2)))
+            if ramp > 0.0 and rms > 0.0:
+                inv_width = np.maximum(inv_width, ramp / (RELATIVE_WIDTH * rms))
+        return np.tanh(kstar * inv_width)
+
+    def total(self, geom, kstar, drive=None, out=None):
+        """Total force (n,3) from a :class:`Geometry`, the filtered curvature κ* (n,) and the
+        fold drive S(κ*) (n,) (computed from κ* when not given)."""
+        if drive is None:
+            drive = self.fold_drive(kstar)
         r = self.rest
         if out is None:
             out = np.empty_like(geom.membrane)
@@ -250,16 +295,16 @@ class ForceModel:
             from foldgen.solver import kernels
 
             kernels.assemble_total(geom.membrane, geom.normal, geom.area, geom.kappa,
-                                   r.vertex_kappa0, kstar, geom.compression, self.curv_coef,
-                                   self.press_coef, self.bias_coef, self.inv_width,
-                                   r.vertex_rest_area, self.gravity, self.load, out)
+                                   r.vertex_kappa0, kstar, drive, geom.compression,
+                                   self.curv_coef,
+                                   self.press_coef, self.bias_coef, r.vertex_rest_area,
+                                   self.gravity, self.load, self.project, out)
             return out
         fm, nrm = geom.membrane, geom.normal
         dot = np.einsum("nc,nc->n", fm, nrm)
-        s = np.tanh(kstar * self.inv_width)
-        normal = geom.area * (-self.curv_coef * (geom.kappa - r.vertex_kappa0)
-                              + (self.press_coef * s + self.bias_coef) * geom.compression)
-        out[:] = (fm + (normal - dot)[:, None] * nrm + r.vertex_rest_area[:, None] * self.gravity
+        normal = geom.area * (-self.curv_coef * (geom.kappa - r.vertex_kappa0 - kstar)
+                              + (self.press_coef * drive + self.bias_coef) * geom.compression)
+        out[:] = (fm + (normal - self.project * dot)[:, None] * nrm + r.vertex_rest_area[:, None] * self.gravity
                   + geom.area[:, None] * self.load)
         return out
 

@@ -36,7 +36,7 @@ def geometry_and_membrane(x, faces, grad, a0, lam, mu, bnbr,
         fa[i] = 0.0
         fa0[i] = 0.0
     energy = 0.0
-    F = np.empty((3, 2))
+    F = np.empty((3, 2))  # one scratch matrix for the whole loop
     for f in range(m):
         i0 = faces[f, 0]
         i1 = faces[f, 1]
@@ -77,47 +77,54 @@ def geometry_and_membrane(x, faces, grad, a0, lam, mu, bnbr,
         cz = ux * vy - uy * vx
         dbl = math.sqrt(cx * cx + cy * cy + cz * cz)
         area = 0.5 * dbl
-        for i in (i0, i1, i2):
+        for k in range(3):
+            i = faces[f, k]
             nrm[i, 0] += cx
             nrm[i, 1] += cy
             nrm[i, 2] += cz
             fa[i] += area
             fa0[i] += area0
         if dbl > 0.0:
-            # Corner k opposite edge (a, b): cot = (xa-xk).(xb-xk) / |cross|.
-            cot = np.empty(3)
-            len2 = np.empty(3)
-            for k in range(3):
-                ik = faces[f, k]
-                ia = faces[f, (k + 1) % 3]
-                ib = faces[f, (k + 2) % 3]
-                dot = 0.0
-                l2 = 0.0
-                for c in range(3):
-                    dot += (x[ia, c] - x[ik, c]) * (x[ib, c] - x[ik, c])
-                    l2 += (x[ia, c] - x[ib, c]) ** 2
-                cot[k] = dot / dbl
-                len2[k] = l2
-                w = 0.5 * cot[k]
-                for c in range(3):
-                    d = w * (x[ia, c] - x[ib, c])
-                    lap[ia, c] += d
-                    lap[ib, c] -= d
+            # Corner k opposite edge (a, b): cot_k = (xa-xk).(xb-xk) / |cross|; the squared
+            # length of the edge opposite corner k is |xa - xb|².
+            d0 = ux * vx + uy * vy + uz * vz
+            l0 = (vx - ux) ** 2 + (vy - uy) ** 2 + (vz - uz) ** 2
+            wx = x[i2, 0] - x[i1, 0]
+            wy = x[i2, 1] - x[i1, 1]
+            wz = x[i2, 2] - x[i1, 2]
+            d1 = -(ux * wx + uy * wy + uz * wz)
+            l1 = vx * vx + vy * vy + vz * vz
+            d2 = vx * wx + vy * wy + vz * wz
+            l2 = ux * ux + uy * uy + uz * uz
+            cot0 = d0 / dbl
+            cot1 = d1 / dbl
+            cot2 = d2 / dbl
+            # corner 0 weights edge (1,2), corner 1 edge (2,0), corner 2 edge (0,1)
+            for c in range(3):
+                e12 = 0.5 * cot0 * (x[i1, c] - x[i2, c])
+                e20 = 0.5 * cot1 * (x[i2, c] - x[i0, c])
+                e01 = 0.5 * cot2 * (x[i0, c] - x[i1, c])
+                lap[i1, c] += e12 - e01
+                lap[i2, c] += e20 - e12
+                lap[i0, c] += e01 - e20
             # Mixed Voronoi areas (Meyer et al. 2003): the cotangent sum is a Voronoi-area
             # integral, and a barycentric area would bias κ by the vertex valence.
-            obtuse = -1
-            for k in range(3):
-                if cot[k] < 0.0:
-                    obtuse = k
-            for k in range(3):
-                if obtuse < 0:
-                    va = 0.125 * (len2[(k + 1) % 3] * cot[(k + 1) % 3]
-                                  + len2[(k + 2) % 3] * cot[(k + 2) % 3])
-                elif obtuse == k:
-                    va = 0.5 * area
-                else:
-                    va = 0.25 * area
-                varea[faces[f, k]] += va
+            if cot0 < 0.0:
+                varea[i0] += 0.5 * area
+                varea[i1] += 0.25 * area
+                varea[i2] += 0.25 * area
+            elif cot1 < 0.0:
+                varea[i0] += 0.25 * area
+                varea[i1] += 0.5 * area
+                varea[i2] += 0.25 * area
+            elif cot2 < 0.0:
+                varea[i0] += 0.25 * area
+                varea[i1] += 0.25 * area
+                varea[i2] += 0.5 * area
+            else:
+                varea[i0] += 0.125 * (l1 * cot1 + l2 * cot2)
+                varea[i1] += 0.125 * (l2 * cot2 + l0 * cot0)
+                varea[i2] += 0.125 * (l0 * cot0 + l1 * cot1)
 
 
     for i in range(n):
@@ -161,21 +168,21 @@ def geometry_and_membrane(x, faces, grad, a0, lam, mu, bnbr,
 
 
 @njit(cache=True, fastmath=False)
-def assemble_total(fm, nrm, varea, kappa, kappa0, kstar, ca, curv_coef, press_coef,
-                   bias_coef, inv_width, rest_area, gravity, load, out):
+def assemble_total(fm, nrm, varea, kappa, kappa0, kstar, drive, ca, curv_coef, press_coef,
+                   bias_coef, rest_area, gravity, load, project, out):
     """Total force: tangent-projected membrane + normal curvature/pressure + loads.
 
-    ``press_coef``, ``bias_coef`` and ``inv_width`` are per vertex (they carry μ/ν_i and the
-    sigmoid width 1/w_i); ``gravity`` is density·g per rest area, ``load`` per current area.
+    The curvature force restores κ − κ0 − κ* (the part outside the fold band, see
+    forces.py); ``drive`` is S(κ*) per vertex; ``press_coef`` and ``bias_coef`` are per vertex (they carry
+    μ/ν_i); ``gravity`` is density·g per rest area, ``load`` per current area.
     """
     n = fm.shape[0]
     for i in range(n):
         dot = fm[i, 0] * nrm[i, 0] + fm[i, 1] * nrm[i, 1] + fm[i, 2] * nrm[i, 2]
-        s = math.tanh(kstar[i] * inv_width[i])
-        normal = varea[i] * (-curv_coef * (kappa[i] - kappa0[i])
-                             + (press_coef[i] * s + bias_coef[i]) * ca[i])
+        normal = varea[i] * (-curv_coef * (kappa[i] - kappa0[i] - kstar[i])
+                             + (press_coef[i] * drive[i] + bias_coef[i]) * ca[i])
         for c in range(3):
-            out[i, c] = (fm[i, c] + (normal - dot) * nrm[i, c]
+            out[i, c] = (fm[i, c] + (normal - project * dot) * nrm[i, c]
                          + gravity[c] * rest_area[i] + load[c] * varea[i])
 
 

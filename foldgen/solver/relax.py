@@ -1,0 +1,132 @@
+"""Equilibrium search: preconditioned FIRE (Bitzek et al. 2006), and plain damped stepping.
+
+The forces are not conservative (the fold pressure follows the filtered curvature), so the
+search works on forces only; the membrane energy is reported, never minimised directly. FIRE is
+molecular dynamics with a velocity that is turned towards the force and stopped whenever it runs
+against it, with an adaptive step; per-vertex masses (the diagonal of the membrane stiffness)
+play the role of the paper's per-vertex rates (§4.6): every vertex moves at its own stable rate,
+so irregular meshes and varying stiffness cost no extra iterations.
+
+Residual (documented in docs/solver.md): max over free vertices of |F_i| / (μ·h̄), F_i the total
+force after constraint projection, h̄ the mean rest edge length — the largest unbalanced force
+in units of the force of a unit strain on one edge.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from foldgen.errors import SolverError
+from foldgen.solver import kernels
+
+FIRE_DT_START = 0.1
+FIRE_DT_MAX = 1.0
+FIRE_N_DELAY = 5
+FIRE_F_INC = 1.1
+FIRE_F_DEC = 0.5
+FIRE_ALPHA0 = 0.1
+FIRE_F_ALPHA = 0.99
+EXPLICIT_DT = 0.5
+EXPLICIT_DAMPING = 0.05
+# A residual this many times the stage's starting residual (or NaN) is a divergence.
+DIVERGENCE_FACTOR = 1e4
+
+
+@dataclass
+class RelaxOutcome:
+    positions: np.ndarray
+    iterations: int
+    residual: float
+    converged: bool
+    history: list = field(default_factory=list)
+    seconds: float = 0.0
+
+
+class RelaxProblem:
+    """What the equilibrium search needs from a stage (built by solve.Solver).
+
+    Subclasses or instances provide ``force(x, refresh) -> (n,3)`` (constraint-projected total
+    force; ``refresh`` asks for a fresh fold filter), ``after_step(x, v) -> x`` (colliders,
+    then constraints; may edit v), ``inv_mass`` (n,), ``free`` (n,) bool and ``force_scale``.
+    """
+
+
+def _check(value, stage, iteration, residual, what):
+    if not math.isfinite(value):
+        raise SolverError(f"solver diverged at stage {stage}, iteration {iteration}: {what} is "
+                          f"not finite (last residual {residual:.3g}); try a smaller growth per "
+                          "stage (solver.stages) or stiffer curvature")
+
+
+def relax(problem, x0, *, tolerance, max_iterations, allow_unconverged=False, method="fire",
+          stage=1, filter_every=10, progress=None):
+    """Move ``x0`` (n,3) until the residual is below ``tolerance``.
+
+    Returns a :class:`RelaxOutcome`; raises SolverError on NaN/divergence, or when
+    ``max_iterations`` is reached and ``allow_unconverged`` is false.
+    """
+    if method not in ("fire", "explicit"):
+        raise SolverError(f"solver.method must be 'fire' or 'explicit'; received {method!r}")
+    t0 = time.perf_counter()
+    x = np.array(x0, dtype=np.float64, copy=True)
+    v = np.zeros_like(x)
+    fixed = ~problem.free
+    inv_mass = problem.inv_mass
+    scale = problem.force_scale
+    force = problem.force(x, True)
+    residual = kernels.max_norm_rows(force, fixed) / scale
+    start = max(residual, 1e-30)
+    history = [(0, residual)]
+    dt, alpha, n_pos = FIRE_DT_START, FIRE_ALPHA0, 0
+    it = 0
+    converged = residual < tolerance
+    while not converged and it < max_iterations:
+        it += 1
+        if method == "fire":
+            p, vv, aa = kernels.fire_power(force, v, inv_mass)
+            if p > 0.0:
+                n_pos += 1
+                if n_pos > FIRE_N_DELAY:
+                    dt = min(dt * FIRE_F_INC, FIRE_DT_MAX)
+                    alpha *= FIRE_F_ALPHA
+                mix = alpha
+            else:
+                n_pos = 0
+                dt *= FIRE_F_DEC
+                alpha = FIRE_ALPHA0
+                x -= 0.5 * dt * v        # step back half of the overshoot (FIRE 2.0)
+                v[:] = 0.0
+                vv = 0.0
+                mix = 0.0
+            kscale = math.sqrt(vv / aa) if aa > 0.0 else 0.0
+            kernels.fire_update(x, v, force, inv_mass, dt, mix, kscale)
+        else:
+            v *= 1.0 - EXPLICIT_DAMPING
+            kernels.fire_update(x, v, force, inv_mass, EXPLICIT_DT, 0.0, 0.0)
+        x = problem.after_step(x, v)
+        _check(float(np.sum(x)), stage, it, history[-1][1], "a vertex position")
+        force = problem.force(x, it % filter_every == 0)
+        residual = kernels.max_norm_rows(force, fixed) / scale
+        _check(residual, stage, it, history[-1][1], "the residual")
+        if residual > DIVERGENCE_FACTOR * start and residual > 1.0:
+            raise SolverError(f"solver diverged at stage {stage}, iteration {it}: residual "
+                              f"{residual:.3g} grew from {start:.3g}")
+        if residual < tolerance:
+            # Confirm with a fresh fold filter: a stale κ* must not pass for equilibrium.
+            force = problem.force(x, True)
+            residual = kernels.max_norm_rows(force, fixed) / scale
+            converged = residual < tolerance
+        if it % 50 == 0:
+            history.append((it, residual))
+            if progress is not None:
+                progress(stage, it, residual)
+    history.append((it, residual))
+    _check(float(np.sum(x)), stage, it, residual, "a vertex position")
+    if not converged and not allow_unconverged:
+        raise SolverError(f"solver did not converge at stage {stage}: residual {residual:.3g} "
+                          f"> tolerance {tolerance:.3g} after {it} iterations "
+                          "(raise solver.max_iterations, or set solver.allow_unconverged)")
+    return RelaxOutcome(x, it, residual, converged, history, time.perf_counter() - t0)

@@ -1,0 +1,270 @@
+"""One-shot fold solve and the :class:`Solver` holding its precomputed state.
+
+Per stage: rest lengths for the stage → rest model → force model → relax to equilibrium
+(positions after each update → colliders → constraints) → plasticity. The fold filter is
+built once on the base surface. See docs/solver.md.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from foldgen.errors import SolverError
+from foldgen.solver.diffusion import BandPassFilter
+from foldgen.solver.forces import ForceModel, Loads, vertex_side_bias
+from foldgen.solver.relax import relax
+from foldgen.solver.rest import RestModel
+from foldgen.solver.staging import (apply_plasticity, edge_lengths, stage_count,
+                                    stage_ratio)
+
+# Intermediate stages only prepare the next one: they stop at this multiple of the tolerance.
+INTERMEDIATE_TOLERANCE_FACTOR = 10.0
+
+
+@dataclass(frozen=True)
+class SolverParams:
+    """The ``[solver]`` recipe table (docs/recipe-spec.md) plus ``side_bias`` from ``[folds]``."""
+
+    stretch_stiffness: float = 1.0
+    incompressibility: float = 0.5
+    curvature_stiffness: float = 1.0
+    pressure: float = 1.0
+    stages: object = "auto"
+    plasticity: float = 0.0
+    tolerance: float = 1e-3
+    max_iterations: int = 20000
+    allow_unconverged: bool = False
+    method: str = "fire"
+    backend: str = "numba"
+    side_bias: float = 0.02
+
+    def __post_init__(self):
+        def bad(key, value, expected):
+            raise SolverError(f"solver.{key} must be {expected}; received {value!r}")
+
+        if not self.stretch_stiffness > 0:
+            bad("stretch_stiffness", self.stretch_stiffness, "> 0")
+        for key in ("incompressibility", "curvature_stiffness", "pressure", "side_bias"):
+            if not getattr(self, key) >= 0:
+                bad(key, getattr(self, key), ">= 0")
+        if not 0 <= self.plasticity <= 1:
+            bad("plasticity", self.plasticity, "in [0, 1]")
+        if not self.tolerance > 0:
+            bad("tolerance", self.tolerance, "> 0")
+        if not (isinstance(self.max_iterations, (int, np.integer)) and self.max_iterations >= 1):
+            bad("max_iterations", self.max_iterations, "an int >= 1")
+        if self.method not in ("fire", "explicit"):
+            bad("method", self.method, "'fire' or 'explicit'")
+        if self.backend not in ("numba", "numpy"):
+            bad("backend", self.backend, "'numba' or 'numpy'")
+        if self.stages != "auto" and not (isinstance(self.stages, (int, np.integer))
+                                          and not isinstance(self.stages, bool)
+                                          and self.stages >= 1):
+            bad("stages", self.stages, "'auto' or an int >= 1")
+
+
+@dataclass
+class SolveResult:
+    vertex_position: np.ndarray      # (n,3)
+    edge_rest_length: np.ndarray     # (E,) after plasticity
+    iterations: int                  # all stages
+    residual: float                  # final, relative (see relax.py)
+    stages: int
+    timings: dict = field(default_factory=dict)
+    history: list = field(default_factory=list)
+    converged: bool = True
+
+
+def _inv_mass(model):
+    """1 / diagonal stiffness at rest, per vertex: (λ + 2μ + c_κ/2) Σ a0 |∇φ_i|².
+
+    Σ a0 |∇φ_i|² is the diagonal of the cotangent Laplacian, so the last term is the normal
+    stiffness of the curvature force; both bound the stable step (design.md trap 2).
+    """
+    rest = model.rest
+    g2 = np.einsum("mja,mja->mj", rest.tri_shape_gradient, rest.tri_shape_gradient)
+    w = (model.lam + 2 * model.mu + 0.5 * model.curv_coef) * rest.tri_rest_area[:, None] * g2
+    n = len(rest.base_vertices)
+    diag = np.zeros(n)
+    for k in range(3):
+        diag += np.bincount(rest.faces[:, k], weights=w[:, k], minlength=n)
+    return 1.0 / np.maximum(diag, 1e-300)
+
+
+class _StageProblem:
+    """The relax.RestProblem of one stage."""
+
+    def __init__(self, solver, model):
+        self.solver = solver
+        self.model = model
+        self.free = solver.free
+        self.inv_mass = _inv_mass(model)
+        self.force_scale = model.mu * model.rest.mean_rest_edge_length
+        self._out = np.empty((len(self.free), 3))
+        self.drive = None
+        self.contact = None
+
+    def force(self, x, refresh):
+        s = self.solver
+        geom = self.model.geometry(x)
+        if refresh or s.kstar is None:
+            t = time.perf_counter()
+            s.kstar = s.filter.apply(geom.kappa - self.model.rest.vertex_kappa0)
+            self.drive = self.model.fold_drive(s.kstar, geom.compression)
+            s.filter_seconds += time.perf_counter() - t
+        if self.drive is None:
+            self.drive = self.model.fold_drive(s.kstar, geom.compression)
+        f = self.model.total(geom, s.kstar, self.drive, out=self._out)
+        if self.contact is not None:
+            # The collider's reaction balances the push into it: that part is not a residual.
+            idx, normal = self.contact
+            fn = np.einsum("nc,nc->n", f[idx], normal)
+            f[idx] -= np.minimum(fn, 0.0)[:, None] * normal
+        if s.constraints is not None:
+            f = s.constraints.project_velocity(f)
+        return f
+
+    def after_step(self, x, v):
+        s = self.solver
+        if s.colliders is not None:
+            x, contact, normal = s.colliders.resolve(x)
+            contact = np.array(contact, dtype=bool)
+            normal = np.array(normal, dtype=np.float64)
+            if self.contact is not None:
+                # A vertex resting exactly at the margin is not "inside" any more, but it is
+                # still held: keep it in contact until it moves away, or its inward force
+                # counts as a residual and it chatters between in and out.
+                idx, n_old = self.contact
+                held = (np.einsum("nc,nc->n", v[idx], n_old) <= 0.0) & ~contact[idx]
+                contact[idx[held]] = True
+                normal[idx[held]] = n_old[held]
+            idx = np.flatnonzero(contact)
+            self.contact = (idx, normal[idx]) if len(idx) else None
+            if len(idx):
+                if hasattr(s.colliders, "apply_friction"):
+                    v[:] = s.colliders.apply_friction(v, contact, normal)
+                else:   # any object with resolve(): stop the inward motion only
+                    vn = np.einsum("nc,nc->n", v[idx], normal[idx])
+                    v[idx] -= np.minimum(vn, 0.0)[:, None] * normal[idx]
+        if s.constraints is not None:
+            x = s.constraints.apply(x)
+            v[:] = s.constraints.project_velocity(v)
+        return np.ascontiguousarray(x, dtype=np.float64)
+
+
+class Solver:
+    """Precomputed state of one fold solve (arguments as :func:`solve`)."""
+
+    def __init__(self, vertices, faces, edge_rest_length, *, vertex_direction,
+                 vertex_wavelength, vertex_regularity, vertex_side, params=None,
+                 constraints=None, colliders=None, forces=None, seed=0, vertex_anisotropy=None):
+        t0 = time.perf_counter()
+        self.params = params if params is not None else SolverParams()
+        p = self.params
+        self.vertices = np.array(vertices, dtype=np.float64, copy=True)
+        n = len(self.vertices)
+        self.rest = RestModel(self.vertices, faces, edge_rest_length)
+        self.target_length = self.rest.edge_rest_length.copy()
+        self.base_length = edge_lengths(self.vertices, self.rest.edges)
+        if (self.base_length <= 0).any():
+            raise SolverError(f"{(self.base_length <= 0).sum()} edges of the base surface have "
+                              "zero length")
+        self.n_stages = stage_count(self.base_length, self.target_length, p.stages)
+        self.wavelength = np.broadcast_to(np.asarray(vertex_wavelength, np.float64), (n,)).copy()
+        side = np.broadcast_to(np.asarray(vertex_side, np.float64), (n,))
+        self.bias = vertex_side_bias(side, p.side_bias, seed)
+        self.loads = Loads.from_any(forces)
+        self.filter = BandPassFilter(self.vertices, self.rest.faces, vertex_direction,
+                                     self.wavelength, vertex_regularity, vertex_anisotropy)
+        self.constraints = constraints
+        self.colliders = colliders
+        fixed = (np.zeros(n, bool) if constraints is None
+                 else np.asarray(constraints.fixed_mask, bool))
+        self.free = ~fixed
+        self.kstar = None
+        self.filter_seconds = 0.0
+        self.setup_seconds = time.perf_counter() - t0
+
+    def _model(self, rest):
+        p = self.params
+        return ForceModel(rest, stretch_stiffness=p.stretch_stiffness,
+                          incompressibility=p.incompressibility,
+                          curvature_stiffness=p.curvature_stiffness, pressure=p.pressure,
+                          vertex_wavelength=self.wavelength, vertex_bias=self.bias,
+                          loads=self.loads, backend=p.backend)
+
+    def run(self, progress=None):
+        """Solve every stage; returns a :class:`SolveResult`."""
+        p = self.params
+        t0 = time.perf_counter()
+        ratio = stage_ratio(self.base_length, self.target_length, self.n_stages)
+        rest_length = self.base_length.copy()
+        x = self.vertices.copy()
+        if self.constraints is not None:
+            x = np.ascontiguousarray(self.constraints.apply(x), dtype=np.float64)
+        total_it, history, outcome = 0, [], None
+        for stage in range(1, self.n_stages + 1):
+            rest_length = rest_length * ratio
+            rest = self.rest.with_rest_lengths(rest_length)
+            problem = _StageProblem(self, self._model(rest))
+            last = stage == self.n_stages
+            tol = p.tolerance if last else p.tolerance * INTERMEDIATE_TOLERANCE_FACTOR
+            outcome = relax(problem, x, tolerance=tol,
+                            max_iterations=p.max_iterations,
+                            allow_unconverged=p.allow_unconverged, method=p.method,
+                            stage=stage, progress=progress)
+            x = outcome.positions
+            total_it += outcome.iterations
+            history.append({"stage": stage, "iterations": outcome.iterations,
+                            "residual": outcome.residual, "converged": outcome.converged,
+                            "seconds": outcome.seconds, "curve": outcome.history,
+                            "repaired_triangles": rest.n_repaired})
+            if p.plasticity > 0:
+                rest_length = apply_plasticity(rest_length, edge_lengths(x, self.rest.edges),
+                                               p.plasticity)
+        timings = {"setup": self.setup_seconds, "relax": time.perf_counter() - t0,
+                   "filter": self.filter_seconds}
+        timings["total"] = timings["setup"] + timings["relax"]
+        return SolveResult(x, rest_length, total_it, outcome.residual, self.n_stages, timings,
+                           history, all(h["converged"] for h in history))
+
+
+def solve(vertices, faces, edge_rest_length, *, vertex_direction, vertex_wavelength,
+          vertex_regularity, vertex_side, params=None, constraints=None, colliders=None,
+          forces=None, seed=0, progress=None, vertex_anisotropy=None):
+    """Fold a surface to the equilibrium of its grown rest lengths.
+
+    Parameters
+    ----------
+    vertices : (n,3) float64
+        Base surface (also the initial state).
+    faces : (m,3) int32
+    edge_rest_length : (E,) float64
+        Target rest length per canonical edge (base length × growth).
+    vertex_direction : (n,3) float64
+        Unit tangent of largest growth (fold heights oscillate along it); zero = isotropic.
+    vertex_wavelength, vertex_regularity : (n,) float64 or float
+        λ and Λ in metres.
+    vertex_side : (n,) float64
+        Preferred side along the oriented normal (+1 out, −1 in, 0 random).
+    params : SolverParams
+    constraints : object with ``project_velocity``, ``apply``, ``fixed_mask`` (or None)
+    colliders : object with ``resolve(positions) -> (positions, contact, normal)`` (or None)
+    forces : Loads, dict(gravity, density, load) or None
+    seed : int
+        Seed of the random side bias.
+    progress : callable(stage, iteration, residual) or None
+    vertex_anisotropy : (n,) float64 or None
+        1 unidirectional … 0 isotropic growth (default 1 where a direction is given).
+
+    Returns
+    -------
+    SolveResult
+    """
+    return Solver(vertices, faces, edge_rest_length, vertex_direction=vertex_direction,
+                  vertex_wavelength=vertex_wavelength, vertex_regularity=vertex_regularity,
+                  vertex_side=vertex_side, params=params, constraints=constraints,
+                  colliders=colliders, forces=forces, seed=seed,
+                  vertex_anisotropy=vertex_anisotropy).run(progress)

@@ -1,0 +1,148 @@
+"""Fold solver: parameters, staging, budgets, failures, constraints and colliders (fast)."""
+import numpy as np
+import pytest
+
+from foldgen.errors import MeshError, SolverError
+from foldgen.solver import SolverParams, Solver, solve
+from foldgen.solver.colliders import build_colliders
+from foldgen.solver.constraints import Constraints, ConstraintSpec
+from foldgen.solver.staging import apply_plasticity, stage_count, stage_ratio
+from foldgen.surface.topology import mesh_edges
+
+from reference_forces import grid_mesh, tarp_problem
+
+
+def _small_tarp(**kw):
+    v, f, rest, d, pins = tarp_problem(wavelength=0.1, size=0.5, **kw)
+    return v, f, rest, d, Constraints(v, [ConstraintSpec("pin", pins)]), pins
+
+
+def _solve(v, f, rest, d, cons, seed=0, **params):
+    return solve(v, f, rest, vertex_direction=d, vertex_wavelength=0.1, vertex_regularity=0.1,
+                 vertex_side=0.0, params=SolverParams(**params), constraints=cons, seed=seed)
+
+
+def test_params_are_validated():
+    with pytest.raises(SolverError, match="stretch_stiffness"):
+        SolverParams(stretch_stiffness=0.0)
+    with pytest.raises(SolverError, match="plasticity"):
+        SolverParams(plasticity=1.5)
+    with pytest.raises(SolverError, match="method"):
+        SolverParams(method="newton")
+    with pytest.raises(SolverError, match="stages"):
+        SolverParams(stages=0)
+
+
+def test_stage_count_and_plasticity():
+    base = np.ones(4)
+    assert stage_count(base, base * 1.5) == 2          # ceil(log 1.5 / log 1.25)
+    assert stage_count(base, base * 3.0) == 5
+    assert stage_count(base, base / 1.5) == 2          # contraction counts too
+    assert stage_count(base, base * 1.01) == 1
+    assert stage_count(base, base * 3.0, 7) == 7
+    np.testing.assert_allclose(stage_ratio(base, base * 4.0, 2), 2.0)
+    np.testing.assert_allclose(apply_plasticity(np.array([1.0, 2.0]), np.array([3.0, 2.0]), 0.25),
+                               [1.5, 2.0])
+
+
+def test_rest_state_is_already_in_equilibrium():
+    v, f = grid_mesh(9, 9)
+    edges, _ = mesh_edges(f)
+    rest = np.linalg.norm(v[edges[:, 0]] - v[edges[:, 1]], axis=1)
+    res = solve(v, f, rest, vertex_direction=np.zeros((len(v), 3)), vertex_wavelength=0.1,
+                vertex_regularity=0.1, vertex_side=0.0)
+    assert res.iterations == 0 and res.stages == 1 and res.converged
+    np.testing.assert_array_equal(res.vertex_position, v)
+
+
+def test_small_tarp_folds_to_tolerance_pins_exact_and_deterministic():
+    v, f, rest, d, cons, pins = _small_tarp()
+    a = _solve(v, f, rest, d, cons, seed=3)
+    assert a.converged and a.residual < 1e-3 and a.stages == 2
+    np.testing.assert_array_equal(a.vertex_position[pins], v[pins])
+    assert np.ptp(a.vertex_position[:, 2]) > 0.02       # it folded (λ = 0.1: amplitude ~1 cm)
+    b = _solve(v, f, rest, d, cons, seed=3)
+    np.testing.assert_array_equal(a.vertex_position, b.vertex_position)
+    c = _solve(v, f, rest, d, cons, seed=4)
+    assert np.abs(c.vertex_position - a.vertex_position).max() > 1e-3
+    assert set(a.timings) >= {"setup", "relax", "filter", "total"}
+    assert [h["stage"] for h in a.history] == [1, 2]
+
+
+def test_budget_exhausted_raises_unless_allowed():
+    v, f, rest, d, cons, _ = _small_tarp()
+    with pytest.raises(SolverError, match=r"did not converge at stage 1.*after 5 iterations"):
+        _solve(v, f, rest, d, cons, max_iterations=5)
+    res = _solve(v, f, rest, d, cons, max_iterations=5, allow_unconverged=True)
+    assert not res.converged and res.iterations == 10 and res.residual > 1e-3
+
+
+class _NaNCollider:
+    """Stand-in collider that corrupts one vertex after a few calls."""
+
+    def __init__(self, after):
+        self.calls, self.after = 0, after
+
+    def resolve(self, x):
+        self.calls += 1
+        x = np.array(x)
+        if self.calls > self.after:
+            x[len(x) // 2, 2] = np.nan     # a free vertex: the pins would reset it
+        return x, np.zeros(len(x), bool), np.zeros_like(x)
+
+
+def test_nan_is_reported_with_stage_and_iteration():
+    v, f, rest, d, cons, _ = _small_tarp()
+    with pytest.raises(SolverError, match=r"diverged at stage 1, iteration 8"):
+        solve(v, f, rest, vertex_direction=d, vertex_wavelength=0.1, vertex_regularity=0.1,
+              vertex_side=0.0, constraints=cons, colliders=_NaNCollider(7))
+
+
+def test_bad_inputs_are_refused():
+    v, f, rest, d, cons, _ = _small_tarp()
+    with pytest.raises(MeshError, match="edge_rest_length"):
+        _solve(v, f, rest[:-1], d, cons)
+    bad = rest.copy()
+    bad[3] = np.nan
+    with pytest.raises(MeshError, match="finite"):
+        _solve(v, f, bad, d, cons)
+    with pytest.raises(SolverError, match="wavelength"):
+        solve(v, f, rest, vertex_direction=d, vertex_wavelength=-1.0, vertex_regularity=0.1,
+              vertex_side=0.0)
+
+
+def test_gravity_and_ground_collider():
+    # A sheet pinned along x = ±0.25 at z = 0.05 sags under gravity onto a ground plane at z=0
+    # (μ = 1 N/m: it would sag 4 cm without the ground): every vertex stays at least the margin
+    # above it, many rest on it, and those count as balanced (the solve converges).
+    v, f = grid_mesh(21, 21, size=(0.5, 0.5))
+    v[:, 2] = 0.05
+    edges, _ = mesh_edges(f)
+    rest = np.linalg.norm(v[edges[:, 0]] - v[edges[:, 1]], axis=1)
+    pins = np.isclose(np.abs(v[:, 0]), 0.25)
+    cons = Constraints(v, [ConstraintSpec("pin", pins)])
+    ground = build_colliders([{"type": "plane", "point": [0, 0, 0], "normal": [0, 0, 1],
+                               "margin": 0.002}])
+    res = solve(v, f, rest, vertex_direction=np.zeros((len(v), 3)), vertex_wavelength=0.1,
+                vertex_regularity=0.1, vertex_side=0.0, constraints=cons, colliders=ground,
+                forces={"gravity": (0.0, 0.0, -9.81), "density": 0.2},
+                params=SolverParams(tolerance=1e-3))
+    z = res.vertex_position[:, 2]
+    assert z.min() >= 0.002 - 1e-12
+    assert np.sum(z < 0.0021) > 20
+    assert res.converged and res.residual < 1e-3
+    np.testing.assert_array_equal(res.vertex_position[pins], v[pins])
+
+
+def test_solver_class_reuses_state_and_plasticity_moves_rest_lengths():
+    v, f, rest, d, cons, _ = _small_tarp()
+    solver = Solver(v, f, rest, vertex_direction=d, vertex_wavelength=0.1,
+                    vertex_regularity=0.1, vertex_side=0.0, constraints=cons,
+                    params=SolverParams(plasticity=0.5))
+    res = solver.run()
+    x = res.vertex_position
+    edges, _ = mesh_edges(f)
+    current = np.linalg.norm(x[edges[:, 0]] - x[edges[:, 1]], axis=1)
+    # after the last stage l0 = ½ (l0_target_of_stage + l)
+    assert np.abs(res.edge_rest_length - rest).max() > 1e-4
+    assert np.abs(res.edge_rest_length - current).max() < np.abs(rest - current).max()
