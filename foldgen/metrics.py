@@ -73,7 +73,8 @@ class HeightField:
     vertex_height : (n,) float64
         Per-vertex height along the base normal.
     vertex_coord : (n, 2) float64 or None
-        Plane coordinates of the base vertices (None for per-corner UVs).
+        Grid coordinates of the vertices (base, or folded in the world frame; None for
+        per-corner UVs).
     """
 
     height: np.ndarray
@@ -100,7 +101,7 @@ class HeightField:
 
 
 def height_field(base_vertices, faces, folded_vertices, *, base_normals=None, resolution=None,
-                 uv=None):
+                 uv=None, frame="base"):
     """Resample the heights of a folded surface over its base on a regular grid.
 
     Parameters
@@ -116,6 +117,12 @@ def height_field(base_vertices, faces, folded_vertices, *, base_normals=None, re
         Per-vertex or per-corner UVs for a curved base; each UV axis is scaled to world units
         by the surface's mean metric. Without UVs the base must be flat (it is projected on
         its own plane; a base in z = const keeps world x and y as grid axes).
+    frame : {"base", "world"}
+        Where each height is placed: at its base position (material coordinates, the default)
+        or, for a flat base only, at the folded vertex's projection on the base plane (world
+        coordinates). They differ when the sheet also stretches in its plane (free edges):
+        then folds of world wavelength λ read λ / stretch in the base frame. Where folds
+        overhang, the world frame keeps one layer arbitrarily.
 
     Returns
     -------
@@ -135,12 +142,19 @@ def height_field(base_vertices, faces, folded_vertices, *, base_normals=None, re
         normal = _as_vertices("base_normals", base_normals, len(base))
     vertex_height = np.einsum("ij,ij->i", folded - base, normal)
 
+    if frame not in ("base", "world"):
+        raise ValueError(f"frame: expected 'base' or 'world', got {frame!r}")
     if uv is None:
         axes = _plane_axes(base)
         coord = base @ axes.T
+        _check_injective(coord[f], f, base, "the base's own plane", flat_check=True)
+        if frame == "world":
+            coord = folded @ axes.T
         corner = coord[f]
-        _check_injective(corner, f, base, "the base's own plane", flat_check=True)
         tangent_map, vertex_coord, kind = axes, coord, "plane"
+    elif frame == "world":
+        raise ValueError("frame='world' needs a flat base (no uv): a curved base has no plane "
+                         "to project the folded surface on")
     else:
         corner, tangent_map, scale = _scaled_uv(uv, base, f)
         _check_injective(corner, f, base, "uv", flat_check=False)
@@ -652,7 +666,7 @@ def fold_metrics(base_vertices, faces, folded_vertices, *, expected_direction=No
     edge_rest_length : (E,) float array, optional
     count_intersections : bool
     **kw
-        Passed to :func:`height_field` (``base_normals``, ``resolution``, ``uv``).
+        Passed to :func:`height_field` (``base_normals``, ``resolution``, ``uv``, ``frame``).
 
     Returns
     -------
@@ -663,7 +677,8 @@ def fold_metrics(base_vertices, faces, folded_vertices, *, expected_direction=No
         ``expected_ridge_direction_deg``, ``ridge_direction_error_deg`` (in [0, 90]),
         ``ridge_anisotropy``, ``regularity``, ``coherence_length``, ``regularity_saturated``,
         ``height_rms``, ``area_gain``, ``expected_area_gain``, ``self_intersections``,
-        ``grid_shape``, ``grid_spacing``, ``parameterisation``. Unmeasurable values are None.
+        ``grid_shape``, ``grid_spacing``, ``parameterisation``, ``frame``. Unmeasurable values
+        are None.
     """
     field = height_field(base_vertices, faces, folded_vertices, **kw)
     spectrum = FoldSpectrum(field)
@@ -693,6 +708,7 @@ def fold_metrics(base_vertices, faces, folded_vertices, *, expected_direction=No
         "grid_shape": list(field.shape),
         "grid_spacing": field.spacing,
         "parameterisation": field.parameterisation,
+        "frame": kw.get("frame", "base"),
     }
     if requested_wavelength is not None and np.isfinite(lam):
         out["wavelength_error"] = float(lam / requested_wavelength - 1.0)

@@ -117,6 +117,21 @@ def test_height_field_uv_on_a_cylinder_gives_world_lengths():
     assert corner.vertex_coord is None
 
 
+def test_world_frame_follows_in_plane_stretch():
+    # A free sheet that also grew 1.3x along x: its folds have world wavelength λ but span
+    # λ / 1.3 of the base.
+    v, f = grid(96, 96)
+    lam = 0.13
+    folded = v * [1.3, 1.0, 1.0]
+    folded[:, 2] = 0.02 * wave(folded, lam, 0.0)
+    in_base = M.dominant_wavelength(v, f, folded, 0.0, resolution=256)
+    in_world = M.dominant_wavelength(v, f, folded, 0.0, resolution=256, frame="world")
+    assert in_base == pytest.approx(lam / 1.3, rel=0.01)
+    assert in_world == pytest.approx(lam, rel=0.01)
+    with pytest.raises(ValueError, match="needs a flat base"):
+        M.height_field(v, f, folded, uv=v[:, :2], frame="world")
+
+
 def test_height_field_refuses_bad_input(grid128):
     v, f = grid128
     with pytest.raises(MeshError, match=r"folded_vertices: expected 16641 rows"):
