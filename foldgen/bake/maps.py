@@ -59,11 +59,6 @@ class Maps:
         return self.missed_texels / max(self.covered_texels, 1)
 
 
-def interpolate(values, faces, face, bary):
-    """Barycentric interpolation of per-vertex ``values`` (k, c) at (face, bary) points."""
-    return np.einsum("pk,pkj->pj", bary, np.asarray(values)[np.asarray(faces)[face]])
-
-
 def auto_max_distance(caster_lod, hi_vertices, hi_normals, diagonal, sample=200_000, seed=0):
     """A ray length that reaches the high-res surface from the LOD: measured, not guessed.
 
