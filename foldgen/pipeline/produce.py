@@ -117,10 +117,9 @@ def bake_stage(variant, tmp: Path, upstream: dict, memory: dict, *, progress: bo
                                              if f != "ply"),
                   variants=prefs)
     memory["bake"] = result
-    summary = result.summary() if hasattr(result, "summary") else {}
-    return {"bake": summary, "timings": {f"bake_{k}": v for k, v in
-                                         (getattr(result, "timings", {}) or {}).items()},
-            "mitsuba_variant": getattr(result, "variant", None)}
+    return {"bake": result.manifest(tmp),
+            "timings": {f"bake_{k}": round(float(v), 4) for k, v in result.timings.items()},
+            "mitsuba_variant": result.variant}
 
 
 def render_stage(variant, tmp: Path, upstream: dict, memory: dict, *, progress: bool) -> dict:
