@@ -1,0 +1,445 @@
+"""Look-dev scenes: Mitsuba XML templates in ``scenes/`` plus foldgen's meshes, one scene load.
+
+A template (``scenes/studio.xml``, ``clay.xml``, ``backlit.xml``) holds the integrator, the sensor
+with its film and sampler, the environment, the lights and any props (the studio's ground);
+a material template (``scenes/materials/clay.xml``, ``cloth.xml``, ``plastic.xml``) holds one
+BSDF. Both take Mitsuba ``$params`` declared by their ``<default>`` tags; a recipe overrides them
+by name. The asset is not in the XML: it is built from arrays (:func:`~foldgen.render.mesh.
+to_mitsuba_mesh`) and added to the template's objects in a new scene.
+
+The scene frame: every asset is moved by one similarity (``normalization``) so that the bounding
+box of the framed geometry is centred on the origin with bounding-sphere radius 1, z up; the
+templates are written in these units, so one rig fits any asset size. The rig is written for a
+camera at azimuth -90 degrees (on -y, looking towards +y). For a view from azimuth ``a`` the
+sensor is placed by :func:`~foldgen.render.preview.frame_camera` and every other shape and
+emitter of the template is turned about z by ``a + 90`` degrees, so that all views are lit alike:
+a camera orbit with this rig is exactly the asset turning on a turntable under fixed lights.
+"""
+from __future__ import annotations
+
+import math
+import os
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from foldgen.errors import MeshError, RenderError
+from foldgen.render.mesh import check_mesh_arrays, to_mitsuba_mesh
+from foldgen.render.preview import _sampler_for, composite_srgb, frame_camera
+from foldgen.render.variants import DEFAULT_PREFERENCES, choose_variant, use_variant, variant_scope
+
+SCENES = ("studio", "clay", "backlit")
+MATERIALS = ("clay", "cloth", "plastic")
+RIG_AZIMUTH = -90.0  # the camera azimuth the templates' lights are written for
+# Set by foldgen for every render, so a recipe cannot override them through the template.
+MANAGED_PARAMS = ("width", "height", "spp", "sampler", "fov", "ground_z")
+# Read by foldgen, not by Mitsuba.
+FOLDGEN_PARAMS = ("background",)
+OVERRIDE_KEYS = ("scene", "lights", "material", "camera", "background")
+CAMERA_KEYS = ("azimuth", "elevation", "fov", "distance")
+
+
+def scenes_dir() -> Path:
+    """Folder of the built-in templates: ``$FOLDGEN_SCENES`` or the repository's ``scenes/``."""
+    env = os.environ.get("FOLDGEN_SCENES")
+    if env:
+        return Path(env)
+    return Path(__file__).resolve().parents[2] / "scenes"
+
+
+def _resolve(name, builtins, folder, what):
+    if isinstance(name, Path) or (isinstance(name, str) and (name.endswith(".xml") or os.sep in name)):
+        path = Path(name)
+    elif name in builtins:
+        path = folder / f"{name}.xml"
+    else:
+        raise RenderError(f"unknown {what} {name!r}; expected one of {', '.join(builtins)} "
+                          f"or a path to a Mitsuba XML file")
+    if not path.is_file():
+        raise RenderError(f"{what} file not found: {path} (expected a Mitsuba XML {what} "
+                          f"template; built-in ones live in {folder})")
+    return path
+
+
+def resolve_scene(scene) -> Path:
+    """Path of a look-dev scene: a built-in name (:data:`SCENES`) or an XML file path."""
+    return _resolve(scene, SCENES, scenes_dir(), "scene")
+
+
+def resolve_material(material) -> Path:
+    """Path of a material template: a built-in name (:data:`MATERIALS`) or an XML file path."""
+    return _resolve(material, MATERIALS, scenes_dir() / "materials", "material")
+
+
+def template_defaults(path) -> dict:
+    """The ``<default name= value=>`` declarations of a template, as ``{name: str}``.
+
+    Raises
+    ------
+    RenderError
+        The file is missing or is not well-formed XML (the message names the file and line).
+    """
+    path = Path(path)
+    try:
+        root = ET.parse(path).getroot()
+    except FileNotFoundError:
+        raise RenderError(f"scene file not found: {path}") from None
+    except ET.ParseError as exc:
+        raise RenderError(f"scene file {path} is not valid XML: {exc}") from None
+    except OSError as exc:
+        raise RenderError(f"cannot read scene file {path}: {exc}") from None
+    return {d.get("name"): d.get("value", "") for d in root.iter("default") if d.get("name")}
+
+
+def format_param(name, value) -> str:
+    """A Python value as the string Mitsuba substitutes for ``$name`` (lists become ``a, b, c``)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, float, np.integer, np.floating)):
+        return repr(float(value)) if isinstance(value, (float, np.floating)) else str(int(value))
+    if isinstance(value, str):
+        return value
+    try:
+        items = [float(v) for v in value]
+    except (TypeError, ValueError):
+        raise RenderError(f"scene parameter {name!r} must be a number, a string or a list of "
+                          f"numbers; got {value!r}") from None
+    return ", ".join(repr(v) for v in items)
+
+
+def check_overrides(overrides):
+    """Validate the ``overrides`` mapping; returns a dict with every key of :data:`OVERRIDE_KEYS`."""
+    ov = dict(overrides or {})
+    unknown = sorted(set(ov) - set(OVERRIDE_KEYS))
+    if unknown:
+        raise RenderError(f"unknown render override {unknown[0]!r}; expected keys among "
+                          f"{', '.join(OVERRIDE_KEYS)}")
+    for key in ("scene", "lights", "material", "camera"):
+        value = ov.get(key) or {}
+        if not isinstance(value, dict):
+            raise RenderError(f"render override {key!r} must be a table of names to values; "
+                              f"got {value!r}")
+        ov[key] = dict(value)
+    bad = sorted(set(ov["camera"]) - set(CAMERA_KEYS))
+    if bad:
+        raise RenderError(f"unknown camera override {bad[0]!r}; expected among {', '.join(CAMERA_KEYS)}")
+    ov.setdefault("background", None)
+    return ov
+
+
+def load_template(path, params=None, *, managed=()):
+    """Load a template with Mitsuba after checking the parameter names against its defaults.
+
+    Parameters
+    ----------
+    path : Path
+    params : dict, optional
+        ``$param`` values (numbers, strings, lists of numbers).
+    managed : sequence of str
+        Names foldgen sets itself; a user value for them is refused.
+
+    Returns
+    -------
+    object
+        What Mitsuba built (a ``mi.Scene`` for scenes, a ``mi.BSDF`` for materials).
+
+    Raises
+    ------
+    RenderError
+        Missing or malformed file, an unknown parameter (the message lists the known ones), or
+        Mitsuba refusing the file (its message is included).
+    """
+    import mitsuba as mi
+
+    path = Path(path)
+    defaults = template_defaults(path)
+    values = {}
+    for name, value in (params or {}).items():
+        if name not in defaults:
+            raise RenderError(f"{path}: no parameter {name!r}; this template takes "
+                              f"{', '.join(sorted(set(defaults) - set(managed)))}")
+        if name in FOLDGEN_PARAMS:
+            continue
+        values[name] = format_param(name, value)
+    try:
+        return mi.load_file(str(path), **values)
+    except Exception as exc:  # noqa: BLE001 -- Mitsuba raises plain Exception/RuntimeError
+        msg = " ".join(str(exc).split())
+        raise RenderError(f"Mitsuba cannot load scene file {path}: {msg}") from None
+
+
+@dataclass(frozen=True, eq=False)
+class Asset:
+    """A mesh to render: arrays in the caller's units (the scene normalises them).
+
+    ``normals (n,3)`` default to area-weighted vertex normals; ``uv (n,2)`` and
+    ``normal_map (H,W,3)`` (unit vectors in Mitsuba's per-triangle frame, row 0 at v = 0, see
+    :mod:`foldgen.render.normalmap`) go together.
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    normals: np.ndarray | None = None
+    uv: np.ndarray | None = None
+    normal_map: np.ndarray | None = None
+    name: str = "asset"
+
+
+def normalization(bbox_min, bbox_max):
+    """``(centre (3,), scale)`` taking the box to the scene frame: ``(x - centre) * scale``."""
+    lo, hi = np.asarray(bbox_min, float), np.asarray(bbox_max, float)
+    radius = 0.5 * float(np.linalg.norm(hi - lo))
+    if not radius > 0.0:
+        raise MeshError(f"cannot frame a mesh of zero extent (bounds {lo.tolist()} .. {hi.tolist()})")
+    return 0.5 * (lo + hi), 1.0 / radius
+
+
+def _rot_z(degrees):
+    c, s = math.cos(math.radians(degrees)), math.sin(math.radians(degrees))
+    m = np.eye(4)
+    m[:2, :2] = [[c, -s], [s, c]]
+    return m
+
+
+def pick_variant(variant):
+    """Activate ``variant``: None (default preferences), a name, or a preference list."""
+    if variant is None:
+        return choose_variant(DEFAULT_PREFERENCES)
+    if isinstance(variant, str):
+        return use_variant(variant)
+    return choose_variant(tuple(variant))
+
+
+class LookdevScene:
+    """One loaded look-dev scene with its assets; renders from any azimuth without reloading.
+
+    Parameters
+    ----------
+    assets : sequence of Asset
+    scene : str or Path
+        Built-in scene name or XML file.
+    material : str or Path
+        Built-in material name or XML file (shared by all assets).
+    resolution : (width, height)
+    spp : int
+    elevation, fov : float
+        Degrees; ``overrides["camera"]`` wins over them.
+    variant : str, sequence of str or None
+        A variant name, or a preference list (default cuda_ad_rgb, llvm_ad_rgb, scalar_rgb).
+    overrides : dict, optional
+        ``scene`` / ``lights``: template parameters; ``material``: material parameters;
+        ``camera``: ``azimuth``, ``elevation``, ``fov``, ``distance`` (multiple of the framing
+        distance); ``background``: sRGB triple.
+    frame_bounds : ((3,), (3,)), optional
+        Box that fixes the normalisation and the framing (default the assets' bounds), so that
+        several scenes (a comparison's panels) share the camera exactly.
+    ground_z : float, optional
+        Ground height in the caller's units (default the lowest asset vertex).
+    """
+
+    def __init__(self, assets, *, scene="studio", material="cloth", resolution=(512, 512), spp=64,
+                 elevation=25.0, fov=35.0, variant=None, overrides=None, frame_bounds=None,
+                 ground_z=None):
+        self.assets = list(assets)
+        if not self.assets:
+            raise RenderError("a look-dev scene needs at least one mesh; got none")
+        checked = [check_mesh_arrays(a.vertices, a.faces) for a in self.assets]
+        ov = check_overrides(overrides)
+        self.overrides = ov
+        self.scene_path = resolve_scene(scene)
+        self.material_path = resolve_material(material)
+        try:
+            self.width, self.height = (int(r) for r in resolution)
+        except (TypeError, ValueError):
+            raise RenderError(f"resolution must be (width, height); got {resolution!r}") from None
+        if self.width < 1 or self.height < 1 or int(spp) < 1:
+            raise RenderError(f"resolution and spp must be positive; got {resolution!r}, {spp!r}")
+        self.spp = int(spp)
+        cam = ov["camera"]
+        self.elevation = float(cam.get("elevation", elevation))
+        self.fov = float(cam.get("fov", fov))
+        self.azimuth = float(cam.get("azimuth", -60.0))
+        self.distance = float(cam.get("distance", 1.0))
+        if not self.distance > 0:
+            raise RenderError(f"camera distance must be > 0 (a multiple of the framing distance); "
+                              f"got {self.distance}")
+        if frame_bounds is None:
+            lo = np.min([v.min(axis=0) for v, _ in checked], axis=0)
+            hi = np.max([v.max(axis=0) for v, _ in checked], axis=0)
+        else:
+            lo, hi = (np.asarray(b, float) for b in frame_bounds)
+        self.centre, self.scale = normalization(lo, hi)
+        frame_camera(*self._bounds(), fov=self.fov)  # fail early on a bad fov
+        low = min(float(v[:, 2].min()) for v, _ in checked) if ground_z is None else float(ground_z)
+        self.ground_z = (low - self.centre[2]) * self.scale - 1e-3
+
+        self.scene_defaults = template_defaults(self.scene_path)
+        params = dict(ov["scene"])
+        params.update(ov["lights"])
+        for name in params:
+            if name in MANAGED_PARAMS:
+                raise RenderError(f"scene parameter {name!r} is set by foldgen (from resolution, spp, "
+                                  f"fov and the asset's bounds); set those instead")
+        bg = ov["background"]
+        if bg is None:
+            bg = params.get("background", self.scene_defaults.get("background", "1, 1, 1"))
+        self.background = _parse_rgb("background", bg)
+        managed = dict(width=self.width, height=self.height, spp=self.spp,
+                       sampler=_sampler_for(self.spp), fov=self.fov, ground_z=self.ground_z)
+        # Mitsuba refuses a parameter its file never uses, so pass only the declared ones.
+        params.update({k: v for k, v in managed.items() if k in self.scene_defaults})
+        self._scene_params = params
+        with variant_scope(pick_variant(variant)) as name:
+            self.variant = name
+            self._build(checked)
+
+    def _bounds(self):
+        return np.full(3, -1.0) / math.sqrt(3.0), np.full(3, 1.0) / math.sqrt(3.0)
+
+    def _build(self, checked):
+        import mitsuba as mi
+
+        rig = load_template(self.scene_path, self._scene_params)
+        if not isinstance(rig, mi.Scene):
+            raise RenderError(f"{self.scene_path} is not a scene (its root element must be <scene>)")
+        material = load_template(self.material_path, self.overrides["material"])
+        if not isinstance(material, mi.BSDF):
+            raise RenderError(f"{self.material_path} is not a material (its root element must be <bsdf>)")
+        sensors = rig.sensors()
+        if len(sensors) != 1:
+            raise RenderError(f"{self.scene_path} must define exactly one sensor; it has {len(sensors)}")
+        parts = {"type": "scene", "integrator": rig.integrator(), "sensor": sensors[0]}
+        rig_ids = []
+        for k, shape in enumerate(rig.shapes()):
+            key = shape.id() or f"_shape{k}"
+            parts[key] = shape
+            rig_ids.append(key)
+        environments = [e for e in rig.emitters() if e.is_environment()]
+        for k, emitter in enumerate(environments):
+            key = emitter.id() or f"_emitter{k}"
+            parts[key] = emitter
+            rig_ids.append(key)
+        self.asset_ids = []
+        self._masks_meshes = []
+        for k, (asset, (v, f)) in enumerate(zip(self.assets, checked)):
+            key = asset.name if asset.name not in parts else f"{asset.name}{k}"
+            nv = (v - self.centre) * self.scale
+            bsdf = material
+            if asset.normal_map is not None:
+                if asset.uv is None:
+                    raise RenderError(f"asset {asset.name!r} has a normal map but no UVs")
+                bsdf = mi.load_dict({"type": "normalmap", "bsdf": material,
+                                     "normalmap": normal_map_texture(asset.normal_map)})
+            parts[key] = to_mitsuba_mesh(nv, f, normals=asset.normals, uv=asset.uv, name=key,
+                                         bsdf=bsdf)
+            self.asset_ids.append(key)
+            self._masks_meshes.append((nv, f))
+        self._scene = mi.load_dict(parts)
+        for emitter in environments:
+            emitter.set_scene(self._scene)  # bounds of the new scene, not of the bare rig
+        self._params = mi.traverse(self._scene)
+        self._rig_transforms = {}
+        for key in rig_ids:
+            name = f"{key}.to_world"
+            if name in self._params.keys():
+                self._rig_transforms[name] = _matrix(self._params[name])
+        self._mask_scene = None
+
+    def pose(self, azimuth=None, elevation=None):
+        """The camera pose (:class:`~foldgen.render.preview.CameraPose`) for a view."""
+        az = self.azimuth if azimuth is None else float(azimuth)
+        el = self.elevation if elevation is None else float(elevation)
+        pose = frame_camera(*self._bounds(), elevation=el, azimuth=az, fov=self.fov)
+        if self.distance != 1.0:
+            target = np.asarray(pose.target)
+            origin = target + self.distance * (np.asarray(pose.origin) - target)
+            pose = type(pose)(tuple(origin.tolist()), pose.target, pose.up, pose.fov,
+                              pose.near_clip * self.distance, pose.far_clip * self.distance)
+        return pose
+
+    def _set_view(self, azimuth, elevation):
+        import mitsuba as mi
+
+        az = self.azimuth if azimuth is None else float(azimuth)
+        pose = self.pose(az, elevation)
+        self._params["sensor.to_world"] = mi.ScalarTransform4f().look_at(
+            origin=pose.origin, target=pose.target, up=pose.up)
+        turn = _rot_z(az - RIG_AZIMUTH)
+        for name, base in self._rig_transforms.items():
+            self._params[name] = mi.Transform4f((turn @ base).tolist())
+        self._params.update()
+        return pose
+
+    def render_linear(self, azimuth=None, elevation=None, seed=0):
+        """(height, width, 4) float32: linear RGB (premultiplied) and alpha."""
+        import mitsuba as mi
+
+        with variant_scope(self.variant):
+            self._set_view(azimuth, elevation)
+            image = mi.render(self._scene, spp=self.spp, seed=int(seed))
+            return np.array(image, dtype=np.float32)
+
+    def render_srgb(self, azimuth=None, elevation=None, seed=0):
+        """(height, width, 3) uint8 sRGB, composited over the background."""
+        return composite_srgb(self.render_linear(azimuth, elevation, seed), self.background)
+
+    def asset_mask(self, azimuth=None, elevation=None):
+        """(height, width) bool: pixels whose centre ray hits an asset (rig props ignored)."""
+        import drjit as dr
+        import mitsuba as mi
+
+        with variant_scope(self.variant):
+            if self._mask_scene is None:
+                parts = {"type": "scene"}
+                for k, (v, f) in enumerate(self._masks_meshes):
+                    parts[f"m{k}"] = to_mitsuba_mesh(v, f, name=f"m{k}")
+                self._mask_scene = mi.load_dict(parts)
+            self._set_view(azimuth, elevation)
+            sensor = self._scene.sensors()[0]
+            w, h = self.width, self.height
+            jj, ii = np.meshgrid(np.arange(h), np.arange(w), indexing="ij")
+            pos = mi.Point2f(((ii.ravel() + 0.5) / w).astype(np.float32),
+                             ((jj.ravel() + 0.5) / h).astype(np.float32))
+            zero = dr.zeros(mi.Float, w * h)
+            ray, _ = sensor.sample_ray(zero, zero, pos, mi.Point2f(0.5, 0.5))
+            hit = self._mask_scene.ray_intersect_preliminary(ray).is_valid()
+            return np.array(hit, dtype=bool).reshape(h, w)
+
+
+def _matrix(transform):
+    m = np.array(transform.matrix, dtype=np.float64)
+    return m.reshape(4, 4)
+
+
+def _parse_rgb(name, value):
+    if isinstance(value, str):
+        parts = [p for p in value.replace(",", " ").split() if p]
+    else:
+        parts = list(np.atleast_1d(value))
+    try:
+        rgb = np.array([float(p) for p in parts], dtype=np.float64)
+    except (TypeError, ValueError):
+        raise RenderError(f"{name} must be three sRGB values in [0, 1]; got {value!r}") from None
+    if rgb.shape == (1,):
+        rgb = np.repeat(rgb, 3)
+    if rgb.shape != (3,) or not np.all((rgb >= 0) & (rgb <= 1)):
+        raise RenderError(f"{name} must be three sRGB values in [0, 1]; got {value!r}")
+    return rgb
+
+
+def normal_map_texture(normal_map):
+    """Mitsuba bitmap dict for a normal map of unit vectors (H, W, 3), row 0 at v = 0.
+
+    Mitsuba's bitmap puts v = 0 at its data's first row, which is the bake's array order, so no
+    flip; values are stored as ``(n + 1) / 2``, raw (no sRGB decoding), as ``normalmap`` expects.
+    """
+    import mitsuba as mi
+
+    nm = np.asarray(normal_map, dtype=np.float32)
+    if nm.ndim != 3 or nm.shape[2] != 3:
+        raise RenderError(f"normal map must have shape (H, W, 3); got {nm.shape}")
+    encoded = np.ascontiguousarray(0.5 * (nm + 1.0), dtype=np.float32)
+    return {"type": "bitmap", "data": mi.TensorXf(encoded), "raw": True,
+            "filter_type": "bilinear", "wrap_mode": "clamp"}
