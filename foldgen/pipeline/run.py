@@ -77,14 +77,18 @@ def run_variant(variant, out_root: Path, *, force: bool = False, progress: bool 
     recipe_root = folder.parent
     keys = cache.stage_keys(content_data(recipe))
     records, ran, reused, memory = {}, [], [], {}
-    for stage in cache.STAGE_ORDER:
-        record = None if force else cache.cached_stage(recipe_root, stage, keys[stage])
-        if record is None:
-            record = _run_stage(stage, variant, recipe_root, keys, memory, progress)
-            ran.append(stage)
-        else:
-            reused.append(stage)
-        records[stage] = record
+    try:
+        for stage in cache.STAGE_ORDER:
+            record = None if force else cache.cached_stage(recipe_root, stage, keys[stage])
+            if record is None:
+                record = _run_stage(stage, variant, recipe_root, keys, memory, progress)
+                ran.append(stage)
+            else:
+                reused.append(stage)
+            records[stage] = record
+    except BaseException:
+        _prune_empty(recipe_root)
+        raise
 
     with outputs.staged_folder(folder, replace=True) as tmp:
         for stage in cache.STAGE_ORDER:
@@ -94,6 +98,15 @@ def run_variant(variant, out_root: Path, *, force: bool = False, progress: bool 
         outputs.write_json(tmp / outputs.MANIFEST, manifest)
     return VariantResult(recipe.name, variant.id, folder, "done", variant.params,
                          manifest["metrics"], time.perf_counter() - start, ran, reused)
+
+
+def _prune_empty(folder: Path) -> None:
+    """Remove the empty folders a failed variant's staging left (never a file)."""
+    for path in sorted(Path(folder).rglob("*"), key=lambda p: len(p.parts), reverse=True):
+        if path.is_dir() and not any(path.iterdir()):
+            path.rmdir()
+    if Path(folder).is_dir() and not any(Path(folder).iterdir()):
+        Path(folder).rmdir()
 
 
 def _run_stage(stage, variant, recipe_root, keys, memory, progress) -> dict:
