@@ -210,6 +210,17 @@ def test_friction_removes_inward_normal_velocity_and_damps_tangential():
     np.testing.assert_allclose(v_default[0], [0.5, 1.0, 0.0])
 
 
+def test_mesh_collider_is_re_exported_and_shares_the_contact_logic():
+    from foldgen.solver import colliders, mesh_collider
+
+    assert MeshCollider is mesh_collider.MeshCollider
+    for cls in (Plane, Sphere, Box, Capsule, Torus, MeshCollider):
+        assert issubclass(cls, colliders.Collider)
+    # resolve comes from the base class, _contacts is the mesh collider's own (exact fallback).
+    assert MeshCollider.resolve is Plane.resolve is colliders.Collider.resolve
+    assert MeshCollider._contacts is not colliders.Collider._contacts
+
+
 def test_build_colliders_from_recipe_tables(tmp_path):
     ico = trimesh.creation.icosphere(subdivisions=2, radius=0.3)
     path = tmp_path / "ball.ply"
