@@ -45,16 +45,21 @@ def test_mesh_band_pass_across_folds(strip):
     assert _mesh_gain(v, f, np.cos(2 * np.pi * v[:, 0] / LAMBDA)) > 0.9
     for wl in (2 * LAMBDA, 1.5 * LAMBDA, LAMBDA / 1.5):
         assert _mesh_gain(v, f, np.cos(2 * np.pi * v[:, 0] / wl)) < 0.4, wl
-    # Along the ridges (y) the fold filter passes slow variation: a wave in y at 1/ν is not a
-    # fold across the direction, and the anisotropic band keeps its k_a = 0 part only weakly.
-    assert _mesh_gain(v, f, np.cos(2 * np.pi * v[:, 1] / LAMBDA)) < 0.15
+    # A wave at λ running along the ridges (y) is damped by the ridge term when Λ is large ...
+    assert _mesh_gain(v, f, np.cos(2 * np.pi * v[:, 1] / LAMBDA), regularity=0.2) < 0.15
+    # ... and mesh-scale variation along the ridges is damped whatever Λ (quartic band term).
+    h = LAMBDA / 10
+    zigzag = np.cos(2 * np.pi * v[:, 0] / LAMBDA) * np.cos(np.pi * v[:, 1] / h)
+    assert _mesh_gain(v, f, zigzag, regularity=0.001) < 0.05
 
 
 def test_mesh_regularity_smooths_along_ridges(strip):
     v, f = strip
-    u = np.cos(2 * np.pi * v[:, 0] / LAMBDA) * np.cos(2 * np.pi * v[:, 1] / 0.1)
+    # folds at λ whose phase drifts over 0.2 m along the ridges: kept with a small Λ, smoothed
+    # out with Λ = 0.6 (gain 1/(1 + (Λ/0.2)²) = 0.1 in theory)
+    u = np.cos(2 * np.pi * v[:, 0] / LAMBDA) * np.cos(2 * np.pi * v[:, 1] / 0.2)
     loose = _mesh_gain(v, f, u, regularity=0.005)
-    tight = _mesh_gain(v, f, u, regularity=0.2)
+    tight = _mesh_gain(v, f, u, regularity=0.6)
     assert loose > 0.8
     assert tight < 0.3 * loose
 

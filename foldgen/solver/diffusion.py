@@ -4,15 +4,20 @@ The paper evolves ∂u/∂t = u_xx g(u + ν² u_xx) (Deriche & Faugeras 1995) un
 its stationary signals are the harmonics of pulsation 1/ν (u + ν² u_xx = 0) and zero. This module
 uses the linear operator with the same stationary harmonics instead,
 
-    ∂u/∂t = −T (1 + ν² ∂_aa)² u − ν_r² (−∂_rr) u        (a: across the ridges, r: along them)
+    ∂u/∂t = −T (1 + ν² Δ)² u − ν_r² (−∂_rr) u        (r: along the ridges, across d)
 
 and takes one implicit step of it from u(0) = κ − κ0, i.e. the resolvent
 
-    (1 + T (1 − ν² k_a²)² + ν_r² k_r²) û* = û
+    (1 + T (1 − ν² |k|²)² + ν_r² k_r²) û* = û
 
-in Fourier terms: the harmonic k_a = 1/ν passes with gain 1, every other wavenumber is damped,
-the more the further it is from 1/ν (a band-pass of relative width ~1/√T); along the ridges
-the ν_r term is a low-pass that keeps ridges coherent over about Λ. Why linear: it is a fixed
+in Fourier terms: a harmonic of wavenumber 1/ν passes with gain 1 if it oscillates along the
+growth direction d (k_r = 0), every other wavenumber is damped, the more the further it is from
+1/ν (a band-pass of relative width ~1/√T); the ν_r term damps variation along the ridges and
+keeps them coherent over about Λ. The band itself is isotropic (Δ, not ∂_dd): a band along d
+only would pass any variation along the ridges, down to the mesh scale, and with a small Λ
+the tarp then crumpled into mesh-scale noise and never settled (measured: residual 0.7 after
+20,000 iterations); with the isotropic band a small Λ gives the paper's near-random pattern
+at λ (Fig. 7) and the mesh scale is always damped by the quartic term. Why linear: it is a fixed
 sparse SPD system (built on the base surface, so it never changes during a solve), solved by
 warm-started conjugate gradients in a few iterations, and its gain is known exactly, which the
 tests check; the nonlinear g of (4.7) only changes how fast the other bands die out, not which
@@ -22,8 +27,9 @@ against 240 ms for a warm-started Jacobi-preconditioned CG to rtol 1e-4.
 
 Mapping of the paper's parameters: ν = λ/2π across the ridges (the paper's rule), ν_r = Λ/2π
 along them (variations of the fold pattern along a ridge shorter than Λ are halved or more).
-Where the growth is isotropic (anisotropy 0, or no direction) the band-pass uses the full
-Laplacian (rings |k| = 1/ν pass: blisters, brain-like patterns) and there is no ridge term.
+Where the growth is isotropic (anisotropy 0, or no direction) there is no ridge term: the
+whole ring |k| = 1/ν passes (blisters, brain-like patterns); the ridge term is weighted by the
+anisotropy in between.
 """
 from __future__ import annotations
 
@@ -111,8 +117,7 @@ class BandPassFilter:
         q = np.einsum("ma,mb->mab", dirf, dirf)
 
         def band():
-            a = aniso_f[:, None, None]
-            return nu2[:, None, None] * (a * q + (1.0 - a) * tangent)
+            return nu2[:, None, None] * tangent
 
         def ridge():
             return (nur2 * aniso_f)[:, None, None] * (tangent - q)

@@ -195,6 +195,7 @@ class Geometry:
     kappa: np.ndarray        # (n,)
     compression: np.ndarray  # (n,) C_a
     energy: float            # membrane energy
+    weight_sum: np.ndarray = None  # (n,) Σ_j |cot weights| (numba backend only)
 
 
 class ForceModel:
@@ -245,7 +246,7 @@ class ForceModel:
         self.gravity = np.asarray(loads.gravity, dtype=np.float64) * loads.density
         self.load = np.asarray(loads.load, dtype=np.float64)
         self._buf = [np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n), np.zeros(n),
-                     np.zeros(n), np.zeros((n, 3)), np.zeros(n), np.zeros(n)]
+                     np.zeros(n), np.zeros((n, 3)), np.zeros(n), np.zeros(n), np.zeros(n)]
 
     def geometry(self, x):
         """Membrane force and current geometry at positions ``x`` (n,3).
@@ -256,11 +257,11 @@ class ForceModel:
         if self.backend == "numba":
             from foldgen.solver import kernels
 
-            fm, nrm, area, kappa, ca, lap, fa, fa0 = self._buf
+            fm, nrm, area, kappa, ca, lap, fa, fa0, wsum = self._buf
             energy = kernels.geometry_and_membrane(
                 x, r.faces, r.tri_shape_gradient, r.tri_rest_area, self.lam, self.mu,
-                r.vertex_boundary_neighbour, fm, nrm, area, kappa, ca, lap, fa, fa0)
-            return Geometry(fm, nrm, area, kappa, ca, float(energy))
+                r.vertex_boundary_neighbour, fm, nrm, area, kappa, ca, lap, fa, fa0, wsum)
+            return Geometry(fm, nrm, area, kappa, ca, float(energy), wsum)
         fm, energy = membrane_force(x, r.faces, r.tri_shape_gradient, r.tri_rest_area,
                                     self.lam, self.mu)
         kappa, nrm, area = mean_curvature(x, r.faces, r.vertex_boundary_neighbour)

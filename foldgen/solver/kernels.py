@@ -17,13 +17,15 @@ from numba import njit
 
 @njit(cache=True, fastmath=False)
 def geometry_and_membrane(x, faces, grad, a0, lam, mu, bnbr,
-                          fm, nrm, varea, kappa, ca, lap, fa, fa0):
+                          fm, nrm, varea, kappa, ca, lap, fa, fa0, wsum):
     """Membrane force, normals, areas, mean curvature and areal compression.
 
     Outputs are written into the given buffers: ``fm`` (n,3) unprojected membrane force
     −∂W/∂x, ``nrm`` (n,3) unit area-weighted normals, ``varea`` (n,) mixed Voronoi current area,
     ``kappa`` (n,) mean curvature along ``nrm``, ``ca`` (n,) areal compression; ``lap``, ``fa``
-    and ``fa0`` are scratch. Returns the membrane energy W.
+    and ``fa0`` are scratch; ``wsum`` (n,) gets Σ_j |w_ij|, the current cotangent weights'
+    magnitude (the normal stiffness of the curvature force, for the step size). Returns the
+    membrane energy W.
     """
     n = x.shape[0]
     m = faces.shape[0]
@@ -33,6 +35,7 @@ def geometry_and_membrane(x, faces, grad, a0, lam, mu, bnbr,
             nrm[i, c] = 0.0
             lap[i, c] = 0.0
         varea[i] = 0.0
+        wsum[i] = 0.0
         fa[i] = 0.0
         fa0[i] = 0.0
     energy = 0.0
@@ -107,6 +110,12 @@ def geometry_and_membrane(x, faces, grad, a0, lam, mu, bnbr,
                 lap[i1, c] += e12 - e01
                 lap[i2, c] += e20 - e12
                 lap[i0, c] += e01 - e20
+            a0w = 0.5 * abs(cot0)
+            a1w = 0.5 * abs(cot1)
+            a2w = 0.5 * abs(cot2)
+            wsum[i0] += a1w + a2w
+            wsum[i1] += a2w + a0w
+            wsum[i2] += a0w + a1w
             # Mixed Voronoi areas (Meyer et al. 2003): the cotangent sum is a Voronoi-area
             # integral, and a barycentric area would bias κ by the vertex valence.
             if cot0 < 0.0:

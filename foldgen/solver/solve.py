@@ -101,6 +101,7 @@ class _StageProblem:
         self.model = model
         self.free = solver.free
         self.inv_mass = _inv_mass(model)
+        self._membrane_diag = 1.0 / self.inv_mass
         self.force_scale = model.mu * model.rest.mean_rest_edge_length
         self._out = np.empty((len(self.free), 3))
         self.drive = None
@@ -114,6 +115,7 @@ class _StageProblem:
             s.kstar = s.filter.apply(geom.kappa - self.model.rest.vertex_kappa0)
             self.drive = self.model.fold_drive(s.kstar, geom.compression)
             s.filter_seconds += time.perf_counter() - t
+            self._update_mass(geom)
         if self.drive is None:
             self.drive = self.model.fold_drive(s.kstar, geom.compression)
         f = self.model.total(geom, s.kstar, self.drive, out=self._out)
@@ -125,6 +127,16 @@ class _StageProblem:
         if s.constraints is not None:
             f = s.constraints.project_velocity(f)
         return f
+
+    def _update_mass(self, geom):
+        """Per-vertex masses from the current state (paper §4.6: per-vertex rates): distorted
+        triangles stiffen the curvature force (larger cotangents) and stretched ones the
+        membrane; with rest masses only, fold defects crumpled locally (design.md trap 2)."""
+        if geom.weight_sum is None:
+            return
+        stretch = np.maximum(1.0, 1.5 * (1.0 - geom.compression) - 0.5)
+        diag = self._membrane_diag * stretch + 0.5 * self.model.curv_coef * geom.weight_sum
+        np.divide(1.0, np.maximum(diag, self._membrane_diag), out=self.inv_mass)
 
     def after_step(self, x, v):
         s = self.solver
