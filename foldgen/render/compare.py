@@ -1,0 +1,275 @@
+"""Comparison sheet: base | folded high-res | LOD + normal map | LOD displaced, one camera.
+
+All panels share one normalisation (the folded surface's bounds), one ground height, the
+same scene, material, camera and seed, so differences between panels are the geometry's and
+the maps' alone. The LOD's MikkTSpace normal map is re-expressed in Mitsuba's frame
+(:mod:`foldgen.render.normalmap`); the displaced panel tessellates the LOD and moves each new
+vertex along its interpolated normal by the displacement map (Mitsuba has no displacement
+shader).
+
+The image-difference figures compare renders "at a distance" (camera ``distance`` times
+further away, same resolution, so the asset covers fewer pixels, as in a game or a wide shot):
+the RMS difference of sRGB values in [0, 1] over the pixels that either render's asset covers,
+between the high-res surface and, in turn, the LOD with its normal map, the bare LOD (no map)
+and the displaced LOD.
+"""
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from foldgen.errors import MeshError, RenderError
+from foldgen.render.mesh import check_mesh_arrays
+from foldgen.render.normalmap import load_normal_map, mikk_to_mitsuba
+from foldgen.render.preview import atomic_save_png, contact_sheet
+from foldgen.render.scenes import Asset, LookdevScene
+from foldgen.surface.topology import vertex_normals
+
+PANEL_LABELS = ("base surface", "folded high-res", "LOD + normal map", "LOD displaced (tessellated)")
+LOD_KEYS = ("vertices", "faces", "uv", "tangents")
+
+
+def welded_normals(vertices, faces):
+    """Vertex normals of a mesh split at UV seams, computed as if welded by position.
+
+    A split LOD has several vertices per position; their normals must agree or seams show.
+    Returns (k, 3) float64 unit normals (per split vertex).
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    _, first, inverse = np.unique(v, axis=0, return_index=True, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    welded = vertex_normals(v[first], inverse[f])
+    return welded[inverse]
+
+
+def barycentric_grid(level):
+    """Barycentric points and sub-triangles splitting a triangle into ``level²`` ones.
+
+    Returns
+    -------
+    bary : ((L+1)(L+2)/2, 3) float64
+    tris : (L², 3) int64
+        Counter-clockwise like the parent triangle.
+    """
+    L = int(level)
+    index = {}
+    pts = []
+    for i in range(L + 1):
+        for j in range(L + 1 - i):
+            index[i, j] = len(pts)
+            pts.append(((L - i - j) / L, i / L, j / L))
+    tris = []
+    for i in range(L):
+        for j in range(L - i):
+            tris.append((index[i, j], index[i + 1, j], index[i, j + 1]))
+            if i + j <= L - 2:
+                tris.append((index[i + 1, j], index[i + 1, j + 1], index[i, j + 1]))
+    return np.array(pts, dtype=np.float64), np.array(tris, dtype=np.int64)
+
+
+def displaced_lod(vertices, faces, uv, normals, displacement, level):
+    """Tessellate a LOD ``level²``-fold and move each new vertex along its normal.
+
+    Parameters
+    ----------
+    vertices : (k, 3) float
+    faces : (l, 3) int
+    uv : (k, 2) float
+    normals : (k, 3) float
+        Unit vertex normals, equal at coincident (seam) vertices.
+    displacement : callable
+        ``displacement(uv (p, 2)) -> (p,)`` signed distances, metres.
+    level : int
+        Subdivisions per edge.
+
+    Returns
+    -------
+    vertices : (q, 3) float64, faces : (l level², 3) int32
+        Welded by position, so seams do not crack where the two sides' displacements differ
+        (each position gets their mean).
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    bary, tris = barycentric_grid(max(1, int(level)))
+    corners = f[:, None, :]  # (l, 1, 3)
+    pos = np.einsum("pk,lkj->lpj", bary, v[f]).reshape(-1, 3)
+    nrm = np.einsum("pk,lkj->lpj", bary, np.asarray(normals, float)[f]).reshape(-1, 3)
+    nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
+    tex = np.einsum("pk,lkj->lpj", bary, np.asarray(uv, float)[f]).reshape(-1, 2)
+    del corners
+    d = np.asarray(displacement(tex), dtype=np.float64).reshape(-1)
+    moved = pos + d[:, None] * nrm
+    diag = float(np.linalg.norm(v.max(axis=0) - v.min(axis=0))) or 1.0
+    key = np.round(pos / (1e-7 * diag)).astype(np.int64)
+    _, inverse = np.unique(key, axis=0, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    count = np.bincount(inverse)
+    out = np.stack([np.bincount(inverse, weights=moved[:, a]) for a in range(3)], axis=1)
+    out /= count[:, None]
+    n_sub = len(bary)
+    new_faces = (np.arange(len(f))[:, None, None] * n_sub + tris[None]).reshape(-1, 3)
+    return out, inverse[new_faces].astype(np.int32)
+
+
+def image_difference(a, b, mask):
+    """RMS and mean absolute difference of two sRGB images (uint8) over ``mask``, in [0, 1]."""
+    x = np.asarray(a, dtype=np.float64) / 255.0
+    y = np.asarray(b, dtype=np.float64) / 255.0
+    m = np.asarray(mask, dtype=bool)
+    if not m.any():
+        raise RenderError("image difference over an empty mask: neither render shows the asset")
+    d = (x - y)[m]
+    return {"rms": float(np.sqrt(np.mean(d ** 2))), "mean_abs": float(np.mean(np.abs(d))),
+            "pixels": int(m.sum())}
+
+
+def _lod_arrays(lod):
+    missing = [k for k in LOD_KEYS if k not in lod]
+    if missing:
+        raise RenderError(f"lod needs keys {', '.join(LOD_KEYS)} plus a normal map "
+                          f"(normal_map_path or normal_map); missing {', '.join(missing)}")
+    v, f = check_mesh_arrays(lod["vertices"], lod["faces"])
+    uv = np.asarray(lod["uv"], dtype=np.float64)
+    tan = np.asarray(lod["tangents"], dtype=np.float64)
+    if uv.shape != (len(v), 2) or tan.shape != (len(v), 4):
+        raise MeshError(f"lod uv must be ({len(v)}, 2) and tangents ({len(v)}, 4); got "
+                        f"{uv.shape} and {tan.shape}")
+    normals = lod.get("normals")
+    normals = welded_normals(v, f) if normals is None else np.asarray(normals, dtype=np.float64)
+    return v, f, uv, tan, normals
+
+
+def _normal_map(lod):
+    if lod.get("normal_map") is not None:
+        return np.asarray(lod["normal_map"], dtype=np.float64)
+    path = lod.get("normal_map_path")
+    if path is None:
+        raise RenderError("lod needs normal_map_path (EXR or PNG) or a normal_map array")
+    return load_normal_map(path)
+
+
+def _displacement(lod):
+    """A callable uv -> displacement (metres), or None when the LOD has no displacement map."""
+    from foldgen.errors import FieldError
+    from foldgen.textures import load_texture, sample_texture, texture_from_array
+
+    if lod.get("displacement") is not None:
+        tex = texture_from_array(np.asarray(lod["displacement"], float), top_row_first=False)
+    elif lod.get("displacement_map_path") is not None:
+        try:
+            tex = load_texture(lod["displacement_map_path"])
+        except FieldError as exc:
+            raise RenderError(f"displacement map: {exc}") from None
+    else:
+        return None
+    return lambda uv: sample_texture(tex, uv, channel="r", wrap="clamp")
+
+
+def render_comparison(base, folded, lod, out_png, *, resolution=(384, 384), spp=32,
+                      scene="studio", material="cloth", elevation=25.0, fov=35.0, variant=None,
+                      overrides=None, tessellation=None, distance=3.0, difference_spp=None,
+                      seed=0, panels_dir=None):
+    """Render the four-panel comparison sheet and the image-difference figures.
+
+    Parameters
+    ----------
+    base, folded : ((n, 3) float, (m, 3) int)
+        The unfolded base surface and the folded high-res surface.
+    lod : dict
+        ``vertices (k,3)``, ``faces (l,3)``, ``uv (k,2)`` (OpenGL), ``tangents (k,4)``
+        (MikkTSpace) of the split LOD the maps were baked for; ``normal_map_path`` (EXR/PNG) or
+        ``normal_map`` (H,W,3 array, row 0 at v = 0); ``displacement_map_path`` or
+        ``displacement`` (H,W array); optional ``normals (k,3)`` (default: welded normals).
+    out_png : str or Path
+        The sheet.
+    resolution, spp, scene, material, elevation, fov, variant, overrides
+        As for :func:`~foldgen.render.turntable.render_turntable`.
+    tessellation : int, optional
+        Subdivisions per LOD edge for the displaced panel (default: enough to match the
+        high-res face count, at most 16).
+    distance : float
+        Camera distance factor of the difference renders.
+    difference_spp : int, optional
+        Samples per pixel of the difference renders (default ``max(spp, 64)``): the figures
+        should measure geometry and maps, not sampling noise.
+    seed : int
+    panels_dir : str or Path, optional
+        Where the single panels go (default ``<out_png stem>_panels/`` beside the sheet).
+
+    Returns
+    -------
+    dict
+        ``path`` (sheet), ``panels`` (list of str), ``labels``, ``variant``, ``seconds``,
+        ``tessellation``, ``difference``: ``{"distance": d, "spp": s, "metric": ...,
+        "lod_normal_map": {rms, mean_abs, pixels}, "lod_bare": {...}, "lod_displaced": {...} or
+        None, "noise_floor": {...}}``; ``noise_floor`` compares two renders of the high-res
+        surface that differ only in their sampler seed (the smallest difference to expect).
+    """
+    start = time.perf_counter()
+    bv, bf = check_mesh_arrays(*base)
+    hv, hf = check_mesh_arrays(*folded)
+    lv, lf, luv, ltan, lnrm = _lod_arrays(lod)
+    mikk = _normal_map(lod)
+    nm = mikk_to_mitsuba(mikk, lv, lf, luv, lnrm, ltan)
+    disp = _displacement(lod)
+    if tessellation is None:
+        tessellation = int(np.clip(math.ceil(math.sqrt(len(hf) / max(len(lf), 1))), 1, 16))
+    level = int(tessellation)
+    if level < 1:
+        raise RenderError(f"tessellation must be at least 1; got {tessellation!r}")
+    assets = {
+        "base": Asset(bv, bf),
+        "folded": Asset(hv, hf),
+        "lod_normal_map": Asset(lv, lf, normals=lnrm, uv=luv, normal_map=nm),
+        "lod_bare": Asset(lv, lf, normals=lnrm),
+    }
+    if disp is not None:
+        dv, df = displaced_lod(lv, lf, luv, lnrm, disp, level)
+        assets["lod_displaced"] = Asset(dv, df)
+    bounds = (hv.min(axis=0), hv.max(axis=0))
+    ground = min(float(a.vertices[:, 2].min()) for a in assets.values())
+    common = dict(scene=scene, material=material, resolution=resolution, spp=spp,
+                  elevation=elevation, fov=fov, variant=variant, overrides=overrides,
+                  frame_bounds=bounds, ground_z=ground)
+    scenes = {k: LookdevScene([a], **common) for k, a in assets.items()}
+
+    out = Path(out_png)
+    folder = Path(panels_dir) if panels_dir is not None else out.parent / f"{out.stem}_panels"
+    order = ["base", "folded", "lod_normal_map", "lod_displaced"]
+    panel_paths, labels = [], []
+    for key, label in zip(order, PANEL_LABELS):
+        if key not in scenes:
+            continue
+        pixels = scenes[key].render_srgb(seed=seed)
+        panel_paths.append(str(atomic_save_png(pixels, folder / f"{key}.png")))
+        labels.append(label)
+    sheet = contact_sheet(panel_paths, out, labels, columns=len(panel_paths))
+
+    far_spp = max(int(spp), 64) if difference_spp is None else int(difference_spp)
+    far = {}
+    for key in ("folded", "lod_normal_map", "lod_bare", "lod_displaced"):
+        if key in scenes:
+            sc = scenes[key]
+            sc.distance = float(distance)
+            sc.spp = far_spp
+            far[key] = (sc.render_srgb(seed=seed), sc.asset_mask())
+            atomic_save_png(far[key][0], folder / f"far_{key}.png")
+    hi_img, hi_mask = far["folded"]
+    diff = {"distance": float(distance), "spp": far_spp,
+            "metric": "RMS of sRGB [0,1] differences from the high-res render, over pixels "
+                      "covered by either asset, camera at distance x framing distance"}
+    for key in ("lod_normal_map", "lod_bare", "lod_displaced"):
+        if key in far:
+            img, mask = far[key]
+            diff[key] = image_difference(hi_img, img, hi_mask | mask)
+        else:
+            diff[key] = None
+    diff["noise_floor"] = image_difference(hi_img, scenes["folded"].render_srgb(seed=seed + 1),
+                                           hi_mask)
+    variant_used = scenes["folded"].variant
+    return {"path": str(sheet), "panels": panel_paths, "labels": labels, "variant": variant_used,
+            "seconds": time.perf_counter() - start, "tessellation": level, "difference": diff}

@@ -1,0 +1,154 @@
+"""Turntables: N views around the asset from one loaded look-dev scene, as PNGs and an animation.
+
+The scene is loaded once (:class:`~foldgen.render.scenes.LookdevScene`); each frame moves the
+camera to azimuth ``a_k = a_0 - k 360 / N`` and turns the scene's light rig with it, so frame k
+shows the asset turned by ``+k 360 / N`` degrees about the vertical axis (counter-clockwise seen
+from above) under unchanged lighting, as on a physical turntable. Every frame uses the same
+sampler seed, so the noise pattern stays put on screen instead of boiling.
+"""
+from __future__ import annotations
+
+import logging
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from foldgen.errors import RenderError
+from foldgen.render.preview import atomic_save_png
+from foldgen.render.scenes import Asset, LookdevScene
+
+log = logging.getLogger("foldgen.render")
+
+ANIMATION_FORMATS = ("webp", "gif")
+
+
+def orbit_azimuths(frames, start=-60.0):
+    """Camera azimuths (degrees) of an N-frame turntable: ``start - k 360 / N``."""
+    return [float(start) - 360.0 * k / int(frames) for k in range(int(frames))]
+
+
+def write_animation(frame_paths, out_path, *, frame_seconds=0.25):
+    """Write PNG frames as an animated WebP (lossless) or GIF, chosen by the file suffix.
+
+    Written to a temporary name and renamed into place. Returns the path.
+    """
+    from PIL import Image
+
+    out = Path(out_path)
+    fmt = out.suffix.lower().lstrip(".")
+    if fmt not in ANIMATION_FORMATS:
+        raise RenderError(f"animation must end in .webp or .gif; got {out.name!r}")
+    frames = []
+    for p in frame_paths:
+        with Image.open(p) as im:
+            frames.append(im.convert("RGB"))
+    if not frames:
+        raise RenderError("an animation needs at least one frame; got none")
+    tmp = out.with_name(f".{out.name}.tmp")
+    duration = int(round(1000 * frame_seconds))
+    if fmt == "webp":
+        frames[0].save(tmp, format="WEBP", save_all=True, append_images=frames[1:],
+                       duration=duration, loop=0, lossless=True, method=3)
+    else:
+        frames[0].save(tmp, format="GIF", save_all=True, append_images=frames[1:],
+                       duration=duration, loop=0, optimize=False)
+    tmp.replace(out)
+    return out
+
+
+def render_turntable(vertices, faces, out_dir, *, frames=8, resolution=(512, 512), spp=64,
+                     elevation=25.0, fov=35.0, scene="studio", material="cloth", variant=None,
+                     overrides=None, start_azimuth=None, animation="webp", seed=0,
+                     progress=True, normals=None):
+    """Render a turntable of a mesh into ``out_dir``.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+    out_dir : str or Path
+        Receives ``frame_000.png`` ... and ``turntable.webp`` (or ``.gif``); created.
+    frames : int
+        Number of views, evenly spaced over 360 degrees.
+    resolution : (width, height)
+    spp : int
+    elevation, fov : float
+        Degrees; the bounding sphere fills the frame's smaller side at distance 1.
+    scene, material : str or Path
+        Built-in names (:data:`~foldgen.render.scenes.SCENES`, :data:`~foldgen.render.scenes.
+        MATERIALS`) or XML files.
+    variant : str, sequence of str or None
+        Mitsuba variant or preference list; the one used is returned.
+    overrides : dict, optional
+        See :class:`~foldgen.render.scenes.LookdevScene`.
+    start_azimuth : float, optional
+        Azimuth of frame 0 (default ``overrides["camera"]["azimuth"]`` or -60).
+    animation : "webp", "gif" or None
+    seed : int
+        Sampler seed of every frame.
+    progress : bool
+        Draw a tqdm bar on stderr.
+    normals : (n, 3) float, optional
+
+    Returns
+    -------
+    dict
+        ``frames`` (list of str), ``animation`` (str or None), ``variant``, ``seconds`` (total),
+        ``load_seconds``, ``frame_seconds`` (list), ``azimuths``, ``coverage`` (fraction of
+        pixels whose centre ray hits the asset, per frame), ``scene``, ``material``,
+        ``resolution``, ``spp``, ``elevation``, ``fov``.
+    """
+    from tqdm import tqdm
+
+    start = time.perf_counter()
+    count = int(frames)
+    if count < 1:
+        raise RenderError(f"frames must be at least 1; got {frames!r}")
+    if animation not in (None, *ANIMATION_FORMATS):
+        raise RenderError(f"animation must be one of {ANIMATION_FORMATS} or None; got {animation!r}")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    lookdev = LookdevScene([Asset(vertices, faces, normals=normals)], scene=scene,
+                           material=material, resolution=resolution, spp=spp,
+                           elevation=elevation, fov=fov, variant=variant, overrides=overrides)
+    load_seconds = time.perf_counter() - start
+    az0 = lookdev.azimuth if start_azimuth is None else float(start_azimuth)
+    azimuths = orbit_azimuths(count, az0)
+    paths, seconds, coverage = [], [], []
+    bar = tqdm(total=count, desc=f"turntable ({lookdev.variant})", unit="frame",
+               disable=not progress, leave=False, file=sys.stderr)
+    try:
+        for k, az in enumerate(azimuths):
+            t = time.perf_counter()
+            pixels = lookdev.render_srgb(az, seed=seed)
+            paths.append(str(atomic_save_png(pixels, out / f"frame_{k:03d}.png")))
+            seconds.append(time.perf_counter() - t)
+            coverage.append(float(lookdev.asset_mask(az).mean()))
+            bar.update(1)
+    finally:
+        bar.close()
+    anim = None
+    if animation is not None:
+        anim = str(write_animation(paths, out / f"turntable.{animation}"))
+    total = time.perf_counter() - start
+    log.info("turntable: %d frames %dx%d at %d spp with %s in %.1f s", count, lookdev.width,
+             lookdev.height, lookdev.spp, lookdev.variant, total)
+    return {
+        "frames": paths, "animation": anim, "variant": lookdev.variant, "seconds": total,
+        "load_seconds": load_seconds, "frame_seconds": seconds, "azimuths": azimuths,
+        "coverage": coverage, "scene": str(scene), "material": str(material),
+        "resolution": [lookdev.width, lookdev.height], "spp": lookdev.spp,
+        "elevation": lookdev.elevation, "fov": lookdev.fov,
+    }
+
+
+def rotate_z(vertices, degrees, centre=None):
+    """Vertices turned by ``degrees`` about the vertical axis through ``centre`` (default the
+    bounding-box centre). Returns a new (n, 3) float64 array."""
+    v = np.asarray(vertices, dtype=np.float64)
+    c = 0.5 * (v.min(axis=0) + v.max(axis=0)) if centre is None else np.asarray(centre, float)
+    a = np.radians(degrees)
+    rot = np.array([[np.cos(a), -np.sin(a), 0.0], [np.sin(a), np.cos(a), 0.0], [0.0, 0.0, 1.0]])
+    return (v - c) @ rot.T + c
