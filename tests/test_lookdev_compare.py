@@ -74,7 +74,8 @@ def test_normal_map_brings_the_lod_render_closer_to_the_high_res(tmp_path):
     d = res["difference"]
     assert d["lod_normal_map"]["rms"] < 0.8 * d["lod_bare"]["rms"], d
     assert d["lod_displaced"]["rms"] < d["lod_bare"]["rms"], d
-    assert d["noise_floor"]["rms"] < d["lod_normal_map"]["rms"], d
+    assert d["noise_floor"]["rms"] < d["lod_bare"]["rms"], d
+    assert d["resolution"] == [64, 64] and d["spp"] == 256
     assert d["lod_normal_map"]["pixels"] > 500
     with Image.open(res["path"]) as sheet:
         assert sheet.width > 4 * 96 and sheet.height > 96

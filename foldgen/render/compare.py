@@ -7,11 +7,16 @@ the maps' alone. The LOD's MikkTSpace normal map is re-expressed in Mitsuba's fr
 vertex along its interpolated normal by the displacement map (Mitsuba has no displacement
 shader).
 
-The image-difference figures compare renders "at a distance" (camera ``distance`` times
-further away, same resolution, so the asset covers fewer pixels, as in a game or a wide shot):
-the RMS difference of sRGB values in [0, 1] over the pixels that either render's asset covers,
-between the high-res surface and, in turn, the LOD with its normal map, the bare LOD (no map)
-and the displaced LOD.
+The image-difference figures compare renders "at a distance": the panels' camera with the
+film ``distance`` times smaller in each direction, which is how the asset looks from
+``distance`` times further away through the same lens and sensor (up to the slight change of
+perspective), as in a game or a wide shot. They are rendered with many samples per pixel
+(``difference_spp``, default 256), since at a few tens of samples the sampling noise of the
+studio lights is as large as the differences being measured. The figure is the RMS difference
+of sRGB values in [0, 1] over the pixels that either render's asset covers, between the
+high-res surface and, in turn, the LOD with its normal map, the bare LOD (no map) and the
+displaced LOD; ``noise_floor`` is the same figure between two renders of the high-res surface
+that differ only in their sampler seed.
 """
 from __future__ import annotations
 
@@ -171,7 +176,7 @@ def _displacement(lod):
 
 def render_comparison(base, folded, lod, out_png, *, resolution=(384, 384), spp=32,
                       scene="studio", material="cloth", elevation=25.0, fov=35.0, variant=None,
-                      overrides=None, tessellation=None, distance=3.0, difference_spp=None,
+                      overrides=None, tessellation=None, distance=3.0, difference_spp=256,
                       seed=0, panels_dir=None):
     """Render the four-panel comparison sheet and the image-difference figures.
 
@@ -192,10 +197,9 @@ def render_comparison(base, folded, lod, out_png, *, resolution=(384, 384), spp=
         Subdivisions per LOD edge for the displaced panel (default: enough to match the
         high-res face count, at most 16).
     distance : float
-        Camera distance factor of the difference renders.
-    difference_spp : int, optional
-        Samples per pixel of the difference renders (default ``max(spp, 64)``): the figures
-        should measure geometry and maps, not sampling noise.
+        The difference renders' film is ``resolution / distance``.
+    difference_spp : int
+        Samples per pixel of the difference renders.
     seed : int
     panels_dir : str or Path, optional
         Where the single panels go (default ``<out_png stem>_panels/`` beside the sheet).
@@ -249,19 +253,24 @@ def render_comparison(base, folded, lod, out_png, *, resolution=(384, 384), spp=
         labels.append(label)
     sheet = contact_sheet(panel_paths, out, labels, columns=len(panel_paths))
 
-    far_spp = max(int(spp), 64) if difference_spp is None else int(difference_spp)
+    if not float(distance) >= 1.0:
+        raise RenderError(f"distance must be at least 1 (a film that many times smaller); got {distance!r}")
+    far_spp = int(difference_spp)
+    far_size = [max(8, int(round(n / float(distance)))) for n in (scenes["folded"].width,
+                                                                  scenes["folded"].height)]
     far = {}
     for key in ("folded", "lod_normal_map", "lod_bare", "lod_displaced"):
         if key in scenes:
             sc = scenes[key]
-            sc.distance = float(distance)
+            sc.set_resolution(*far_size)
             sc.spp = far_spp
             far[key] = (sc.render_srgb(seed=seed), sc.asset_mask())
             atomic_save_png(far[key][0], folder / f"far_{key}.png")
     hi_img, hi_mask = far["folded"]
     diff = {"distance": float(distance), "spp": far_spp,
+            "resolution": far_size,
             "metric": "RMS of sRGB [0,1] differences from the high-res render, over pixels "
-                      "covered by either asset, camera at distance x framing distance"}
+                      "covered by either asset, film resolution / distance"}
     for key in ("lod_normal_map", "lod_bare", "lod_displaced"):
         if key in far:
             img, mask = far[key]

@@ -347,6 +347,16 @@ class LookdevScene:
                 self._rig_transforms[name] = _matrix(self._params[name])
         self._mask_scene = None
 
+    def set_resolution(self, width, height):
+        """Change the film size without reloading the scene."""
+        w, h = int(width), int(height)
+        if w < 1 or h < 1:
+            raise RenderError(f"resolution must be positive; got {(width, height)!r}")
+        with variant_scope(self.variant):
+            self._params["sensor.film.size"] = [w, h]
+            self._params.update()
+        self.width, self.height = w, h
+
     def pose(self, azimuth=None, elevation=None):
         """The camera pose (:class:`~foldgen.render.preview.CameraPose`) for a view."""
         az = self.azimuth if azimuth is None else float(azimuth)
