@@ -62,7 +62,7 @@ def _check(value, stage, iteration, residual, what):
 
 
 def relax(problem, x0, *, tolerance, max_iterations, allow_unconverged=False, method="fire",
-          stage=1, filter_every=10, progress=None):
+          stage=1, filter_every=5, progress=None):
     """Move ``x0`` (n,3) until the residual is below ``tolerance``.
 
     Returns a :class:`RelaxOutcome`; raises SolverError on NaN/divergence, or when

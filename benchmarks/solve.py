@@ -1,0 +1,76 @@
+"""Fold solver benchmark: the paper's 1 m tarp (left/right edges pinned, ×1.5 growth along x)
+at ~10k, 50k and 200k vertices, λ = 8 edge lengths.
+
+    .venv/bin/python benchmarks/solve.py [--sizes 101 225 449] [--backend numba]
+
+Prints vertices, iterations, seconds (setup + relax), final residual and the wavelength error
+measured by foldgen.metrics. Figures for this machine are in docs/benchmarks.md.
+"""
+from __future__ import annotations
+
+import argparse
+import platform
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+from foldgen import metrics
+from foldgen.solver import SolverParams, solve
+from foldgen.solver.constraints import Constraints, ConstraintSpec
+from foldgen.surface.primitives import grid
+from foldgen.surface.topology import mesh_edges
+
+
+def tarp(cells, per_wavelength=8, factor=1.5):
+    surface = grid(edge_length=1.0 / cells, size=(1.0, 1.0))
+    v, f = np.asarray(surface.vertices), np.asarray(surface.faces)
+    edges, _ = mesh_edges(f)
+    e = v[edges[:, 1]] - v[edges[:, 0]]
+    length = np.linalg.norm(e, axis=1)
+    cos = e[:, 0] / length
+    rest = length * np.sqrt(1.0 + (factor**2 - 1.0) * cos**2)
+    pins = surface.vertex_groups["left"] | surface.vertex_groups["right"]
+    return v, f, rest, pins, per_wavelength / cells
+
+
+def cpu_model():
+    try:
+        out = subprocess.run(["lscpu"], capture_output=True, text=True).stdout
+        for line in out.splitlines():
+            if line.startswith("Model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[100, 224, 448],
+                    help="grid cells per side (vertices = (cells+1)^2)")
+    ap.add_argument("--backend", default="numba", choices=["numba", "numpy"])
+    args = ap.parse_args(argv)
+    print(f"# {cpu_model()}, python {platform.python_version()}, backend {args.backend}")
+    print(f"{'vertices':>9} {'lambda':>7} {'stages':>6} {'iterations':>10} {'seconds':>8} "
+          f"{'filter s':>8} {'residual':>9} {'lambda err':>10} {'area gain':>9}")
+    for cells in args.sizes:
+        v, f, rest, pins, lam = tarp(cells)
+        d = np.tile([1.0, 0.0, 0.0], (len(v), 1))
+        t = time.perf_counter()
+        res = solve(v, f, rest, vertex_direction=d, vertex_wavelength=lam,
+                    vertex_regularity=lam, vertex_side=0.0,
+                    params=SolverParams(backend=args.backend),
+                    constraints=Constraints(v, [ConstraintSpec("pin", pins)]), seed=0)
+        seconds = time.perf_counter() - t
+        x = res.vertex_position
+        measured = metrics.dominant_wavelength(v, f, x, direction=(1.0, 0.0, 0.0))
+        print(f"{len(v):>9} {lam:>7.4f} {res.stages:>6} {res.iterations:>10} {seconds:>8.1f} "
+              f"{res.timings['filter']:>8.1f} {res.residual:>9.2e} "
+              f"{measured / lam - 1:>+10.1%} {metrics.area_gain(v, x, f):>9.3f}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
