@@ -1,0 +1,15 @@
+"""Adaptive remeshing during the fold solve (paper §4.2, §4.6): arrays in, arrays out.
+
+See docs/remesh.md for the state, the operations, the sizing field and how the solver calls
+:func:`remesh_pass` between relaxation rounds.
+"""
+from foldgen.remesh.invariants import assert_invariants, check_invariants
+from foldgen.remesh.ops import (collapse_edges, face_quality, flip_edges, split_edges)
+from foldgen.remesh.params import RemeshParams
+from foldgen.remesh.remesh import edge_measure, remesh_pass
+from foldgen.remesh.sizing import sizing_field, vertex_growth_from_edges
+from foldgen.remesh.state import RemeshState, build_topology
+
+__all__ = ["RemeshParams", "RemeshState", "assert_invariants", "build_topology",
+           "check_invariants", "collapse_edges", "edge_measure", "face_quality", "flip_edges",
+           "remesh_pass", "sizing_field", "split_edges", "vertex_growth_from_edges"]
