@@ -104,6 +104,14 @@ def _worker_init(threads: int) -> None:
 def execute(jobs, *, workers=1, executor="local", scheduler=None, on_done=None):
     """Run jobs; call ``on_done(record)`` as each finishes; return records in job order."""
     records = {}
+
+    def collect(futures, completed):
+        for future in completed(futures):
+            rec = future.result()
+            records[futures[future]] = rec
+            if on_done:
+                on_done(rec)
+
     if executor == "dask":
         from distributed import Client, as_completed as dask_completed
 
@@ -114,25 +122,15 @@ def execute(jobs, *, workers=1, executor="local", scheduler=None, on_done=None):
         except OSError as exc:
             raise FoldgenError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from exc
         try:
-            futures = {client.submit(run_job, job, pure=False, key=f"foldgen-{job.variant_id}-{i}"): i
-                       for i, job in enumerate(jobs)}
-            for future in dask_completed(futures):
-                rec = future.result()
-                records[futures[future]] = rec
-                if on_done:
-                    on_done(rec)
+            collect({client.submit(run_job, job, pure=False, key=f"foldgen-{job.variant_id}-{i}"): i
+                     for i, job in enumerate(jobs)}, dask_completed)
         finally:
             client.close()
     elif executor == "local":
         threads = max(1, (os.cpu_count() or 1) // max(1, workers))
         with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"),
                                  initializer=_worker_init, initargs=(threads,)) as pool:
-            futures = {pool.submit(run_job, job): i for i, job in enumerate(jobs)}
-            for future in as_completed(futures):
-                rec = future.result()
-                records[futures[future]] = rec
-                if on_done:
-                    on_done(rec)
+            collect({pool.submit(run_job, job): i for i, job in enumerate(jobs)}, as_completed)
     else:
         raise FoldgenError(f"unknown executor {executor!r}; expected 'local' or 'dask'")
     return [records[i] for i in range(len(jobs))]

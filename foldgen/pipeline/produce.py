@@ -53,9 +53,7 @@ def solve_stage(variant, tmp: Path, upstream: dict, memory: dict, *, progress: b
 
     lam = float(np.median(expansion.vertex_wavelength))
     direction = _mean_direction(expansion.vertex_direction, expansion.vertex_anisotropy)
-    m = timer.run("metrics", fold_metrics.fold_metrics, surface.vertices, surface.faces, folded,
-                  expected_direction=direction, requested_wavelength=lam,
-                  edge_rest_length=edge_rest_length)
+    m = timer.run("metrics", _measure, surface, folded, direction, lam, edge_rest_length)
     m["requested_wavelength"] = lam
     m["residual"] = float(result.residual)
     m["iterations"] = int(result.iterations)
@@ -81,6 +79,36 @@ def solve_stage(variant, tmp: Path, upstream: dict, memory: dict, *, progress: b
         "timings": timer.seconds,
         "metrics": m,
     }
+
+
+def _is_planar(vertices, rtol=1e-6) -> bool:
+    centred = vertices - vertices.mean(axis=0)
+    sv = np.linalg.svd(centred, compute_uv=False)
+    return bool(sv[-1] <= rtol * max(sv[0], 1e-300))
+
+
+def _measure(surface, folded, direction, wavelength, edge_rest_length) -> dict:
+    """Fold metrics; a curved base is measured through its UVs.
+
+    A measurement that cannot be made (no UVs on a curved surface, a UV layout that folds over)
+    is recorded as such rather than failing a variant whose solve succeeded.
+    """
+    from foldgen import metrics as fold_metrics
+    from foldgen.errors import FoldgenError
+
+    uv = None if _is_planar(surface.vertices) else surface.corner_uv
+    try:
+        if uv is None and not _is_planar(surface.vertices):
+            raise FoldgenError("curved surface without UVs")
+        return fold_metrics.fold_metrics(surface.vertices, surface.faces, folded,
+                                         expected_direction=direction,
+                                         requested_wavelength=wavelength,
+                                         edge_rest_length=edge_rest_length, uv=uv)
+    except FoldgenError as exc:
+        log.warning("metrics: fold measurements skipped: %s", exc)
+        return {"area_gain": fold_metrics.area_gain(surface.vertices, folded, surface.faces),
+                "self_intersections": fold_metrics.self_intersections(folded, surface.faces),
+                "metrics_error": str(exc)}
 
 
 def _load_solved(upstream: dict, memory: dict) -> dict:

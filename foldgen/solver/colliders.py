@@ -395,7 +395,10 @@ def build_colliders(specs):
 
 
 def _load_mesh_collider(path, label, common):
-    import trimesh
+    # The surface loader welds the copies that OBJ/glTF loaders make at UV seams; without
+    # that a closed mesh with UVs looks open.
+    from foldgen.surface.io import load_mesh
+    from foldgen.surface.topology import boundary_edges
 
     if path is None:
         raise RecipeError(f"{label}: type 'mesh' needs `file` (path to a closed mesh), got none")
@@ -404,13 +407,11 @@ def _load_mesh_collider(path, label, common):
         raise RecipeError(f"{label}: `file` must be an absolute path here, got {path!r}")
     if not os.path.isfile(path):
         raise RecipeError(f"{label}: mesh file not found: {path}")
-    try:
-        mesh = trimesh.load(path, force="mesh", process=True)
-    except (ValueError, OSError, KeyError, IndexError) as exc:
-        raise MeshError(f"{label}: cannot read mesh {path}: {exc}") from exc
-    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+    mesh, _ = load_mesh(path, repair=True)
+    if mesh.n_faces == 0:
         raise MeshError(f"{label}: {path} holds no triangle mesh")
-    if not mesh.is_watertight:
-        raise MeshError(f"{label}: collider mesh {path} is not closed (watertight); expected a "
-                        f"closed triangle mesh with every edge shared by exactly two faces")
+    n_open = len(boundary_edges(mesh.faces))
+    if n_open:
+        raise MeshError(f"{label}: collider mesh {path} is not closed: {n_open} edges have one "
+                        f"face; expected a closed triangle mesh with every edge shared by two faces")
     return MeshCollider(mesh.vertices, mesh.faces, **common)
