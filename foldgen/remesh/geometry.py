@@ -171,7 +171,9 @@ def flip_evaluate(cand, faces, fm, uv, has_uv, x, edge_faces, edge_local, vf_ind
             continue
         bend_old = dot3(n0, n1) / (s0 * s1)
         bend_new = dot3(m0, m1) / (t0 * t1)
-        if bend_new < min(cos_normal, bend_old) - 1e-12:
+        # Flipping across a crease changes the shape (and the laid-flat diagonal departs from
+        # the chord): only nearly flat quads flip; creases get split instead.
+        if bend_new < cos_normal or bend_old < cos_normal:
             continue
         q_old = min(min(quality3(x, a, b, c), quality3(x, b, a, d)),
                     min(min_angle_nb(fm[0, f0, 0], fm[0, f0, 1], fm[0, f0, 2]),

@@ -163,8 +163,8 @@ def flip_candidates(state, edge_ids=None, *, normal_angle=20.0, face_metric=None
 
     Keys: ``edge`` (k,) canonical ids, ``gain`` (k,) rise of the pair's smallest angle (rest
     and 3D, radians), ``valid`` (k,) bool — convex in every rest metric, no seam, the new
-    diagonal absent, no new 3D fold-over, no bend sharper than ``normal_angle`` (unless it
-    was already) — plus the quad's corners and new lengths used by :func:`flip_edges`.
+    diagonal absent, no new 3D fold-over, the two faces' normals within ``normal_angle``
+    before and after — plus the quad's corners and new lengths used by :func:`flip_edges`.
     """
     topo = state.topology
     fm = state.face_metric() if face_metric is None else face_metric
@@ -200,7 +200,8 @@ def flip_candidates(state, edge_ids=None, *, normal_angle=20.0, face_metric=None
     bend_new = np.einsum("ij,ij->i", n_new0, n_new1)
     valid &= (np.einsum("ij,ij->i", n_new0, mean_old) > 0)
     valid &= (np.einsum("ij,ij->i", n_new1, mean_old) > 0)
-    valid &= bend_new >= np.minimum(np.cos(np.radians(normal_angle)), bend_old) - 1e-12
+    cos_normal = np.cos(np.radians(normal_angle))
+    valid &= (bend_new >= cos_normal) & (bend_old >= cos_normal)
     scale2 = l_ab[0] ** 2 + diag[0] ** 2
     valid &= (area0 > 1e-12 * scale2) & (area1 > 1e-12 * scale2)
     if state.corner_uv is not None:
@@ -227,7 +228,8 @@ def flip_edges(state, edge_ids=None, *, require_gain=True, normal_angle=20.0):
         False flips every valid candidate (still refusing non-convex quads, seams, existing
         diagonals and fold-overs).
     normal_angle : float
-        Degrees; a flip may not bend the surface more sharply than this (unless it already was).
+        Degrees; only quads whose two faces' normals are within this, before and after the
+        flip, are flipped (across a crease a flip changes the shape; splits handle creases).
 
     Returns
     -------

@@ -20,9 +20,12 @@ from foldgen.remesh.invariants import assert_invariants
 from foldgen.remesh.ops import (face_quality, flip_edges, split_edges, vertex_normals_of,
                                 collapse_edges)
 from foldgen.remesh.params import RemeshParams
+from foldgen.remesh.sizing import GRADING, grade_sizing
 from foldgen.remesh.state import RemeshState
 
 _SIZE, _GROWTH = "__remesh_size", "__remesh_growth"
+# Longest-edge propagation steps per split round.
+LEPP_STEPS = 8
 
 
 def edge_measure(state):
@@ -82,8 +85,31 @@ def _split_candidates(s, p, min_length):
                         vertex_locked=s.vertex_locked, corner_uv=s.corner_uv,
                         face_data=s.face_data, _topology=s.topology)
     want |= other
-    ids = np.flatnonzero(want)
-    return s, ids, np.maximum(ratio[ids], p.split_ratio)
+    ids = _longest_edge_paths(s.topology, L, np.flatnonzero(want))
+    return s, ids, L[ids]
+
+
+def _longest_edge_paths(topo, L, ids, steps=LEPP_STEPS):
+    """Replace each edge by the longest edge of its faces, repeatedly (Rivara's LEPP).
+
+    Splitting an edge that is not its triangles' longest makes thinner triangles each time;
+    bisecting along longest-edge paths keeps the smallest angle bounded (at least half of the
+    input's), so refinement needs no vertex smoothing to stay well shaped.
+    """
+    fe = topo.face_edges
+    for _ in range(steps):
+        best = ids.copy()
+        for side in (0, 1):
+            f = topo.edge_faces[ids, side]
+            ok = f >= 0
+            sides = fe[f[ok]]
+            longest = sides[np.arange(len(sides)), np.argmax(L[sides], axis=1)]
+            cur = best[ok]
+            best[ok] = np.where(L[longest] > L[cur] * (1 + 1e-9), longest, cur)
+        if np.array_equal(best, ids):
+            break
+        ids = best
+    return np.unique(ids)
 
 
 def remesh_pass(state, sizing, params=None, *, strict=None, vertex_growth=None):
@@ -94,6 +120,7 @@ def remesh_pass(state, sizing, params=None, *, strict=None, vertex_growth=None):
     state : RemeshState
     sizing : (n,) float
         Target edge length h per vertex (:func:`foldgen.remesh.sizing.sizing_field`);
+        graded first (lowered where it rises faster than sizing.GRADING per metre), then
         interpolated onto new vertices during the pass.
     params : RemeshParams, optional
     strict : bool, optional
@@ -125,6 +152,10 @@ def remesh_pass(state, sizing, params=None, *, strict=None, vertex_growth=None):
         growth = np.asarray(vertex_growth, np.float64)
         if growth.shape != (n,) or not (growth > 0).all():
             raise MeshError(f"remesh: vertex_growth must be ({n},) and > 0")
+    # Sizes that jump between neighbours leave fans of slivers at the jump: grade first
+    # (only ever lowers h, so a graded field such as sizing_field's is unchanged).
+    size = grade_sizing(size, state.vertex_position, state.faces, GRADING,
+                        edge_measure(state))
     min_length = p.min_length if p.min_length is not None else 0.25 * float(size.min())
     stats = dict(splits=0, collapses=0, flips=0, sliver_collapses=0, sliver_splits=0,
                  rounds=0, vertices_in=n, faces_in=state.n_faces)

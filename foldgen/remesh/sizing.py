@@ -48,6 +48,20 @@ def _grade(h, edges, length, slope, max_sweeps):
     return h
 
 
+def grade_sizing(vertex_size, vertex_position, faces, grading=GRADING, edge_length=None):
+    """Lower h where it rises faster than ``grading`` per metre along edges, (n,).
+
+    ``edge_length`` (E,) in canonical order replaces the 3D edge lengths as distances.
+    """
+    x = np.asarray(vertex_position, np.float64)
+    topo = build_topology(faces, len(x))
+    edges = topo.edges.astype(np.int64)
+    if edge_length is None:
+        edge_length = np.linalg.norm(x[edges[:, 0]] - x[edges[:, 1]], axis=1)
+    return _grade(np.array(vertex_size, np.float64, copy=True), edges,
+                  np.asarray(edge_length, np.float64), float(grading), 100)
+
+
 def vertex_growth_from_edges(edges, edge_growth, n_vertices):
     """Largest growth factor of the edges at each vertex, (n,) (1 for isolated vertices)."""
     g = np.ones(n_vertices)
