@@ -12,8 +12,8 @@
     <default name="sampler" value="independent"/>
     <default name="max_depth" value="4"/>
     <default name="fov" value="35"/>
-    <default name="environment" value="0.75, 0.75, 0.75"/>
-    <default name="key_radiance" value="2.2, 2.2, 2.2"/>
+    <default name="environment" value="0.6, 0.6, 0.6"/>
+    <default name="key_radiance" value="3.4, 3.4, 3.4"/>
     <default name="background" value="1, 1, 1"/>
 
     <integrator type="path">
@@ -42,11 +42,11 @@
         <rgb name="radiance" value="$environment"/>
     </emitter>
 
-    <!-- Broad key just left of and above the camera: 4 x 4 at distance 5. -->
+    <!-- Broad key 45 degrees left of the camera and 26 degrees up: 4 x 4 at distance 5. -->
     <shape type="rectangle" id="key">
         <transform name="to_world">
             <scale value="2"/>
-            <lookat origin="-1.9, -4.1, 2.2" target="0, 0, 0" up="0, 0, 1"/>
+            <lookat origin="-3.2, -3.3, 2.2" target="0, 0, 0" up="0, 0, 1"/>
         </transform>
         <emitter type="area">
             <rgb name="radiance" value="$key_radiance"/>

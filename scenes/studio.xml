@@ -23,6 +23,7 @@
     <default name="fov" value="35"/>
     <default name="ground_z" value="-1"/>
     <default name="ground_color" value="0.55, 0.55, 0.55"/>
+    <default name="ground_radius" value="30"/>
     <default name="environment" value="0.22, 0.23, 0.25"/>
     <default name="key_radiance" value="26, 24.5, 22.5"/>
     <default name="fill_radiance" value="2.6, 2.8, 3.1"/>
@@ -94,7 +95,7 @@
          part at the default elevation; it receives the key light's shadow. -->
     <shape type="disk" id="ground">
         <transform name="to_world">
-            <scale value="30"/>
+            <scale value="$ground_radius"/>
             <translate z="$ground_z"/>
         </transform>
         <bsdf type="diffuse">

@@ -97,5 +97,8 @@ def test_variant_preference_list_and_unknown_variant():
     assert sc.variant in ("llvm_ad_rgb", "scalar_rgb")
     sc = LookdevScene([Asset(*TORUS)], resolution=(8, 8), spp=1, variant="scalar_rgb")
     assert sc.variant == "scalar_rgb" and sc.render_srgb().shape == (8, 8, 3)
+    llvm = LookdevScene([Asset(*TORUS)], resolution=(8, 8), spp=1, variant="llvm_ad_rgb")
+    assert sc.asset_mask().any()
+    np.testing.assert_array_equal(sc.asset_mask(), llvm.asset_mask())
     with pytest.raises(RenderError, match="unknown Mitsuba variant 'gpu_rgb'"):
         LookdevScene([Asset(*TORUS)], resolution=(8, 8), spp=1, variant="gpu_rgb")

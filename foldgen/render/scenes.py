@@ -396,26 +396,60 @@ class LookdevScene:
         return composite_srgb(self.render_linear(azimuth, elevation, seed), self.background)
 
     def asset_mask(self, azimuth=None, elevation=None):
-        """(height, width) bool: pixels whose centre ray hits an asset (rig props ignored)."""
-        import drjit as dr
-        import mitsuba as mi
+        """(height, width) bool: pixels whose centre ray hits an asset (rig props ignored).
 
-        with variant_scope(self.variant):
-            if self._mask_scene is None:
+        Cast with a vectorised variant (the scene's, or llvm/cuda when the scene renders in
+        ``scalar_*``), from a perspective camera posed like the scene's (fov along the smaller
+        side, as in the built-in templates); a per-pixel loop only when no vectorised variant
+        loads.
+        """
+        pose = self.pose(azimuth, elevation)
+        w, h = self.width, self.height
+        variant = self.variant if not self.variant.startswith("scalar") else _vector_variant()
+        with variant_scope(variant or self.variant):
+            import drjit as dr
+            import mitsuba as mi
+
+            key = mi.variant()
+            if self._mask_scene is None or self._mask_scene[0] != key:
                 parts = {"type": "scene"}
                 for k, (v, f) in enumerate(self._masks_meshes):
                     parts[f"m{k}"] = to_mitsuba_mesh(v, f, name=f"m{k}")
-                self._mask_scene = mi.load_dict(parts)
-            self._set_view(azimuth, elevation)
-            sensor = self._scene.sensors()[0]
-            w, h = self.width, self.height
+                self._mask_scene = (key, mi.load_dict(parts))
+            scene = self._mask_scene[1]
+            sensor = mi.load_dict({
+                "type": "perspective", "fov": pose.fov, "fov_axis": "smaller",
+                "near_clip": pose.near_clip, "far_clip": pose.far_clip,
+                "to_world": mi.ScalarTransform4f().look_at(origin=pose.origin, target=pose.target,
+                                                           up=pose.up),
+                "film": {"type": "hdrfilm", "width": w, "height": h}})
             jj, ii = np.meshgrid(np.arange(h), np.arange(w), indexing="ij")
-            pos = mi.Point2f(((ii.ravel() + 0.5) / w).astype(np.float32),
-                             ((jj.ravel() + 0.5) / h).astype(np.float32))
+            px = ((ii.ravel() + 0.5) / w).astype(np.float32)
+            py = ((jj.ravel() + 0.5) / h).astype(np.float32)
+            if variant is None:  # scalar only: one ray at a time
+                hit = np.zeros(w * h, dtype=bool)
+                for k in range(w * h):
+                    ray, _ = sensor.sample_ray(0.0, 0.0, mi.Point2f(px[k], py[k]), mi.Point2f(0.5, 0.5))
+                    hit[k] = bool(scene.ray_intersect_preliminary(ray).is_valid())
+                return hit.reshape(h, w)
             zero = dr.zeros(mi.Float, w * h)
-            ray, _ = sensor.sample_ray(zero, zero, pos, mi.Point2f(0.5, 0.5))
-            hit = self._mask_scene.ray_intersect_preliminary(ray).is_valid()
+            ray, _ = sensor.sample_ray(zero, zero, mi.Point2f(px, py), mi.Point2f(0.5, 0.5))
+            hit = scene.ray_intersect_preliminary(ray).is_valid()
             return np.array(hit, dtype=bool).reshape(h, w)
+
+
+def _vector_variant():
+    """A loadable vectorised variant for ray casting, or None."""
+    from foldgen.render.variants import available_variants
+
+    for name in ("cuda_ad_rgb", "llvm_ad_rgb"):
+        if name in available_variants():
+            try:
+                with variant_scope(name):
+                    return name
+            except RenderError:
+                continue
+    return None
 
 
 def _matrix(transform):
