@@ -30,6 +30,15 @@ def solve_stage(variant, tmp: Path, upstream: dict, memory: dict, *, progress: b
     for line in report:
         log.info("surface: %s", line)
     expansion = timer.run("expansion", build_expansion, surface, data)
+    remesh_stats = None
+    remesh = data.get("remesh") or {}
+    if remesh.get("enabled", True):
+        from foldgen.pipeline.adapt import adapt_surface
+
+        refined, remesh_stats = timer.run("remesh", adapt_surface, surface, expansion, remesh)
+        if refined is not surface:
+            surface = refined
+            expansion = timer.run("expansion", build_expansion, surface, data)
     for line in getattr(expansion, "report", []):
         log.debug("expansion: %s", line)
     edges, _ = mesh_edges(surface.faces)
@@ -73,6 +82,7 @@ def solve_stage(variant, tmp: Path, upstream: dict, memory: dict, *, progress: b
                   height=height, fixed=fixed)
     return {
         "surface": {"vertices": surface.n_vertices, "faces": surface.n_faces, "report": report},
+        "remesh": remesh_stats,
         "solver": {"iterations": int(result.iterations), "residual": float(result.residual),
                    "stages": int(result.stages), "converged": bool(result.converged),
                    "timings": {k: round(float(v), 4) for k, v in result.timings.items()}},

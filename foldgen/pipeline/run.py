@@ -142,6 +142,7 @@ def _manifest(variant, keys, records, ran, reused) -> dict:
         "stages_run": ran,
         "stages_reused": reused,
         "surface": solve.get("surface"),
+        "remesh": solve.get("remesh"),
         "solver": solve.get("solver"),
         "bake": records["bake"].get("bake"),
         "render": records["render"].get("render"),
