@@ -76,7 +76,8 @@ def test_pass_on_flat_mesh_with_scaled_metric_keeps_rest_equal_to_s_times_3d(kin
     r = np.linalg.norm(x[:, :2], axis=1)
     # Fine near r = 0.4, coarser than the input elsewhere: splits, collapses, flips.
     h = max(scale, 1.0) * np.where(np.abs(r - 0.4) < 0.05, 0.02, 0.2)
-    out, st = remesh_pass(s, h, strict=True)
+    # Thresholds pinned so this case exercises all three operations whatever the defaults.
+    out, st = remesh_pass(s, h, RemeshParams(split_ratio=1.4), strict=True)
     assert st["splits"] > 0 and st["collapses"] > 0 and st["flips"] > 0
     np.testing.assert_allclose(out.edge_rest_length, scale * lengths_3d(out), rtol=1e-9)
     rest_q, real_q = quality_fractions(out)

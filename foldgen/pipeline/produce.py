@@ -161,7 +161,7 @@ def bake_stage(variant, tmp: Path, upstream: dict, memory: dict, *, progress: bo
 
 
 def render_stage(variant, tmp: Path, upstream: dict, memory: dict, *, progress: bool) -> dict:
-    """Previews: the expansion field over the rest surface, and the folded surface."""
+    """Previews, a turntable of the folded surface and the comparison sheet (with the bake)."""
     section = variant.recipe.data.get("render") or {}
     if not section.get("enabled", True):
         return {"render": None}
@@ -181,8 +181,78 @@ def render_stage(variant, tmp: Path, upstream: dict, memory: dict, *, progress: 
                   variant=mi_variant)
     timer.run("preview_folded", render_preview, solved["folded"], surface.faces,
               folder / "folded.png", resolution=(512, 512), spp=16, variant=mi_variant)
-    return {"render": {"previews": ["previews/expansion.png", "previews/folded.png"]},
-            "mitsuba_variant": mi_variant, "timings": timer.seconds}
+    info = {"previews": ["previews/expansion.png", "previews/folded.png"]}
+    look = dict(resolution=tuple(section.get("resolution", (512, 512))),
+                spp=int(section.get("spp", 64)), elevation=float(section.get("elevation", 25)),
+                fov=float(section.get("fov", 35)), scene=section.get("scene", "studio"),
+                material=section.get("material", "cloth"), variant=mi_variant)
+    metrics = {}
+    if int(section.get("turntable_frames", 8)) > 0:
+        from foldgen.render.turntable import render_turntable
+
+        turn = timer.run("turntable", render_turntable, solved["folded"], surface.faces,
+                         tmp / "renders" / "turntable",
+                         frames=int(section.get("turntable_frames", 8)), progress=progress,
+                         **look)
+        info["turntable"] = _relative(turn, tmp)
+    lod = _lod_for_compare(upstream, memory)
+    if section.get("compare", True) and lod is not None:
+        from foldgen.render.compare import render_comparison
+
+        comp = timer.run("compare", render_comparison, (surface.vertices, surface.faces),
+                         (solved["folded"], surface.faces), lod, tmp / "renders" / "compare.png",
+                         resolution=(384, 384), spp=max(32, look["spp"]),
+                         scene=look["scene"], material=look["material"],
+                         elevation=look["elevation"], fov=look["fov"], variant=mi_variant)
+        info["compare"] = _relative(comp, tmp)
+        diff = comp.get("difference") or {}
+        for key in ("lod_normal_map", "lod_bare", "lod_displaced", "noise_floor"):
+            if diff.get(key):
+                metrics[f"render_difference_{key}"] = diff[key]["rms"]
+    return {"render": info, "mitsuba_variant": mi_variant, "timings": timer.seconds,
+            "metrics": metrics}
+
+
+def _relative(value, root: Path):
+    """A render record with paths under ``root`` made relative (JSON-ready)."""
+    if isinstance(value, dict):
+        return {k: _relative(v, root) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_relative(v, root) for v in value]
+    if isinstance(value, Path) or (isinstance(value, str) and value.startswith(str(root))):
+        try:
+            return Path(value).relative_to(root).as_posix()
+        except ValueError:
+            return str(value)
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def _lod_for_compare(upstream: dict, memory: dict):
+    """The baked LOD's split arrays and map paths, from memory or from the bake folder."""
+    bake_dir = upstream["bake"]
+    result = memory.get("bake")
+    if result is not None:
+        return {"vertices": result.lod_vertices[result.split_vertex_index],
+                "faces": result.split_faces, "uv": result.split_uv,
+                "tangents": result.split_tangents,
+                "normals": result.lod_normals[result.split_vertex_index],
+                # The bake wrote into a staged folder since renamed to bake_dir.
+                "normal_map_path": bake_dir / "maps" / "normal.exr",
+                "displacement_map_path": bake_dir / "maps" / "displacement.exr"}
+    glb = bake_dir / "lod.glb"
+    if not glb.is_file():
+        return None
+    from foldgen.bake.fidelity import read_glb
+
+    mesh = read_glb(glb)
+    uv = mesh["TEXCOORD_0"].copy()
+    uv[:, 1] = 1.0 - uv[:, 1]          # glTF stores v from the top; the maps use OpenGL's
+    return {"vertices": mesh["POSITION"], "faces": mesh["indices"], "uv": uv,
+            "tangents": mesh["TANGENT"], "normals": mesh.get("NORMAL"),
+            "normal_map_path": bake_dir / "maps" / "normal.exr",
+            "displacement_map_path": bake_dir / "maps" / "displacement.exr"}
 
 
 STAGE_FUNCTIONS = {"solve": solve_stage, "bake": bake_stage, "render": render_stage}

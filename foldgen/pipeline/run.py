@@ -51,11 +51,27 @@ class VariantResult:
 
 
 def run_recipe(recipe, out_root: Path, *, force: bool = False, progress: bool = True):
-    """Run every variant of ``recipe`` (a foldgen.recipe.Recipe) in turn; return their results."""
+    """Run every variant of ``recipe`` (a foldgen.recipe.Recipe) in turn; return their results.
+
+    The recipe's review page (``<out>/<recipe>/index.html``) is rewritten at the end.
+    """
     from foldgen.recipe import expand_variants
 
-    return [run_variant(v, Path(out_root), force=force, progress=progress)
-            for v in expand_variants(recipe)]
+    results = [run_variant(v, Path(out_root), force=force, progress=progress)
+               for v in expand_variants(recipe)]
+    write_review(Path(out_root) / recipe.name)
+    return results
+
+
+def write_review(recipe_root: Path):
+    """(Re)write the review page of every finished variant under ``recipe_root``."""
+    from foldgen.render.review import write_review_page
+
+    if Path(recipe_root).is_dir():
+        page = write_review_page(recipe_root)
+        log.info("review page: %s", page)
+        return page
+    return None
 
 
 def variant_folder(variant, out_root: Path) -> Path:

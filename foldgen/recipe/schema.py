@@ -279,7 +279,7 @@ class Remesh(Table):
 
     enabled: bool = Field(True, description="remesh between stages")
     edges_per_wavelength: int = Field(8, ge=2, description="target edges per fold wavelength")
-    split_ratio: float = Field(1.4, gt=1, description="split edges longer than this × target")
+    split_ratio: float = Field(1.5, gt=1, description="split edges longer than this × target (above √2 so a checkerboard grid at the target keeps its diagonals)")
     collapse_ratio: float = Field(0.5, gt=0, lt=1, description="collapse edges shorter than "
                                                                "this × target")
     normal_angle: float = Field(20.0, gt=0, lt=180, description="degrees of normal change "

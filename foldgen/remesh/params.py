@@ -29,7 +29,7 @@ class RemeshParams:
 
     enabled: bool = True
     edges_per_wavelength: int = 8
-    split_ratio: float = 1.4
+    split_ratio: float = 1.5
     collapse_ratio: float = 0.5
     normal_angle: float = 20.0
     min_angle: float = 20.0
