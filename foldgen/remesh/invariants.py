@@ -23,13 +23,19 @@ MIN_REST_ANGLE = 1e-6
 MIN_RELATIVE_AREA = 1e-12
 
 
+# A fold-over turns a face back onto its neighbour (normals near opposite). The threshold sits
+# well past the right-angle creases of modelled input (a nut's edges are exactly 90°, and their
+# splits come out a rounding error either side of it), so only real fold-overs count.
+FOLD_OVER_COS = -0.5   # normals more than 120° apart
+
+
 def folded_edge_count(state):
-    """Interior edges whose two face normals are more than 90° apart."""
+    """Interior edges whose two face normals are more than 120° apart (fold-overs)."""
     topo = state.topology
     interior = topo.edge_count == 2
     normals, _ = face_normals(state.vertex_position, state.faces)
     f0, f1 = topo.edge_faces[interior, 0], topo.edge_faces[interior, 1]
-    return int(np.sum(np.einsum("ij,ij->i", normals[f0], normals[f1]) < 0))
+    return int(np.sum(np.einsum("ij,ij->i", normals[f0], normals[f1]) < FOLD_OVER_COS))
 
 
 def euler_and_loops(state):

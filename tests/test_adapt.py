@@ -1,0 +1,123 @@
+"""Refinement before the solve: fine only where folds will be, invariants on every recipe,
+and the solve's independence from the base resolution (paper §4.2, §4.3)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from foldgen import metrics
+from foldgen.pipeline.adapt import adapt_surface
+from foldgen.pipeline.stages import build_expansion, build_surface
+from foldgen.recipe import load_recipe
+from foldgen.remesh import check_invariants
+from foldgen.remesh.state import RemeshState, corner_angles, face_lengths_3d
+
+ROOT = Path(__file__).resolve().parent.parent
+RECIPES = sorted((ROOT / "recipes").glob("*.toml"))
+
+BAND_TARP = """
+name = "band-tarp"
+[surface]
+primitive = "grid"
+size = [1.0, 1.0]
+edge_length = {edge}
+[[expansion]]
+factor = 1.5
+magnitude = {{ type = "bands", axis = "u", period = 2.0, width = 0.3, offset = 0.35, softness = 0.02 }}
+[folds]
+wavelength = {lam}
+[[constraint]]
+select = {{ groups = ["left", "right"] }}
+[remesh]
+strict = true
+"""
+
+
+def _adapted(path, overrides=()):
+    recipe = load_recipe(path, list(overrides))
+    surface, _ = build_surface(recipe.data["surface"])
+    expansion = build_expansion(surface, recipe.data)
+    refined, stats = adapt_surface(surface, expansion, dict(recipe.data["remesh"], strict=True))
+    return surface, refined, stats
+
+
+def _min_angle_fraction(surface, degrees=20.0):
+    angles = corner_angles(face_lengths_3d(surface.vertices, surface.faces))
+    return float(np.mean(angles.min(axis=1) >= np.radians(degrees)))
+
+
+@pytest.mark.parametrize("path", RECIPES, ids=[p.stem for p in RECIPES])
+def test_every_recipe_refines_with_strict_invariants_and_good_triangles(path):
+    base, refined, stats = _adapted(path)
+    state = RemeshState(refined.vertices, refined.faces,
+                        np.linalg.norm(np.diff(refined.vertices[refined.edges], axis=1)[:, 0], axis=1))
+    assert check_invariants(state) == []
+    assert _min_angle_fraction(refined) >= 0.99
+    assert refined.n_faces >= base.n_faces * 0.9      # refinement, not a coarsening
+    # Groups that constraints select by name survive refinement.
+    assert set(refined.vertex_groups) == set(base.vertex_groups)
+    for name, mask in refined.vertex_groups.items():
+        assert mask.any() == base.vertex_groups[name].any()
+
+
+def test_refinement_stays_where_the_surface_grows(tmp_path):
+    path = tmp_path / "band.toml"
+    path.write_text(BAND_TARP.format(edge=0.1, lam=0.03))
+    base, refined, stats = _adapted(path)
+    x = refined.vertices[:, 0]
+    edges = refined.edges
+    length = np.linalg.norm(refined.vertices[edges[:, 1]] - refined.vertices[edges[:, 0]], axis=1)
+    mid = 0.5 * (x[edges[:, 0]] + x[edges[:, 1]])
+    inside = np.abs(mid) < 0.12
+    outside = np.abs(mid) > 0.35
+    h = 0.03 / 8
+    assert np.median(length[inside]) < 1.6 * h
+    assert np.median(length[outside]) > 10 * h          # the unexpanded sides stay coarse
+    uniform_vertices = (1.0 / h + 1) ** 2
+    # Grading (h rises by at most 0.5 per metre) widens the fine band; measured 0.60.
+    assert refined.n_vertices < 0.65 * uniform_vertices, (refined.n_vertices, uniform_vertices)
+
+
+@pytest.mark.slow
+def test_coarse_tarp_refined_for_small_wavelength_folds_at_that_wavelength(tmp_path):
+    from foldgen.pipeline.stages import build_constraints
+    from foldgen.solver.solve import solve
+
+    path = tmp_path / "band.toml"
+    path.write_text(BAND_TARP.format(edge=0.1, lam=0.03))
+    recipe = load_recipe(path)
+    _, refined, _ = _adapted(path)
+    expansion = build_expansion(refined, recipe.data)
+    edges = refined.edges
+    rest = np.linalg.norm(refined.vertices[edges[:, 1]] - refined.vertices[edges[:, 0]], axis=1)
+    result = solve(refined.vertices, refined.faces, rest * expansion.edge_growth,
+                   vertex_direction=expansion.vertex_direction,
+                   vertex_wavelength=expansion.vertex_wavelength,
+                   vertex_regularity=expansion.vertex_regularity,
+                   vertex_side=expansion.vertex_side, vertex_anisotropy=expansion.vertex_anisotropy,
+                   constraints=build_constraints(refined, recipe.data))
+    inside = np.abs(refined.vertices[:, 0]) < 0.15
+    heights = (result.vertex_position - refined.vertices)[:, 2]
+    assert np.ptp(heights[inside]) > 0.005               # it folded where it grew
+    lam = metrics.dominant_wavelength(refined.vertices, refined.faces, result.vertex_position,
+                                      direction=(1.0, 0.0), max_wavelength=0.2)
+    assert abs(lam / 0.03 - 1) < 0.10, lam
+
+
+@pytest.mark.slow
+def test_two_base_resolutions_give_the_same_folds(tmp_path):
+    from foldgen.pipeline import run_variant
+    from foldgen.recipe import expand_variants
+
+    figures = []
+    for edge in (0.0125, 0.0085):
+        recipe = load_recipe(ROOT / "recipes" / "tarp.toml",
+                             [f"surface.edge_length={edge}", "remesh.enabled=false",
+                              "bake.enabled=false", "render.enabled=false"])
+        res = run_variant(expand_variants(recipe)[0], tmp_path, progress=False)
+        figures.append((res.metrics["wavelength"], res.metrics["area_gain"]))
+    (l1, a1), (l2, a2) = figures
+    assert abs(l1 / l2 - 1) < 0.05, figures
+    assert abs(a1 / a2 - 1) < 0.02, figures
