@@ -230,6 +230,7 @@ class Constraints:
         self._plane_index = np.flatnonzero(sliding & (single_kind == 2))
         self._plane_normal = single_dir[self._plane_index].copy()
         self.rigid_groups = _rigid_components(rigid_masks, n, faces)
+        self._applied = None     # positions returned by the last apply() (rigid projection)
 
     # -- velocity-like quantities -------------------------------------------------------------
     def project_displacement(self, dx, positions=None):
@@ -239,9 +240,15 @@ class Constraints:
         ----------
         dx : (n, 3) float64
         positions : (n, 3) float64, optional
-            Current positions. When given, each rigid body's displacements are replaced by
-            their least-squares infinitesimal rigid motion ``v + w x (p - c)`` about the
-            body's current centroid; without it rigid bodies are left to :meth:`apply`.
+            Current positions. Each rigid body's displacements are replaced by their
+            least-squares infinitesimal rigid motion ``v + w x (p - c)`` about the body's
+            current centroid. Without it the positions returned by the last :meth:`apply`
+            are used (the relaxation projects forces and velocities right after applying
+            the constraints, and passes no positions); before any :meth:`apply` rigid bodies
+            are left to :meth:`apply`. Unprojected, a rigid band's internal forces never
+            vanish (its residual cannot fall) and its vertices gather velocity that the
+            snap in :meth:`apply` throws away: the sleeve with two bands diverged
+            (residual 1e5 after 1,026 iterations).
 
         Returns
         -------
@@ -252,6 +259,8 @@ class Constraints:
         out = np.array(dx, dtype=np.float64)
         if out.shape != (self.n_vertices, 3):
             raise ValueError(f"dx must be ({self.n_vertices}, 3), got {out.shape}")
+        if positions is None:
+            positions = self._applied
         if positions is not None and self.rigid_groups:
             pos = np.asarray(positions, dtype=np.float64)
             for body in self.rigid_groups:
@@ -306,6 +315,8 @@ class Constraints:
             p = out[self._plane_index]
             out[self._plane_index] = p - np.einsum("ij,ij->i", p - r, m)[:, None] * m
         out[self._fixed_index] = rest[self._fixed_index]
+        if self.rigid_groups:
+            self._applied = out.copy()
         return out
 
 
