@@ -46,29 +46,43 @@ def cpu_model():
     return platform.processor() or "unknown"
 
 
+def per_level(res):
+    """'vertices:iterations' per level, coarsest first, e.g. '12769:1502 50625:310'."""
+    out = {}
+    for h in res.history:
+        out[h.get("vertices", 0)] = out.get(h.get("vertices", 0), 0) + h["iterations"]
+    return " ".join(f"{n}:{it}" for n, it in sorted(out.items()))
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[100, 224, 448],
                     help="grid cells per side (vertices = (cells+1)^2)")
     ap.add_argument("--backend", default="numba", choices=["numba", "numpy"])
+    ap.add_argument("--multilevel", default="auto",
+                    help="SolverParams.multilevel: 'auto' or the number of coarse levels (0: off)")
+    ap.add_argument("--method", default="fire", choices=["fire", "explicit"])
     args = ap.parse_args(argv)
+    multilevel = args.multilevel if args.multilevel == "auto" else int(args.multilevel)
     print(f"# {cpu_model()}, python {platform.python_version()}, backend {args.backend}")
     print(f"{'vertices':>9} {'lambda':>7} {'stages':>6} {'iterations':>10} {'seconds':>8} "
-          f"{'filter s':>8} {'residual':>9} {'lambda err':>10} {'area gain':>9}")
+          f"{'filter s':>8} {'residual':>9} {'lambda err':>10} {'area gain':>9}  iterations per level")
     for cells in args.sizes:
         v, f, rest, pins, lam = tarp(cells)
         d = np.tile([1.0, 0.0, 0.0], (len(v), 1))
         t = time.perf_counter()
         res = solve(v, f, rest, vertex_direction=d, vertex_wavelength=lam,
                     vertex_regularity=lam, vertex_side=0.0,
-                    params=SolverParams(backend=args.backend),
+                    params=SolverParams(backend=args.backend, multilevel=multilevel,
+                                        method=args.method),
                     constraints=Constraints(v, [ConstraintSpec("pin", pins)]), seed=0)
         seconds = time.perf_counter() - t
         x = res.vertex_position
         measured = metrics.dominant_wavelength(v, f, x, direction=(1.0, 0.0, 0.0))
         print(f"{len(v):>9} {lam:>7.4f} {res.stages:>6} {res.iterations:>10} {seconds:>8.1f} "
               f"{res.timings['filter']:>8.1f} {res.residual:>9.2e} "
-              f"{measured / lam - 1:>+10.1%} {metrics.area_gain(v, x, f):>9.3f}", flush=True)
+              f"{measured / lam - 1:>+10.1%} {metrics.area_gain(v, x, f):>9.3f}  {per_level(res)}",
+              flush=True)
     return 0
 
 

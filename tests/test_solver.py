@@ -146,3 +146,43 @@ def test_solver_class_reuses_state_and_plasticity_moves_rest_lengths():
     # after the last stage l0 = ½ (l0_target_of_stage + l)
     assert np.abs(res.edge_rest_length - rest).max() > 1e-4
     assert np.abs(res.edge_rest_length - current).max() < np.abs(rest - current).max()
+
+
+def test_filter_wavelength_of_a_coarse_level_matches_the_fine_pass_band():
+    from foldgen.solver.solve import _filter_wavelength
+
+    lam = 0.08
+    np.testing.assert_allclose(_filter_wavelength(lam, 0.01, 0.01), lam, rtol=1e-12)
+    # 8 → 4 edges per λ: the coarse discrete Laplacian reads k² 19 % low at kh = π/2, so the
+    # coarse filter is tuned 8.7 % longer to pass the fine level's wavenumber
+    ratio = _filter_wavelength(lam, 0.01, 0.02) / lam
+    assert 1.08 < ratio < 1.095, ratio
+
+
+def test_multilevel_solve_starts_the_fine_mesh_from_the_coarse_equilibrium(monkeypatch):
+    import importlib
+
+    solve_module = importlib.import_module("foldgen.solver.solve")
+
+    v, f, rest, d, cons, pins = _small_tarp()
+    single = _solve(v, f, rest, d, cons, seed=3, multilevel=0)
+    monkeypatch.setattr(solve_module, "MIN_COARSE_VERTICES", 100)
+    solver = Solver(v, f, rest, vertex_direction=d, vertex_wavelength=0.1,
+                    vertex_regularity=0.1, vertex_side=0.0, constraints=cons, seed=3)
+    coarse, fine = solver.levels
+    assert len(fine.vertices) == len(v) and len(coarse.vertices) == 21 * 21
+    # the coarse problem: restricted pins, halves of the fine rest lengths added up
+    np.testing.assert_array_equal(~coarse.free, fine.coarsening.restrict(pins))
+    np.testing.assert_allclose(coarse.target_length,
+                               fine.coarsening.restrict_length(rest), rtol=1e-12)
+    res = solver.run()
+    assert res.converged and res.residual < 1e-3
+    assert [(h["level"], h["stage"]) for h in res.history] == [(1, 1), (1, 2), (0, 2)]
+    np.testing.assert_array_equal(res.vertex_position[pins], v[pins])
+    # started near equilibrium, the fine mesh needs fewer iterations than alone
+    assert res.history[-1]["iterations"] < single.iterations
+    again = Solver(v, f, rest, vertex_direction=d, vertex_wavelength=0.1,
+                   vertex_regularity=0.1, vertex_side=0.0, constraints=cons, seed=3).run()
+    np.testing.assert_array_equal(res.vertex_position, again.vertex_position)
+    with pytest.raises(SolverError, match="multilevel"):
+        SolverParams(multilevel=-1)

@@ -2,7 +2,10 @@
 
 Per stage: rest lengths for the stage → rest model → force model → relax to equilibrium
 (positions after each update → colliders → constraints) → plasticity. The fold filter is
-built once on the base surface. See docs/solver.md.
+built once per mesh on the base surface. Coarse-to-fine: when the mesh is a subdivision
+(hierarchy.py), every stage is solved on the coarsest level that keeps ~4 edges per λ, and each
+finer level starts from the coarser equilibrium, subdivided, and solves the last stage only.
+See docs/solver.md.
 """
 from __future__ import annotations
 
@@ -12,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from foldgen.errors import SolverError
+from foldgen.solver._threads import single_threaded_blas
 from foldgen.solver.diffusion import BandPassFilter
 from foldgen.solver.forces import ForceModel, Loads, vertex_side_bias
 from foldgen.solver.relax import relax
@@ -21,6 +25,11 @@ from foldgen.solver.staging import (apply_plasticity, edge_lengths, stage_count,
 
 # Intermediate stages only prepare the next one: they stop at this multiple of the tolerance.
 INTERMEDIATE_TOLERANCE_FACTOR = 10.0
+# A coarse level only gives the next one its start: its last stage stops at this multiple of
+# the tolerance (measured on the 50k tarp: 3 → 12,769:2,407 + 50,625:569 iterations, 13.6 s;
+# 1 → 12,769:4,113 + 50,625:336, 16.1 s; 10 stopped the coarse mesh before it had folded and
+# left the fine one 787 iterations on the 10k tarp instead of 281).
+COARSE_TOLERANCE_FACTOR = 3.0
 
 
 @dataclass(frozen=True)
@@ -39,6 +48,10 @@ class SolverParams:
     method: str = "fire"
     backend: str = "numba"
     side_bias: float = 0.02
+    # Coarse-to-fine (hierarchy.py): "auto" solves on every coarse level of a subdivided mesh
+    # that keeps >= MIN_EDGES_PER_WAVELENGTH edges per λ, an int caps the number of coarse
+    # levels (0: fine mesh only).
+    multilevel: object = "auto"
 
     def __post_init__(self):
         def bad(key, value, expected):
@@ -59,6 +72,10 @@ class SolverParams:
             bad("method", self.method, "'fire' or 'explicit'")
         if self.backend not in ("numba", "numpy"):
             bad("backend", self.backend, "'numba' or 'numpy'")
+        if self.multilevel != "auto" and not (isinstance(self.multilevel, (int, np.integer))
+                                              and not isinstance(self.multilevel, bool)
+                                              and self.multilevel >= 0):
+            bad("multilevel", self.multilevel, "'auto' or an int >= 0")
         if self.stages != "auto" and not (isinstance(self.stages, (int, np.integer))
                                           and not isinstance(self.stages, bool)
                                           and self.stages >= 1):
@@ -94,12 +111,12 @@ def _inv_mass(model):
 
 
 class _StageProblem:
-    """The relax.RestProblem of one stage."""
+    """The relax.RestProblem of one stage on one level."""
 
-    def __init__(self, solver, model):
-        self.solver = solver
+    def __init__(self, level, model):
+        self.solver = level
         self.model = model
-        self.free = solver.free
+        self.free = level.free
         self.inv_mass = _inv_mass(model)
         self._membrane_diag = 1.0 / self.inv_mass
         self.force_scale = model.mu * model.rest.mean_rest_edge_length
@@ -166,8 +183,91 @@ class _StageProblem:
         return np.ascontiguousarray(x, dtype=np.float64)
 
 
+class _RestrictedConstraints:
+    """Constraints of a fine mesh seen from a coarse level: positions and velocities are
+    prolonged (midpoints), constrained on the fine mesh and read back at the coarse vertices.
+    Used for constraint objects other than :class:`Constraints` (which are rebuilt)."""
+
+    def __init__(self, fine, coarsening, n_fine):
+        self.fine, self.coarsening, self.n_fine = fine, coarsening, n_fine
+        self.fixed_mask = coarsening.restrict(np.asarray(fine.fixed_mask, bool))
+
+    def project_velocity(self, v):
+        return np.asarray(self.fine.project_velocity(self.coarsening.prolong(v, self.n_fine)))[
+            self.coarsening.coarse_vertex]
+
+    def apply(self, x):
+        return np.asarray(self.fine.apply(self.coarsening.prolong(x, self.n_fine)))[
+            self.coarsening.coarse_vertex]
+
+
+def _coarse_constraints(constraints, coarsening, n_fine, coarse_vertices, coarse_faces):
+    if constraints is None:
+        return None
+    from dataclasses import replace
+
+    from foldgen.solver.constraints import Constraints
+
+    if type(constraints) is Constraints:
+        cv = coarsening.coarse_vertex
+        specs = [replace(s, vertex_mask=np.asarray(s.vertex_mask, bool)[cv])
+                 for s in constraints.specs]
+        return Constraints(coarse_vertices, specs, faces=coarse_faces)
+    return _RestrictedConstraints(constraints, coarsening, n_fine)
+
+
+def _filter_wavelength(wavelength, h_fine, h_coarse):
+    """λ for the fold filter of a coarse level, so that its pass band falls where the fine
+    level's does. The discrete Laplacian of spacing h sees a wave of wavenumber k as
+    (2/h)·sin(kh/2): the fine filter passes k_f with sin(k_f h_f/2) = h_f/2ν; the coarse one
+    passes the same k_f with ν_c = h_c / (2 sin(k_f h_c/2)). (At 4 edges per λ this is 8 %:
+    uncorrected, the coarse folds came out that much shorter than the fine mesh's.)"""
+    nu = wavelength / (2 * np.pi)
+    k = (2.0 / h_fine) * np.arcsin(np.minimum(h_fine / (2 * nu), 1.0))
+    arg = np.minimum(k * h_coarse / 2, 0.5 * np.pi)
+    return 2 * np.pi * h_coarse / (2 * np.sin(arg))
+
+
+class _Level:
+    """One mesh of the hierarchy with everything a stage on it needs."""
+
+    def __init__(self, vertices, faces, edge_rest_length, wavelength, filter_wavelength, bias,
+                 direction, regularity, anisotropy, constraints, colliders):
+        self.vertices = vertices
+        self.rest = RestModel(vertices, faces, edge_rest_length)
+        self.target_length = self.rest.edge_rest_length.copy()
+        self.base_length = edge_lengths(vertices, self.rest.edges)
+        if (self.base_length <= 0).any():
+            raise SolverError(f"{(self.base_length <= 0).sum()} edges of the base surface have "
+                              "zero length")
+        self.wavelength = wavelength
+        self.bias = bias
+        self.filter = BandPassFilter(vertices, self.rest.faces, direction, filter_wavelength,
+                                     regularity, anisotropy)
+        self.constraints = constraints
+        self.colliders = colliders
+        n = len(vertices)
+        fixed = (np.zeros(n, bool) if constraints is None
+                 else np.asarray(constraints.fixed_mask, bool))
+        self.free = ~fixed
+        self.kstar = None
+        self.filter_seconds = 0.0
+        self.coarsening = None      # from the next coarser level to this one
+
+
+# Coarse levels keep at least this many edges per wavelength (4: a fold is still sampled by
+# four edges; below, the coarse filter's pass band is near the mesh scale).
+MIN_EDGES_PER_WAVELENGTH = 3.9
+# ... and at least this many vertices (below, the fine solve alone is already fast).
+MIN_COARSE_VERTICES = 1500
+
+
 class Solver:
-    """Precomputed state of one fold solve (arguments as :func:`solve`)."""
+    """Precomputed state of one fold solve (arguments as :func:`solve`).
+
+    ``levels`` lists the meshes solved, coarsest first (one unless the mesh is a subdivision
+    and ``params.multilevel`` allows coarse levels; see hierarchy.py).
+    """
 
     def __init__(self, vertices, faces, edge_rest_length, *, vertex_direction,
                  vertex_wavelength, vertex_regularity, vertex_side, params=None,
@@ -177,67 +277,120 @@ class Solver:
         p = self.params
         self.vertices = np.array(vertices, dtype=np.float64, copy=True)
         n = len(self.vertices)
-        self.rest = RestModel(self.vertices, faces, edge_rest_length)
-        self.target_length = self.rest.edge_rest_length.copy()
-        self.base_length = edge_lengths(self.vertices, self.rest.edges)
-        if (self.base_length <= 0).any():
-            raise SolverError(f"{(self.base_length <= 0).sum()} edges of the base surface have "
-                              "zero length")
-        self.n_stages = stage_count(self.base_length, self.target_length, p.stages)
-        self.wavelength = np.broadcast_to(np.asarray(vertex_wavelength, np.float64), (n,)).copy()
+        wavelength = np.broadcast_to(np.asarray(vertex_wavelength, np.float64), (n,)).copy()
         side = np.broadcast_to(np.asarray(vertex_side, np.float64), (n,))
-        self.bias = vertex_side_bias(side, p.side_bias, seed)
+        bias = vertex_side_bias(side, p.side_bias, seed)
         self.loads = Loads.from_any(forces)
-        self.filter = BandPassFilter(self.vertices, self.rest.faces, vertex_direction,
-                                     self.wavelength, vertex_regularity, vertex_anisotropy)
-        self.constraints = constraints
-        self.colliders = colliders
-        fixed = (np.zeros(n, bool) if constraints is None
-                 else np.asarray(constraints.fixed_mask, bool))
-        self.free = ~fixed
-        self.kstar = None
-        self.filter_seconds = 0.0
+        direction = np.asarray(vertex_direction, dtype=np.float64).reshape(n, 3)
+        regularity = np.broadcast_to(np.asarray(vertex_regularity, np.float64), (n,))
+        anisotropy = (None if vertex_anisotropy is None else
+                      np.broadcast_to(np.asarray(vertex_anisotropy, np.float64), (n,)))
+        fine = _Level(self.vertices, faces, edge_rest_length, wavelength, wavelength, bias,
+                      direction, regularity, anisotropy, constraints, colliders)
+        self.levels = [fine]
+        self.n_stages = stage_count(fine.base_length, fine.target_length, p.stages)
+        self._build_coarse_levels(direction, regularity, anisotropy)
+        # Attributes of the fine level, as before the hierarchy existed.
+        self.rest, self.filter, self.constraints = fine.rest, fine.filter, fine.constraints
+        self.colliders, self.free, self.wavelength = colliders, fine.free, fine.wavelength
+        self.bias, self.base_length = fine.bias, fine.base_length
+        self.target_length = fine.target_length
         self.setup_seconds = time.perf_counter() - t0
 
-    def _model(self, rest):
+    def _build_coarse_levels(self, direction, regularity, anisotropy):
+        from foldgen.solver.hierarchy import unsubdivide
+
+        p = self.params
+        limit = 8 if p.multilevel == "auto" else int(p.multilevel)
+        if p.plasticity > 0:
+            # Plastic rest lengths evolve per stage on the mesh that carries them; a coarse
+            # level would have to hand the fine one its history: not done, fine mesh only.
+            limit = 0
+        fine = self.levels[0]
+        h_fine = np.sqrt(fine.filter.mass.sum() / len(fine.vertices))
+        while len(self.levels) <= limit:
+            top = self.levels[0]
+            n = len(top.vertices)
+            if n // 4 < MIN_COARSE_VERTICES:
+                break
+            c = unsubdivide(top.rest.faces, n, top.vertices)
+            if c is None:
+                break
+            cv = c.restrict(top.vertices)
+            h_c = np.sqrt(fine.filter.mass.sum() / len(cv))
+            wl = c.restrict(fine.wavelength if top is fine else top.wavelength)
+            if float(np.min(wl)) / h_c < MIN_EDGES_PER_WAVELENGTH:
+                break
+            cons = _coarse_constraints(top.constraints, c, n, cv, c.faces)
+            level = _Level(cv, c.faces, c.restrict_length(top.target_length), wl,
+                           _filter_wavelength(wl, h_fine, h_c), c.restrict(top.bias),
+                           c.restrict(direction), c.restrict(regularity),
+                           None if anisotropy is None else c.restrict(anisotropy),
+                           cons, top.colliders)
+            top.coarsening = c
+            self.levels.insert(0, level)
+            direction, regularity = c.restrict(direction), c.restrict(regularity)
+            anisotropy = None if anisotropy is None else c.restrict(anisotropy)
+
+    def _model(self, level, rest):
         p = self.params
         return ForceModel(rest, stretch_stiffness=p.stretch_stiffness,
                           incompressibility=p.incompressibility,
                           curvature_stiffness=p.curvature_stiffness, pressure=p.pressure,
-                          vertex_wavelength=self.wavelength, vertex_bias=self.bias,
+                          vertex_wavelength=level.wavelength, vertex_bias=level.bias,
                           loads=self.loads, backend=p.backend)
 
     def run(self, progress=None):
-        """Solve every stage; returns a :class:`SolveResult`."""
+        """Solve every stage (on the coarsest level; the finer ones start from the coarser
+        equilibrium, subdivided, and solve the last stage only); returns a SolveResult."""
+        with single_threaded_blas():
+            return self._run(progress)
+
+    def _run(self, progress):
         p = self.params
         t0 = time.perf_counter()
-        ratio = stage_ratio(self.base_length, self.target_length, self.n_stages)
-        rest_length = self.base_length.copy()
-        x = self.vertices.copy()
-        if self.constraints is not None:
-            x = np.ascontiguousarray(self.constraints.apply(x), dtype=np.float64)
         total_it, history, outcome = 0, [], None
-        for stage in range(1, self.n_stages + 1):
-            rest_length = rest_length * ratio
-            rest = self.rest.with_rest_lengths(rest_length)
-            problem = _StageProblem(self, self._model(rest))
-            last = stage == self.n_stages
-            tol = p.tolerance if last else p.tolerance * INTERMEDIATE_TOLERANCE_FACTOR
-            outcome = relax(problem, x, tolerance=tol,
-                            max_iterations=p.max_iterations,
-                            allow_unconverged=p.allow_unconverged, method=p.method,
-                            stage=stage, progress=progress)
-            x = outcome.positions
-            total_it += outcome.iterations
-            history.append({"stage": stage, "iterations": outcome.iterations,
-                            "residual": outcome.residual, "converged": outcome.converged,
-                            "seconds": outcome.seconds, "curve": outcome.history,
-                            "repaired_triangles": rest.n_repaired})
-            if p.plasticity > 0:
-                rest_length = apply_plasticity(rest_length, edge_lengths(x, self.rest.edges),
-                                               p.plasticity)
+        x, rest_length = None, None
+        for depth, level in enumerate(self.levels):
+            ratio = stage_ratio(level.base_length, level.target_length, self.n_stages)
+            if x is None:
+                first = 1
+                rest_length = level.base_length.copy()
+                x = level.vertices.copy()
+            else:
+                first = self.n_stages
+                rest_length = level.target_length / ratio
+                x = self.levels[depth].coarsening.prolong(x, len(level.vertices))
+            if level.constraints is not None:
+                x = np.ascontiguousarray(level.constraints.apply(x), dtype=np.float64)
+            level.kstar = None
+            for stage in range(first, self.n_stages + 1):
+                rest_length = rest_length * ratio
+                rest = level.rest.with_rest_lengths(rest_length)
+                problem = _StageProblem(level, self._model(level, rest))
+                last = stage == self.n_stages
+                tol = p.tolerance if last else p.tolerance * INTERMEDIATE_TOLERANCE_FACTOR
+                if last and depth < len(self.levels) - 1:
+                    tol = p.tolerance * COARSE_TOLERANCE_FACTOR
+                outcome = relax(problem, x, tolerance=tol,
+                                max_iterations=p.max_iterations,
+                                allow_unconverged=p.allow_unconverged, method=p.method,
+                                stage=stage, progress=progress)
+                x = outcome.positions
+                total_it += outcome.iterations
+                history.append({"stage": stage, "level": len(self.levels) - 1 - depth,
+                                "vertices": len(level.vertices),
+                                "iterations": outcome.iterations,
+                                "residual": outcome.residual, "converged": outcome.converged,
+                                "seconds": outcome.seconds, "curve": outcome.history,
+                                "repaired_triangles": rest.n_repaired})
+                if p.plasticity > 0:
+                    rest_length = apply_plasticity(rest_length,
+                                                   edge_lengths(x, level.rest.edges),
+                                                   p.plasticity)
+        filter_seconds = sum(level.filter_seconds for level in self.levels)
         timings = {"setup": self.setup_seconds, "relax": time.perf_counter() - t0,
-                   "filter": self.filter_seconds}
+                   "filter": filter_seconds}
         timings["total"] = timings["setup"] + timings["relax"]
         return SolveResult(x, rest_length, total_it, outcome.residual, self.n_stages, timings,
                            history, all(h["converged"] for h in history))
