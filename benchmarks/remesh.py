@@ -8,7 +8,11 @@ Three cases on a 1 m × 1 m grid of about 100k triangles (rest metric = 3D metri
   its rest lengths set to the new 3D lengths (near-isometric, as at equilibrium) and its sizing
   refined for curvature by ``sizing_field``: curvature splits, collapses and flips.
 
-Run: ``.venv/bin/python benchmarks/remesh.py`` (add ``--repeat 3``).
+With ``--solve``, also the end-to-end solve of a tarp that grows ×1.5 in a central band
+(λ = 0.03 m): from a coarse 0.1 m grid refined by the pipeline where it grows, against a
+uniformly fine grid at the same fold resolution (λ/8) — vertices, seconds, measured λ.
+
+Run: ``.venv/bin/python benchmarks/remesh.py`` (add ``--repeat 3``, ``--solve``).
 """
 from __future__ import annotations
 
@@ -82,7 +86,60 @@ def run(repeat):
     return results
 
 
+BAND_TARP = """
+name = "band-tarp"
+[surface]
+primitive = "grid"
+size = [1.0, 1.0]
+edge_length = {edge}
+[[expansion]]
+factor = 1.5
+magnitude = {{ type = "bands", axis = "u", period = 2.0, width = 0.3, offset = 0.35, softness = 0.02 }}
+[folds]
+wavelength = 0.03
+[[constraint]]
+select = {{ groups = ["left", "right"] }}
+[remesh]
+enabled = {remesh}
+[bake]
+enabled = false
+[render]
+enabled = false
+"""
+
+
+def solve_comparison():
+    """Coarse start refined where it grows vs a uniformly fine mesh, solved end to end."""
+    import tempfile
+    from pathlib import Path
+
+    from foldgen.pipeline import run_variant
+    from foldgen.recipe import expand_variants, load_recipe
+
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for label, edge, remesh in (("coarse start, refined", 0.1, "true"),
+                                    ("uniformly fine", 0.03 / 8, "false")):
+            path = Path(tmp) / f"{remesh}.toml"
+            path.write_text(BAND_TARP.format(edge=edge, remesh=remesh))
+            variant = expand_variants(load_recipe(path))[0]
+            t0 = time.perf_counter()
+            res = run_variant(variant, Path(tmp) / "out", progress=False)
+            manifest = __import__("json").loads((res.folder / "manifest.json").read_text())
+            rows.append((label, manifest["surface"]["vertices"], time.perf_counter() - t0,
+                         manifest["solver"]["iterations"], res.metrics.get("wavelength")))
+    print(f"\n{'tarp (band growth, λ = 0.03 m)':<28} {'vertices':>9} {'seconds':>8} "
+          f"{'iterations':>10} {'λ measured':>11}")
+    for label, n, sec, it, lam in rows:
+        print(f"{label:<28} {n:>9} {sec:>8.1f} {it:>10} {lam if lam is None else round(lam, 4)!s:>11}")
+    return rows
+
+
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=1)
-    run(ap.parse_args().repeat)
+    ap.add_argument("--solve", action="store_true", help="also the end-to-end tarp solves")
+    args = ap.parse_args()
+    run(args.repeat)
+    if args.solve:
+        solve_comparison()
