@@ -1,10 +1,11 @@
 """Fold solver benchmark: the paper's 1 m tarp (left/right edges pinned, ×1.5 growth along x)
 at ~10k, 50k and 200k vertices, λ = 8 edge lengths.
 
-    .venv/bin/python benchmarks/solve.py [--sizes 101 225 449] [--backend numba]
+    .venv/bin/python benchmarks/solve.py [--sizes 100 224 448] [--multilevel auto|0] [--method fire]
 
 Prints vertices, iterations, seconds (setup + relax), final residual and the wavelength error
-measured by foldgen.metrics. Figures for this machine are in docs/benchmarks.md.
+measured by foldgen.metrics, and the iterations per level (coarse-to-fine). Figures for this
+machine are in docs/benchmarks.md.
 """
 from __future__ import annotations
 

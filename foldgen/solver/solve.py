@@ -258,8 +258,14 @@ class _Level:
 # Coarse levels keep at least this many edges per wavelength (4: a fold is still sampled by
 # four edges; below, the coarse filter's pass band is near the mesh scale).
 MIN_EDGES_PER_WAVELENGTH = 3.9
-# ... and at least this many vertices (below, the fine solve alone is already fast).
-MIN_COARSE_VERTICES = 1500
+# ... and at least this many vertices. Measured on the 6.5k-vertex tarps (coarse 1,681): the
+# coarse level fixed the pattern there — seeds 0 and 1 gave the same folds shifted by half a
+# period (height correlation −0.98), and growth at 45° did not converge on the coarse mesh
+# (residual ~1 after 20,000 iterations) — while the fine solve alone takes ~2 s: not worth it.
+MIN_COARSE_VERTICES = 5000
+# A coarse level cannot vary the ridges on a scale below its spacing: Λ must be ≥ this many
+# coarse edges (Λ = 0.03 on a 0.025 coarse grid gave straight ridges).
+MIN_EDGES_PER_REGULARITY = 2.0
 
 
 class Solver:
@@ -321,6 +327,8 @@ class Solver:
             wl = c.restrict(fine.wavelength if top is fine else top.wavelength)
             if float(np.min(wl)) / h_c < MIN_EDGES_PER_WAVELENGTH:
                 break
+            if float(np.min(regularity)) / h_c < MIN_EDGES_PER_REGULARITY:
+                break
             cons = _coarse_constraints(top.constraints, c, n, cv, c.faces)
             level = _Level(cv, c.faces, c.restrict_length(top.target_length), wl,
                            _filter_wavelength(wl, h_fine, h_c), c.restrict(top.bias),
@@ -372,10 +380,14 @@ class Solver:
                 tol = p.tolerance if last else p.tolerance * INTERMEDIATE_TOLERANCE_FACTOR
                 if last and depth < len(self.levels) - 1:
                     tol = p.tolerance * COARSE_TOLERANCE_FACTOR
+                coarse = depth < len(self.levels) - 1
+                # A coarse level only prepares a start: if it does not settle within a quarter
+                # of the budget the finer level goes on from where it stopped.
                 outcome = relax(problem, x, tolerance=tol,
-                                max_iterations=p.max_iterations,
-                                allow_unconverged=p.allow_unconverged, method=p.method,
-                                stage=stage, progress=progress)
+                                max_iterations=(max(1, p.max_iterations // 4) if coarse
+                                                else p.max_iterations),
+                                allow_unconverged=p.allow_unconverged or coarse,
+                                method=p.method, stage=stage, progress=progress)
                 x = outcome.positions
                 total_it += outcome.iterations
                 history.append({"stage": stage, "level": len(self.levels) - 1 - depth,
@@ -393,7 +405,7 @@ class Solver:
                    "filter": filter_seconds}
         timings["total"] = timings["setup"] + timings["relax"]
         return SolveResult(x, rest_length, total_it, outcome.residual, self.n_stages, timings,
-                           history, all(h["converged"] for h in history))
+                           history, all(h["converged"] for h in history if h["level"] == 0))
 
 
 def solve(vertices, faces, edge_rest_length, *, vertex_direction, vertex_wavelength,
