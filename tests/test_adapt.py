@@ -121,3 +121,73 @@ def test_two_base_resolutions_give_the_same_folds(tmp_path):
     (l1, a1), (l2, a2) = figures
     assert abs(l1 / l2 - 1) < 0.05, figures
     assert abs(a1 / a2 - 1) < 0.02, figures
+
+
+def _surface_distance(points, vertices, faces, k=12):
+    """Distance from each point to the triangle mesh (exact on the k nearest vertices' faces)."""
+    from scipy.spatial import cKDTree
+
+    from foldgen.solver.mesh_collider import _closest_on_triangles
+
+    faces = np.asarray(faces, np.int64)
+    vf = [[] for _ in range(len(vertices))]
+    for f, tri in enumerate(faces):
+        for v in tri:
+            vf[v].append(f)
+    _, near = cKDTree(vertices).query(points, k=k)
+    best = np.full(len(points), np.inf)
+    width = max(len(x) for x in vf)
+    table = np.array([x + [x[0]] * (width - len(x)) for x in vf])
+    for j in range(k):
+        for c in range(width):
+            tri = faces[table[near[:, j], c]]
+            q, _ = _closest_on_triangles(points, vertices[tri[:, 0]], vertices[tri[:, 1]],
+                                         vertices[tri[:, 2]])
+            best = np.minimum(best, np.linalg.norm(points - q, axis=1))
+    return best
+
+
+@pytest.mark.slow
+def test_subdividing_an_equilibrium_and_solving_again_keeps_its_shape(monkeypatch):
+    """Paper §4.3: forces are unbiased, so a subdivided equilibrium is (nearly) one too."""
+    import foldgen.solver.solve  # noqa: F401  (the module, for the relax hook below)
+    import sys
+
+    from foldgen.pipeline.stages import build_constraints
+    from foldgen.solver.solve import SolverParams, solve
+
+    module = sys.modules["foldgen.solver.solve"]
+    starts = {}
+    original = module.relax
+
+    def recording(problem, x, **kw):
+        starts.setdefault(len(x), x.copy())
+        return original(problem, x, **kw)
+
+    monkeypatch.setattr(module, "relax", recording)
+    # The claim is about an equilibrium: the coarse level must reach the full tolerance, not
+    # the looser one it uses when it only prepares a start.
+    monkeypatch.setattr(module, "COARSE_TOLERANCE_FACTOR", 1.0)
+    recipe = load_recipe(ROOT / "recipes" / "tarp.toml", ["surface.edge_length=0.00625"])
+    surface, _ = build_surface(recipe.data["surface"])
+    expansion = build_expansion(surface, recipe.data)
+    e = surface.edges
+    rest = np.linalg.norm(surface.vertices[e[:, 1]] - surface.vertices[e[:, 0]], axis=1)
+    result = solve(surface.vertices, surface.faces, rest * expansion.edge_growth,
+                   vertex_direction=expansion.vertex_direction,
+                   vertex_wavelength=expansion.vertex_wavelength,
+                   vertex_regularity=expansion.vertex_regularity,
+                   vertex_side=expansion.vertex_side, vertex_anisotropy=expansion.vertex_anisotropy,
+                   constraints=build_constraints(surface, recipe.data),
+                   params=SolverParams(multilevel=1))
+    levels = sorted({h["vertices"] for h in result.history})
+    assert levels == [6561, surface.n_vertices], "the solve should go coarse, then fine"
+    subdivided = starts[surface.n_vertices]          # the coarse equilibrium, subdivided
+    folded = result.vertex_position
+    size = float(np.ptp(surface.vertices, axis=0).max())
+    there = _surface_distance(subdivided, folded, surface.faces)
+    back = _surface_distance(folded, subdivided, surface.faces)
+    hausdorff = max(there.max(), back.max())
+    assert np.ptp(folded[:, 2]) > 0.02                  # there are folds to keep
+    assert hausdorff < 0.01 * size, hausdorff
+    print(f"Hausdorff distance {hausdorff:.5f} m of size {size:.2f} m")
