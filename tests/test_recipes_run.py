@@ -1,0 +1,174 @@
+"""Every recipe of recipes/ runs to equilibrium through the pipeline and does its job.
+
+Each case runs a reduced-size variant (coarser mesh and larger λ through ``--set`` overrides,
+bake and render off) so that it takes a few seconds, asserts that the solver converged and
+checks one figure that shows the recipe reproduced its paper figure (area gain, contact,
+rigid bands, side of the blisters, ...). The full-size recipes run under ``-m slow``.
+Recipes that do not reach equilibrium yet are marked ``xfail(strict=True)`` with the failure
+measured, so a fix shows up as an unexpected pass.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from foldgen.errors import SolverError
+
+RECIPES = Path(__file__).resolve().parents[1] / "recipes"
+OFF = ["bake.enabled=false", "render.enabled=false"]
+
+
+def _run(tmp_path, name, overrides=()):
+    """Run recipe ``name`` with ``overrides``; returns [(manifest, rest, folded)] per variant."""
+    from foldgen.pipeline.run import run_recipe
+    from foldgen.recipe import load_recipe
+    from foldgen.surface.io import load_mesh
+
+    recipe = load_recipe(RECIPES / f"{name}.toml", list(OFF) + list(overrides))
+    out = []
+    for result in run_recipe(recipe, tmp_path, progress=False):
+        manifest = json.loads((result.folder / "manifest.json").read_text())
+        rest, _ = load_mesh(result.folder / "rest.ply", repair=False)
+        folded, _ = load_mesh(result.folder / "folded.ply", repair=False)
+        out.append((manifest, rest, folded))
+    return out
+
+
+def _area_gain_near_expected(manifest, rest, folded, rtol):
+    m = manifest["metrics"]
+    assert abs(m["area_gain"] / m["expected_area_gain"] - 1) < rtol, (
+        m["area_gain"], m["expected_area_gain"])
+
+
+def check_tarp(manifest, rest, folded):
+    _area_gain_near_expected(manifest, rest, folded, 0.05)
+    assert manifest["metrics"]["self_intersections"] == 0
+
+
+def check_gathers(manifest, rest, folded):
+    _area_gain_near_expected(manifest, rest, folded, 0.08)
+
+
+def check_blisters(manifest, rest, folded):
+    # side = "out" along the grid's +z normal: the blisters rise, the sheet never sinks much
+    z = folded.vertices[:, 2]
+    grown = rest.vertex_attributes["expansion_factor"] > 1.1
+    assert z[grown].mean() > 0.01, z[grown].mean()
+    assert np.percentile(z, 95) > 3 * abs(np.percentile(z, 5)), np.percentile(z, [5, 95])
+
+
+def check_floor_drape(manifest, rest, folded):
+    # the ground plane is z = -0.04 with a 0.002 margin: nothing below it
+    assert folded.vertices[:, 2].min() > -0.04 - 1e-6
+
+
+def check_annulus(manifest, rest, folded):
+    _area_gain_near_expected(manifest, rest, folded, 0.15)
+    inner = rest.vertex_groups["inner"]
+    np.testing.assert_allclose(folded.vertices[inner], rest.vertices[inner], atol=1e-12)
+
+
+def check_scrunchie(manifest, rest, folded):
+    from foldgen.solver.colliders import Torus
+
+    core = Torus(major_radius=0.3, minor_radius=0.065)
+    assert core.signed_distance(folded.vertices).min() > 0.0
+    _area_gain_near_expected(manifest, rest, folded, 0.15)
+
+
+def check_sleeve(manifest, rest, folded):
+    # the rigid bands keep their radius about their own centre
+    for lo, hi in ((-0.14, -0.12), (0.12, 0.14)):
+        band = (rest.vertices[:, 2] >= lo) & (rest.vertices[:, 2] <= hi)
+        p = folded.vertices[band]
+        r = np.linalg.norm(p[:, :2] - p[:, :2].mean(axis=0), axis=1)
+        np.testing.assert_allclose(r, 0.12, rtol=2e-3)
+    assert manifest["metrics"]["area_gain"] > 1.3
+
+
+def check_brain(manifest, rest, folded):
+    assert manifest["metrics"]["area_gain"] >= 1.5
+    r0 = np.linalg.norm(rest.vertices, axis=1).mean()
+    r = np.linalg.norm(folded.vertices - folded.vertices.mean(axis=0), axis=1).mean()
+    assert abs(r / r0 - 1) < 0.10, (r, r0)
+
+
+def check_bending_square(manifest, rest, folded):
+    # the left edge is pinned; the grown band bends the free part out of the plane
+    right = rest.vertex_groups["right"]
+    assert np.abs(folded.vertices[right, 2]).mean() > 0.05
+    assert manifest["metrics"]["self_intersections"] == 0
+
+
+def check_paint_strokes(manifest, rest, folded):
+    assert manifest["metrics"]["area_gain"] > 1.02
+
+
+NOT_YET = ("does not reach equilibrium yet: the residual stalls at 0.1-5 where a compressed strip "
+           "cannot fold (rims along the growth, free edges, fold defects)")
+
+CASES = [
+    pytest.param("tarp", ["surface.edge_length=0.025", "folds.wavelength=0.2",
+                          "remesh.enabled=false"], check_tarp, id="tarp"),
+    pytest.param("tarp-regular", ["surface.edge_length=0.025", "remesh.enabled=false"],
+                 check_tarp, id="tarp-regular"),
+    pytest.param("gathers", ["surface.edge_length=0.015", "folds.wavelength=0.1",
+                             "remesh.enabled=false"], check_gathers, id="gathers"),
+    pytest.param("blisters", ["surface.edge_length=0.025", "folds.wavelength=0.2",
+                              "remesh.enabled=false"], check_blisters, id="blisters"),
+    pytest.param("floor-drape", ["surface.edge_length=0.025", "folds.wavelength=0.2",
+                                 "remesh.enabled=false", "solver.max_iterations=3000"],
+                 check_floor_drape, id="floor-drape",
+                 marks=pytest.mark.xfail(raises=SolverError, strict=True, reason=NOT_YET)),
+    pytest.param("annulus", ["surface.edge_length=0.025", "remesh.enabled=false",
+                             "solver.max_iterations=3000"],
+                 check_annulus, id="annulus",
+                 marks=pytest.mark.xfail(raises=SolverError, strict=True, reason=NOT_YET)),
+    pytest.param("scrunchie", ["surface.edge_length=0.02", "folds.wavelength=0.12",
+                               "remesh.enabled=false", "solver.max_iterations=3000"],
+                 check_scrunchie, id="scrunchie",
+                 marks=pytest.mark.xfail(raises=SolverError, strict=True, reason=NOT_YET)),
+    pytest.param("sleeve-bands", ["surface.edge_length=0.02", "folds.wavelength=0.12",
+                                  "remesh.enabled=false", "solver.max_iterations=3000"],
+                 check_sleeve, id="sleeve-bands",
+                 marks=pytest.mark.xfail(raises=SolverError, strict=True, reason=NOT_YET)),
+    pytest.param("brain", ["surface.edge_length=0.03", "folds.wavelength=0.16",
+                           "remesh.enabled=false", "solver.max_iterations=3000"],
+                 check_brain, id="brain",
+                 marks=pytest.mark.xfail(raises=AssertionError, strict=True,
+                                         reason="inflates into a bigger sphere")),
+    pytest.param("bending-square", ["surface.edge_length=0.025", "remesh.enabled=false",
+                                    "solver.max_iterations=3000"],
+                 check_bending_square, id="bending-square",
+                 marks=pytest.mark.xfail(raises=SolverError, strict=True, reason=NOT_YET)),
+    pytest.param("paint-strokes", ["surface.edge_length=0.05", "folds.wavelength=0.12",
+                                   "remesh.enabled=false", "solver.max_iterations=3000"],
+                 check_paint_strokes, id="paint-strokes",
+                 marks=pytest.mark.xfail(raises=SolverError, strict=True, reason=NOT_YET)),
+]
+
+
+@pytest.mark.parametrize("name, overrides, check", CASES)
+def test_reduced_recipe_converges_and_does_its_job(tmp_path, name, overrides, check):
+    runs = _run(tmp_path, name, overrides)
+    assert runs
+    for manifest, rest, folded in runs:
+        assert manifest["solver"]["converged"], manifest["solver"]
+        assert manifest["solver"]["residual"] < manifest["resolved_recipe"]["solver"]["tolerance"]
+        check(manifest, rest, folded)
+
+
+def test_every_recipe_has_a_case():
+    names = {p.values[0] for p in CASES}
+    assert names == {p.stem for p in RECIPES.glob("*.toml")}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name, overrides, check", CASES)
+def test_full_recipe_converges_and_does_its_job(tmp_path, name, overrides, check):
+    for manifest, rest, folded in _run(tmp_path, name):
+        assert manifest["solver"]["converged"], manifest["solver"]
+        check(manifest, rest, folded)
