@@ -77,7 +77,8 @@ def test_run_writes_variant_folder_with_manifest(tmp_path):
     recipe = _write(tmp_path, TINY)
     out = tmp_path / "out"
     assert main(["-q", "run", str(recipe), "-o", str(out)]) == 0
-    folders = [p for p in (out / "tiny").iterdir() if not p.name.startswith(".")]
+    folders = [p for p in (out / "tiny").iterdir() if p.is_dir() and not p.name.startswith(".")]
+    assert (out / "tiny" / "index.html").is_file()           # the review page
     assert len(folders) == 1
     folder = folders[0]
     manifest = json.loads((folder / "manifest.json").read_text())

@@ -17,8 +17,8 @@ from foldgen.errors import RenderError
 from foldgen.render.normalmap import (decode_mitsuba, load_normal_map, mikk_to_mitsuba,
                                       mitsuba_frames)
 
-WAVELENGTH = 0.25
-AMPLITUDE = 0.03
+WAVELENGTH = 0.125
+AMPLITUDE = 0.008
 
 
 def height(x, y):

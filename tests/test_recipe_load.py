@@ -45,7 +45,7 @@ def test_minimal_recipe_fills_spec_defaults(tmp_path):
                               "load": [0.0, 0.0, 0.0]}
     assert data["solver"]["stages"] == "auto" and data["solver"]["max_iterations"] == 20000
     assert data["solver"]["method"] == "fire" and data["solver"]["backend"] == "numba"
-    assert data["remesh"]["split_ratio"] == 1.4 and data["remesh"]["edges_per_wavelength"] == 8
+    assert data["remesh"]["split_ratio"] == 1.5 and data["remesh"]["edges_per_wavelength"] == 8
     assert data["bake"]["formats"] == ["ply", "glb"] and data["bake"]["max_distance"] == "auto"
     assert data["render"]["resolution"] == [512, 512] and data["render"]["scene"] == "studio"
     assert data["render"]["variants"] == ["cuda_ad_rgb", "llvm_ad_rgb", "scalar_rgb"]
