@@ -37,7 +37,7 @@ seed = [0, 1, 2, 3]
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--edge", type=float, default=0.0125, help="edge length of the tarp")
+    parser.add_argument("--edge", type=float, default=0.00625, help="edge length of the tarp")
     args = parser.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
@@ -52,6 +52,9 @@ def main(argv=None):
             recs = execute(jobs, workers=workers)
             rows.append((f"-j {workers}", len(jobs), time.perf_counter() - t0,
                          sum(r["status"] == "done" for r in recs)))
+            for r in recs:
+                if r["status"] == "failed":
+                    print(f"failed: {r['params']}: {r.get('error')}", file=sys.stderr)
         t0 = time.perf_counter()
         recs = execute(plan_jobs([(recipe, [])], tmp / "out-j2"), workers=2)
         rows.append(("-j 2 cached re-run", len(recs), time.perf_counter() - t0,

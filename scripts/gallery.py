@@ -1,0 +1,89 @@
+"""Render every recipe in recipes/ and write docs/gallery.md with modest-size images.
+
+Each recipe runs through the whole pipeline (bake off; one studio frame at 320², 32 spp instead
+of a turntable), then its first frame is copied to docs/gallery/<recipe>.png beside a line
+with the paper figure it reproduces (from the recipe's header) and what the solve measured.
+
+Run: .venv/bin/python scripts/gallery.py [-o out/gallery] [RECIPE ...]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+import time
+from pathlib import Path
+
+from PIL import Image
+
+ROOT = Path(__file__).resolve().parent.parent
+OVERRIDES = ["bake.enabled=false", "render.turntable_frames=1", "render.resolution=[320,320]",
+             "render.spp=32", "render.compare=false"]
+
+
+def header(recipe_path: Path) -> str:
+    """The recipe's header comment as one line (the paper figure it reproduces)."""
+    lines = []
+    for line in recipe_path.read_text().splitlines():
+        if not line.startswith("#"):
+            break
+        lines.append(line.lstrip("# ").strip())
+    return " ".join(lines)
+
+
+def main(argv=None) -> int:
+    from foldgen.errors import FoldgenError
+    from foldgen.pipeline import run_variant
+    from foldgen.recipe import expand_variants, load_recipe
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("recipes", nargs="*", type=Path)
+    ap.add_argument("-o", "--out", type=Path, default=ROOT / "out" / "gallery")
+    args = ap.parse_args(argv)
+    paths = args.recipes or sorted((ROOT / "recipes").glob("*.toml"))
+    images = ROOT / "docs" / "gallery"
+    images.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for path in paths:
+        recipe = load_recipe(path, OVERRIDES)
+        variant = expand_variants(recipe)[0]
+        start = time.perf_counter()
+        try:
+            res = run_variant(variant, args.out, progress=False)
+        except FoldgenError as exc:
+            rows.append((path.stem, header(path), None, f"**failed**: {exc}"))
+            print(f"{path.stem}: failed: {exc}", file=sys.stderr)
+            continue
+        manifest = json.loads((res.folder / "manifest.json").read_text())
+        frame = res.folder / "renders" / "turntable" / "frame_000.png"
+        target = images / f"{path.stem}.png"
+        Image.open(frame).convert("RGB").save(target, optimize=True)
+        m, s = manifest["metrics"], manifest["solver"]
+        bits = [f"{manifest['surface']['vertices']:,} vertices",
+                f"{s['iterations']:,} iterations", f"residual {s['residual']:.1e}",
+                f"{time.perf_counter() - start:.0f} s"]
+        if m.get("wavelength"):
+            bits.append(f"λ {m['wavelength']:.3f} m (asked {m['requested_wavelength']:.3f})")
+        if m.get("area_gain"):
+            bits.append(f"area ×{m['area_gain']:.2f} (rest ×{m.get('expected_area_gain') or 0:.2f})")
+        bits.append(f"{m.get('self_intersections', '?')} self-intersections")
+        rows.append((path.stem, header(path), target.relative_to(ROOT / "docs"), ", ".join(bits)))
+        print(f"{path.stem}: {', '.join(bits)}")
+    lines = ["# Gallery", "",
+             "Every recipe in `recipes/`, rendered by `scripts/gallery.py` (studio scene, one "
+             "turntable frame at 320², 32 spp; the variant shown is each recipe's first). Each "
+             "line names the paper figure the recipe reproduces and what its solve measured "
+             "on this 2-core machine.", ""]
+    for name, head, image, figures in rows:
+        lines += [f"## {name}", "", head, ""]
+        if image is not None:
+            lines += [f"![{name}]({image.as_posix()})", ""]
+        lines += [figures, ""]
+    (ROOT / "docs" / "gallery.md").write_text("\n".join(lines))
+    shutil.rmtree(args.out, ignore_errors=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
