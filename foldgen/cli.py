@@ -91,7 +91,15 @@ def _cmd_run(recipe_path: Path, args) -> int:
     from foldgen.recipe import load_recipe
 
     recipe = load_recipe(recipe_path, args.overrides)
-    results = run_recipe(recipe, Path(args.out), force=args.force, progress=not args.quiet)
+    out = Path(args.out)
+    existed = out.exists()
+    try:
+        results = run_recipe(recipe, out, force=args.force, progress=not args.quiet)
+    except BaseException:
+        # A failed run leaves nothing behind, not even the output folder it created.
+        if not existed and out.is_dir() and not any(out.iterdir()):
+            out.rmdir()
+        raise
     for res in results:
         log.info("%s", res.summary_line())
     return 0

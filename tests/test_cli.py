@@ -70,7 +70,7 @@ def test_run_bad_recipe_writes_nothing(tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["run", str(bad), "-o", str(out)]) == 2
     assert "expansion[0].factor" in capsys.readouterr().err
-    assert not out.exists() or not any(out.rglob("*"))
+    assert not out.exists()
 
 
 def test_run_writes_variant_folder_with_manifest(tmp_path):
@@ -110,8 +110,7 @@ def test_failed_solve_exits_2_and_leaves_no_output(tmp_path, capsys):
     assert status == 2
     err = capsys.readouterr().err
     assert "iteration" in err.lower()
-    leftovers = [p for p in (out / "tiny").iterdir()] if (out / "tiny").exists() else []
-    assert leftovers == []
+    assert not out.exists()
 
 
 def test_set_override_changes_variant_id(tmp_path):
@@ -122,3 +121,18 @@ def test_set_override_changes_variant_id(tmp_path):
     b = expand_variants(load_recipe(recipe, ["folds.wavelength=0.1"]))[0].id
     assert a != b and len(a) == len(b) == 10
     assert np.isclose(load_recipe(recipe, ["folds.wavelength=0.1"]).data["folds"]["wavelength"], 0.1)
+
+
+@pytest.mark.parametrize("mesh,expected", [
+    ("nonmanifold_edge.obj", "non-manifold edge"),
+    ("nan_vertex.obj", "NaN or infinite coordinates"),
+    ("nonmanifold_vertex.obj", "non-manifold"),
+])
+def test_bad_mesh_exits_2_with_its_problem_and_writes_nothing(tmp_path, capsys, mesh, expected):
+    path = ROOT / "tests" / "data" / "meshes" / mesh
+    recipe = _write(tmp_path, f'[surface]\nfile = "{path}"\n[render]\nenabled = false\n')
+    out = tmp_path / "out"
+    assert main(["run", str(recipe), "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert mesh in err and expected in err
+    assert not out.exists()
