@@ -127,7 +127,10 @@ def _cmd_batch(args) -> int:
     records = execute(jobs, workers=args.jobs, executor=args.executor,
                       scheduler=args.scheduler, on_done=done)
     bar.close()
-    update_batch_manifest(Path(args.out), records)
+    from foldgen.pipeline.run import write_review
+
+    for manifest in update_batch_manifest(Path(args.out), records):
+        write_review(manifest.parent)
     if not args.quiet:
         print(summary_table(records))
     return 2 if any(r["status"] == "failed" for r in records) else 0

@@ -97,6 +97,8 @@ def test_failing_variant_does_not_stop_the_others_and_exit_status_is_2(tmp_path,
     assert len(failed) == 1 and Path(failed[0]["log"]).is_file()
     assert "did not converge" in Path(failed[0]["log"]).read_text()
     assert len(_finished(out)) == 2
+    page = (out / "sweep" / "index.html").read_text()      # the review page reads batch.json
+    assert "Failed variants (1)" in page and failed[0]["variant_id"] in page
 
 
 @pytest.mark.skipif(sys.platform == "win32", reason="POSIX signals")

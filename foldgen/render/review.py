@@ -183,6 +183,30 @@ _SCRIPT = """
 """
 
 
+def _failed_section(root: Path) -> list:
+    """Variants that failed in the last batches (from ``batch.json``), with error and log."""
+    import json
+
+    path = root / "batch.json"
+    if not path.is_file():
+        return []
+    failed = [e for e in json.loads(path.read_text()).get("variants", [])
+              if e.get("status") == "failed"]
+    if not failed:
+        return []
+    items = []
+    for e in failed:
+        log = e.get("log") or ""
+        try:
+            log = Path(log).relative_to(root).as_posix()
+        except ValueError:
+            pass
+        params = ", ".join(f"{k}={v}" for k, v in (e.get("params") or {}).items())
+        items.append(f"<li><code>{html.escape(e['variant_id'])}</code> {html.escape(params)}: "
+                     f"{html.escape(str(e.get('error')))} (<a href=\"{html.escape(log)}\">log</a>)</li>")
+    return [f"<h2>Failed variants ({len(failed)})</h2>", "<ul>", *items, "</ul>"]
+
+
 def write_review_page(recipe_folder, variants=None, *, title=None) -> Path:
     """Write ``recipe_folder/index.html`` for the given variants (default: every sub-folder
     holding a manifest.json).
@@ -222,7 +246,8 @@ def write_review_page(recipe_folder, variants=None, *, title=None) -> Path:
         '<table id="variants"><thead><tr>' + "".join(f"<th>{html.escape(h)}</th>" for h in head)
         + "</tr></thead><tbody>",
         *[_row(v, root) for v in rows],
-        "</tbody></table>", f"<script>{_SCRIPT}</script>", "</body></html>",
+        "</tbody></table>", *_failed_section(root), f"<script>{_SCRIPT}</script>",
+        "</body></html>",
     ]
     out = root / "index.html"
     fd, tmp = tempfile.mkstemp(prefix=".index.", suffix=".html.tmp", dir=root)
