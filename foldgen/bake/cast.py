@@ -104,16 +104,20 @@ class RayCaster:
     def nearest_both_ways(self, origins, directions, max_distance):
         """Nearest hit along ``+direction`` or ``-direction`` within ``max_distance``.
 
-        Both casts go out in one launch; the nearer hit wins (ties: the forward one).
+        The forward cast goes first; the backward one only needs to look as far as the forward
+        hit (a farther backward hit loses anyway), which prunes most of its BVH traversal.
+        Ties go to the forward hit.
         """
         o = np.asarray(origins, dtype=np.float64)
         d = np.asarray(directions, dtype=np.float64)
         p = len(o)
         md = np.broadcast_to(np.asarray(max_distance, dtype=np.float64), (p,))
-        hits = self.first_hits(np.concatenate([o, o]), np.concatenate([d, -d]), np.concatenate([md, md]))
-        tf, tb = hits.t[:p], hits.t[p:]
+        fwd = self.first_hits(o, d, md)
+        reach = np.where(np.isnan(fwd.t), md, fwd.t)
+        back = self.first_hits(o, -d, reach)
+        tf, tb = fwd.t, back.t
         use_back = np.isnan(tf) | (~np.isnan(tb) & (tb < tf))
         t = np.where(use_back, -tb, tf)
-        face = np.where(use_back, hits.face[p:], hits.face[:p])
-        bary = np.where(use_back[:, None], hits.bary[p:], hits.bary[:p])
+        face = np.where(use_back, back.face, fwd.face)
+        bary = np.where(use_back[:, None], back.bary, fwd.bary)
         return Hits(t, face, bary)
