@@ -173,3 +173,36 @@ def test_side_bias_seeded_and_signed():
     np.testing.assert_array_equal(a, vertex_side_bias(side, 0.02, seed=4))
     assert not np.array_equal(a, vertex_side_bias(side, 0.02, seed=5))
     assert a[2] == 0.02 and a[3] == -0.02 and np.all(np.abs(a) <= 0.02)
+
+
+def test_settle_bending_is_conservative_and_free_on_the_fold_band():
+    from foldgen.solver.settle import SettleBending, cotangent_laplacian
+    from foldgen.solver.forces import mean_curvature
+
+    rng = np.random.default_rng(2)
+    n = 9
+    g = np.linspace(0.0, 1.0, n)
+    xx, yy = np.meshgrid(g, g)
+    x0 = np.column_stack([xx.ravel(), yy.ravel(), 0.05 * np.sin(2 * np.pi * xx.ravel())])
+    faces = np.array([[i * n + j, i * n + j + 1, (i + 1) * n + j + 1] for i in range(n - 1)
+                      for j in range(n - 1)] + [[i * n + j, (i + 1) * n + j + 1, (i + 1) * n + j]
+                                                for i in range(n - 1) for j in range(n - 1)])
+    lap = cotangent_laplacian(x0, faces)
+    np.testing.assert_allclose(lap @ np.ones(len(x0)), 0.0, atol=1e-12)
+    bnbr = -np.ones((len(x0), 2), dtype=np.int64)        # interior formula everywhere
+    kappa, normal, area = mean_curvature(x0, faces, bnbr)
+    bend = SettleBending(x0, faces, area, normal, kappa, np.full(len(x0), 0.3))
+    # the start shape keeps its own curvature: no force there
+    np.testing.assert_allclose(bend.force(x0), 0.0, atol=1e-10)
+    # force = −∂E/∂x (central differences), E quadratic in x
+    x = x0 + 0.01 * rng.standard_normal(x0.shape)
+    f = bend.force(x)
+    for i, c in [(10, 2), (40, 0), (33, 1)]:
+        e = np.zeros_like(x)
+        e[i, c] = 1e-6
+        fd = -(bend.energy(x + e) - bend.energy(x - e)) / 2e-6
+        assert abs(fd - f[i, c]) < 1e-6 * max(1.0, abs(f[i, c])), (fd, f[i, c])
+    # a flat reference penalises the fold: the force pushes the crest back down
+    flat = SettleBending(x0, faces, area, normal, np.zeros(len(x0)), np.full(len(x0), 0.3))
+    crest = np.argmax(x0[:, 2] * (np.abs(x0[:, 1] - 0.5) < 0.2))
+    assert flat.force(x0)[crest, 2] < 0

@@ -107,8 +107,9 @@ def check_paint_strokes(manifest, rest, folded):
     assert manifest["metrics"]["area_gain"] > 1.02
 
 
-NOT_YET = ("does not reach equilibrium yet: the residual stalls at 0.1-5 where a compressed strip "
-           "cannot fold (rims along the growth, free edges, fold defects)")
+NOT_YET = ("does not reach equilibrium yet: the fold phase stalls at 0.1-5 where a compressed strip "
+           "cannot fold (rims along the growth, free edges, fold defects) and crumples it at mesh "
+           "scale; the settle phase (membrane + frozen bending) still ends at 0.01-0.02")
 
 CASES = [
     pytest.param("tarp", ["surface.edge_length=0.025", "folds.wavelength=0.2",
@@ -121,8 +122,7 @@ CASES = [
                               "remesh.enabled=false"], check_blisters, id="blisters"),
     pytest.param("floor-drape", ["surface.edge_length=0.025", "folds.wavelength=0.2",
                                  "remesh.enabled=false", "solver.max_iterations=3000"],
-                 check_floor_drape, id="floor-drape",
-                 marks=pytest.mark.xfail(raises=SolverError, strict=True, reason=NOT_YET)),
+                 check_floor_drape, id="floor-drape"),
     pytest.param("annulus", ["surface.edge_length=0.025", "remesh.enabled=false",
                              "solver.max_iterations=3000"],
                  check_annulus, id="annulus",
@@ -143,11 +143,13 @@ CASES = [
     pytest.param("bending-square", ["surface.edge_length=0.025", "remesh.enabled=false",
                                     "solver.max_iterations=3000"],
                  check_bending_square, id="bending-square",
-                 marks=pytest.mark.xfail(raises=SolverError, strict=True, reason=NOT_YET)),
+                 marks=pytest.mark.xfail(raises=AssertionError, strict=True,
+                                         reason="converges after the settle phase, but the fold "
+                                         "phase crumpled the sheet into itself first: 238 "
+                                         "self-intersections")),
     pytest.param("paint-strokes", ["surface.edge_length=0.05", "folds.wavelength=0.12",
                                    "remesh.enabled=false", "solver.max_iterations=3000"],
-                 check_paint_strokes, id="paint-strokes",
-                 marks=pytest.mark.xfail(raises=SolverError, strict=True, reason=NOT_YET)),
+                 check_paint_strokes, id="paint-strokes"),
 ]
 
 

@@ -66,15 +66,30 @@ def test_small_tarp_folds_to_tolerance_pins_exact_and_deterministic():
     c = _solve(v, f, rest, d, cons, seed=4)
     assert np.abs(c.vertex_position - a.vertex_position).max() > 1e-3
     assert set(a.timings) >= {"setup", "relax", "filter", "total"}
-    assert [h["stage"] for h in a.history] == [1, 2]
+    assert [(h["stage"], h["phase"]) for h in a.history] == [(1, "fold"), (2, "fold")] + [
+        (2, "settle")] * 4
+    # the settle phase anneals the fold pressure to zero and its iterations are counted
+    assert [h["pressure_scale"] for h in a.history[2:]] == pytest.approx([0.3, 0.09, 0.027, 0])
+    assert a.iterations == sum(h["iterations"] for h in a.history)
+    assert a.history[-1]["converged"] and a.history[-1]["residual"] == a.residual
+
+
+def test_settle_off_gives_the_papers_solve():
+    v, f, rest, d, cons, _ = _small_tarp()
+    a = _solve(v, f, rest, d, cons, seed=3, settle=False)
+    assert a.converged and a.residual < 1e-3
+    assert [(h["stage"], h["phase"]) for h in a.history] == [(1, "fold"), (2, "fold")]
 
 
 def test_budget_exhausted_raises_unless_allowed():
     v, f, rest, d, cons, _ = _small_tarp()
     with pytest.raises(SolverError, match=r"did not converge at stage 1.*after 5 iterations"):
-        _solve(v, f, rest, d, cons, max_iterations=5)
-    res = _solve(v, f, rest, d, cons, max_iterations=5, allow_unconverged=True)
+        _solve(v, f, rest, d, cons, max_iterations=5, settle=False)
+    res = _solve(v, f, rest, d, cons, max_iterations=5, allow_unconverged=True, settle=False)
     assert not res.converged and res.iterations == 10 and res.residual > 1e-3
+    # with the settle phase only the settled state must converge (the last relaxation)
+    with pytest.raises(SolverError, match=r"did not converge at stage 2.*after 5 iterations"):
+        _solve(v, f, rest, d, cons, max_iterations=5)
 
 
 class _NaNCollider:
@@ -177,7 +192,8 @@ def test_multilevel_solve_starts_the_fine_mesh_from_the_coarse_equilibrium(monke
                                fine.coarsening.restrict_length(rest), rtol=1e-12)
     res = solver.run()
     assert res.converged and res.residual < 1e-3
-    assert [(h["level"], h["stage"]) for h in res.history] == [(1, 1), (1, 2), (0, 2)]
+    assert [(h["level"], h["stage"]) for h in res.history] == [(1, 1), (1, 2)] + [(0, 2)] * 5
+    assert [h["phase"] for h in res.history] == ["fold"] * 3 + ["settle"] * 4
     np.testing.assert_array_equal(res.vertex_position[pins], v[pins])
     # started near equilibrium, the fine mesh needs fewer iterations than alone
     assert res.history[-1]["iterations"] < single.iterations

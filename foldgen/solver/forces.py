@@ -236,10 +236,12 @@ class ForceModel:
             raise SolverError("vertex_wavelength must be finite and > 0 at every vertex")
         nu = wl / (2.0 * np.pi)
         self.vertex_nu = nu
-        self.curv_coef = CURVATURE_SCALE * float(curvature_stiffness) * self.mu
-        self.press_coef = float(pressure) * self.mu / nu
-        self.bias_coef = np.broadcast_to(np.asarray(vertex_bias, dtype=np.float64),
-                                         (n,)) * self.mu / nu
+        self._curv_full = CURVATURE_SCALE * float(curvature_stiffness) * self.mu
+        self.curv_coef = self._curv_full
+        self._press_full = float(pressure) * self.mu / nu
+        self._bias_full = np.broadcast_to(np.asarray(vertex_bias, dtype=np.float64),
+                                          (n,)) * self.mu / nu
+        self.set_drive_scale(1.0)
         self.inv_width = nu / SIGMOID_WIDTH
         self.project = 1.0 if tangent_projection else 0.0
         loads = Loads.from_any(loads)
@@ -247,6 +249,19 @@ class ForceModel:
         self.load = np.asarray(loads.load, dtype=np.float64)
         self._buf = [np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n), np.zeros(n),
                      np.zeros(n), np.zeros((n, 3)), np.zeros(n), np.zeros(n), np.zeros(n)]
+
+    def set_drive_scale(self, scale, curvature_scale=1.0):
+        """Multiply the fold pressure k_p and the side bias k_pi by ``scale`` and the
+        curvature force k_κ by ``curvature_scale`` (the settle phase anneals them to 0,
+        docs/solver.md); the membrane and the loads are unchanged."""
+        scale, curvature_scale = float(scale), float(curvature_scale)
+        if not (scale >= 0.0 and curvature_scale >= 0.0):
+            raise SolverError(f"drive scales must be >= 0; received {scale!r}, "
+                              f"{curvature_scale!r}")
+        self.drive_scale = scale
+        self.press_coef = self._press_full * scale
+        self.bias_coef = self._bias_full * scale
+        self.curv_coef = self._curv_full * curvature_scale
 
     def geometry(self, x):
         """Membrane force and current geometry at positions ``x`` (n,3).

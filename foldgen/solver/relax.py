@@ -33,6 +33,8 @@ EXPLICIT_DT = 0.5
 EXPLICIT_DAMPING = 0.05
 # A residual this many times the stage's starting residual (or NaN) is a divergence.
 DIVERGENCE_FACTOR = 1e4
+# A stall: the residual has not fallen below this fraction of its best value for a window.
+STALL_FACTOR = 0.7
 
 
 @dataclass
@@ -43,6 +45,7 @@ class RelaxOutcome:
     converged: bool
     history: list = field(default_factory=list)
     seconds: float = 0.0
+    stalled: bool = False
 
 
 class RelaxProblem:
@@ -62,11 +65,14 @@ def _check(value, stage, iteration, residual, what):
 
 
 def relax(problem, x0, *, tolerance, max_iterations, allow_unconverged=False, method="fire",
-          stage=1, filter_every=5, progress=None):
+          stage=1, filter_every=5, progress=None, stall_window=None):
     """Move ``x0`` (n,3) until the residual is below ``tolerance``.
 
-    Returns a :class:`RelaxOutcome`; raises SolverError on NaN/divergence, or when
-    ``max_iterations`` is reached and ``allow_unconverged`` is false.
+    ``stall_window``: stop early (not converged, ``stalled`` set) when the residual has not
+    fallen below STALL_FACTOR × its best value for that many iterations — the fold pressure
+    has no equilibrium where a compressed strip cannot fold, and the settle phase takes over
+    (solve.py). Returns a :class:`RelaxOutcome`; raises SolverError on NaN/divergence, or when
+    ``max_iterations`` is reached (or a stall) and ``allow_unconverged`` is false.
     """
     if method not in ("fire", "explicit"):
         raise SolverError(f"solver.method must be 'fire' or 'explicit'; received {method!r}")
@@ -83,6 +89,7 @@ def relax(problem, x0, *, tolerance, max_iterations, allow_unconverged=False, me
     dt, alpha, n_pos = FIRE_DT_START, FIRE_ALPHA0, 0
     it = 0
     converged = residual < tolerance
+    best, best_it, stalled = residual, 0, False
     while not converged and it < max_iterations:
         it += 1
         if method == "fire":
@@ -119,6 +126,11 @@ def relax(problem, x0, *, tolerance, max_iterations, allow_unconverged=False, me
             force = problem.force(x, True)
             residual = kernels.max_norm_rows(force, fixed) / scale
             converged = residual < tolerance
+        if residual < STALL_FACTOR * best:
+            best, best_it = residual, it
+        elif stall_window is not None and it - best_it >= stall_window:
+            stalled = True
+            break
         if it % 50 == 0:
             history.append((it, residual))
             if progress is not None:
@@ -129,4 +141,5 @@ def relax(problem, x0, *, tolerance, max_iterations, allow_unconverged=False, me
         raise SolverError(f"solver did not converge at stage {stage}: residual {residual:.3g} "
                           f"> tolerance {tolerance:.3g} after {it} iterations "
                           "(raise solver.max_iterations, or set solver.allow_unconverged)")
-    return RelaxOutcome(x, it, residual, converged, history, time.perf_counter() - t0)
+    return RelaxOutcome(x, it, residual, converged, history, time.perf_counter() - t0,
+                        stalled)

@@ -20,6 +20,7 @@ from foldgen.solver.diffusion import BandPassFilter
 from foldgen.solver.forces import ForceModel, Loads, vertex_side_bias
 from foldgen.solver.relax import relax
 from foldgen.solver.rest import RestModel
+from foldgen.solver.settle import SettleBending
 from foldgen.solver.staging import (apply_plasticity, edge_lengths, stage_count,
                                     stage_ratio)
 
@@ -30,6 +31,9 @@ INTERMEDIATE_TOLERANCE_FACTOR = 10.0
 # 1 → 12,769:4,113 + 50,625:336, 16.1 s; 10 stopped the coarse mesh before it had folded and
 # left the fine one 787 iterations on the 10k tarp instead of 281).
 COARSE_TOLERANCE_FACTOR = 3.0
+# The fold phase of a stage hands over to the settle phase when its residual has not fallen by
+# 30 % for this many iterations (relax.STALL_FACTOR).
+SETTLE_STALL_WINDOW = 1000
 
 
 @dataclass(frozen=True)
@@ -52,6 +56,13 @@ class SolverParams:
     # that keeps >= MIN_EDGES_PER_WAVELENGTH edges per λ, an int caps the number of coarse
     # levels (0: fine mesh only).
     multilevel: object = "auto"
+    # Settle phase (docs/solver.md): after the last stage, anneal the fold pressure and the
+    # side bias by settle_decay per round for settle_rounds rounds, then relax the
+    # conservative forces alone to the tolerance. settle = False keeps the paper's solve.
+    settle: bool = True
+    settle_rounds: int = 3
+    settle_decay: float = 0.3
+    settle_bending: float = 0.1     # β of the settle bending, k_b = β μ ν² (settle.py)
 
     def __post_init__(self):
         def bad(key, value, expected):
@@ -76,6 +87,15 @@ class SolverParams:
                                               and not isinstance(self.multilevel, bool)
                                               and self.multilevel >= 0):
             bad("multilevel", self.multilevel, "'auto' or an int >= 0")
+        if not isinstance(self.settle, (bool, np.bool_)):
+            bad("settle", self.settle, "a bool")
+        if not (isinstance(self.settle_rounds, (int, np.integer))
+                and not isinstance(self.settle_rounds, bool) and self.settle_rounds >= 0):
+            bad("settle_rounds", self.settle_rounds, "an int >= 0")
+        if not self.settle_bending >= 0:
+            bad("settle_bending", self.settle_bending, ">= 0")
+        if not 0 <= self.settle_decay < 1:
+            bad("settle_decay", self.settle_decay, "in [0, 1)")
         if self.stages != "auto" and not (isinstance(self.stages, (int, np.integer))
                                           and not isinstance(self.stages, bool)
                                           and self.stages >= 1):
@@ -123,6 +143,13 @@ class _StageProblem:
         self._out = np.empty((len(self.free), 3))
         self.drive = None
         self.contact = None
+        self.bending = None         # settle.SettleBending during the settle phase
+
+    def make_bending(self, x, geom, beta):
+        m = self.model
+        return SettleBending(x, m.rest.faces, geom.area, geom.normal,
+                             m.rest.vertex_kappa0 + self.solver.kstar,
+                             beta * m.mu * m.vertex_nu ** 2)
 
     def force(self, x, refresh):
         s = self.solver
@@ -136,6 +163,8 @@ class _StageProblem:
         if self.drive is None:
             self.drive = self.model.fold_drive(s.kstar, geom.compression)
         f = self.model.total(geom, s.kstar, self.drive, out=self._out)
+        if self.bending is not None:
+            f += self.bending.force(x)
         if self.contact is not None:
             # The collider's reaction balances the push into it: that part is not a residual.
             idx, normal = self.contact
@@ -153,6 +182,8 @@ class _StageProblem:
             return
         stretch = np.maximum(1.0, 1.5 * (1.0 - geom.compression) - 0.5)
         diag = self._membrane_diag * stretch + 0.5 * self.model.curv_coef * geom.weight_sum
+        if self.bending is not None:
+            diag += self.bending.diag
         np.divide(1.0, np.maximum(diag, self._membrane_diag), out=self.inv_mass)
 
     def after_step(self, x, v):
@@ -372,30 +403,33 @@ class Solver:
             if level.constraints is not None:
                 x = np.ascontiguousarray(level.constraints.apply(x), dtype=np.float64)
             level.kstar = None
+            fine = depth == len(self.levels) - 1
+            settle = fine and p.settle
             for stage in range(first, self.n_stages + 1):
                 rest_length = rest_length * ratio
                 rest = level.rest.with_rest_lengths(rest_length)
                 problem = _StageProblem(level, self._model(level, rest))
                 last = stage == self.n_stages
                 tol = p.tolerance if last else p.tolerance * INTERMEDIATE_TOLERANCE_FACTOR
-                if last and depth < len(self.levels) - 1:
+                if last and not fine:
                     tol = p.tolerance * COARSE_TOLERANCE_FACTOR
-                coarse = depth < len(self.levels) - 1
                 # A coarse level only prepares a start: if it does not settle within a quarter
-                # of the budget the finer level goes on from where it stopped.
+                # of the budget the finer level goes on from where it stopped. With the settle
+                # phase, a fold phase that stalls (no equilibrium under the pressure, see
+                # docs/solver.md) hands over too: only the settled state must converge.
                 outcome = relax(problem, x, tolerance=tol,
-                                max_iterations=(max(1, p.max_iterations // 4) if coarse
+                                max_iterations=(max(1, p.max_iterations // 4) if not fine
                                                 else p.max_iterations),
-                                allow_unconverged=p.allow_unconverged or coarse,
-                                method=p.method, stage=stage, progress=progress)
+                                allow_unconverged=p.allow_unconverged or not fine or settle,
+                                method=p.method, stage=stage, progress=progress,
+                                stall_window=SETTLE_STALL_WINDOW if settle else None)
                 x = outcome.positions
                 total_it += outcome.iterations
-                history.append({"stage": stage, "level": len(self.levels) - 1 - depth,
-                                "vertices": len(level.vertices),
-                                "iterations": outcome.iterations,
-                                "residual": outcome.residual, "converged": outcome.converged,
-                                "seconds": outcome.seconds, "curve": outcome.history,
-                                "repaired_triangles": rest.n_repaired})
+                history.append(self._record(stage, depth, level, outcome, rest, "fold", 1.0))
+                if last and settle:
+                    x, it = self._settle(problem, x, stage, depth, level, rest, history,
+                                         progress)
+                    total_it += it
                 if p.plasticity > 0:
                     rest_length = apply_plasticity(rest_length,
                                                    edge_lengths(x, level.rest.edges),
@@ -404,8 +438,53 @@ class Solver:
         timings = {"setup": self.setup_seconds, "relax": time.perf_counter() - t0,
                    "filter": filter_seconds}
         timings["total"] = timings["setup"] + timings["relax"]
-        return SolveResult(x, rest_length, total_it, outcome.residual, self.n_stages, timings,
-                           history, all(h["converged"] for h in history if h["level"] == 0))
+        final = history[-1]
+        if p.settle:
+            converged = final["converged"]
+        else:
+            converged = all(h["converged"] for h in history if h["level"] == 0)
+        return SolveResult(x, rest_length, total_it, final["residual"], self.n_stages, timings,
+                           history, converged)
+
+    def _record(self, stage, depth, level, outcome, rest, phase, scale):
+        return {"stage": stage, "level": len(self.levels) - 1 - depth,
+                "vertices": len(level.vertices), "phase": phase, "pressure_scale": scale,
+                "iterations": outcome.iterations, "residual": outcome.residual,
+                "converged": outcome.converged, "stalled": outcome.stalled,
+                "seconds": outcome.seconds, "curve": outcome.history,
+                "repaired_triangles": rest.n_repaired}
+
+    def _settle(self, problem, x, stage, depth, level, rest, history, progress):
+        """Settle phase (docs/solver.md, departure 5): the fold pressure and the side bias
+        are annealed to zero, k_p, k_pi ← k_p, k_pi · settle_decay per round, then the
+        conservative forces alone (membrane, curvature restoring, loads, contacts) are relaxed
+        to the tolerance. The pressure only initiates the folds (side and wavelength); a
+        buckled sheet is an equilibrium of the conservative forces, and where compression
+        cannot be relieved by folding (next to pins, along constrained rims) the pressure,
+        which never vanishes while C_a > 0, has no equilibrium at all."""
+        p = self.params
+        iterations = 0
+        scale = 1.0
+        problem.force(x, True)               # fresh κ* and geometry at the settle start
+        problem.bending = problem.make_bending(x, problem.model.geometry(x), p.settle_bending)
+        for _ in range(p.settle_rounds):
+            scale *= p.settle_decay
+            problem.model.set_drive_scale(scale, scale)
+            problem.drive = None
+            outcome = relax(problem, x, tolerance=p.tolerance * INTERMEDIATE_TOLERANCE_FACTOR,
+                            max_iterations=max(1, p.max_iterations // (4 * p.settle_rounds)),
+                            allow_unconverged=True, method=p.method, stage=stage,
+                            progress=progress, stall_window=SETTLE_STALL_WINDOW)
+            x = outcome.positions
+            iterations += outcome.iterations
+            history.append(self._record(stage, depth, level, outcome, rest, "settle", scale))
+        problem.model.set_drive_scale(0.0, 0.0)
+        problem.drive = None
+        outcome = relax(problem, x, tolerance=p.tolerance, max_iterations=p.max_iterations,
+                        allow_unconverged=p.allow_unconverged, method=p.method, stage=stage,
+                        progress=progress)
+        history.append(self._record(stage, depth, level, outcome, rest, "settle", 0.0))
+        return outcome.positions, iterations + outcome.iterations
 
 
 def solve(vertices, faces, edge_rest_length, *, vertex_direction, vertex_wavelength,
