@@ -272,6 +272,18 @@ class Solver(Table):
                                                        "max_iterations")
     method: Literal["fire", "explicit"] = Field("fire", description="equilibrium search")
     backend: Literal["numba", "numpy"] = Field("numba", description="force kernels")
+    multilevel: auto_or(int, minimum=0, inclusive=True, doc='"auto" or int >= 0') = Field(
+        "auto", description="coarse levels solved first on subdivided meshes (0: one mesh)")
+    settle: bool = Field(True, description="after the growth, fade the fold pressure out and "
+                                           "relax membrane + bending to equilibrium "
+                                           "(docs/solver.md)")
+    settle_rounds: int = Field(3, ge=0, description="rounds of the pressure fade-out")
+    settle_decay: float = Field(0.3, ge=0, lt=1, description="pressure factor per settle round")
+    settle_bending: float = Field(0.1, ge=0, description="bending stiffness of the settle phase, "
+                                                         "relative to μ ν²")
+    foundation: float = Field(0.0, ge=0, description="stiffness of an elastic foundation holding "
+                                                     "the surface near its base along the normal "
+                                                     "(relative; 0: none)")
 
 
 class Remesh(Table):
