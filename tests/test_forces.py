@@ -206,3 +206,41 @@ def test_settle_bending_is_conservative_and_free_on_the_fold_band():
     flat = SettleBending(x0, faces, area, normal, np.zeros(len(x0)), np.full(len(x0), 0.3))
     crest = np.argmax(x0[:, 2] * (np.abs(x0[:, 1] - 0.5) < 0.2))
     assert flat.force(x0)[crest, 2] < 0
+
+
+def test_foundation_force_is_minus_energy_gradient_and_zero_at_base():
+    from foldgen.solver.foundation import Foundation
+
+    v, f = icosphere(2)
+    fd = Foundation(v, f, stiffness=0.7, stretch_stiffness=2.0, vertex_wavelength=0.3)
+    np.testing.assert_array_equal(fd.force(v), 0.0)
+    assert fd.energy(v) == 0.0
+    rng = np.random.default_rng(3)
+    x = v + rng.normal(scale=0.02, size=v.shape)
+    force = fd.force(x)
+    h = 1e-6
+    for i, c in [(0, 0), (5, 1), (17, 2), (30, 0)]:
+        xp, xm = x.copy(), x.copy()
+        xp[i, c] += h
+        xm[i, c] -= h
+        fd_grad = (fd.energy(xp) - fd.energy(xm)) / (2 * h)
+        np.testing.assert_allclose(force[i, c], -fd_grad, rtol=1e-6, atol=1e-12)
+    # tangential motion is free, normal motion is restored
+    t = np.cross(fd.normal, [0.3, 0.5, 0.8])
+    np.testing.assert_allclose(fd.force(v + 1e-3 * t), 0.0, atol=1e-14)
+    out = fd.force(v + 1e-3 * fd.normal)
+    assert (np.einsum("nc,nc->n", out, fd.normal) < 0).all()
+
+
+def test_foundation_stiffness_per_unit_area_is_resolution_independent():
+    from foldgen.solver.foundation import Foundation, vertex_base_area
+
+    lam = 0.2
+    for n in (6, 12):
+        v, f = grid_mesh(n, n, size=(1.0, 1.0))
+        fd = Foundation(v, f, stiffness=1.5, stretch_stiffness=1.0, vertex_wavelength=lam)
+        np.testing.assert_allclose(vertex_base_area(v, f).sum(), 1.0)
+        # a uniform lift d along the normal costs ½ k μ/ν² d² per unit area
+        d = 0.01
+        np.testing.assert_allclose(fd.energy(v + d * fd.normal),
+                                   0.5 * 1.5 / (lam / (2 * np.pi)) ** 2 * d ** 2, rtol=1e-12)

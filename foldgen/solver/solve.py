@@ -18,6 +18,7 @@ from foldgen.errors import SolverError
 from foldgen.solver._threads import single_threaded_blas
 from foldgen.solver.diffusion import BandPassFilter
 from foldgen.solver.forces import ForceModel, Loads, vertex_side_bias
+from foldgen.solver.foundation import Foundation
 from foldgen.solver.relax import relax
 from foldgen.solver.rest import RestModel
 from foldgen.solver.settle import SettleBending
@@ -63,6 +64,9 @@ class SolverParams:
     settle_rounds: int = 3
     settle_decay: float = 0.3
     settle_bending: float = 0.1     # β of the settle bending, k_b = β μ ν² (settle.py)
+    # Elastic (Winkler) foundation about the base surface, k_f relative (foundation.py);
+    # 0: none. Acts in the fold and the settle phases.
+    foundation: float = 0.0
 
     def __post_init__(self):
         def bad(key, value, expected):
@@ -92,6 +96,8 @@ class SolverParams:
         if not (isinstance(self.settle_rounds, (int, np.integer))
                 and not isinstance(self.settle_rounds, bool) and self.settle_rounds >= 0):
             bad("settle_rounds", self.settle_rounds, "an int >= 0")
+        if not self.foundation >= 0:
+            bad("foundation", self.foundation, ">= 0")
         if not self.settle_bending >= 0:
             bad("settle_bending", self.settle_bending, ">= 0")
         if not 0 <= self.settle_decay < 1:
@@ -165,6 +171,8 @@ class _StageProblem:
         f = self.model.total(geom, s.kstar, self.drive, out=self._out)
         if self.bending is not None:
             f += self.bending.force(x)
+        if s.foundation is not None:
+            f += s.foundation.force(x)
         if self.contact is not None:
             # The collider's reaction balances the push into it: that part is not a residual.
             idx, normal = self.contact
@@ -184,6 +192,8 @@ class _StageProblem:
         diag = self._membrane_diag * stretch + 0.5 * self.model.curv_coef * geom.weight_sum
         if self.bending is not None:
             diag += self.bending.diag
+        if self.solver.foundation is not None:
+            diag += self.solver.foundation.diag
         np.divide(1.0, np.maximum(diag, self._membrane_diag), out=self.inv_mass)
 
     def after_step(self, x, v):
@@ -263,7 +273,8 @@ class _Level:
     """One mesh of the hierarchy with everything a stage on it needs."""
 
     def __init__(self, vertices, faces, edge_rest_length, wavelength, filter_wavelength, bias,
-                 direction, regularity, anisotropy, constraints, colliders):
+                 direction, regularity, anisotropy, constraints, colliders, foundation=0.0,
+                 stretch_stiffness=1.0):
         self.vertices = vertices
         self.rest = RestModel(vertices, faces, edge_rest_length)
         self.target_length = self.rest.edge_rest_length.copy()
@@ -284,6 +295,8 @@ class _Level:
         self.kstar = None
         self.filter_seconds = 0.0
         self.coarsening = None      # from the next coarser level to this one
+        self.foundation = (Foundation(vertices, self.rest.faces, foundation, stretch_stiffness,
+                                      wavelength) if foundation > 0 else None)
 
 
 # Coarse levels keep at least this many edges per wavelength (4: a fold is still sampled by
@@ -323,7 +336,8 @@ class Solver:
         anisotropy = (None if vertex_anisotropy is None else
                       np.broadcast_to(np.asarray(vertex_anisotropy, np.float64), (n,)))
         fine = _Level(self.vertices, faces, edge_rest_length, wavelength, wavelength, bias,
-                      direction, regularity, anisotropy, constraints, colliders)
+                      direction, regularity, anisotropy, constraints, colliders,
+                      p.foundation, p.stretch_stiffness)
         self.levels = [fine]
         self.n_stages = stage_count(fine.base_length, fine.target_length, p.stages)
         self._build_coarse_levels(direction, regularity, anisotropy)
@@ -365,7 +379,7 @@ class Solver:
                            _filter_wavelength(wl, h_fine, h_c), c.restrict(top.bias),
                            c.restrict(direction), c.restrict(regularity),
                            None if anisotropy is None else c.restrict(anisotropy),
-                           cons, top.colliders)
+                           cons, top.colliders, p.foundation, p.stretch_stiffness)
             top.coarsening = c
             self.levels.insert(0, level)
             direction, regularity = c.restrict(direction), c.restrict(regularity)
