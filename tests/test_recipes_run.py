@@ -107,9 +107,13 @@ def check_paint_strokes(manifest, rest, folded):
     assert manifest["metrics"]["area_gain"] > 1.02
 
 
-NOT_YET = ("does not reach equilibrium yet: the fold phase stalls at 0.1-5 where a compressed strip "
-           "cannot fold (rims along the growth, free edges, fold defects) and crumples it at mesh "
-           "scale; the settle phase (membrane + frozen bending) still ends at 0.01-0.02")
+ANNULUS = ("does not reach equilibrium: the strip next to the pinned inner rim crumples; the "
+           "λ = 0.06 variant has 2.4 edges per λ at this edge length. Tried settle_bending 0.1-0.5 "
+           "(reduced: one variant converges with ~5,000 self-intersections, the other ends at "
+           "0.003-0.036) and settle_bending 0.3 at full size (0.18 / converged with 2,762 "
+           "self-intersections, 41 s)")
+SCRUNCHIE = ("does not reach equilibrium: residual 0.32 after the last stage; an elastic foundation "
+             "does not help (k_f 0.03-0.2: 0.25-49)")
 
 CASES = [
     pytest.param("tarp", ["surface.edge_length=0.025", "folds.wavelength=0.2",
@@ -126,15 +130,14 @@ CASES = [
     pytest.param("annulus", ["surface.edge_length=0.025", "remesh.enabled=false",
                              "solver.max_iterations=3000"],
                  check_annulus, id="annulus",
-                 marks=pytest.mark.xfail(raises=SolverError, strict=True, reason=NOT_YET)),
+                 marks=pytest.mark.xfail(raises=SolverError, strict=True, reason=ANNULUS)),
     pytest.param("scrunchie", ["surface.edge_length=0.02", "folds.wavelength=0.12",
                                "remesh.enabled=false", "solver.max_iterations=3000"],
                  check_scrunchie, id="scrunchie",
-                 marks=pytest.mark.xfail(raises=SolverError, strict=True, reason=NOT_YET)),
+                 marks=pytest.mark.xfail(raises=SolverError, strict=True, reason=SCRUNCHIE)),
     pytest.param("sleeve-bands", ["surface.edge_length=0.02", "folds.wavelength=0.12",
                                   "remesh.enabled=false", "solver.max_iterations=3000"],
-                 check_sleeve, id="sleeve-bands",
-                 marks=pytest.mark.xfail(raises=SolverError, strict=True, reason=NOT_YET)),
+                 check_sleeve, id="sleeve-bands"),
     pytest.param("brain", ["surface.edge_length=0.02", "folds.wavelength=0.12",
                            "remesh.enabled=false", "solver.max_iterations=4000"],
                  check_brain, id="brain"),
@@ -142,9 +145,11 @@ CASES = [
                                     "solver.max_iterations=3000"],
                  check_bending_square, id="bending-square",
                  marks=pytest.mark.xfail(raises=AssertionError, strict=True,
-                                         reason="converges after the settle phase, but the fold "
-                                         "phase crumpled the sheet into itself first: 238 "
-                                         "self-intersections")),
+                                         reason="converges after the settle phase, but the free "
+                                         "part of the sheet folds over onto itself in the fold "
+                                         "phase (no self-collision): 238 self-intersections; "
+                                         "pressure 0.3-2, curvature_stiffness 0.5-3, stages 4, "
+                                         "λ 0.5, growth x1.15, side random: 238-1,914")),
     pytest.param("paint-strokes", ["surface.edge_length=0.05", "folds.wavelength=0.12",
                                    "remesh.enabled=false", "solver.max_iterations=3000"],
                  check_paint_strokes, id="paint-strokes"),
