@@ -107,11 +107,6 @@ def check_paint_strokes(manifest, rest, folded):
     assert manifest["metrics"]["area_gain"] > 1.02
 
 
-ANNULUS = ("does not reach equilibrium: the strip next to the pinned inner rim crumples; the "
-           "λ = 0.06 variant has 2.4 edges per λ at this edge length. Tried settle_bending 0.1-0.5 "
-           "(reduced: one variant converges with ~5,000 self-intersections, the other ends at "
-           "0.003-0.036) and settle_bending 0.3 at full size (0.18 / converged with 2,762 "
-           "self-intersections, 41 s)")
 SCRUNCHIE = ("does not reach equilibrium: residual 0.32 after the last stage; an elastic foundation "
              "does not help (k_f 0.03-0.2: 0.25-49)")
 
@@ -129,8 +124,7 @@ CASES = [
                  check_floor_drape, id="floor-drape"),
     pytest.param("annulus", ["surface.edge_length=0.025", "remesh.enabled=false",
                              "solver.max_iterations=3000"],
-                 check_annulus, id="annulus",
-                 marks=pytest.mark.xfail(raises=SolverError, strict=True, reason=ANNULUS)),
+                 check_annulus, id="annulus"),
     pytest.param("scrunchie", ["surface.edge_length=0.02", "folds.wavelength=0.12",
                                "remesh.enabled=false", "solver.max_iterations=3000"],
                  check_scrunchie, id="scrunchie",
