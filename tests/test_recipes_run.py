@@ -108,7 +108,8 @@ def check_paint_strokes(manifest, rest, folded):
 
 
 SCRUNCHIE = ("does not reach equilibrium: residual 0.32 after the last stage; an elastic foundation "
-             "does not help (k_f 0.03-0.2: 0.25-49)")
+             "does not help (k_f 0.03-0.2: 0.25-49), nor with it settle_bending 0.5 (0.47), "
+             "stages 8 (1.67) or curvature_stiffness 0.5 (0.25)")
 
 CASES = [
     pytest.param("tarp", ["surface.edge_length=0.025", "folds.wavelength=0.2",

@@ -31,6 +31,8 @@ def test_params_are_validated():
         SolverParams(method="newton")
     with pytest.raises(SolverError, match="stages"):
         SolverParams(stages=0)
+    with pytest.raises(SolverError, match="foundation"):
+        SolverParams(foundation=-0.1)
 
 
 def test_stage_count_and_plasticity():
