@@ -104,7 +104,14 @@ def check_bending_square(manifest, rest, folded):
 
 
 def check_paint_strokes(manifest, rest, folded):
-    assert manifest["metrics"]["area_gain"] > 1.02
+    # The layer folds along the strokes and stays put elsewhere (it sits on the nut).
+    m = manifest["metrics"]
+    assert m["area_gain"] - 1 > 0.3 * (m["expected_area_gain"] - 1), m
+    moved = np.linalg.norm(folded.vertices - rest.vertices, axis=1)
+    painted = rest.vertex_attributes["expansion_factor"] > 1.1
+    assert painted.any() and (~painted).any()
+    assert moved[painted].mean() > 3 * moved[~painted].mean(), (moved[painted].mean(),
+                                                                moved[~painted].mean())
 
 
 SCRUNCHIE = ("does not reach equilibrium: residual 0.32 after the last stage; an elastic foundation "

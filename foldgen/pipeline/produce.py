@@ -114,7 +114,9 @@ def _measure(surface, folded, direction, wavelength, edge_rest_length) -> dict:
                                          expected_direction=direction,
                                          requested_wavelength=wavelength,
                                          edge_rest_length=edge_rest_length, uv=uv)
-    except FoldgenError as exc:
+    except (FoldgenError, ValueError) as exc:
+        # A spectrum that cannot be read (no fold band, a degenerate grid direction) is a
+        # measurement that failed, not a variant that failed.
         log.warning("metrics: fold measurements skipped: %s", exc)
         return {"area_gain": fold_metrics.area_gain(surface.vertices, folded, surface.faces),
                 "self_intersections": fold_metrics.self_intersections(folded, surface.faces),
