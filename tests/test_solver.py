@@ -173,7 +173,7 @@ def test_filter_wavelength_of_a_coarse_level_matches_the_fine_pass_band():
     # 8 → 4 edges per λ: the coarse discrete Laplacian reads k² 19 % low at kh = π/2, so the
     # coarse filter is tuned 8.7 % longer to pass the fine level's wavenumber
     ratio = _filter_wavelength(lam, 0.01, 0.02) / lam
-    assert 1.08 < ratio < 1.095, ratio
+    assert ratio > 1.08 and ratio < 1.095, ratio
 
 
 def test_multilevel_solve_starts_the_fine_mesh_from_the_coarse_equilibrium(monkeypatch):

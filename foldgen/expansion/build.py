@@ -1,7 +1,7 @@
 """Expansion layers on a surface → per-edge growth and per-vertex fold parameters.
 
 :func:`evaluate_expansion` is the expansion stage's one entry point (docs/architecture.md,
-"Expansion result"). Each layer (docs/recipe-spec.md, ``[[expansion]]``) gives a stretch operator
+"Expansion result"). Each layer (docs/recipe-keys.md, ``[[expansion]]``) gives a stretch operator
 per point, ``F_i`` with effective factors ``1 + w (s - 1)``, ``w = magnitude · mask``; layers
 compose in order, ``F = F_k ··· F_1``. The operator is evaluated at K points along every
 canonical edge (``integrate``) for the edges' growth and at the vertices for the fold direction,

@@ -1,4 +1,4 @@
-"""Scalar fields of the recipe (docs/recipe-spec.md, "Scalar fields"), evaluated at points.
+"""Scalar fields of the recipe (docs/recipe-keys.md, "Scalar fields"), evaluated at points.
 
 Each field is a small class holding what can be computed once (spot centres drawn from the
 seed, noise tables, a decoded image, a stroke's segments) with
@@ -458,7 +458,7 @@ def make_field(spec, *, seed, surface=None, base_dir=None):
     Parameters
     ----------
     spec : dict or float
-        A scalar-field table (docs/recipe-spec.md) or a constant.
+        A scalar-field table (docs/recipe-keys.md) or a constant.
     seed : int
         The recipe's seed (spots and noise draw from ``default_rng([seed, seed_offset])``).
     surface : object with ``vertices`` and ``faces``, optional

@@ -1,4 +1,4 @@
-"""The recipe schema: pydantic models implementing docs/recipe-spec.md.
+"""The recipe schema: pydantic models implementing docs/recipe-keys.md.
 
 Every table is strict (no string-to-number coercion), frozen and closed to unknown keys; every
 field carries the description that `foldgen keys` prints. Cross-key rules are checked on the raw

@@ -354,7 +354,7 @@ _KEYS = ("type", "point", "normal", "center", "radius", "size", "start", "end",
 
 
 def build_colliders(specs):
-    """Colliders from ``[[collider]]`` tables (docs/recipe-spec.md), as plain dicts.
+    """Colliders from ``[[collider]]`` tables (docs/recipe-keys.md), as plain dicts.
 
     ``file`` must be an absolute path (the pipeline resolves it against the recipe's folder);
     the mesh is loaded with trimesh and refused unless closed. Keys a type does not use are

@@ -39,7 +39,7 @@ SETTLE_STALL_WINDOW = 1000
 
 @dataclass(frozen=True)
 class SolverParams:
-    """The ``[solver]`` recipe table (docs/recipe-spec.md) plus ``side_bias`` from ``[folds]``."""
+    """The ``[solver]`` recipe table (docs/recipe-keys.md) plus ``side_bias`` from ``[folds]``."""
 
     stretch_stiffness: float = 1.0
     incompressibility: float = 0.5

@@ -546,7 +546,7 @@ PRIMITIVES = {
 def make_primitive(kind, edge_length=0.02, **params):
     """Build primitive ``kind`` (a key of :data:`PRIMITIVES`) with its size parameters.
 
-    Parameters not given take the recipe defaults (docs/recipe-spec.md, ``[surface]``).
+    Parameters not given take the recipe defaults (docs/recipe-keys.md, ``[surface]``).
     Raises :class:`foldgen.errors.RecipeError` for an unknown kind, a parameter the kind does not
     take, or a value out of range.
     """

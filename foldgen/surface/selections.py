@@ -1,6 +1,6 @@
 """Vertex selections: the ``select`` of a constraint and the selection form of a layer's ``mask``.
 
-A selection spec is a mapping with exactly one of these keys (docs/recipe-spec.md, "Selections")
+A selection spec is a mapping with exactly one of these keys (docs/recipe-keys.md, "Selections")
 and an optional ``invert = true``:
 
 =============================================  ==================================================
