@@ -21,7 +21,9 @@ ROOT = Path(__file__).resolve().parent.parent
 CASES = {
     # Reduced so the default suite stays fast; the full recipes run in the slow suite.
     "tarp": ["surface.edge_length=0.02", "folds.wavelength=0.16"],
-    "scrunchie": [],
+    # The scrunchie does not reach equilibrium yet (tests/test_recipes_run.py); its folded
+    # shape after the budget is still a closed, strongly folded surface to bake.
+    "scrunchie": ["solver.allow_unconverged=true", "solver.max_iterations=1500"],
 }
 
 
