@@ -145,3 +145,14 @@ def test_chromium_sees_a_missing_image(tmp_path):
     (root / "v1" / "renders" / "compare.png").unlink()
     dom = _chromium(["--dump-dom", (root / "index.html").resolve().as_uri()], tmp_path / "p")
     assert re.search(r'data-broken-images="1"', dom.stdout), dom.stdout[:1500]
+
+
+def test_relative_recipe_folder_finds_every_image(tmp_path, monkeypatch):
+    # `foldgen run -o out` hands the page a relative folder; that once left every cell empty.
+    root = tmp_path / "out" / "r"
+    _variant(root, "v1", 0.05, 1.2)
+    monkeypatch.chdir(tmp_path)
+    write_review_page(Path("out") / "r")
+    p = _Collect()
+    p.feed((root / "index.html").read_text())
+    assert p.srcs and all((root / s).is_file() for s in p.srcs)

@@ -227,7 +227,7 @@ def write_review_page(recipe_folder, variants=None, *, title=None) -> Path:
     Path
         The page, written through a temporary file renamed into place.
     """
-    root = Path(recipe_folder)
+    root = Path(recipe_folder).absolute()   # relative folders broke the variant paths
     if not root.is_dir():
         raise RenderError(f"review page: recipe folder not found: {root}")
     if variants is None:
