@@ -1,7 +1,8 @@
 """Render every recipe in recipes/ and write docs/gallery.md with modest-size images.
 
 Each recipe runs through the whole pipeline (bake off; one studio frame at 320², 32 spp instead
-of a turntable), then its first frame is copied to docs/gallery/<recipe>.png beside a line
+of a turntable; at most 10,000 iterations a stage, so a recipe that does not converge fails
+in minutes, not hours), then its first frame is copied to docs/gallery/<recipe>.png beside a line
 with the paper figure it reproduces (from the recipe's header) and what the solve measured.
 
 Run: .venv/bin/python scripts/gallery.py [-o out/gallery] [RECIPE ...]
@@ -19,7 +20,7 @@ from PIL import Image
 
 ROOT = Path(__file__).resolve().parent.parent
 OVERRIDES = ["bake.enabled=false", "render.turntable_frames=1", "render.resolution=[320,320]",
-             "render.spp=32", "render.compare=false"]
+             "render.spp=32", "render.compare=false", "solver.max_iterations=10000"]
 
 
 def header(recipe_path: Path) -> str:
