@@ -43,6 +43,22 @@ def _adapted(path, overrides=()):
     return surface, refined, stats
 
 
+def _solve_on(surface, recipe, params=None):
+    """The recipe's expansion, constraints and solve on ``surface`` (a solver-level run)."""
+    from foldgen.pipeline.stages import build_constraints
+    from foldgen.solver.solve import solve
+
+    expansion = build_expansion(surface, recipe.data)
+    e = surface.edges
+    rest = np.linalg.norm(surface.vertices[e[:, 1]] - surface.vertices[e[:, 0]], axis=1)
+    return solve(surface.vertices, surface.faces, rest * expansion.edge_growth,
+                 vertex_direction=expansion.vertex_direction,
+                 vertex_wavelength=expansion.vertex_wavelength,
+                 vertex_regularity=expansion.vertex_regularity,
+                 vertex_side=expansion.vertex_side, vertex_anisotropy=expansion.vertex_anisotropy,
+                 constraints=build_constraints(surface, recipe.data), params=params)
+
+
 def _min_angle_fraction(surface, degrees=20.0):
     angles = corner_angles(face_lengths_3d(surface.vertices, surface.faces))
     return float(np.mean(angles.min(axis=1) >= np.radians(degrees)))
@@ -82,22 +98,11 @@ def test_refinement_stays_where_the_surface_grows(tmp_path):
 
 @pytest.mark.slow
 def test_coarse_tarp_refined_for_small_wavelength_folds_at_that_wavelength(tmp_path):
-    from foldgen.pipeline.stages import build_constraints
-    from foldgen.solver.solve import solve
-
     path = tmp_path / "band.toml"
     path.write_text(BAND_TARP.format(edge=0.1, lam=0.03))
     recipe = load_recipe(path)
     _, refined, _ = _adapted(path)
-    expansion = build_expansion(refined, recipe.data)
-    edges = refined.edges
-    rest = np.linalg.norm(refined.vertices[edges[:, 1]] - refined.vertices[edges[:, 0]], axis=1)
-    result = solve(refined.vertices, refined.faces, rest * expansion.edge_growth,
-                   vertex_direction=expansion.vertex_direction,
-                   vertex_wavelength=expansion.vertex_wavelength,
-                   vertex_regularity=expansion.vertex_regularity,
-                   vertex_side=expansion.vertex_side, vertex_anisotropy=expansion.vertex_anisotropy,
-                   constraints=build_constraints(refined, recipe.data))
+    result = _solve_on(refined, recipe)
     inside = np.abs(refined.vertices[:, 0]) < 0.15
     heights = (result.vertex_position - refined.vertices)[:, 2]
     assert np.ptp(heights[inside]) > 0.005               # it folded where it grew
@@ -153,8 +158,7 @@ def test_subdividing_an_equilibrium_and_solving_again_keeps_its_shape(monkeypatc
     import foldgen.solver.solve  # noqa: F401  (the module, for the relax hook below)
     import sys
 
-    from foldgen.pipeline.stages import build_constraints
-    from foldgen.solver.solve import SolverParams, solve
+    from foldgen.solver.solve import SolverParams
 
     module = sys.modules["foldgen.solver.solve"]
     starts = {}
@@ -170,16 +174,7 @@ def test_subdividing_an_equilibrium_and_solving_again_keeps_its_shape(monkeypatc
     monkeypatch.setattr(module, "COARSE_TOLERANCE_FACTOR", 1.0)
     recipe = load_recipe(ROOT / "recipes" / "tarp.toml", ["surface.edge_length=0.00625"])
     surface, _ = build_surface(recipe.data["surface"])
-    expansion = build_expansion(surface, recipe.data)
-    e = surface.edges
-    rest = np.linalg.norm(surface.vertices[e[:, 1]] - surface.vertices[e[:, 0]], axis=1)
-    result = solve(surface.vertices, surface.faces, rest * expansion.edge_growth,
-                   vertex_direction=expansion.vertex_direction,
-                   vertex_wavelength=expansion.vertex_wavelength,
-                   vertex_regularity=expansion.vertex_regularity,
-                   vertex_side=expansion.vertex_side, vertex_anisotropy=expansion.vertex_anisotropy,
-                   constraints=build_constraints(surface, recipe.data),
-                   params=SolverParams(multilevel=1))
+    result = _solve_on(surface, recipe, SolverParams(multilevel=1))
     levels = sorted({h["vertices"] for h in result.history})
     assert levels == [6561, surface.n_vertices], "the solve should go coarse, then fine"
     subdivided = starts[surface.n_vertices]          # the coarse equilibrium, subdivided
