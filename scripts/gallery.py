@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import shutil
 import sys
 import time
 from pathlib import Path
@@ -20,7 +19,7 @@ from PIL import Image
 
 ROOT = Path(__file__).resolve().parent.parent
 OVERRIDES = ["bake.enabled=false", "render.turntable_frames=1", "render.resolution=[320,320]",
-             "render.spp=32", "render.compare=false", "solver.max_iterations=10000"]
+             "render.spp=32", "render.compare=false"]
 
 
 def header(recipe_path: Path) -> str:
@@ -33,6 +32,10 @@ def header(recipe_path: Path) -> str:
     return " ".join(lines)
 
 
+def _save_row(images: Path, name, head, image, figures) -> None:
+    (images / f"{name}.json").write_text(json.dumps([name, head, image, figures]))
+
+
 def main(argv=None) -> int:
     from foldgen.errors import FoldgenError
     from foldgen.pipeline import run_variant
@@ -41,19 +44,21 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("recipes", nargs="*", type=Path)
     ap.add_argument("-o", "--out", type=Path, default=ROOT / "out" / "gallery")
+    ap.add_argument("--max-iterations", type=int, default=10000,
+                    help="iteration cap per stage (a recipe that needs more is reported failed)")
     args = ap.parse_args(argv)
+    overrides = OVERRIDES + [f"solver.max_iterations={args.max_iterations}"]
     paths = args.recipes or sorted((ROOT / "recipes").glob("*.toml"))
     images = ROOT / "docs" / "gallery"
     images.mkdir(parents=True, exist_ok=True)
-    rows = []
     for path in paths:
-        recipe = load_recipe(path, OVERRIDES)
+        recipe = load_recipe(path, overrides)
         variant = expand_variants(recipe)[0]
         start = time.perf_counter()
         try:
             res = run_variant(variant, args.out, progress=False)
         except FoldgenError as exc:
-            rows.append((path.stem, header(path), None, f"**failed**: {exc}"))
+            _save_row(images, path.stem, header(path), None, f"**failed**: {exc}")
             print(f"{path.stem}: failed: {exc}", file=sys.stderr)
             continue
         manifest = json.loads((res.folder / "manifest.json").read_text())
@@ -69,8 +74,11 @@ def main(argv=None) -> int:
         if m.get("area_gain"):
             bits.append(f"area ×{m['area_gain']:.2f} (rest ×{m.get('expected_area_gain') or 0:.2f})")
         bits.append(f"{m.get('self_intersections', '?')} self-intersections")
-        rows.append((path.stem, header(path), target.relative_to(ROOT / "docs"), ", ".join(bits)))
+        _save_row(images, path.stem, header(path), target.relative_to(ROOT / "docs").as_posix(),
+                  ", ".join(bits))
         print(f"{path.stem}: {', '.join(bits)}")
+    # Rows of earlier runs (one JSON file a recipe) are kept, so recipes can be run apart.
+    rows = [tuple(json.loads(p.read_text())) for p in sorted(images.glob("*.json"))]
     lines = ["# Gallery", "",
              "Every recipe in `recipes/`, rendered by `scripts/gallery.py` (studio scene, one "
              "turntable frame at 320², 32 spp; the variant shown is each recipe's first). Each "
@@ -79,10 +87,9 @@ def main(argv=None) -> int:
     for name, head, image, figures in rows:
         lines += [f"## {name}", "", head, ""]
         if image is not None:
-            lines += [f"![{name}]({image.as_posix()})", ""]
+            lines += [f"![{name}]({image})", ""]
         lines += [figures, ""]
     (ROOT / "docs" / "gallery.md").write_text("\n".join(lines))
-    shutil.rmtree(args.out, ignore_errors=True)
     return 0
 
 
