@@ -19,7 +19,6 @@ log = logging.getLogger("foldgen")
 
 def solve_stage(variant, tmp: Path, upstream: dict, memory: dict, *, progress: bool) -> dict:
     """Surface → expansion → equilibrium; writes rest.ply, folded.ply, expansion.npz."""
-    from foldgen import metrics as fold_metrics
     from foldgen.solver.solve import solve
     from foldgen.surface.io import save_mesh
     from foldgen.surface.topology import mesh_edges, vertex_normals
