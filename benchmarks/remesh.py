@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -86,32 +87,12 @@ def run(repeat):
     return results
 
 
-BAND_TARP = """
-name = "band-tarp"
-[surface]
-primitive = "grid"
-size = [1.0, 1.0]
-edge_length = {edge}
-[[expansion]]
-factor = 1.5
-magnitude = {{ type = "bands", axis = "u", period = 2.0, width = 0.3, offset = 0.35, softness = 0.02 }}
-[folds]
-wavelength = 0.03
-[[constraint]]
-select = {{ groups = ["left", "right"] }}
-[remesh]
-enabled = {remesh}
-[bake]
-enabled = false
-[render]
-enabled = false
-"""
+BAND_TARP = Path(__file__).resolve().parent.parent / "tests" / "data" / "recipes" / "band-tarp.toml"
 
 
 def solve_comparison():
     """Coarse start refined where it grows vs a uniformly fine mesh, solved end to end."""
     import tempfile
-    from pathlib import Path
 
     from foldgen.pipeline import run_variant
     from foldgen.recipe import expand_variants, load_recipe
@@ -120,9 +101,10 @@ def solve_comparison():
     with tempfile.TemporaryDirectory() as tmp:
         for label, edge, remesh in (("coarse start, refined", 0.1, "true"),
                                     ("uniformly fine", 0.03 / 8, "false")):
-            path = Path(tmp) / f"{remesh}.toml"
-            path.write_text(BAND_TARP.format(edge=edge, remesh=remesh))
-            variant = expand_variants(load_recipe(path))[0]
+            recipe = load_recipe(BAND_TARP, [f"surface.edge_length={edge}",
+                                             f"remesh.enabled={remesh}", "remesh.strict=false",
+                                             "bake.enabled=false", "render.enabled=false"])
+            variant = expand_variants(recipe)[0]
             t0 = time.perf_counter()
             res = run_variant(variant, Path(tmp) / "out", progress=False)
             manifest = __import__("json").loads((res.folder / "manifest.json").read_text())

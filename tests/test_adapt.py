@@ -17,22 +17,7 @@ from foldgen.remesh.state import RemeshState, corner_angles, face_lengths_3d
 ROOT = Path(__file__).resolve().parent.parent
 RECIPES = sorted((ROOT / "recipes").glob("*.toml"))
 
-BAND_TARP = """
-name = "band-tarp"
-[surface]
-primitive = "grid"
-size = [1.0, 1.0]
-edge_length = {edge}
-[[expansion]]
-factor = 1.5
-magnitude = {{ type = "bands", axis = "u", period = 2.0, width = 0.3, offset = 0.35, softness = 0.02 }}
-[folds]
-wavelength = {lam}
-[[constraint]]
-select = {{ groups = ["left", "right"] }}
-[remesh]
-strict = true
-"""
+BAND_TARP = ROOT / "tests" / "data" / "recipes" / "band-tarp.toml"
 
 
 def _adapted(path, overrides=()):
@@ -79,9 +64,7 @@ def test_every_recipe_refines_with_strict_invariants_and_good_triangles(path):
 
 
 def test_refinement_stays_where_the_surface_grows(tmp_path):
-    path = tmp_path / "band.toml"
-    path.write_text(BAND_TARP.format(edge=0.1, lam=0.03))
-    base, refined, stats = _adapted(path)
+    base, refined, stats = _adapted(BAND_TARP)
     x = refined.vertices[:, 0]
     edges = refined.edges
     length = np.linalg.norm(refined.vertices[edges[:, 1]] - refined.vertices[edges[:, 0]], axis=1)
@@ -98,10 +81,8 @@ def test_refinement_stays_where_the_surface_grows(tmp_path):
 
 @pytest.mark.slow
 def test_coarse_tarp_refined_for_small_wavelength_folds_at_that_wavelength(tmp_path):
-    path = tmp_path / "band.toml"
-    path.write_text(BAND_TARP.format(edge=0.1, lam=0.03))
-    recipe = load_recipe(path)
-    _, refined, _ = _adapted(path)
+    recipe = load_recipe(BAND_TARP)
+    _, refined, _ = _adapted(BAND_TARP)
     result = _solve_on(refined, recipe)
     inside = np.abs(refined.vertices[:, 0]) < 0.15
     heights = (result.vertex_position - refined.vertices)[:, 2]
