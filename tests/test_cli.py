@@ -136,3 +136,19 @@ def test_bad_mesh_exits_2_with_its_problem_and_writes_nothing(tmp_path, capsys, 
     err = capsys.readouterr().err
     assert mesh in err and expected in err
     assert not out.exists()
+
+
+def test_outputs_get_the_usual_permissions_not_owner_only(tmp_path):
+    import os
+    import stat
+
+    recipe = _write(tmp_path, TINY)
+    out = tmp_path / "out"
+    old = os.umask(0o022)
+    try:
+        assert main(["-q", "run", str(recipe), "-o", str(out)]) == 0
+    finally:
+        os.umask(old)
+    folder = next(p for p in (out / "tiny").iterdir() if p.is_dir() and not p.name.startswith("."))
+    assert stat.S_IMODE(folder.stat().st_mode) == 0o755
+    assert stat.S_IMODE((folder / "manifest.json").stat().st_mode) == 0o644

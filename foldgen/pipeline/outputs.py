@@ -18,6 +18,12 @@ from pathlib import Path
 import numpy as np
 
 MANIFEST = "manifest.json"
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 _PACKAGES = ("numpy", "scipy", "numba", "trimesh", "pydantic", "mitsuba", "drjit",
              "fast-simplification", "xatlas", "openexr", "pillow")
 
@@ -39,6 +45,9 @@ def staged_folder(final: Path, *, replace: bool = False):
         # A killed run's leftovers; the pid in the name is gone or it is ours from before.
         shutil.rmtree(stale, ignore_errors=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}.tmp-", dir=final.parent))
+    # mkdtemp makes it owner-only; once renamed it is an ordinary output folder that other
+    # people (a review page, Dask workers of another user) read, so give it the usual mode.
+    os.chmod(tmp, 0o777 & ~_umask())
     try:
         yield tmp
     except BaseException:
@@ -87,6 +96,7 @@ def write_json(path: Path, data: dict) -> None:
     """Write JSON atomically (temp file in the same folder, then rename)."""
     path = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    os.chmod(tmp, 0o666 & ~_umask())  # mkstemp is owner-only; a manifest is for everyone
     with os.fdopen(fd, "w") as fh:
         json.dump(_jsonable(data), fh, indent=2, sort_keys=False)
         fh.write("\n")
