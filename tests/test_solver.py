@@ -131,7 +131,7 @@ def test_bad_inputs_are_refused():
 def test_gravity_and_ground_collider():
     # A sheet pinned along x = ±0.25 at z = 0.05 sags under gravity onto a ground plane at z=0
     # (μ = 1 N/m: it would sag 4 cm without the ground): every vertex stays at least the margin
-    # above it, many rest on it, and those count as balanced (the solve converges).
+    # above it, many rest on it (in the cushion), and the solve converges.
     v, f = grid_mesh(21, 21, size=(0.5, 0.5))
     v[:, 2] = 0.05
     edges, _ = mesh_edges(f)
@@ -146,7 +146,8 @@ def test_gravity_and_ground_collider():
                 params=SolverParams(tolerance=1e-3))
     z = res.vertex_position[:, 2]
     assert z.min() >= 0.002 - 1e-12
-    assert np.sum(z < 0.0021) > 20
+    # pressed vertices rest in the collider cushion, within 0.2 edge lengths of the margin
+    assert np.sum(z < 0.002 + 0.2 * 0.025) > 20
     assert res.converged and res.residual < 1e-3
     np.testing.assert_array_equal(res.vertex_position[pins], v[pins])
 

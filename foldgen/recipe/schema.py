@@ -284,6 +284,16 @@ class Solver(Table):
     foundation: float = Field(0.0, ge=0, description="stiffness of an elastic foundation holding "
                                                      "the surface near its base along the normal "
                                                      "(relative; 0: none)")
+    self_contact: bool = Field(False, description="keep the sheet from passing through itself "
+                                                 "(vertex-triangle repulsion, docs/solver.md)")
+    collider_cushion: bool = Field(True, description="smooth penalty layer of the contact "
+                                                     "thickness over every collider "
+                                                     "(docs/solver.md)")
+    contact_thickness: float = Field(0.5, gt=0, description="self-contact and cushion "
+                                                            "thickness relative to the local "
+                                                            "edge length")
+    contact_stiffness: float = Field(10.0, gt=0, description="self-contact penalty stiffness "
+                                                             "relative to μ")
 
 
 class Remesh(Table):

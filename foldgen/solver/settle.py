@@ -24,6 +24,11 @@ import numpy as np
 import scipy.sparse as sp
 
 
+MAX_COT = 1.0 / np.tan(np.radians(5.0))
+# Vertex areas are floored at this fraction of the mean (a crushed vertex fan).
+MIN_AREA_FRACTION = 0.05
+
+
 def cotangent_laplacian(x, faces):
     """L (n,n) csr with (L x)_i = Σ_j ½(cot α_ij + cot β_ij)(x_i − x_j) at positions ``x``."""
     x = np.asarray(x, dtype=np.float64)
@@ -36,6 +41,10 @@ def cotangent_laplacian(x, faces):
     for k in range(3):
         i, a, b = faces[:, k], faces[:, (k + 1) % 3], faces[:, (k + 2) % 3]
         cot = np.where(dbl > 0, np.einsum("mc,mc->m", x[a] - x[i], x[b] - x[i]) / safe, 0.0)
+        # A crumpled triangle (angles near 0 or 180°) would weigh its edges ~1/angle: clipped
+        # at the cotangent of 5°, or the frozen energy of a crumpled start is so stiff that the
+        # settle never converges (reduced scrunchie: residual 1e11 at the settle start).
+        cot = np.clip(cot, -MAX_COT, MAX_COT)
         w = 0.5 * cot                           # weight of edge (a, b)
         rows += [a, b, a, b]
         cols += [b, a, a, b]
@@ -64,7 +73,8 @@ class SettleBending:
     def __init__(self, x0, faces, vertex_area, vertex_normal, vertex_kappa_ref,
                  vertex_stiffness):
         self.laplacian = cotangent_laplacian(x0, faces)
-        area = np.maximum(np.asarray(vertex_area, np.float64), 1e-12 * np.mean(vertex_area))
+        area = np.maximum(np.asarray(vertex_area, np.float64),
+                          MIN_AREA_FRACTION * np.mean(vertex_area))
         lx = self.laplacian @ np.asarray(x0, np.float64)
         nrm = np.asarray(vertex_normal, np.float64)
         normal_part = np.einsum("nc,nc->n", lx, nrm) - 2.0 * area * vertex_kappa_ref

@@ -21,6 +21,8 @@ from foldgen.solver.forces import ForceModel, Loads, vertex_side_bias
 from foldgen.solver.foundation import Foundation
 from foldgen.solver.relax import relax
 from foldgen.solver.rest import RestModel
+from foldgen.solver.cushion import CUSHION_THICKNESS, ColliderCushion
+from foldgen.solver.self_contact import SelfContact, vertex_edge_length
 from foldgen.solver.settle import SettleBending
 from foldgen.solver.staging import (apply_plasticity, edge_lengths, stage_count,
                                     stage_ratio)
@@ -67,6 +69,12 @@ class SolverParams:
     # Elastic (Winkler) foundation about the base surface, k_f relative (foundation.py);
     # 0: none. Acts in the fold and the settle phases.
     foundation: float = 0.0
+    # Self-contact (self_contact.py): vertices kept contact_thickness × the local edge length
+    # away from the triangles beyond their two-ring, by a penalty of contact_stiffness × μ.
+    self_contact: bool = False
+    collider_cushion: bool = True   # smooth penalty layer over the colliders (cushion.py)
+    contact_thickness: float = 0.5
+    contact_stiffness: float = 10.0
 
     def __post_init__(self):
         def bad(key, value, expected):
@@ -98,6 +106,13 @@ class SolverParams:
             bad("settle_rounds", self.settle_rounds, "an int >= 0")
         if not self.foundation >= 0:
             bad("foundation", self.foundation, ">= 0")
+        for key in ("self_contact", "collider_cushion"):
+            if not isinstance(getattr(self, key), (bool, np.bool_)):
+                bad(key, getattr(self, key), "a bool")
+        if not self.contact_thickness > 0:
+            bad("contact_thickness", self.contact_thickness, "> 0")
+        if not self.contact_stiffness > 0:
+            bad("contact_stiffness", self.contact_stiffness, "> 0")
         if not self.settle_bending >= 0:
             bad("settle_bending", self.settle_bending, ">= 0")
         if not 0 <= self.settle_decay < 1:
@@ -150,6 +165,7 @@ class _StageProblem:
         self.drive = None
         self.contact = None
         self.bending = None         # settle.SettleBending during the settle phase
+        self._x_prev = None         # positions of the last force evaluation (step limit)
 
     def make_bending(self, x, geom, beta):
         m = self.model
@@ -159,6 +175,7 @@ class _StageProblem:
 
     def force(self, x, refresh):
         s = self.solver
+        self._x_prev = x.copy() if s.self_contact is not None else None
         geom = self.model.geometry(x)
         if refresh or s.kstar is None:
             t = time.perf_counter()
@@ -173,6 +190,15 @@ class _StageProblem:
             f += self.bending.force(x)
         if s.foundation is not None:
             f += s.foundation.force(x)
+        rebuilt = False
+        for layer in (s.self_contact, s.cushion):
+            if layer is not None:
+                layer.force(x, out=f)
+                rebuilt |= layer.rebuilt
+                layer.rebuilt = False
+        if rebuilt and geom.weight_sum is not None:
+            # New contacts stiffen their vertices now, not at the next filter refresh.
+            self._update_mass(geom)
         if self.contact is not None:
             # The collider's reaction balances the push into it: that part is not a residual.
             idx, normal = self.contact
@@ -194,10 +220,23 @@ class _StageProblem:
             diag += self.bending.diag
         if self.solver.foundation is not None:
             diag += self.solver.foundation.diag
+        for layer in (self.solver.self_contact, self.solver.cushion):
+            if layer is not None:
+                diag += layer.diag
         np.divide(1.0, np.maximum(diag, self._membrane_diag), out=self.inv_mass)
 
     def after_step(self, x, v):
         s = self.solver
+        if s.self_contact is not None and self._x_prev is not None:
+            # No vertex crosses half its contact thickness in one step (self_contact.py).
+            d = x - self._x_prev
+            step = np.sqrt(np.einsum("nc,nc->n", d, d))
+            cap = 0.5 * s.self_contact.vertex_thickness
+            over = step > cap
+            if over.any():
+                shrink = cap[over] / step[over]
+                x[over] = self._x_prev[over] + d[over] * shrink[:, None]
+                v[over] *= shrink[:, None]
         if s.colliders is not None:
             x, contact, normal = s.colliders.resolve(x)
             contact = np.array(contact, dtype=bool)
@@ -274,7 +313,7 @@ class _Level:
 
     def __init__(self, vertices, faces, edge_rest_length, wavelength, filter_wavelength, bias,
                  direction, regularity, anisotropy, constraints, colliders, foundation=0.0,
-                 stretch_stiffness=1.0):
+                 stretch_stiffness=1.0, self_contact=None, cushion=None):
         self.vertices = vertices
         self.rest = RestModel(vertices, faces, edge_rest_length)
         self.target_length = self.rest.edge_rest_length.copy()
@@ -297,6 +336,17 @@ class _Level:
         self.coarsening = None      # from the next coarser level to this one
         self.foundation = (Foundation(vertices, self.rest.faces, foundation, stretch_stiffness,
                                       wavelength) if foundation > 0 else None)
+        # self_contact: (thickness, stiffness relative to μ) or None
+        self.self_contact = (None if self_contact is None else
+                             SelfContact(vertices, self.rest.faces,
+                                         self_contact[1] * stretch_stiffness, self_contact[0]))
+        # cushion: (thickness, stiffness relative to μ) or None
+        self.cushion = None
+        if cushion is not None and getattr(colliders, "colliders", None):
+            self.cushion = ColliderCushion(
+                colliders.colliders,
+                CUSHION_THICKNESS * vertex_edge_length(vertices, self.rest.faces),
+                cushion[1] * stretch_stiffness)
 
 
 # Coarse levels keep at least this many edges per wavelength (4: a fold is still sampled by
@@ -337,7 +387,7 @@ class Solver:
                       np.broadcast_to(np.asarray(vertex_anisotropy, np.float64), (n,)))
         fine = _Level(self.vertices, faces, edge_rest_length, wavelength, wavelength, bias,
                       direction, regularity, anisotropy, constraints, colliders,
-                      p.foundation, p.stretch_stiffness)
+                      p.foundation, p.stretch_stiffness, *self._contact_specs())
         self.levels = [fine]
         self.n_stages = stage_count(fine.base_length, fine.target_length, p.stages)
         self._build_coarse_levels(direction, regularity, anisotropy)
@@ -379,11 +429,17 @@ class Solver:
                            _filter_wavelength(wl, h_fine, h_c), c.restrict(top.bias),
                            c.restrict(direction), c.restrict(regularity),
                            None if anisotropy is None else c.restrict(anisotropy),
-                           cons, top.colliders, p.foundation, p.stretch_stiffness)
+                           cons, top.colliders, p.foundation, p.stretch_stiffness,
+                           *self._contact_specs())
             top.coarsening = c
             self.levels.insert(0, level)
             direction, regularity = c.restrict(direction), c.restrict(regularity)
             anisotropy = None if anisotropy is None else c.restrict(anisotropy)
+
+    def _contact_specs(self):
+        p = self.params
+        spec = (p.contact_thickness, p.contact_stiffness)
+        return (spec if p.self_contact else None), (spec if p.collider_cushion else None)
 
     def _model(self, level, rest):
         p = self.params

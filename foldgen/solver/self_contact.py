@@ -1,0 +1,303 @@
+"""Self-contact of the folding sheet: a vertex–triangle repulsion layer of finite thickness.
+
+The paper lets distant folds pass through each other (§5, Fig. 9: above a growth of about 3);
+so did foldgen's first solver, and where growth is large or the sheet bends over onto itself
+(scrunchie, bending square, sleeve, floor drape) the folds interpenetrated and, pushing through
+each other, often kept the solve from settling. Here every vertex is kept at least a thickness
+``h`` away from every triangle that is not in its two-ring, by the penalty energy
+
+    E = Σ_pairs ½ k (h − d)²   for d < h,
+
+d the distance from the vertex p to its closest point q = Σ_j w_j x_j on the triangle. The
+force on p is k (h − d) n and on the triangle's vertices −w_j k (h − d) n (q is stationary on
+the triangle, so this is −∂E/∂x exactly). The penalty is conservative: it is part of the
+equilibrium, and the residual counts it like any other force.
+
+No tunnelling. The distance is unsigned, so the force is continuous; a vertex that got through
+a triangle would be pushed on through, so the solver limits every vertex's step to half its
+thickness while self-contact is on (solve.py), and a vertex cannot cross the layer in one step.
+(A side memory — pushing a crossed vertex back — was tried first: where the closest point moved
+from a triangle's inside to its edge the force flipped, and vertices locked at the edge; on the
+reduced scrunchie the residual froze at 0.127 for 3,000 iterations.) Pairs are listed within
+h + margin (a Verlet list: uniform-grid broad phase, exact point–triangle distances) and the list
+is rebuilt when a vertex has moved more than margin/2 since the last build, so no pair can come
+within h unseen.
+
+One-ring exclusion: the triangles that hold the vertex are left to the membrane and
+curvature forces. The two-ring's triangles are 0.7 edge lengths away at rest (more than the
+default thickness of 0.5 edge lengths), so they only touch in a crease sharper than the mesh,
+which the contact then resists. At 0.5 edge lengths a vertex cannot slip through the middle of
+a triangle (the centroid is 0.58 edges from its corners).
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from foldgen.surface.topology import mesh_edges
+
+# Multiple of the thickness that pairs are listed within beyond it (Verlet skin): the list is
+# rebuilt after a move of half the skin. 1.0 instead of 0.5 rebuilt 221 instead of 349 times
+# on the 10k tarp, but each rebuild scans ~2× the cells: the same 4.3-4.6 s in all.
+MARGIN_FACTOR = 0.5
+# ... but triangles of the two-ring only within a thin skin: at rest they are 0.71 edge lengths
+# away, and a skin reaching them would list a dozen idle pairs per vertex. Missing one for part
+# of a rebuild interval only delays the resistance of a forming crease.
+RING_MARGIN_FACTOR = 0.2
+# Penetration counted at most this many thicknesses past the surface (a pair that is deep
+# through, from a bad start, is pulled back with a bounded force, not an explosive one).
+MAX_DEPTH_FACTOR = 2.0
+# Triangles holding the vertex are never its contacts; with 2, neither are those holding one
+# of its neighbours. 1 measured better on the reduced scrunchie (a ×1.6 torus over a core):
+# 11 self-intersections and converged against 99 and a residual of 0.014 with 2, all of them
+# between triangles one edge apart — creases sharper than the mesh, which the contact of the
+# two-ring resists. At rest the nearest two-ring triangle is 0.7 edge lengths away (> 0.5).
+EXCLUDE_RING = 1
+
+
+@njit(cache=True, fastmath=False, inline="always")
+def _closest(x, v, a, b, c):
+    """Closest-point weights (wa, wb, wc) and region (0: interior) of triangle (a, b, c) of
+    positions ``x`` to vertex ``v`` (Ericson's region tests, scalars only: no allocation)."""
+    abx, aby, abz = x[b, 0] - x[a, 0], x[b, 1] - x[a, 1], x[b, 2] - x[a, 2]
+    acx, acy, acz = x[c, 0] - x[a, 0], x[c, 1] - x[a, 1], x[c, 2] - x[a, 2]
+    apx, apy, apz = x[v, 0] - x[a, 0], x[v, 1] - x[a, 1], x[v, 2] - x[a, 2]
+    d1 = abx * apx + aby * apy + abz * apz
+    d2 = acx * apx + acy * apy + acz * apz
+    if d1 <= 0.0 and d2 <= 0.0:
+        return 1.0, 0.0, 0.0, 1
+    bpx, bpy, bpz = x[v, 0] - x[b, 0], x[v, 1] - x[b, 1], x[v, 2] - x[b, 2]
+    d3 = abx * bpx + aby * bpy + abz * bpz
+    d4 = acx * bpx + acy * bpy + acz * bpz
+    if d3 >= 0.0 and d4 <= d3:
+        return 0.0, 1.0, 0.0, 2
+    vc = d1 * d4 - d3 * d2
+    if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
+        t = d1 / (d1 - d3)
+        return 1.0 - t, t, 0.0, 4
+    cpx, cpy, cpz = x[v, 0] - x[c, 0], x[v, 1] - x[c, 1], x[v, 2] - x[c, 2]
+    d5 = abx * cpx + aby * cpy + abz * cpz
+    d6 = acx * cpx + acy * cpy + acz * cpz
+    if d6 >= 0.0 and d5 <= d6:
+        return 0.0, 0.0, 1.0, 3
+    vb = d5 * d2 - d1 * d6
+    if vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:
+        t = d2 / (d2 - d6)
+        return 1.0 - t, 0.0, t, 6
+    va = d3 * d6 - d5 * d4
+    if va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:
+        t = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+        return 0.0, 1.0 - t, t, 5
+    denom = va + vb + vc
+    if denom <= 0.0:                      # degenerate triangle: its first corner
+        return 1.0, 0.0, 0.0, 1
+    w1 = vb / denom
+    w2 = vc / denom
+    return 1.0 - w1 - w2, w1, w2, 0
+
+
+@njit(cache=True, fastmath=False)
+def _candidates(x, faces, reach, reach_ring, nbr_ptr, nbr_idx, ring):
+    """(vertex, triangle) pairs within ``reach`` (n,) of the vertex, outside its ``ring``;
+    triangles of its two-ring (ring 1) within ``reach_ring`` (n,).
+
+    Vertices are binned in a uniform grid of cells one reach wide (one entry each); every
+    triangle visits the cells its box, grown by the reach, touches.
+    """
+    n = x.shape[0]
+    m = faces.shape[0]
+    rmax = reach.max()
+    lo = np.empty(3)
+    span = np.empty(3)
+    for k in range(3):
+        lo[k] = x[:, k].min() - rmax
+        span[k] = x[:, k].max() + rmax - lo[k]
+    # A dense table of cell starts: cells one reach wide, coarser if the table would be
+    # larger than a few entries per vertex (a sparse, spread-out mesh).
+    cell = max(rmax, 1e-12)
+    dims = np.empty(3, np.int64)
+    while True:
+        for k in range(3):
+            dims[k] = int(span[k] / cell) + 1
+        if dims[0] * dims[1] * dims[2] <= 8 * n + 4096:
+            break
+        cell *= 1.25
+    ncell = dims[0] * dims[1] * dims[2]
+    vkey = np.empty(n, np.int64)
+    start = np.zeros(ncell + 1, np.int64)
+    for v in range(n):
+        i = min(int((x[v, 0] - lo[0]) / cell), dims[0] - 1)
+        j = min(int((x[v, 1] - lo[1]) / cell), dims[1] - 1)
+        k = min(int((x[v, 2] - lo[2]) / cell), dims[2] - 1)
+        vkey[v] = i + dims[0] * (j + dims[1] * k)
+        start[vkey[v] + 1] += 1
+    for q in range(ncell):
+        start[q + 1] += start[q]
+    fill = start[:-1].copy()
+    order = np.empty(n, np.int64)
+    for v in range(n):
+        order[fill[vkey[v]]] = v
+        fill[vkey[v]] += 1
+    out_v = []
+    out_t = []
+    for t in range(m):
+        a = faces[t, 0]
+        b = faces[t, 1]
+        c = faces[t, 2]
+        lo0 = max(int((min(x[a, 0], x[b, 0], x[c, 0]) - rmax - lo[0]) / cell), 0)
+        hi0 = min(int((max(x[a, 0], x[b, 0], x[c, 0]) + rmax - lo[0]) / cell), dims[0] - 1)
+        lo1 = max(int((min(x[a, 1], x[b, 1], x[c, 1]) - rmax - lo[1]) / cell), 0)
+        hi1 = min(int((max(x[a, 1], x[b, 1], x[c, 1]) + rmax - lo[1]) / cell), dims[1] - 1)
+        lo2 = max(int((min(x[a, 2], x[b, 2], x[c, 2]) - rmax - lo[2]) / cell), 0)
+        hi2 = min(int((max(x[a, 2], x[b, 2], x[c, 2]) + rmax - lo[2]) / cell), dims[2] - 1)
+        for kk in range(lo2, hi2 + 1):
+            for jj in range(lo1, hi1 + 1):
+                # cells (lo0..hi0, jj, kk) are consecutive keys: one range of ``order``
+                row = dims[0] * (jj + dims[1] * kk)
+                for s in range(start[row + lo0], start[row + hi0 + 1]):
+                    v = order[s]
+                    if v == a or v == b or v == c:
+                        continue
+                    near = False        # the triangle holds a neighbour of v: two-ring
+                    for q in range(nbr_ptr[v], nbr_ptr[v + 1]):
+                        u = nbr_idx[q]
+                        if u == a or u == b or u == c:
+                            near = True
+                            break
+                    if near and ring == 2:
+                        continue
+                    rv = reach_ring[v] if near else reach[v]
+                    wa, wb, wc, region = _closest(x, v, a, b, c)
+                    r0 = x[v, 0] - (wa * x[a, 0] + wb * x[b, 0] + wc * x[c, 0])
+                    r1 = x[v, 1] - (wa * x[a, 1] + wb * x[b, 1] + wc * x[c, 1])
+                    r2 = x[v, 2] - (wa * x[a, 2] + wb * x[b, 2] + wc * x[c, 2])
+                    if r0 * r0 + r1 * r1 + r2 * r2 < rv * rv:
+                        out_v.append(v)
+                        out_t.append(t)
+    nv = len(out_v)
+    pv = np.empty(nv, np.int64)
+    pt = np.empty(nv, np.int64)
+    for q in range(nv):
+        pv[q] = out_v[q]
+        pt[q] = out_t[q]
+    return pv, pt
+
+
+@njit(cache=True, fastmath=False)
+def _contact_force(x, faces, pv, pt, pair_h, k, out):
+    """Add the penalty forces of the listed pairs to ``out`` (n,3); returns the active count."""
+    active = 0
+    for q in range(pv.shape[0]):
+        v = pv[q]
+        t = pt[q]
+        a = faces[t, 0]
+        b = faces[t, 1]
+        c = faces[t, 2]
+        h = pair_h[q]
+        wa, wb, wc, region = _closest(x, v, a, b, c)
+        r0 = x[v, 0] - (wa * x[a, 0] + wb * x[b, 0] + wc * x[c, 0])
+        r1 = x[v, 1] - (wa * x[a, 1] + wb * x[b, 1] + wc * x[c, 1])
+        r2 = x[v, 2] - (wa * x[a, 2] + wb * x[b, 2] + wc * x[c, 2])
+        d = np.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+        if d >= h or d <= 1e-9 * h:
+            continue
+        active += 1
+        f = k * (h - d) / d
+        for c3, rc in ((0, r0), (1, r1), (2, r2)):
+            fc = f * rc
+            out[v, c3] += fc
+            out[a, c3] -= wa * fc
+            out[b, c3] -= wb * fc
+            out[c, c3] -= wc * fc
+    return active
+
+
+def vertex_edge_length(vertices, faces):
+    """Mean length (n,) of the edges at each vertex of ``vertices`` (n,3), ``faces`` (m,3)."""
+    edges, _ = mesh_edges(faces)
+    n = len(vertices)
+    length = np.linalg.norm(vertices[edges[:, 0]] - vertices[edges[:, 1]], axis=1)
+    total = np.bincount(edges.ravel(), weights=np.repeat(length, 2), minlength=n)
+    return total / np.maximum(np.bincount(edges.ravel(), minlength=n), 1)
+
+
+def _neighbour_lists(faces, n):
+    edges, _ = mesh_edges(faces)
+    both = np.concatenate([edges, edges[:, ::-1]])
+    order = np.lexsort((both[:, 1], both[:, 0]))
+    both = both[order]
+    ptr = np.zeros(n + 1, np.int64)
+    np.add.at(ptr, both[:, 0] + 1, 1)
+    return np.cumsum(ptr), both[:, 1].astype(np.int64).copy()
+
+
+class SelfContact:
+    """Precomputed state of the self-contact layer of one mesh (see the module docstring).
+
+    Parameters
+    ----------
+    vertices : (n,3) float64
+        Base surface: the thickness is ``thickness`` × the mean length of each vertex's edges.
+    faces : (m,3) int
+    stiffness : float
+        Penalty stiffness k (N/m per pair).
+    thickness : float
+        Thickness relative to the local edge length.
+    """
+
+    def __init__(self, vertices, faces, stiffness, thickness=0.5):
+        vertices = np.asarray(vertices, dtype=np.float64)
+        self.faces = np.ascontiguousarray(faces, dtype=np.int64)
+        n = len(vertices)
+        self.n = n
+        self.vertex_thickness = thickness * vertex_edge_length(vertices, self.faces)
+        self.reach = self.vertex_thickness * (1.0 + MARGIN_FACTOR)
+        self.reach_ring = self.vertex_thickness * (1.0 + RING_MARGIN_FACTOR)
+        self.stiffness = float(stiffness)
+        self.nbr_ptr, self.nbr_idx = _neighbour_lists(self.faces, n)
+        self._x_built = None
+        self.pair_vertex = np.empty(0, np.int64)
+        self.pair_triangle = np.empty(0, np.int64)
+        self.pair_thickness = np.empty(0)
+        self.diag = np.zeros(n)
+        self.builds = 0
+        self.active = 0
+        self.rebuilt = False
+
+    def _rebuild(self, x):
+        pv, pt = _candidates(x, self.faces, self.reach, self.reach_ring, self.nbr_ptr,
+                             self.nbr_idx, EXCLUDE_RING)
+        self.pair_vertex, self.pair_triangle = pv, pt
+        tri_h = self.vertex_thickness[self.faces].mean(axis=1)
+        self.pair_thickness = 0.5 * (self.vertex_thickness[pv] + tri_h[pt])
+        diag = np.bincount(pv, minlength=self.n).astype(np.float64)
+        for c in range(3):
+            diag += np.bincount(self.faces[pt, c], minlength=self.n)
+        self.diag = self.stiffness * diag
+        self._x_built = x.copy()
+        self.builds += 1
+        self.rebuilt = True
+
+    def update(self, x):
+        """Rebuild the pair list if a vertex moved more than the margin/2 since the last one."""
+        if self._x_built is None:
+            self._rebuild(x)
+            return
+        moved = np.einsum("nc,nc->n", x - self._x_built, x - self._x_built)
+        if np.any(moved > (0.5 * MARGIN_FACTOR * self.vertex_thickness) ** 2):
+            self._rebuild(x)
+
+    def force(self, x, out=None):
+        """Penalty forces (n,3) at positions ``x`` (added to ``out`` when given)."""
+        x = np.ascontiguousarray(x, dtype=np.float64)
+        self.update(x)
+        if out is None:
+            out = np.zeros((self.n, 3))
+        self.active = _contact_force(x, self.faces, self.pair_vertex, self.pair_triangle,
+                                     self.pair_thickness, self.stiffness, out)
+        return out
+
+
+def self_contact_force(vertices, faces, positions, stiffness, thickness=0.5):
+    """One-shot :class:`SelfContact` force (n,3) at ``positions`` for the base ``vertices``."""
+    return SelfContact(vertices, faces, stiffness, thickness).force(positions)
