@@ -63,26 +63,33 @@ def main(argv=None):
     ap.add_argument("--multilevel", default="auto",
                     help="SolverParams.multilevel: 'auto' or the number of coarse levels (0: off)")
     ap.add_argument("--method", default="fire", choices=["fire", "explicit"])
+    ap.add_argument("--self-contact", default="both", choices=["on", "off", "both"],
+                    help="solver.self_contact; 'both' times each size with and without it in "
+                         "one run (rows marked sc)")
     args = ap.parse_args(argv)
+    contact_modes = {"on": [True], "off": [False], "both": [False, True]}[args.self_contact]
     multilevel = args.multilevel if args.multilevel == "auto" else int(args.multilevel)
     print(f"# {cpu_model()}, python {platform.python_version()}, backend {args.backend}")
     print(f"{'vertices':>9} {'lambda':>7} {'stages':>6} {'iterations':>10} {'seconds':>8} "
-          f"{'filter s':>8} {'residual':>9} {'lambda err':>10} {'area gain':>9}  iterations per level")
-    for cells in args.sizes:
+          f"{'filter s':>8} {'residual':>9} {'lambda err':>10} {'area gain':>9} {'sc':>3} "
+          f"{'self-int':>8}  iterations per level")
+    for cells, contact in ((c, m) for c in args.sizes for m in contact_modes):
         v, f, rest, pins, lam = tarp(cells)
         d = np.tile([1.0, 0.0, 0.0], (len(v), 1))
         t = time.perf_counter()
         res = solve(v, f, rest, vertex_direction=d, vertex_wavelength=lam,
                     vertex_regularity=lam, vertex_side=0.0,
                     params=SolverParams(backend=args.backend, multilevel=multilevel,
-                                        method=args.method),
+                                        method=args.method, self_contact=contact),
                     constraints=Constraints(v, [ConstraintSpec("pin", pins)]), seed=0)
         seconds = time.perf_counter() - t
         x = res.vertex_position
         measured = metrics.dominant_wavelength(v, f, x, direction=(1.0, 0.0, 0.0))
         print(f"{len(v):>9} {lam:>7.4f} {res.stages:>6} {res.iterations:>10} {seconds:>8.1f} "
               f"{res.timings['filter']:>8.1f} {res.residual:>9.2e} "
-              f"{measured / lam - 1:>+10.1%} {metrics.area_gain(v, x, f):>9.3f}  {per_level(res)}",
+              f"{measured / lam - 1:>+10.1%} {metrics.area_gain(v, x, f):>9.3f} "
+              f"{'on' if contact else 'off':>3} {metrics.self_intersections(x, f):>8}  "
+              f"{per_level(res)}",
               flush=True)
     return 0
 

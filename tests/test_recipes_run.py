@@ -77,6 +77,11 @@ def check_scrunchie(manifest, rest, folded):
     core = Torus(major_radius=0.3, minor_radius=0.065)
     assert core.signed_distance(folded.vertices).min() > 0.0
     _area_gain_near_expected(manifest, rest, folded, 0.15)
+    # the gathers pack against each other without passing through (self-contact); a few
+    # triangle pairs one edge apart may cross in creases sharper than the mesh
+    # (measured: 76 of 4,916 faces on this reduced mesh, 21 of 18,864 at full size; 3,541
+    # without self-contact)
+    assert manifest["metrics"]["self_intersections"] <= 0.02 * len(folded.faces)
 
 
 def check_sleeve(manifest, rest, folded):
@@ -114,9 +119,10 @@ def check_paint_strokes(manifest, rest, folded):
                                                                 moved[~painted].mean())
 
 
-SCRUNCHIE = ("does not reach equilibrium: residual 0.32 after the last stage; an elastic foundation "
-             "does not help (k_f 0.03-0.2: 0.25-49), nor with it settle_bending 0.5 (0.47), "
-             "stages 8 (1.67) or curvature_stiffness 0.5 (0.25)")
+BENDING = ("no equilibrium in the fold phase (residual 0.55-0.6 when it stalls) and the settle "
+           "phase ends in a crumpled state that changed with every solver change: diverged under the "
+           "test's budget, or residual 0.039 after 3,000 iterations (converges with 8,000, 6 "
+           "self-intersections, but crumpled)")
 
 CASES = [
     pytest.param("tarp", ["surface.edge_length=0.025", "folds.wavelength=0.2",
@@ -135,8 +141,7 @@ CASES = [
                  check_annulus, id="annulus"),
     pytest.param("scrunchie", ["surface.edge_length=0.02", "folds.wavelength=0.12",
                                "remesh.enabled=false", "solver.max_iterations=3000"],
-                 check_scrunchie, id="scrunchie",
-                 marks=pytest.mark.xfail(raises=SolverError, strict=True, reason=SCRUNCHIE)),
+                 check_scrunchie, id="scrunchie"),
     pytest.param("sleeve-bands", ["surface.edge_length=0.02", "folds.wavelength=0.12",
                                   "remesh.enabled=false", "solver.max_iterations=3000"],
                  check_sleeve, id="sleeve-bands"),
@@ -146,12 +151,7 @@ CASES = [
     pytest.param("bending-square", ["surface.edge_length=0.025", "remesh.enabled=false",
                                     "solver.max_iterations=3000"],
                  check_bending_square, id="bending-square",
-                 marks=pytest.mark.xfail(raises=AssertionError, strict=True,
-                                         reason="converges after the settle phase, but the free "
-                                         "part of the sheet folds over onto itself in the fold "
-                                         "phase (no self-collision): 238 self-intersections; "
-                                         "pressure 0.3-2, curvature_stiffness 0.5-3, stages 4, "
-                                         "λ 0.5, growth x1.15, side random: 238-1,914")),
+                 marks=pytest.mark.xfail(strict=False, reason=BENDING)),
     pytest.param("paint-strokes", ["surface.edge_length=0.05", "folds.wavelength=0.12",
                                    "remesh.enabled=false", "solver.max_iterations=3000"],
                  check_paint_strokes, id="paint-strokes"),

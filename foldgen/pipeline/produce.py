@@ -106,20 +106,32 @@ def _measure(surface, folded, direction, wavelength, edge_rest_length) -> dict:
     from foldgen.errors import FoldgenError
 
     uv = None if _is_planar(surface.vertices) else surface.corner_uv
-    try:
-        if uv is None and not _is_planar(surface.vertices):
-            raise FoldgenError("curved surface without UVs")
-        return fold_metrics.fold_metrics(surface.vertices, surface.faces, folded,
-                                         expected_direction=direction,
-                                         requested_wavelength=wavelength,
-                                         edge_rest_length=edge_rest_length, uv=uv)
-    except (FoldgenError, ValueError) as exc:
-        # A spectrum that cannot be read (no fold band, a degenerate grid direction) is a
-        # measurement that failed, not a variant that failed.
-        log.warning("metrics: fold measurements skipped: %s", exc)
-        return {"area_gain": fold_metrics.area_gain(surface.vertices, folded, surface.faces),
-                "self_intersections": fold_metrics.self_intersections(folded, surface.faces),
-                "metrics_error": str(exc)}
+    error = None
+    # A growth direction that has no meaning in the measuring plane (a circumferential one on a
+    # torus, whose mean is ~0) still leaves the direction-free measures: try without it.
+    for d in ((direction, None) if direction is not None else (None,)):
+        try:
+            if uv is None and not _is_planar(surface.vertices):
+                raise FoldgenError("curved surface without UVs")
+            out = fold_metrics.fold_metrics(surface.vertices, surface.faces, folded,
+                                            expected_direction=d,
+                                            requested_wavelength=wavelength,
+                                            edge_rest_length=edge_rest_length, uv=uv)
+            if error is not None:
+                out["metrics_error"] = error
+            return out
+        except (FoldgenError, ValueError) as exc:
+            # A spectrum that cannot be read (no fold band, a degenerate grid direction) is a
+            # measurement that failed, not a variant that failed.
+            log.warning("metrics: fold measurements%s skipped: %s",
+                        " along the growth direction" if d is not None else "", exc)
+            error = str(exc)
+    return {"area_gain": fold_metrics.area_gain(surface.vertices, folded, surface.faces),
+            "expected_area_gain": fold_metrics.expected_area_gain(surface.vertices,
+                                                                  surface.faces,
+                                                                  edge_rest_length),
+            "self_intersections": fold_metrics.self_intersections(folded, surface.faces),
+            "metrics_error": error}
 
 
 def _load_solved(upstream: dict, memory: dict) -> dict:
