@@ -370,6 +370,7 @@ class LookdevScene:
         return pose
 
     def _set_view(self, azimuth, elevation):
+        import drjit as dr
         import mitsuba as mi
 
         az = self.azimuth if azimuth is None else float(azimuth)
@@ -378,7 +379,13 @@ class LookdevScene:
             origin=pose.origin, target=pose.target, up=pose.up)
         turn = _rot_z(az - RIG_AZIMUTH)
         for name, base in self._rig_transforms.items():
-            self._params[name] = mi.Transform4f((turn @ base).tolist())
+            matrix = mi.Matrix4f((turn @ base).tolist())
+            # A rectangle emitter keeps its to_world as given and samples points with it, so a
+            # literal matrix is baked into the render kernel: every new azimuth then compiled a
+            # new kernel (0.25 s a frame, measured). Opaque entries keep one kernel for all views.
+            if dr.is_jit_v(mi.Float):
+                dr.make_opaque(matrix)
+            self._params[name] = mi.Transform4f(matrix)
         self._params.update()
         return pose
 
