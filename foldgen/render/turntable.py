@@ -121,11 +121,13 @@ def render_turntable(vertices, faces, out_dir, *, frames=8, resolution=(512, 512
                disable=not progress, leave=False, file=sys.stderr)
     try:
         for k, az in enumerate(azimuths):
+            # The mask before the render: the first mask builds a second scene, and new shapes
+            # change the render kernel, which frame 1 would then compile again (0.25 s).
+            coverage.append(float(lookdev.asset_mask(az).mean()))
             t = time.perf_counter()
             pixels = lookdev.render_srgb(az, seed=seed)
             paths.append(str(atomic_save_png(pixels, out / f"frame_{k:03d}.png")))
             seconds.append(time.perf_counter() - t)
-            coverage.append(float(lookdev.asset_mask(az).mean()))
             bar.update(1)
     finally:
         bar.close()
