@@ -1,7 +1,7 @@
 <?xml version="1.0" encoding="utf-8"?>
 <!--
   foldgen look-dev scene "studio": key, fill and rim area lights, a soft constant environment
-  and a large ground disk that catches the asset's shadows.
+  and a large ground square that catches the asset's shadows.
 
   Units and frame (see docs/lookdev.md): foldgen moves the asset so that its bounding box is
   centred on the origin and its bounding sphere has radius 1; z is up. The light rig is written
@@ -19,19 +19,29 @@
     <default name="height" value="512"/>
     <default name="spp" value="64"/>
     <default name="sampler" value="independent"/>
-    <default name="max_depth" value="5"/>
+    <default name="emitter_samples" value="1"/>
+    <default name="bsdf_samples" value="1"/>
+    <default name="rfilter" value="box"/>
     <default name="fov" value="35"/>
     <default name="ground_z" value="-1"/>
     <default name="ground_color" value="0.55, 0.55, 0.55"/>
     <default name="ground_radius" value="30"/>
     <default name="environment" value="0.22, 0.23, 0.25"/>
     <default name="key_radiance" value="26, 24.5, 22.5"/>
-    <default name="fill_radiance" value="2.6, 2.8, 3.1"/>
+    <default name="fill_radiance" value="5.85, 6.3, 7.0"/>
     <default name="rim_radiance" value="30, 30, 30"/>
     <default name="background" value="0.93, 0.93, 0.93"/>
 
-    <integrator type="path">
-        <integer name="max_depth" value="$max_depth"/>
+    <!-- Direct light only: one light sample and one BSDF sample (combined by multiple importance
+         sampling) per camera sample. The constant environment's visibility gives the ambient
+         occlusion that darkens fold valleys; the missing interreflection (a path tracer's
+         bounce light from the ground and between folds) is made up by a fill 2.25 times as
+         strong as it was with the path tracer. bsdf_samples 0 takes 40 % off the render time
+         but leaves glossy highlights (the plastic material) speckled at 64 spp. Figures:
+         docs/lookdev.md. -->
+    <integrator type="direct">
+        <integer name="emitter_samples" value="$emitter_samples"/>
+        <integer name="bsdf_samples" value="$bsdf_samples"/>
         <boolean name="hide_emitters" value="true"/>
     </integrator>
 
@@ -45,7 +55,12 @@
             <integer name="width" value="$width"/>
             <integer name="height" value="$height"/>
             <string name="pixel_format" value="rgba"/>
-            <rfilter type="gaussian"/>
+            <!-- Box: each pixel keeps its own 64 low-discrepancy samples, which at 512 x 512
+                 gives half the Gaussian filter's noise at 64 spp, and splats each sample into
+                 one pixel instead of every pixel within 2 pixels (a fifth less render time).
+                 On films so small that folds are under a pixel wide, "gaussian" is the less
+                 noisy one (docs/lookdev.md). -->
+            <rfilter type="$rfilter"/>
         </film>
         <sampler type="$sampler">
             <integer name="sample_count" value="$spp"/>
@@ -69,7 +84,8 @@
         </emitter>
     </shape>
 
-    <!-- Fill: front right, large and dim, opens up the key's shadows. -->
+    <!-- Fill: front right, large and dim, opens up the key's shadows (and stands in for the
+         bounce light a path tracer would add). -->
     <shape type="rectangle" id="fill">
         <transform name="to_world">
             <scale value="1.25"/>
@@ -91,9 +107,13 @@
         </emitter>
     </shape>
 
-    <!-- Ground: a disk under the asset's lowest point, wide enough to fill the frame's lower
-         part at the default elevation; it receives the key light's shadow. -->
-    <shape type="disk" id="ground">
+    <!-- Ground: a square under the asset's lowest point, 2 ground_radius wide; it receives the
+         key light's shadow. It turns with the camera (its far edge is straight ahead at
+         ground_radius), and the default frame (elevation 25) sees no ground further than 16
+         units from the asset, so its edges stay out of view. A rectangle is a two-triangle
+         mesh that Embree intersects natively; the disk used before is user geometry,
+         intersected through a callback, and cost a quarter more per frame. -->
+    <shape type="rectangle" id="ground">
         <transform name="to_world">
             <scale value="$ground_radius"/>
             <translate z="$ground_z"/>
