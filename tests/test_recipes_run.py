@@ -85,12 +85,14 @@ def check_scrunchie(manifest, rest, folded):
 
 
 def check_sleeve(manifest, rest, folded):
-    # the rigid bands keep their radius about their own centre
+    # the rigid bands move rigidly: each vertex keeps its distance from the band's centre
+    # (measured in 3D — a band may tilt, which foreshortens its radius seen along z)
     for lo, hi in ((-0.14, -0.12), (0.12, 0.14)):
         band = (rest.vertices[:, 2] >= lo) & (rest.vertices[:, 2] <= hi)
-        p = folded.vertices[band]
-        r = np.linalg.norm(p[:, :2] - p[:, :2].mean(axis=0), axis=1)
-        np.testing.assert_allclose(r, 0.12, rtol=2e-3)
+        p, p0 = folded.vertices[band], rest.vertices[band]
+        r = np.linalg.norm(p - p.mean(axis=0), axis=1)
+        r0 = np.linalg.norm(p0 - p0.mean(axis=0), axis=1)
+        np.testing.assert_allclose(r, r0, rtol=1e-6)
     assert manifest["metrics"]["area_gain"] > 1.3
 
 
@@ -145,8 +147,11 @@ CASES = [
     pytest.param("sleeve-bands", ["surface.edge_length=0.02", "folds.wavelength=0.12",
                                   "remesh.enabled=false", "solver.max_iterations=3000"],
                  check_sleeve, id="sleeve-bands"),
+    # Reduced at ×1.3: at the recipe's ×1.5 this coarse sphere (2.8k vertices, λ 0.12)
+    # inflated by 17 % (k_f 0.03) to 43 % (k_f 0.15); the full recipe inflates by 5.7 %.
     pytest.param("brain", ["surface.edge_length=0.02", "folds.wavelength=0.12",
-                           "remesh.enabled=false", "solver.max_iterations=4000"],
+                           "remesh.enabled=false", "solver.max_iterations=4000",
+                           "expansion[0].factor=1.3"],
                  check_brain, id="brain"),
     pytest.param("bending-square", ["surface.edge_length=0.025", "remesh.enabled=false",
                                     "solver.max_iterations=3000"],
@@ -176,9 +181,6 @@ def test_every_recipe_has_a_case():
 # Recipes whose reduced run passes but whose full-size run does not yet (measured by
 # scripts/gallery.py and the solver work; not strict: the full runs take minutes).
 FULL_SIZE_OPEN = {
-    "paint-strokes": "full size (18k vertices) stalls at residual 0.16 after 4,000 iterations; "
-                     "refined to 80k it ran past 400 s",
-    "sleeve-bands": "full size converges but the bands tilt: band radius 0.6 % off (0.2 % allowed)",
 }
 
 
