@@ -19,14 +19,15 @@ from foldgen.recipe import expand_variants, load_recipe
 ROOT = Path(__file__).resolve().parent.parent
 
 CASES = {
-    # (overrides, LOD face ratio). Reduced so the default suite stays fast.
-    "tarp": (["surface.edge_length=0.02", "folds.wavelength=0.16"], 25),
-    # The full scrunchie (self-contact keeps its packed gathers apart). Its LOD is 10× lighter,
-    # not 25×: the gathers are λ = 0.06 m round a 1.9 m ring, and at 25× (754 faces) a LOD edge
-    # is as long as a gather, whose walls then stand along the LOD normal, where no height
-    # field can follow them (measured: RMS 1.15 % of the diagonal, normal p95 32°; at 10×
-    # 0.67 % and 5.8°).
-    "scrunchie": ([], 10),
+    # (overrides, LOD face ratio, map resolution). Reduced so the default suite stays fast.
+    "tarp": (["surface.edge_length=0.02", "folds.wavelength=0.16"], 25, 512),
+    # The full scrunchie (self-contact keeps its packed gathers apart): gathers of λ = 0.06 m
+    # round a 1.9 m ring. Its LOD is 10× lighter, not 25×: at 25× (754 faces) a LOD edge is as
+    # long as a gather, whose walls then stand along the LOD normal where no height field can
+    # follow them (RMS 1.15 % of the diagonal, normal p95 32°). Its maps are 1024²: at 512² the
+    # atlas covers 50k texels, too few for the gathers' walls (scalar map RMS 0.93 %, worse than
+    # the bare LOD's 0.70 %; normal p95 23°); at 1024² 0.64 % against 0.70 %, p95 5.3°.
+    "scrunchie": ([], 10, 1024),
 }
 
 
@@ -42,11 +43,11 @@ def _solved(name, overrides, tmp_path):
 
 @pytest.mark.parametrize("name", ["tarp", pytest.param("scrunchie", marks=pytest.mark.slow)])
 def test_bake_of_solver_folds_meets_the_fidelity_figures(name, tmp_path):
-    overrides, ratio = CASES[name]
+    overrides, ratio, resolution = CASES[name]
     folded = _solved(name, overrides, tmp_path)
     # A LOD much lighter than the high-res, as a distant LOD is: then the maps carry the folds.
     result = bake(folded.vertices, folded.faces, lod_faces=max(200, len(folded.faces) // ratio),
-                  resolution=512, padding=4,
+                  resolution=resolution, padding=4,
                   out_dir=tmp_path / "bake", formats=("glb",))
     assert result.missed_texels <= 0.005 * result.covered_texels
     for kind in ("scalar", "vector"):
