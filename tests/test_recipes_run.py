@@ -121,11 +121,6 @@ def check_paint_strokes(manifest, rest, folded):
                                                                 moved[~painted].mean())
 
 
-BENDING = ("no equilibrium in the fold phase (residual 0.55-0.6 when it stalls) and the settle "
-           "phase ends in a crumpled state that changed with every solver change: diverged under the "
-           "test's budget, or residual 0.039 after 3,000 iterations (converges with 8,000, 6 "
-           "self-intersections, but crumpled)")
-
 CASES = [
     pytest.param("tarp", ["surface.edge_length=0.025", "folds.wavelength=0.2",
                           "remesh.enabled=false"], check_tarp, id="tarp"),
@@ -153,10 +148,8 @@ CASES = [
                            "remesh.enabled=false", "solver.max_iterations=4000",
                            "expansion[0].factor=1.3"],
                  check_brain, id="brain"),
-    pytest.param("bending-square", ["surface.edge_length=0.025", "remesh.enabled=false",
-                                    "solver.max_iterations=3000"],
-                 check_bending_square, id="bending-square",
-                 marks=pytest.mark.xfail(strict=False, reason=BENDING)),
+    # already small (1,681 vertices; λ = 1 m): run as the recipe is
+    pytest.param("bending-square", [], check_bending_square, id="bending-square"),
     pytest.param("paint-strokes", ["surface.edge_length=0.05", "folds.wavelength=0.12",
                                    "remesh.enabled=false", "solver.max_iterations=3000"],
                  check_paint_strokes, id="paint-strokes"),
