@@ -1,9 +1,10 @@
 """Render every recipe in recipes/ and write docs/gallery.md with modest-size images.
 
-Each recipe runs through the whole pipeline (bake off; one studio frame at 320², 32 spp instead
-of a turntable; at most 10,000 iterations a stage, so a recipe that does not converge fails
-in minutes, not hours), then its first frame is copied to docs/gallery/<recipe>.png beside a line
-with the paper figure it reproduces (from the recipe's header) and what the solve measured.
+Each recipe runs through the whole pipeline (bake off; one studio frame at 320², 128 spp,
+instead of a turntable; at most 60,000 iterations a stage — the bending square needs 38k — so
+a recipe that does not converge fails in minutes, not hours), then its first frame is copied to
+docs/gallery/<recipe>.png beside a line with the paper figure it reproduces (from the recipe's
+header) and what the solve measured.
 
 Run: .venv/bin/python scripts/gallery.py [-o out/gallery] [RECIPE ...]
 """
@@ -19,7 +20,7 @@ from PIL import Image
 
 ROOT = Path(__file__).resolve().parent.parent
 OVERRIDES = ["bake.enabled=false", "render.turntable_frames=1", "render.resolution=[320,320]",
-             "render.spp=32", "render.compare=false"]
+             "render.spp=128", "render.compare=false"]
 
 
 def header(recipe_path: Path) -> str:
@@ -44,7 +45,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("recipes", nargs="*", type=Path)
     ap.add_argument("-o", "--out", type=Path, default=ROOT / "out" / "gallery")
-    ap.add_argument("--max-iterations", type=int, default=10000,
+    ap.add_argument("--max-iterations", type=int, default=60000,
                     help="iteration cap per stage (a recipe that needs more is reported failed)")
     args = ap.parse_args(argv)
     overrides = OVERRIDES + [f"solver.max_iterations={args.max_iterations}"]
@@ -81,7 +82,7 @@ def main(argv=None) -> int:
     rows = [tuple(json.loads(p.read_text())) for p in sorted(images.glob("*.json"))]
     lines = ["# Gallery", "",
              "Every recipe in `recipes/`, rendered by `scripts/gallery.py` (studio scene, one "
-             "turntable frame at 320², 32 spp; the variant shown is each recipe's first). Each "
+             "turntable frame at 320², 128 spp; the variant shown is each recipe's first). Each "
              "line names the paper figure the recipe reproduces and what its solve measured "
              "on this 2-core machine.", ""]
     for name, head, image, figures in rows:
