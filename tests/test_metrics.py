@@ -426,3 +426,31 @@ def test_fold_metrics_is_json_ready_and_consistent(grid128):
     json.dumps(flat, allow_nan=False)
     assert flat["wavelength"] is None and flat["wavelength_error"] is None
     assert flat["ridge_direction_error_deg"] is None and flat["area_gain"] == pytest.approx(1.0)
+
+
+def test_uv_growth_direction_maps_turning_growth_to_one_chart_axis():
+    from foldgen.surface.primitives import cylinder, torus
+
+    t = torus(edge_length=0.05, major_radius=0.3, minor_radius=0.08)
+    v = t.vertices
+    around = np.c_[-v[:, 1], v[:, 0], 0 * v[:, 0]]
+    around /= np.linalg.norm(around, axis=1, keepdims=True)
+    assert abs(np.mean(around, axis=0)).max() < 1e-6          # no 3D mean axis at all
+    d = M.uv_growth_direction(v, t.faces, t.corner_uv, around)
+
+    def chart_axis_of(points, faces, corner_uv, coordinate):
+        # the chart axis along which ``coordinate`` (per vertex) changes most, per face
+        val = coordinate[faces]
+        du = [np.abs(np.corrcoef(corner_uv[:, :, k].ravel(), val.ravel())[0, 1]) for k in (0, 1)]
+        return int(np.argmax(du))
+
+    angle = np.arctan2(v[:, 1], v[:, 0])
+    k_t = chart_axis_of(v, t.faces, t.corner_uv, angle)
+    assert abs(d[k_t]) > 0.999, d              # along the chart axis that goes round the ring
+    c = cylinder(edge_length=0.05, radius=0.12, height=0.4)
+    axial = np.tile([0.0, 0.0, 1.0], (len(c.vertices), 1))
+    dc = M.uv_growth_direction(c.vertices, c.faces, c.corner_uv, axial)
+    k_c = chart_axis_of(c.vertices, c.faces, c.corner_uv, c.vertices[:, 2])
+    assert abs(dc[k_c]) > 0.999, dc            # along the chart axis that goes up the cylinder
+    # isotropic growth (zero directions) has no axis
+    assert M.uv_growth_direction(v, t.faces, t.corner_uv, np.zeros_like(v)) is None

@@ -61,7 +61,8 @@ def solve_stage(variant, tmp: Path, upstream: dict, memory: dict, *, progress: b
 
     lam = float(np.median(expansion.vertex_wavelength))
     direction = _mean_direction(expansion.vertex_direction, expansion.vertex_anisotropy)
-    m = timer.run("metrics", _measure, surface, folded, direction, lam, edge_rest_length)
+    m = timer.run("metrics", _measure, surface, folded, direction, lam, edge_rest_length,
+                  expansion)
     m["requested_wavelength"] = lam
     m["residual"] = float(result.residual)
     m["iterations"] = int(result.iterations)
@@ -96,8 +97,9 @@ def _is_planar(vertices, rtol=1e-6) -> bool:
     return bool(sv[-1] <= rtol * max(sv[0], 1e-300))
 
 
-def _measure(surface, folded, direction, wavelength, edge_rest_length) -> dict:
-    """Fold metrics; a curved base is measured through its UVs.
+def _measure(surface, folded, direction, wavelength, edge_rest_length, expansion=None) -> dict:
+    """Fold metrics; a curved base is measured through its UVs, along the growth axis mapped
+    into the UV chart (metrics.uv_growth_direction) when there is one.
 
     A measurement that cannot be made (no UVs on a curved surface, a UV layout that folds over)
     is recorded as such rather than failing a variant whose solve succeeded.
@@ -107,6 +109,14 @@ def _measure(surface, folded, direction, wavelength, edge_rest_length) -> dict:
 
     uv = None if _is_planar(surface.vertices) else surface.corner_uv
     error = None
+    if uv is not None and expansion is not None:
+        try:
+            direction = fold_metrics.uv_growth_direction(
+                surface.vertices, surface.faces, uv, expansion.vertex_direction,
+                expansion.vertex_anisotropy)
+        except (FoldgenError, ValueError) as exc:
+            log.warning("metrics: no growth axis in the UV chart: %s", exc)
+            direction = None
     # A growth direction that has no meaning in the measuring plane (a circumferential one on a
     # torus, whose mean is ~0) still leaves the direction-free measures: try without it.
     for d in ((direction, None) if direction is not None else (None,)):
