@@ -71,6 +71,24 @@ def check_annulus(manifest, rest, folded):
     np.testing.assert_allclose(folded.vertices[inner], rest.vertices[inner], atol=1e-12)
 
 
+def _ring_wavelength(rest, folded, tube_angle, major=0.3):
+    """Period (m of base arc) of the heights along one ring of the torus, pleat scale only."""
+    v = rest.vertices
+    rho = np.hypot(v[:, 0], v[:, 1])
+    tube = np.arctan2(v[:, 2], rho - major)
+    off = np.abs(np.angle(np.exp(1j * (tube - tube_angle))))
+    near = off < off.min() + 1e-6                 # the primitive's ring nearest that angle
+    angle = np.arctan2(v[near, 1], v[near, 0])
+    order = np.argsort(angle)
+    grid = np.linspace(-np.pi, np.pi, 2048, endpoint=False)
+    h = np.interp(grid, angle[order], folded.vertex_attributes["height"][near][order],
+                  period=2 * np.pi)
+    power = np.abs(np.fft.rfft(h - h.mean())) ** 2
+    power[:12] = 0.0            # the bunches (4-8 round the ring) are not the pleats
+    radius = float(np.mean(rho[near]))
+    return 2 * np.pi * radius / int(np.argmax(power))
+
+
 def check_scrunchie(manifest, rest, folded):
     from foldgen.solver.colliders import Torus
 
@@ -82,6 +100,10 @@ def check_scrunchie(manifest, rest, folded):
     # (measured: 76 of 4,916 faces on this reduced mesh, 21 of 18,864 at full size; 3,541
     # without self-contact)
     assert manifest["metrics"]["self_intersections"] <= 0.02 * len(folded.faces)
+    # the gathers have the requested wavelength along the ring (measured on the top ring; the
+    # UV-chart metric reads them ~30 % long, docs/solver.md). Full size: 0.063 for 0.06.
+    lam = manifest["metrics"]["requested_wavelength"]
+    assert abs(_ring_wavelength(rest, folded, np.pi / 2) / lam - 1) < 0.15
 
 
 def check_sleeve(manifest, rest, folded):
