@@ -164,6 +164,22 @@ def _plane_axes(base):
 
 def _scaled_uv(uv, base, f):
     """Corner UVs (m, 3, 2) scaled per axis to world units, the 3D → grid map, the scale (2,)."""
+    corner, scale, ok, pinv, weight = uv_chart_maps(uv, base, f)
+    tangent_map = scale[:, None] * np.einsum("m,mij->ij", weight[ok], pinv) / weight.sum()
+    return corner, tangent_map, scale
+
+
+def uv_chart_maps(uv, base, f):
+    """The UV chart of a curved base, face by face.
+
+    Returns
+    -------
+    corner : (m, 3, 2) corner UVs scaled per axis to world units (the height-field grid)
+    scale : (2,) that per-axis scale (area-weighted RMS of the chart's stretch)
+    ok : (m,) bool, faces whose UV triangle is not degenerate
+    pinv : (k, 2, 3) per ok face, world → UV (unscaled) pseudo-inverse of the chart Jacobian
+    weight : (m,) face areas, 0 where not ok
+    """
     uv = np.asarray(uv, dtype=np.float64)
     if uv.shape == (len(base), 2):
         corner = uv[f]
@@ -187,8 +203,7 @@ def _scaled_uv(uv, base, f):
     scale = np.sqrt(np.diag(metric))
     gram = np.einsum("mki,mkj->mij", jac[ok], jac[ok])
     pinv = np.linalg.solve(gram, np.transpose(jac[ok], (0, 2, 1)))               # (k,2,3)
-    tangent_map = scale[:, None] * np.einsum("m,mij->ij", weight[ok], pinv) / weight.sum()
-    return corner * scale, tangent_map, scale
+    return corner * scale, scale, ok, pinv, weight
 
 
 def _check_injective(corner, f, base, what, flat_check):

@@ -422,8 +422,29 @@ def residual(force, free_mask, stiffness, edge_length):
     return float(np.sqrt(np.max(np.einsum("ij,ij->i", force[free], force[free]))) / scale)
 
 
+# Coherence (l1 − l2)/(l1 + l2) of a structure tensor below which a field of directions has no
+# dominant axis (a field that turns: circular growth on an annulus, around a torus).
+MIN_DIRECTION_COHERENCE = 0.5
+
+
+def dominant_axis(vectors, weights=None, min_coherence=MIN_DIRECTION_COHERENCE):
+    """Sign-free dominant axis of ``vectors`` (k, d) through their structure tensor.
+
+    Returns the unit (d,) top eigenvector of Σ w v vᵀ, or None when there are no non-zero
+    vectors or the tensor's coherence is below ``min_coherence`` (its top eigenvector would
+    be arbitrary).
+    """
+    v = np.asarray(vectors, dtype=np.float64)
+    w = np.ones(len(v)) if weights is None else np.asarray(weights, dtype=np.float64)
+    tensor = np.einsum("k,ki,kj->ij", w, v, v)
+    vals, vecs = np.linalg.eigh(tensor)
+    if not vals[-1] > 0 or (vals[-1] - vals[-2]) / (vals[-1] + vals[-2]) < min_coherence:
+        return None
+    return vecs[:, -1]
+
+
 def uv_growth_direction(base_vertices, faces, uv, vertex_direction, vertex_weight=None,
-                        min_coherence=0.5):
+                        min_coherence=MIN_DIRECTION_COHERENCE):
     """The growth axis of a curved base in its height-field grid (scaled UV) coordinates.
 
     A 3D mean of the growth directions means nothing on a curved base (around a torus it is
@@ -439,40 +460,27 @@ def uv_growth_direction(base_vertices, faces, uv, vertex_direction, vertex_weigh
     vertex_weight : (n,) float array, optional
         Anisotropy weight per vertex (1 unidirectional ... 0 isotropic).
     min_coherence : float
-        (l1 − l2)/(l1 + l2) of the structure tensor below which there is no one axis.
+        See :func:`dominant_axis`.
 
     Returns
     -------
     (2,) float64 unit grid direction (sign-free), or None
     """
-    from foldgen._heightfield import _scaled_uv
+    from foldgen._heightfield import uv_chart_maps
 
     base = np.asarray(base_vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
     d = np.asarray(vertex_direction, dtype=np.float64)
     w = np.ones(len(base)) if vertex_weight is None else np.asarray(vertex_weight, np.float64)
-    corner, _, scale = _scaled_uv(uv, base, f)
-    tri = base[f]
-    edge3 = np.stack([tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]], axis=2)         # (m,3,2)
-    edge2 = np.stack([corner[:, 1] - corner[:, 0], corner[:, 2] - corner[:, 0]], axis=2)
-    ok = np.abs(np.linalg.det(edge2)) > 1e-300
-    # grid = J⁺ world on each face (J: grid → world, 3×2)
-    jac = edge3[ok] @ np.linalg.inv(edge2[ok])
-    pinv = np.linalg.pinv(jac)                                                       # (k,2,3)
+    _, scale, ok, pinv, area = uv_chart_maps(uv, base, f)
     face_d = (d[f] * w[f][..., None]).sum(axis=1)[ok]
-    g = np.einsum("kij,kj->ki", pinv, face_d)
+    g = scale * np.einsum("kij,kj->ki", pinv, face_d)          # in grid units
     norm = np.linalg.norm(g, axis=1)
     keep = norm > 1e-12
     if not keep.any():
         return None
-    g = g[keep] / norm[keep, None]
-    _, area = face_normals_and_areas(base, f)
-    a = area[ok][keep] * np.linalg.norm(face_d[keep], axis=1)
-    tensor = np.einsum("k,ki,kj->ij", a, g, g)
-    vals, vecs = np.linalg.eigh(tensor)
-    if vals[-1] <= 0 or (vals[-1] - vals[-2]) / (vals[-1] + vals[-2]) < min_coherence:
-        return None
-    return vecs[:, -1]
+    return dominant_axis(g[keep] / norm[keep, None],
+                         area[ok][keep] * np.linalg.norm(face_d[keep], axis=1), min_coherence)
 
 
 def fold_metrics(base_vertices, faces, folded_vertices, *, expected_direction=None,

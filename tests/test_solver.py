@@ -33,6 +33,10 @@ def test_params_are_validated():
         SolverParams(stages=0)
     with pytest.raises(SolverError, match="foundation"):
         SolverParams(foundation=-0.1)
+    with pytest.raises(SolverError, match="contact_thickness"):
+        SolverParams(contact_thickness=0.0)
+    with pytest.raises(SolverError, match="self_contact"):
+        SolverParams(self_contact="yes")
 
 
 def test_stage_count_and_plasticity():

@@ -324,22 +324,13 @@ def _vertex_area_ratio(faces, positions, edges, edge_rest_length):
     return acc_c / np.maximum(acc_r, 1e-300)
 
 
-# Coherence (l1 − l2)/(l1 + l2) of the growth directions' structure tensor below which the
-# growth has no dominant axis to measure the folds along.
-MIN_DIRECTION_COHERENCE = 0.5
-
-
 def _mean_direction(vertex_direction, anisotropy):
-    """Dominant growth axis (sign-free, through the structure tensor), None if isotropic."""
+    """Dominant growth axis (sign-free, through the structure tensor), None if isotropic or if
+    the growth turns (annulus: a wavelength read along an arbitrary axis gave 0.34 m for 0.06)."""
+    from foldgen.metrics import dominant_axis
+
     d = np.asarray(vertex_direction, float)
     w = np.asarray(anisotropy, float) if anisotropy is not None else np.ones(len(d))
     if not np.any(d) or w.max() <= 0.05:
         return None
-    tensor = (d * w[:, None]).T @ d
-    vals, vecs = np.linalg.eigh(tensor)
-    # A field that turns (circular growth on the annulus, around the torus) has no one axis:
-    # its tensor's two largest eigenvalues are close, the top eigenvector is arbitrary, and a
-    # wavelength read along it meant nothing (annulus: 0.34 m "measured" for λ = 0.06).
-    if vals[-1] <= 0 or (vals[-1] - vals[-2]) / (vals[-1] + vals[-2]) < MIN_DIRECTION_COHERENCE:
-        return None
-    return vecs[:, -1]
+    return dominant_axis(d, w)

@@ -34,6 +34,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from foldgen.solver.rest import vertex_adjacency
 from foldgen.surface.topology import mesh_edges
 
 # Multiple of the thickness that pairs are listed within beyond it (Verlet skin): the list is
@@ -44,9 +45,6 @@ MARGIN_FACTOR = 0.5
 # away, and a skin reaching them would list a dozen idle pairs per vertex. Missing one for part
 # of a rebuild interval only delays the resistance of a forming crease.
 RING_MARGIN_FACTOR = 0.2
-# Penetration counted at most this many thicknesses past the surface (a pair that is deep
-# through, from a bad start, is pulled back with a bounded force, not an explosive one).
-MAX_DEPTH_FACTOR = 2.0
 # Triangles holding the vertex are never its contacts; with 2, neither are those holding one
 # of its neighbours. 1 measured better on the reduced scrunchie (a ×1.6 torus over a core):
 # 11 self-intersections and converged against 99 and a residual of 0.014 with 2, all of them
@@ -221,16 +219,6 @@ def vertex_edge_length(vertices, faces):
     return total / np.maximum(np.bincount(edges.ravel(), minlength=n), 1)
 
 
-def _neighbour_lists(faces, n):
-    edges, _ = mesh_edges(faces)
-    both = np.concatenate([edges, edges[:, ::-1]])
-    order = np.lexsort((both[:, 1], both[:, 0]))
-    both = both[order]
-    ptr = np.zeros(n + 1, np.int64)
-    np.add.at(ptr, both[:, 0] + 1, 1)
-    return np.cumsum(ptr), both[:, 1].astype(np.int64).copy()
-
-
 class SelfContact:
     """Precomputed state of the self-contact layer of one mesh (see the module docstring).
 
@@ -254,7 +242,7 @@ class SelfContact:
         self.reach = self.vertex_thickness * (1.0 + MARGIN_FACTOR)
         self.reach_ring = self.vertex_thickness * (1.0 + RING_MARGIN_FACTOR)
         self.stiffness = float(stiffness)
-        self.nbr_ptr, self.nbr_idx = _neighbour_lists(self.faces, n)
+        self.nbr_ptr, self.nbr_idx = vertex_adjacency(mesh_edges(self.faces)[0], n)
         self._x_built = None
         self.pair_vertex = np.empty(0, np.int64)
         self.pair_triangle = np.empty(0, np.int64)
