@@ -1,15 +1,19 @@
-# `make demo` and `make test` each do all set-up on a fresh machine.
+# `make demo` and `make test` each do all set-up on a fresh machine, from requirements.lock.
 PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
+LOCK := requirements.lock
+# The lock also constrains pip's isolated build environment (setuptools), which `-c` does not.
+PIP_LOCKED := PIP_CONSTRAINT=$(abspath $(LOCK)) $(PY) -m pip install -c $(LOCK)
 
-.PHONY: demo test test-slow venv clean bench keys browser
+.PHONY: demo test test-slow test-latest lock venv clean bench keys browser
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml $(LOCK)
 	$(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --upgrade pip
-	$(PY) -m pip install -e '.[test]'
+	$(PIP_LOCKED) pip setuptools
+	$(PIP_LOCKED) -e '.[test]'
+	$(PY) -m pip check
 	touch $(STAMP)
 
 venv: $(STAMP)
@@ -30,6 +34,20 @@ test: $(STAMP) browser
 test-slow: $(STAMP)
 	$(PY) -m pytest -n 2 -q -m slow
 
+# The suite against the newest versions pyproject.toml allows (no lock), in its own venv, so a
+# release of numpy, scipy, numba or trimesh that breaks foldgen is seen before the lock moves.
+test-latest: browser
+	rm -rf .venv-latest
+	$(PYTHON) -m venv .venv-latest
+	.venv-latest/bin/python -m pip install -q --upgrade pip setuptools
+	.venv-latest/bin/python -m pip install -q --upgrade --upgrade-strategy eager -e '.[test]'
+	.venv-latest/bin/python -m pip freeze --exclude-editable | grep -iE '^(numpy|scipy|numba|trimesh|mitsuba|drjit|pydantic|pillow)=='
+	.venv-latest/bin/python -m pytest -n 2 -q
+
+# Re-resolve requirements.lock to the newest allowed versions (then run `make test`, commit).
+lock:
+	PYTHON=$(PYTHON) scripts/lock.sh
+
 bench: $(STAMP)
 	$(PY) benchmarks/solve.py
 
@@ -37,4 +55,4 @@ keys: $(STAMP)
 	$(VENV)/bin/foldgen keys --markdown > docs/recipe-keys.md
 
 clean:
-	rm -rf $(VENV) out
+	rm -rf $(VENV) .venv-latest out
