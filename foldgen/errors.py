@@ -30,3 +30,64 @@ class SolverError(FoldgenError):
 
 class RenderError(FoldgenError):
     """A scene file is missing or broken, or no Mitsuba variant could be loaded."""
+
+
+# What a file-system failure means for the user, and what was expected instead. Only these
+# errnos are the user's environment (a full disk, a read-only or foreign folder, a file where a
+# folder should be); any other OSError is a bug and keeps its traceback.
+_OS_ERRNOS = {
+    "ENOSPC": ("no space left on the device", "free space on the device (or another -o folder)"),
+    "EDQUOT": ("disk quota exceeded", "free space within the quota (or another -o folder)"),
+    "EROFS": ("read-only file system", "a writable output folder (-o)"),
+    "EACCES": ("permission denied", "an output folder you can write (-o) and input files "
+               "you can read"),
+    "EPERM": ("operation not permitted", "an output folder you can write (-o)"),
+    "ENOTDIR": ("a part of the path is a file, not a folder", "folders all along the path"),
+    "EEXIST": ("a file is in the way", "a folder (or nothing) at that path"),
+    "ENAMETOOLONG": ("file name too long", "shorter names"),
+}
+
+
+def os_error(exc: OSError) -> FoldgenError | None:
+    """The FoldgenError for an OSError caused by the user's environment, or None (a bug).
+
+    The message names the path and what was expected, e.g. ``cannot write out/x/batch.json:
+    no space left on the device; expected free space on the device (or another -o folder)``.
+    """
+    import errno as _errno
+
+    for name, (what, expected) in _OS_ERRNOS.items():
+        if getattr(_errno, name, None) == exc.errno:
+            break
+    else:
+        return None
+    path = exc.filename if exc.filename is not None else "(unknown path)"
+    verb = "access" if name == "EACCES" else "write"
+    error = FoldgenError(f"cannot {verb} {path}: {what}; expected {expected}")
+    error.__cause__ = exc
+    return error
+
+
+def with_context(exc: FoldgenError, prefix: str, files=None, base_dir=None) -> FoldgenError:
+    """A copy of ``exc`` (same class) whose message starts with ``prefix`` (``x.toml [variant
+    abc]``) and, where it mentions one of ``files`` (key path → absolute path), with that key
+    (``surface.file = 'm.obj'``, the path relative to ``base_dir`` where it lies inside it)."""
+    import os
+
+    message = str(exc)
+    if getattr(exc, "_foldgen_context", False):
+        return exc
+    named = ""
+    for key, path in sorted((files or {}).items(), key=lambda kv: -len(str(kv[1]))):
+        if str(path) in message and f"{key} =" not in message:
+            shown = str(path)
+            if base_dir is not None:
+                rel = os.path.relpath(path, base_dir)
+                shown = rel if not rel.startswith("..") else shown
+            named = f"{key} = {shown!r}: "
+            break
+    new = type(exc)(f"{prefix}: {named}{message}")
+    new.exit_status = exc.exit_status
+    new._foldgen_context = True
+    new.__cause__ = exc
+    return new

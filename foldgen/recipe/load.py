@@ -31,6 +31,11 @@ from foldgen.recipe.walk import (Node, choice_members, field_node, join, model_f
 
 # Combinations of [variants] validated at load time; beyond this only the first ones are.
 MAX_CHECKED_VARIANTS = 4096
+# Tables and arrays nested deeper than this are refused before any (recursive) processing:
+# a recipe is a few levels deep, and hundreds of levels would exhaust Python's stack.
+MAX_DEPTH = 32
+# A recipe name is a folder name (out/<name>/): at most this many characters.
+MAX_NAME_LENGTH = 100
 
 
 @dataclass(frozen=True)
@@ -74,7 +79,14 @@ def load_recipe(path: str | os.PathLike, overrides: Iterable[str] = (), *,
     top = Path(os.path.abspath(os.fspath(path)))
     tree, sources = _read_chain(top, display)
     lines: list[str] = []
-    tree = apply_overrides(tree, list(overrides or ()), lines)
+    try:
+        tree = apply_overrides(tree, list(overrides or ()), lines)
+    except RecursionError:
+        raise_problems(display, [f"  --set: a value nested too deeply; expected at most "
+                                 f"{MAX_DEPTH} levels of arrays or tables"])
+    if nesting_depth(tree) > MAX_DEPTH:
+        raise_problems(display, [f"  --set: tables or arrays nested more than {MAX_DEPTH} "
+                                 f"levels deep; expected at most {MAX_DEPTH}"])
     tree.setdefault("name", top.stem)
     return build_recipe(tree, path=top, display=display, sources=sources,
                         check_files=check_files, lines=lines)
@@ -96,7 +108,29 @@ def _read_toml(file: Path, display: str, shown: str) -> dict:
                                  "TOML file"])
     except OSError as exc:
         raise_problems(display, [f"  {shown}cannot be read ({exc.strerror})"])
+    except RecursionError:
+        raise_problems(display, [f"  {shown}arrays or inline tables nested too deeply to "
+                                 f"parse; expected at most {MAX_DEPTH} levels"])
     raise AssertionError("unreachable")
+
+
+def nesting_depth(value: Any) -> int:
+    """How deeply tables and arrays nest in ``value`` (0 for a scalar), without recursion;
+    counting stops past MAX_DEPTH."""
+    deepest, stack = 0, [(value, 0)]
+    while stack:
+        node, depth = stack.pop()
+        if isinstance(node, dict):
+            items = node.values()
+        elif isinstance(node, list):
+            items = node
+        else:
+            continue
+        deepest = max(deepest, depth + 1)
+        if deepest > MAX_DEPTH:
+            return deepest
+        stack.extend((item, depth + 1) for item in items)
+    return deepest
 
 
 def _read_chain(top: Path, display: str) -> tuple[dict, tuple[Path, ...]]:
@@ -110,6 +144,10 @@ def _read_chain(top: Path, display: str) -> tuple[dict, tuple[Path, ...]]:
         # Problems of the recipe itself need no file name; those of a base name the base.
         shown = os.path.relpath(current, top.parent) + ": " if chain else ""
         raw = _read_toml(current, display, shown)
+        if nesting_depth(raw) > MAX_DEPTH:
+            raise_problems(display, [f"  {shown}tables or arrays nested more than {MAX_DEPTH} "
+                                     f"levels deep; expected at most {MAX_DEPTH} (a recipe is "
+                                     "a few levels deep)"])
         chain.append(current)
         extends = raw.pop("extends", None)
         trees.append(tag_paths(raw, current.parent))
@@ -270,9 +308,15 @@ def build_recipe(tree: dict, *, path: Path, display: str, sources: tuple[Path, .
     """Resolve paths, check variants and validate a merged raw tree into a Recipe."""
     lines = list(lines or [])
     tree = _resolve_paths(tree, check_files, lines)
+    name = tree.get("name")
+    if isinstance(name, str) and len(name) > MAX_NAME_LENGTH:
+        lines.append(f"  name = {show(name, 40)}: {len(name)} characters; expected at most "
+                     f"{MAX_NAME_LENGTH} (it names the output folder out/<name>/)")
     axes: list = []
     if isinstance(tree.get("variants"), dict) and tree["variants"]:
-        axes, variant_lines = variant_axes(tree["variants"], tree)
+        lines += _identity_key_lines(tree["variants"])
+        axes, variant_lines = variant_axes(
+            {k: v for k, v in tree["variants"].items() if not _is_identity_key(k)}, tree)
         lines += variant_lines
     # Keys given only in [variants] take their first value in the recipe's own model.
     base = tree
@@ -295,6 +339,32 @@ def build_recipe(tree: dict, *, path: Path, display: str, sources: tuple[Path, .
     return Recipe(path=path, name=model.name, base_dir=path.parent, model=model, data=data,
                   sources=tuple(sources), files=input_files(base), display=display,
                   tree=tree, check_files=check_files)
+
+
+def _identity_keys() -> tuple[str, ...]:
+    # The keys a variant's id leaves out (name, description, ...): varying one of them would
+    # give variants with one id, i.e. one job, one folder and one label for several sweep
+    # points.
+    from foldgen.recipe.variants import _NOT_HASHED
+
+    return tuple(k for k in _NOT_HASHED if k != "variants")
+
+
+def _is_identity_key(key: str) -> bool:
+    return key != "zip" and key.split(".")[0].split("[")[0].strip('"') in _identity_keys()
+
+
+def _identity_key_lines(table: dict) -> list[str]:
+    lines = []
+    for key, values in table.items():
+        if _is_identity_key(key):
+            head = key.split(".")[0].split("[")[0]
+            what = ("names the output folder out/<name>/ and labels every variant"
+                    if head == "name" else "is not part of a variant's id")
+            lines.append(f"  variants.{key} = {show(values)}: '{head}' cannot vary: it {what}, "
+                         "so these variants would be merged into one; expected a key that "
+                         f"changes the output (set {head} once, outside [variants])")
+    return lines
 
 
 def reload_with(recipe: Recipe, params: dict[str, Any]) -> Recipe:
