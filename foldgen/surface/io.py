@@ -31,6 +31,8 @@ through trimesh (vertices split at UV seams as glTF needs; attributes and groups
 """
 from __future__ import annotations
 
+import io
+import json
 import re
 from pathlib import Path
 
@@ -181,19 +183,102 @@ def _scene_parts(scene_or_mesh):
             yield geometry, transform, geometry_name
 
 
-def _read_with_trimesh(path, suffix):
+# What each format should look like, for the messages about files that are not that.
+_EXPECTED = {
+    ".obj": "a Wavefront OBJ text file ('v' and 'f' lines)",
+    ".ply": "a PLY file (ASCII 'ply' header, ASCII or binary data)",
+    ".stl": "a binary STL (84-byte header, 50 bytes per triangle) or an ASCII STL "
+            "('solid' ... 'endsolid')",
+    ".glb": "a binary glTF file (starting with the 'glTF' magic)",
+    ".gltf": "a glTF JSON file (UTF-8)",
+}
+# Control characters that do not occur in text (tab, newlines, form feed are fine).
+_BINARY = re.compile(r"[\x00-\x08\x0e-\x1f\x7f]")
+
+
+def _decode_text(data: bytes, path, kind: str, report: list) -> str:
+    """A text mesh file's bytes as text: UTF-8, else Windows-1252, else Latin-1.
+
+    Decoding here, not in trimesh, because trimesh guesses the encoding of non-UTF-8 text
+    with charset-normalizer (not a foldgen dependency); OBJ and ASCII STL numbers and
+    keywords are ASCII, so only names and comments depend on the guess, and this one is
+    deterministic. Binary data (control characters) is refused without quoting it.
+    """
+    for encoding in ("utf-8-sig", "cp1252", "latin-1"):
+        try:
+            text = data.decode(encoding)
+            break
+        except UnicodeDecodeError:
+            continue
+    binary = _BINARY.search(text)
+    if binary is not None:
+        raise MeshError(f"{path}: not a text {kind} file (binary data at byte "
+                        f"{len(text[:binary.start()].encode(encoding))}); expected "
+                        f"{_EXPECTED[Path(path).suffix.lower()]}")
+    if encoding != "utf-8-sig":
+        report.append(f"{path}: not UTF-8 text; read as {encoding} (names and comments only)")
+    return text
+
+
+def _stl_source(path, data: bytes, report: list):
+    """A file object trimesh's STL reader can take: binary as is, ASCII decoded here."""
+    if len(data) >= 84:
+        count = int.from_bytes(data[80:84], "little")
+        if 84 + 50 * count == len(data):
+            return io.BytesIO(data)
+    text = _decode_text(data, path, "STL", report) if data else ""
+    if not re.search(r"^\s*solid\b", text, flags=re.IGNORECASE) or "endsolid" not in text.lower():
+        count = int.from_bytes(data[80:84], "little") if len(data) >= 84 else None
+        binary = (f"the header counts {count} triangles, which takes {84 + 50 * count} bytes, "
+                  f"the file has {len(data)}" if count is not None
+                  else f"the file has {len(data)} bytes, less than the 84-byte header")
+        raise MeshError(f"{path}: neither a binary STL ({binary}) nor an ASCII STL (no "
+                        "'solid' ... 'endsolid' text); expected an STL file, binary or ASCII")
+    return io.StringIO(text)
+
+
+def _check_gltf(path, suffix, data: bytes):
+    if suffix == ".glb":
+        if data[:4] != b"glTF":
+            raise MeshError(f"{path}: not a binary glTF file (no 'glTF' magic at the start); "
+                            f"expected {_EXPECTED['.glb']}")
+        return
+    try:
+        json.loads(data.decode("utf-8-sig"))
+    except UnicodeDecodeError as exc:
+        raise MeshError(f"{path}: not UTF-8 text (byte {exc.start}); expected "
+                        f"{_EXPECTED['.gltf']}") from None
+    except ValueError as exc:
+        raise MeshError(f"{path}: not valid JSON (line {getattr(exc, 'lineno', '?')}, column "
+                        f"{getattr(exc, 'colno', '?')}); expected {_EXPECTED['.gltf']}") from None
+
+
+def _read_with_trimesh(path, suffix, report):
     trimesh = _trimesh()
     group_source = None
     kwargs = {}
+    data = Path(path).read_bytes()
     if suffix == ".obj":
-        text = Path(path).read_text(errors="replace")
+        text = _decode_text(data, path, "OBJ", report)
         has_g = re.search(r"^\s*g\s+\S", text, flags=re.MULTILINE) is not None
         n_o = len(re.findall(r"^\s*o\s+\S", text, flags=re.MULTILINE))
         if has_g:
             kwargs["split_groups"], group_source = True, "g"
         elif n_o > 1:
             kwargs["split_objects"], group_source = True, "o"
-    loaded = trimesh.load(str(path), process=False, **kwargs)
+        source = io.StringIO(text)
+    elif suffix == ".stl":
+        source = _stl_source(path, data, report)
+    else:
+        _check_gltf(path, suffix, data)
+        source = None
+    if source is None:
+        loaded = trimesh.load(str(path), process=False, **kwargs)
+    else:
+        # The decoded text goes to trimesh (so it never guesses an encoding); the resolver
+        # finds an OBJ's material library beside the file as before.
+        loaded = trimesh.load(source, file_type=suffix[1:], process=False,
+                              resolver=trimesh.resolvers.FilePathResolver(str(path)), **kwargs)
     pieces_v, pieces_f, pieces_uv, pieces_attr, group_of_piece = [], [], [], [], []
     any_uv = False
     offset = 0
@@ -251,6 +336,18 @@ def _read_with_trimesh(path, suffix):
     return _Loaded(vertices, faces, corner_uv, attributes, groups, split=split)
 
 
+def _reason(exc: Exception) -> str:
+    """The parser's complaint, without anything it quotes from the file.
+
+    Messages such as numpy's ``could not convert string to float: 'root:x:0:0'`` carry the
+    file's bytes, so only a short, plain-ASCII message without quotes is kept.
+    """
+    text = str(exc)
+    if len(text) <= 120 and text.isascii() and not re.search(r"['\"`]|\\x", text):
+        return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+    return type(exc).__name__
+
+
 def load_mesh(path, *, scale=1.0, repair=True):
     """Read a mesh file into a checked :class:`Surface`.
 
@@ -280,11 +377,18 @@ def load_mesh(path, *, scale=1.0, repair=True):
         raise MeshError(f"{path}: scale must be a number > 0, got {scale!r}")
     report = []
     try:
-        loaded = _read_ply(path) if suffix == ".ply" else _read_with_trimesh(path, suffix)
+        loaded = _read_ply(path) if suffix == ".ply" else _read_with_trimesh(path, suffix, report)
     except MeshError:
         raise
+    except ModuleNotFoundError as exc:
+        if exc.name != "charset_normalizer":
+            raise
+        # trimesh met text that is not UTF-8 and wanted to guess its encoding.
+        raise MeshError(f"{path}: not UTF-8 text where the {suffix[1:].upper()} format needs "
+                        f"it; expected {_EXPECTED[suffix]}") from None
     except (ValueError, KeyError, IndexError, TypeError, OSError, AttributeError) as exc:
-        raise MeshError(f"{path}: cannot read the {suffix[1:].upper()} file ({type(exc).__name__}: {exc})") from exc
+        raise MeshError(f"{path}: cannot read the {suffix[1:].upper()} file "
+                        f"({_reason(exc)}); expected {_EXPECTED[suffix]}") from exc
     if len(loaded.faces) == 0:
         raise MeshError(f"{path}: the file has no faces; expected a triangle surface")
     if loaded.split is not None:
