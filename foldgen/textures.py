@@ -15,10 +15,16 @@ stored values (no gamma decoding: maps are data, not colour).
 
 Pillow reads 16-bit colour PNGs as 8-bit, so 16-bit PNGs are decoded here (zlib + the five PNG
 row filters, non-interlaced); everything else goes through Pillow or OpenEXR.
+
+Before anything is decoded the image's dimensions are read from its header
+(:func:`image_header`: the PNG IHDR chunk, the EXR ``dataWindow`` attribute) and an image of more
+than ``max_pixels`` texels is refused: a small, highly compressed file can describe an image
+whose decoded float64 texels need gigabytes. Messages name the file, never quote its bytes.
 """
 from __future__ import annotations
 
 import struct
+import warnings
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -31,6 +37,99 @@ CHANNELS = ("r", "g", "b", "a", "luminance")
 WRAPS = ("repeat", "clamp")
 _LUMA = np.array([0.2126, 0.7152, 0.0722])
 _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+_EXR_MAGIC = b"\x76\x2f\x31\x01"
+# Default (and largest allowed) texel count of one image: the recipe's limits.max_image_pixels.
+MAX_IMAGE_PIXELS = 8192 * 8192
+HARD_MAX_IMAGE_PIXELS = 1 << 28
+# Bytes of EXR header read at most while looking for its dataWindow.
+_EXR_HEADER_BYTES = 1 << 20
+
+
+@dataclass(frozen=True)
+class ImageHeader:
+    """What an image file's header says: format ("png" or "exr"), width and height."""
+
+    format: str
+    width: int
+    height: int
+
+    @property
+    def pixels(self):
+        return self.width * self.height
+
+
+def _where(path, key):
+    return f"{key} = {str(path)!r}" if key else f"texture {path}"
+
+
+def image_header(path, *, key=None):
+    """Format and dimensions of a PNG or EXR file from its header only (nothing decoded).
+
+    Raises
+    ------
+    FieldError
+        Missing, unreadable, not a PNG / EXR, or a header without dimensions; the message
+        names ``key`` (a recipe key path) when given, and the file.
+    """
+    path = Path(path)
+    where = _where(path, key)
+    if not path.is_file():
+        raise FieldError(f"{where}: texture file not found: {path} (expected a PNG or EXR file)")
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(33)
+            if head[:8] == _PNG_SIGNATURE:
+                if len(head) < 33 or head[12:16] != b"IHDR":
+                    raise FieldError(f"{where}: PNG without an IHDR chunk (truncated or damaged "
+                                     "file)")
+                width, height = struct.unpack(">II", head[16:24])
+                fmt = "png"
+            elif head[:4] == _EXR_MAGIC:
+                fh.seek(0)
+                width, height = _exr_size(fh.read(_EXR_HEADER_BYTES), where)
+                fmt = "exr"
+            else:
+                raise FieldError(f"{where}: not a PNG or EXR file (its signature is neither); "
+                                 "expected a PNG or EXR image")
+    except OSError as exc:
+        raise FieldError(f"{where}: cannot read texture {path} ({exc.strerror or exc})") from exc
+    if width < 1 or height < 1:
+        raise FieldError(f"{where}: the header gives a {width} x {height} image; expected at "
+                         "least 1 x 1")
+    return ImageHeader(fmt, int(width), int(height))
+
+
+def _exr_size(blob, where):
+    """Width and height from an EXR header's dataWindow attribute (box2i)."""
+    pos = 8
+    while pos < len(blob):
+        end = blob.find(b"\0", pos)
+        if end < 0 or end == pos:
+            break
+        name = blob[pos:end]
+        tend = blob.find(b"\0", end + 1)
+        if tend < 0 or tend + 5 > len(blob):
+            break
+        (size,) = struct.unpack("<i", blob[tend + 1:tend + 5])
+        value = blob[tend + 5:tend + 5 + size]
+        if name == b"dataWindow" and size == 16 and len(value) == 16:
+            x0, y0, x1, y1 = struct.unpack("<iiii", value)
+            return x1 - x0 + 1, y1 - y0 + 1
+        if size < 0:
+            break
+        pos = tend + 5 + size
+    raise FieldError(f"{where}: EXR header without a readable dataWindow (truncated or damaged "
+                     "file)")
+
+
+def check_image_size(header, max_pixels, *, path, key=None, limit_key=None):
+    """Refuse an image whose header gives more than ``max_pixels`` texels (FieldError)."""
+    if header.pixels > max_pixels:
+        limit = (f"{limit_key} = {max_pixels:.12g}" if limit_key
+                 else f"the limit {max_pixels:.12g}")
+        raise FieldError(f"{_where(path, key)}: the image is {header.width} x {header.height} "
+                         f"= {header.pixels:.3g} pixels (from its header), over {limit}; "
+                         "expected a smaller image")
 
 
 @dataclass(frozen=True, eq=False)
@@ -111,33 +210,29 @@ def texture_from_array(values, *, path="<array>", top_row_first=True):
     return Texture(data=data, channel_names=names, path=str(path))
 
 
-def load_texture(path):
+def load_texture(path, *, max_pixels=MAX_IMAGE_PIXELS, key=None):
     """Read a PNG (8/16-bit grey, grey+alpha, RGB, RGBA, palette) or an EXR into a Texture.
+
+    The header is read first and an image of more than ``max_pixels`` texels is refused before
+    any decoding (``key``, a recipe key path, is named in messages when given).
 
     Raises
     ------
     FieldError
-        Missing or unreadable file, unsupported layout, or NaN / infinite texels (the message
-        names the file and the number of bad texels).
+        Missing or unreadable file, too large an image, unsupported layout, or NaN / infinite
+        texels (the message names the file and the number of bad texels).
     """
     path = Path(path)
-    if not path.is_file():
-        raise FieldError(f"texture file not found: {path} (expected a PNG or EXR file)")
-    try:
-        with open(path, "rb") as fh:
-            head = fh.read(8)
-    except OSError as exc:
-        raise FieldError(f"cannot read texture {path}: {exc}") from exc
-    if head == _PNG_SIGNATURE:
-        values = _read_png(path)
-    elif head[:4] == b"\x76\x2f\x31\x01":
-        values = _read_exr(path)
+    header = image_header(path, key=key)
+    check_image_size(header, min(max_pixels, HARD_MAX_IMAGE_PIXELS), path=path, key=key)
+    if header.format == "png":
+        values = _read_png(path, max_pixels=max_pixels, key=key)
     else:
-        raise FieldError(f"texture {path}: not a PNG or EXR file (first bytes {head[:8]!r})")
+        values = _read_exr(path)
     return texture_from_array(values, path=str(path), top_row_first=True)
 
 
-def _read_png(path):
+def _read_png(path, *, max_pixels=MAX_IMAGE_PIXELS, key=None):
     """(H, W, C) float64 in [0, 1], top row first."""
     try:
         with open(path, "rb") as fh:
@@ -147,7 +242,21 @@ def _read_png(path):
             return _decode_png16(blob, header) / 65535.0
         from PIL import Image
 
-        with Image.open(path) as im:
+        previous = Image.MAX_IMAGE_PIXELS
+        try:
+            # The header check above is the size limit; Pillow's own bomb guard then only
+            # trips on an image whose decoder disagrees with its header.
+            Image.MAX_IMAGE_PIXELS = max(int(max_pixels), 1)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+                im = Image.open(path)
+        except Image.DecompressionBombError as exc:
+            raise FieldError(f"{_where(path, key)}: refused as a decompression bomb (an image "
+                             f"far larger than its file, over {max_pixels:g} pixels): "
+                             f"{exc}") from None
+        finally:
+            Image.MAX_IMAGE_PIXELS = previous
+        with im:
             im.load()
             if im.mode in ("I;16", "I;16B", "I;16L", "I"):
                 return np.asarray(im, dtype=np.float64)[..., None] / 65535.0
@@ -191,7 +300,10 @@ def _decode_png16(blob, header):
     width, height = header["width"], header["height"]
     bpp = 2 * samples
     stride = width * bpp
-    raw = np.frombuffer(zlib.decompress(b"".join(idat)), dtype=np.uint8)
+    # Never inflate more than the header's image needs (a bomb stops here, not in memory).
+    inflate = zlib.decompressobj()
+    raw = np.frombuffer(inflate.decompress(b"".join(idat), height * (stride + 1)),
+                        dtype=np.uint8)
     if raw.size < height * (stride + 1):
         raise FieldError(f"truncated PNG data ({raw.size} bytes, expected {height * (stride + 1)})")
     rows = _png_unfilter(raw[:height * (stride + 1)].reshape(height, stride + 1), bpp)

@@ -62,7 +62,7 @@ def test_markdown_reference_lists_every_key_path():
 
 def test_reference_rows_carry_types_defaults_and_meanings():
     text = keys_reference()
-    assert "| `edge_length` | float > 0 | `0.02` | target edge length" in text
+    assert "| `edge_length` | float 0..1000 (open) | `0.02` | target edge length" in text
     assert "| `samples` | int 1..64 | `5` |" in text
     assert '| `stages` | "auto" or int >= 1 | `"auto"` |' in text
     assert "| `surface` | table | `required` |" in text

@@ -15,6 +15,19 @@ RECIPES = Path(__file__).parents[1] / "recipes"
 GRID = '[surface]\nprimitive = "grid"\n'
 
 
+def tiny_png(grey: int = 0) -> bytes:
+    """A valid 1 x 1 8-bit grey PNG (the loader reads image headers)."""
+    import struct
+    import zlib
+
+    def chunk(kind, data):
+        return (struct.pack(">I", len(data)) + kind + data
+                + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF))
+
+    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", 1, 1, 8, 0, 0, 0, 0))
+            + chunk(b"IDAT", zlib.compress(bytes([0, grey]))) + chunk(b"IEND", b""))
+
+
 def write(folder: Path, name: str, text: str) -> Path:
     path = folder / name
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -124,7 +137,7 @@ def test_layer_defaults_and_space_inference(tmp_path):
 
 def test_constraints_colliders_and_stage_tables(tmp_path):
     write(tmp_path, "meshes/obstacle.obj", "v 0 0 0\n")
-    write(tmp_path, "scenes/look.xml", "<scene/>")
+    write(tmp_path, "scenes/look.xml", '<scene version="3.0.0"><sensor type="perspective"/></scene>')
     text = GRID + """
 [[constraint]]
 select = {group = "left"}
@@ -194,7 +207,7 @@ resolution = [256, 128]
 
 
 def test_file_surface_path_is_absolute(tmp_path):
-    write(tmp_path, "meshes/m.obj", "v 0 0 0\n")
+    write(tmp_path, "meshes/m.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
     recipe = load_text(tmp_path, '[surface]\nfile = "meshes/m.obj"\nscale = 2\n')
     assert recipe.data["surface"]["file"] == str(tmp_path / "meshes" / "m.obj")
     assert "primitive" not in recipe.data["surface"]
@@ -222,7 +235,7 @@ def test_extends_merges_tables_and_keeps_base_paths(tmp_path):
 
 
 def test_extends_chain_from_other_folder_and_arrays_replace(tmp_path):
-    write(tmp_path, "lib/tex/a.png", "a")
+    write(tmp_path, "lib/tex/a.png", "").write_bytes(tiny_png())
     write(tmp_path, "lib/root.toml", GRID + '[[expansion]]\nfactor = 2\nmagnitude = '
           '{type = "image", file = "tex/a.png"}\n[[expansion]]\nfactor = 3\n'
           '[render]\nspp = 16\n')
@@ -280,7 +293,7 @@ def test_set_applies_after_extends(tmp_path):
 
 
 def test_set_inline_table_and_path_relative_to_cwd(tmp_path, monkeypatch):
-    write(tmp_path, "cwd/paint.png", "png")
+    write(tmp_path, "cwd/paint.png", "").write_bytes(tiny_png())
     monkeypatch.chdir(tmp_path / "cwd")
     recipe = load_recipe(write(tmp_path, "rec/r.toml", GRID + "[[expansion]]\n"),
                          ['expansion[0].magnitude={type="image", file="paint.png"}'])

@@ -13,9 +13,22 @@ GRID = '[surface]\nprimitive = "grid"\n'
 IMAGE_LAYER = '[[expansion]]\nmagnitude = {type = "image", file = "tex/paint.png"}\n'
 
 
+def tiny_png(grey: int = 0) -> bytes:
+    """A valid 1 x 1 8-bit grey PNG (the loader reads image headers)."""
+    import struct
+    import zlib
+
+    def chunk(kind, data):
+        return (struct.pack(">I", len(data)) + kind + data
+                + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF))
+
+    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", 1, 1, 8, 0, 0, 0, 0))
+            + chunk(b"IDAT", zlib.compress(bytes([0, grey]))) + chunk(b"IEND", b""))
+
+
 def write_set(folder: Path, recipe_text: str) -> Path:
     (folder / "tex").mkdir(parents=True, exist_ok=True)
-    (folder / "tex" / "paint.png").write_bytes(b"\x89PNG fake bytes")
+    (folder / "tex" / "paint.png").write_bytes(tiny_png(0))
     (folder / "r.toml").write_text(recipe_text)
     return folder / "r.toml"
 
@@ -49,7 +62,7 @@ def test_same_input_same_ids_and_moving_the_folder_keeps_them(tmp_path):
 def test_input_file_bytes_change_the_id(tmp_path):
     path = write_set(tmp_path, PRODUCT)
     before = [v.id for v in expand_variants(load_recipe(path))]
-    (tmp_path / "tex" / "paint.png").write_bytes(b"\x89PNG other bytes")
+    (tmp_path / "tex" / "paint.png").write_bytes(tiny_png(200))
     after = [v.id for v in expand_variants(load_recipe(path))]
     assert all(a != b for a, b in zip(before, after))
 

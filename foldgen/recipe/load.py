@@ -21,6 +21,7 @@ from typing import Any, Callable, Iterable
 
 from pydantic import ValidationError
 
+from foldgen.recipe.budget import budget_problems, variant_count_problem
 from foldgen.recipe.errors import raise_problems, show, validation_lines
 from foldgen.recipe.keypaths import (apply_overrides, flatten_variants, get_key, set_key,
                                      variant_axes)
@@ -236,7 +237,15 @@ def _resolve_paths(tree: dict, check_files: bool, lines: list[str]) -> dict:
         else:                                   # from --set: relative to the current folder
             raw, target = value, Path(os.path.abspath(value))
         if check_files and not target.is_file():
-            lines.append(f"  {where} = {show(raw)}: file not found (resolved to {target})")
+            if where == "render.scene" and not (raw.endswith(".xml") or "/" in raw
+                                                or os.sep in raw):
+                from foldgen.recipe.schema import SCENES
+
+                lines.append(f"  {where} = {show(raw)}: not a built-in scene and no such file; "
+                             f"expected one of {', '.join(SCENES)} or the path of a Mitsuba "
+                             f"XML scene file (resolved to {target})")
+            else:
+                lines.append(f"  {where} = {show(raw)}: file not found (resolved to {target})")
         return str(target)
 
     return _strip_refs(map_paths(tree, root(), resolve))
@@ -318,6 +327,10 @@ def build_recipe(tree: dict, *, path: Path, display: str, sources: tuple[Path, .
         axes, variant_lines = variant_axes(
             {k: v for k, v in tree["variants"].items() if not _is_identity_key(k)}, tree)
         lines += variant_lines
+        if axes and not variant_lines:
+            # Counted, never expanded: 10^6 variants must not be built to be refused.
+            too_many = variant_count_problem([len(axis[0][1]) for axis in axes], tree)
+            lines += [too_many] if too_many else []
     # Keys given only in [variants] take their first value in the recipe's own model.
     base = tree
     for axis in axes:
@@ -325,11 +338,19 @@ def build_recipe(tree: dict, *, path: Path, display: str, sources: tuple[Path, .
             if get_key(base, parse_path(key), None) is None:
                 base = set_key(base, parse_path(key), values[0])
     model = _validate(base, lines)
+    files = input_files(base)
+    if model is not None:
+        # Cost estimates and input headers, before anything is built (foldgen.recipe.budget).
+        lines += budget_problems(model, files if check_files else {})
     if model is not None and axes and not lines:
         seen: set[str] = set()
         for params in itertools.islice(combinations(axes), MAX_CHECKED_VARIANTS):
             found: list[str] = []
-            _validate(with_params(tree, params), found)
+            variant_tree = with_params(tree, params)
+            variant_model = _validate(variant_tree, found)
+            if variant_model is not None:
+                found += budget_problems(variant_model, input_files(variant_tree)
+                                         if check_files else {})
             named = ", ".join(f"{k} = {show(v)}" for k, v in params.items())
             lines += [f"{line} (variant {named})" for line in found if line not in seen]
             seen.update(found)
@@ -337,7 +358,7 @@ def build_recipe(tree: dict, *, path: Path, display: str, sources: tuple[Path, .
     data = _type_first(model.model_dump(mode="json", by_alias=True, exclude_none=True,
                                         exclude={"extends"}))
     return Recipe(path=path, name=model.name, base_dir=path.parent, model=model, data=data,
-                  sources=tuple(sources), files=input_files(base), display=display,
+                  sources=tuple(sources), files=files, display=display,
                   tree=tree, check_files=check_files)
 
 

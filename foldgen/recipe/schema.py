@@ -32,7 +32,7 @@ class Surface(Table):
                                                                     "(exclusive with file)")
     file: PathStr | None = Field(None, description="OBJ, PLY, STL, GLB/GLTF mesh, relative to "
                                                    "the recipe (exclusive with primitive)")
-    edge_length: float = Field(0.02, gt=0, description="target edge length: a primitive's "
+    edge_length: float = Field(0.02, gt=0, le=1000, description="target edge length: a primitive's "
                                    "triangulation; a mesh file is subdivided 1-to-4 until no "
                                    "edge is longer")
     size: vector(2, positive=True) = Field([1.0, 1.0], description="grid: extent in x and y "
@@ -311,6 +311,16 @@ class Remesh(Table):
     strict: bool = Field(False, description="fail instead of warning when mesh quality "
                                             "invariants are violated")
 
+    @classmethod
+    def table_problems(cls, data):
+        split, collapse = _num(data, "split_ratio", 1.5), _num(data, "collapse_ratio", 0.5)
+        # A split edge's halves must not be collapse candidates, or the two undo each other
+        # (RemeshParams refuses it too).
+        if split and collapse and split > 1 and 0 < collapse < 1 and not collapse * 2 < split:
+            return [problem(("collapse_ratio",), collapse, f"is not below split_ratio / 2 = "
+                            f"{split / 2:g}; expected collapse_ratio < split_ratio / 2")]
+        return []
+
 
 class Bake(Table):
     """`[bake]`: LOD and texture maps."""
@@ -319,8 +329,10 @@ class Bake(Table):
     lod: Literal["simplified", "base"] = Field("simplified", description="simplified folded "
                                                                          "surface, or the base")
     lod_faces: LodFaces = Field(5000, description="LOD triangle count (a list makes several LODs)")
-    resolution: int = Field(2048, ge=8, le=16384, description="map size in texels")
-    padding: int = Field(8, ge=0, description="texels of edge padding around charts")
+    resolution: int = Field(2048, ge=16, le=16384, description="map size in texels (each map "
+                                                                "is resolution² texels; see "
+                                                                "limits.max_texels)")
+    padding: int = Field(8, ge=0, le=64, description="texels of edge padding around charts")
     max_distance: auto_or(float, minimum=0, inclusive=False, doc='"auto" or float > 0') = Field(
         "auto", description="ray length limit from the LOD to the high-res surface")
     formats: Annotated[list[Literal["ply", "obj", "glb"]], Field(min_length=1)] = Field(
@@ -345,12 +357,31 @@ class Render(Table):
     scene: Annotated[str, PathKey(builtins=SCENES), Doc('"studio" | "clay" | "backlit" | path')] \
         = Field("studio", description="built-in look-dev scene, or a scene file")
     resolution: Resolution = Field([512, 512], description="[width, height] in pixels")
-    spp: int = Field(64, ge=1, description="samples per pixel")
-    turntable_frames: int = Field(8, ge=0, description="frames of the turntable (0: none)")
+    spp: int = Field(64, ge=1, le=65536, description="samples per pixel (see "
+                                                      "limits.max_render_samples)")
+    turntable_frames: int = Field(8, ge=0, le=3600, description="frames of the turntable "
+                                                                "(0: none)")
     elevation: float = Field(25.0, ge=-90, le=90, description="camera elevation, degrees")
     fov: float = Field(35.0, gt=0, lt=180, description="camera field of view, degrees")
     material: Literal["clay", "cloth", "plastic"] = Field("cloth", description="surface look")
     compare: bool = Field(True, description="render the before/after comparison sheet")
+
+
+class Limits(Table):
+    """`[limits]`: resource limits checked before anything runs (`foldgen validate` too)."""
+
+    max_vertices: float = Field(1e6, ge=1, description="vertices of the solved surface: base "
+                                "surface after file subdivision and fold refinement (estimated "
+                                "from area / edge², λ / remesh.edges_per_wavelength); about 8 KB "
+                                "of peak memory each")
+    max_texels: float = Field(67108864, ge=1, description="bake texels: "
+                              "bake.resolution² × number of LODs (8192² by default)")
+    max_render_samples: float = Field(1e10, ge=1, description="render samples: width × height "
+                                      "× spp × turntable frames")
+    max_variants: float = Field(1024, ge=1, description="variants of the [variants] product")
+    max_image_pixels: float = Field(67108864, ge=1, le=268435456, description="width × height "
+                                    "of each input image (read from its header before "
+                                    "decoding)")
 
 
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
@@ -375,6 +406,7 @@ class RecipeModel(Table):
     remesh: Remesh = Field({}, description="remeshing settings")
     bake: Bake = Field({}, description="bake settings")
     render: Render = Field({}, description="render settings")
+    limits: Limits = Field({}, description="resource limits checked before running")
     variants: dict[str, Any] = Field({}, description="key path → list of values (product), "
                                                      "plus optional zip")
 

@@ -153,15 +153,22 @@ def _check_points(value: Any) -> list:
 Points = Annotated[Any, PlainValidator(_check_points), Doc("list of [u, v] or [x, y, z]")]
 
 
+# Largest render width or height (Mitsuba's film is allocated whole: 16384² RGBA floats = 4 GB).
+MAX_RESOLUTION = 16384
+
+
 def _check_resolution(value: Any) -> list:
-    expected = "expected [width, height] in pixels (integers > 0)"
+    expected = f"expected [width, height] in pixels (integers 1..{MAX_RESOLUTION})"
     if (not isinstance(value, list) or len(value) != 2
             or not all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in value)):
         raise recipe_error(f"not two integers > 0; {expected}")
+    if max(value) > MAX_RESOLUTION:
+        raise recipe_error(f"too large; {expected}")
     return list(value)
 
 
-Resolution = Annotated[Any, PlainValidator(_check_resolution), Doc("[int, int] > 0")]
+Resolution = Annotated[Any, PlainValidator(_check_resolution),
+                       Doc(f"[int, int] 1..{MAX_RESOLUTION}")]
 
 
 def auto_or(number_type: type, *, minimum: float, inclusive: bool, doc: str):

@@ -21,7 +21,7 @@ from foldgen.recipe.walk import parse_path
 
 ID_LENGTH = 10
 # Keys that do not change what a variant produces.
-_NOT_HASHED = ("variants", "name", "description")
+_NOT_HASHED = ("variants", "name", "description", "limits")
 
 
 @dataclass(frozen=True)
