@@ -210,7 +210,7 @@ def texture_from_array(values, *, path="<array>", top_row_first=True):
     return Texture(data=data, channel_names=names, path=str(path))
 
 
-def load_texture(path, *, max_pixels=MAX_IMAGE_PIXELS, key=None):
+def load_texture(path, *, max_pixels=HARD_MAX_IMAGE_PIXELS, key=None):
     """Read a PNG (8/16-bit grey, grey+alpha, RGB, RGBA, palette) or an EXR into a Texture.
 
     The header is read first and an image of more than ``max_pixels`` texels is refused before

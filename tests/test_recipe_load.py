@@ -136,7 +136,9 @@ def test_layer_defaults_and_space_inference(tmp_path):
 
 
 def test_constraints_colliders_and_stage_tables(tmp_path):
-    write(tmp_path, "meshes/obstacle.obj", "v 0 0 0\n")
+    # A closed tetrahedron (mesh colliders are refused unless closed).
+    write(tmp_path, "meshes/obstacle.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\n"
+          "f 1 3 2\nf 1 2 4\nf 2 3 4\nf 1 4 3\n")
     write(tmp_path, "scenes/look.xml", '<scene version="3.0.0"><sensor type="perspective"/></scene>')
     text = GRID + """
 [[constraint]]

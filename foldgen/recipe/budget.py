@@ -211,7 +211,7 @@ def mesh_info(path: str, scale: float, repair: bool) -> dict:
         import numpy as np
 
         from foldgen.surface.io import load_mesh
-        from foldgen.surface.topology import face_normals_and_areas, mesh_edges
+        from foldgen.surface.topology import boundary_edges, face_normals_and_areas, mesh_edges
 
         try:
             surface, _ = load_mesh(p, scale=scale, repair=repair)
@@ -223,7 +223,8 @@ def mesh_info(path: str, scale: float, repair: bool) -> dict:
             lengths = np.linalg.norm(x[edges[:, 1]] - x[edges[:, 0]], axis=1)
             info.update(vertices=surface.n_vertices, faces=surface.n_faces, edges=len(edges),
                         longest=float(lengths.max()) if len(lengths) else 0.0,
-                        area=float(face_normals_and_areas(x, surface.faces)[1].sum()))
+                        area=float(face_normals_and_areas(x, surface.faces)[1].sum()),
+                        open_edges=len(boundary_edges(surface.faces)))
     _MESH_CACHE[key] = info
     return info
 
@@ -276,6 +277,52 @@ def _may_fold(model: Any) -> bool:
                     if 1 + wv * mv * (s - 1) > 1 + FOLD_THRESHOLD:
                         return True
     return False
+
+
+def _span(value: Any) -> str:
+    return f"[{value[0]:.4g}, {value[1]:.4g}]"
+
+
+def field_problems(model: Any) -> list[str]:
+    """Fields whose range (from their keys alone) breaks a rule the expansion stage enforces
+    on every vertex: λ > 0, Λ >= 0, an effective factor 1 + w·(s − 1) > 0."""
+    lines = []
+    folds = model.folds
+    lam = field_range(folds.wavelength)
+    if lam is not None and lam[0] <= 0:
+        lines.append(f"  folds.wavelength = {show(folds.wavelength)}: the field's values span "
+                     f"{_span(lam)}; expected > 0 everywhere (λ sets the mesh size λ / N)")
+    reg = field_range(folds.regularity)
+    if reg is not None and reg[0] < 0:
+        lines.append(f"  folds.regularity = {show(folds.regularity)}: the field's values span "
+                     f"{_span(reg)}; expected >= 0 everywhere")
+    for index, layer in enumerate(model.expansion):
+        w = field_range(layer.magnitude)
+        if w is None:
+            continue
+        mask = (1.0, 1.0) if layer.mask is None else (field_range(layer.mask) or (0.0, 1.0))
+        weights = [a * b for a in w for b in mask]
+        factors = layer.factors if layer.type == "ellipse" else [layer.factor]
+        low = min(1 + wv * (s - 1) for wv in weights for s in factors)
+        if low <= 0:
+            lines.append(f"  expansion[{index}].magnitude = {show(layer.magnitude)}: the "
+                         f"effective factor 1 + w·(s − 1) can reach {low:.4g} (w in "
+                         f"{_span((min(weights), max(weights)))}); expected > 0 everywhere "
+                         "(lower the magnitude or raise the factor)")
+    return lines
+
+
+def collider_problem(key: str, path: str) -> str | None:
+    """A mesh collider must hold a closed triangle mesh (foldgen.solver.colliders)."""
+    info = mesh_info(path, 1.0, True)
+    if info.get("error"):
+        return f"  {key} = {show(Path(path).name)}: {info['error']}"
+    if info.get("faces") == 0:
+        return f"  {key} = {show(Path(path).name)}: holds no triangle; expected a closed mesh"
+    if info.get("open_edges"):
+        return (f"  {key} = {show(Path(path).name)}: the mesh is not closed ({info['open_edges']} "
+                "edges have one face); expected a closed triangle mesh")
+    return None
 
 
 # ------------------------------------------------------------------ images and scenes
@@ -371,7 +418,7 @@ def vertex_estimate(model: Any) -> tuple[str, Any, str, float] | None:
 def budget_problems(model: Any, files: dict[str, Any] | None = None) -> list[str]:
     """Report lines of every estimate over its limit, and of unusable image / scene files."""
     limits = model.limits
-    lines: list[str] = []
+    lines: list[str] = field_problems(model)
     found = vertex_estimate(model)
     if found is not None:
         key, value, what, estimate = found
@@ -411,9 +458,11 @@ def budget_problems(model: Any, files: dict[str, Any] | None = None) -> list[str
                                "samples", "max_render_samples", limit))
     for key, path in sorted((files or {}).items()):
         path = str(path)
-        if key in MESH_KEYS or key.startswith("collider["):
+        if key in MESH_KEYS:
             continue
-        if key == SCENE_KEY:
+        if key.startswith("collider["):
+            line = collider_problem(key, path)
+        elif key == SCENE_KEY:
             line = scene_problem(path, show(render.scene))
         else:
             line = image_problem(key, path, _limit(limits, "max_image_pixels"))
