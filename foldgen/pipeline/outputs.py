@@ -2,13 +2,15 @@
 
 A variant is built in a hidden temporary folder beside its final place and renamed into place
 only when every stage succeeded, so an interrupted or failed run leaves no half-written folder
-that looks finished (the temporary folder is removed on failure; a stale one from a killed run
-is ignored and cleaned by the next run).
+that looks finished (the temporary folder is removed on failure). A temporary belongs to the
+holder of the folder's lock (:mod:`foldgen.pipeline.locks`); a stale one from a killed run is
+removed only by a later holder of that lock, or by ``foldgen clean`` when nobody holds it.
 """
 from __future__ import annotations
 
 import contextlib
 import json
+import logging
 import os
 import shutil
 import tempfile
@@ -16,6 +18,8 @@ from importlib import metadata
 from pathlib import Path
 
 import numpy as np
+
+log = logging.getLogger("foldgen")
 
 MANIFEST = "manifest.json"
 
@@ -28,8 +32,38 @@ _PACKAGES = ("numpy", "scipy", "numba", "trimesh", "pydantic", "mitsuba", "drjit
              "fast-simplification", "xatlas", "openexr", "pillow")
 
 
+def stale_temporaries(final: Path) -> list[Path]:
+    """Temporaries (``.<name>.tmp-*``) and half-replaced old folders (``.<name>.old-*``) of
+    ``final`` left beside it, whoever made them."""
+    final = Path(final)
+    return sorted(p for pattern in (f".{final.name}.tmp-*", f".{final.name}.old-*")
+                  for p in final.parent.glob(pattern))
+
+
+def remove_stale(final: Path) -> list[Path]:
+    """Remove the leftovers of ``final``'s dead writers; the caller holds ``final``'s lock
+    exclusively, so no live writer can own one, except on a file system whose locks do not
+    work: a temporary whose owner file names a live process of this host is kept."""
+    from foldgen.pipeline.locks import OWNER, describe, owner_alive, read_owner
+
+    removed = []
+    for stale in stale_temporaries(final):
+        owner = read_owner(stale / OWNER)
+        if owner_alive(owner):
+            log.warning("%s: kept, its owner %s is alive (locks not working here?)",
+                        stale, describe(owner))
+            continue
+        _rmtree(stale)
+        removed.append(stale)
+    return removed
+
+
+def _rmtree(path: Path) -> None:
+    shutil.rmtree(path, ignore_errors=True)
+
+
 @contextlib.contextmanager
-def staged_folder(final: Path, *, replace: bool = False):
+def staged_folder(final: Path, *, replace: bool = False, locked: bool = False):
     """Yield a temporary folder that becomes ``final`` when the block succeeds.
 
     Parameters
@@ -38,29 +72,35 @@ def staged_folder(final: Path, *, replace: bool = False):
         Where the folder should end up.
     replace : bool
         Replace an existing ``final`` (``--force``); otherwise an existing one is an error.
+    locked : bool
+        The caller holds ``final``'s lock exclusively: dead writers' leftovers beside it are
+        removed first. Without it nothing but this call's own temporary is ever removed.
     """
+    from foldgen.pipeline.locks import OWNER, owner_record
+
     final = Path(final)
     final.parent.mkdir(parents=True, exist_ok=True)
-    for stale in final.parent.glob(f".{final.name}.tmp-*"):
-        # A killed run's leftovers; the pid in the name is gone or it is ours from before.
-        shutil.rmtree(stale, ignore_errors=True)
+    if locked:
+        remove_stale(final)
     tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}.tmp-", dir=final.parent))
     # mkdtemp makes it owner-only; once renamed it is an ordinary output folder that other
     # people (a review page, Dask workers of another user) read, so give it the usual mode.
     os.chmod(tmp, 0o777 & ~_umask())
+    (tmp / OWNER).write_text(json.dumps(owner_record()))   # who writes it (foldgen clean)
     try:
         yield tmp
+        (tmp / OWNER).unlink(missing_ok=True)
     except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
+        _rmtree(tmp)
         raise
     if final.exists():
         if not replace:
-            shutil.rmtree(tmp, ignore_errors=True)
+            _rmtree(tmp)
             raise FileExistsError(f"{final} appeared while this run was writing it")
-        old = final.parent / f".{final.name}.old-{os.getpid()}"
-        os.replace(final, old)
+        old = Path(tempfile.mkdtemp(prefix=f".{final.name}.old-", dir=final.parent))
+        os.replace(final, old / "x")
         os.replace(tmp, final)
-        shutil.rmtree(old, ignore_errors=True)
+        _rmtree(old)
     else:
         os.replace(tmp, final)
 

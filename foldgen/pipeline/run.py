@@ -4,17 +4,24 @@ A variant folder ``<out>/<recipe>/<variant-id>/`` is assembled in a staged tempo
 from the stages' content-addressed outputs (:mod:`foldgen.pipeline.cache`) and renamed into place
 when all succeeded, so a failure (bad mesh, diverging solve, interrupt) leaves nothing that looks
 finished, and a stage whose inputs did not change is re-used, not redone.
+
+Concurrent runs (two ``foldgen run`` into one ``-o``, ``-j N``, Dask workers) share stages
+safely: a stage is written only under its key's exclusive lock, and read under a shared one
+(:mod:`foldgen.pipeline.locks`); a second run that needs a stage being written waits for it,
+then re-uses it. A cached stage that fails verification is re-run, with a warning.
 """
 from __future__ import annotations
 
 import json
 import logging
+import os
+import stat
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import foldgen
-from foldgen.pipeline import cache, outputs
+from foldgen.pipeline import cache, locks, outputs
 from foldgen.pipeline.produce import STAGE_FUNCTIONS
 
 log = logging.getLogger("foldgen")
@@ -92,50 +99,115 @@ def run_variant(variant, out_root: Path, *, force: bool = False, progress: bool 
     start = time.perf_counter()
     recipe_root = folder.parent
     keys = cache.stage_keys(content_data(recipe))
-    records, ran, reused, memory = {}, [], [], {}
+    from foldgen.pipeline.maintenance import remove_dead_temporaries
+
+    remove_dead_temporaries(recipe_root)   # killed runs' leftovers, wherever their stage
+    records, ran, reused, memory, held = {}, [], [], {}, []
     try:
         for stage in cache.STAGE_ORDER:
-            record = None if force else cache.cached_stage(recipe_root, stage, keys[stage])
-            if record is None:
-                record = _run_stage(stage, variant, recipe_root, keys, memory, progress)
-                ran.append(stage)
-            else:
-                reused.append(stage)
+            record, did_run = _ensure_stage(stage, variant, recipe_root, keys, memory, progress,
+                                            force, held)
+            (ran if did_run else reused).append(stage)
             records[stage] = record
+        with locks.FolderLock(locks.variant_lock_path(recipe_root, variant.id),
+                              f"{recipe.name}/{variant.id}"):
+            if (folder / outputs.MANIFEST).exists() and not force and not ran:
+                # Another run assembled it while this one waited: same stages, same folder.
+                log.info("%s/%s: finished by another run", recipe.name, variant.id)
+                manifest = json.loads((folder / outputs.MANIFEST).read_text())
+                return VariantResult(recipe.name, variant.id, folder, "cached",
+                                     variant.params, manifest.get("metrics", {}),
+                                     stages_reused=reused)
+            with outputs.staged_folder(folder, replace=True, locked=True) as tmp:
+                checksums = {}
+                for stage in cache.STAGE_ORDER:
+                    checksums.update(cache.deliver_tree(
+                        cache.stage_dir(recipe_root, stage, keys[stage]), tmp,
+                        records[stage]["files"]))
+                manifest = _manifest(variant, keys, records, ran, reused)
+                manifest["files"] = sorted(cache.file_list(tmp) + [outputs.MANIFEST])
+                manifest["checksums"] = checksums
+                outputs.write_json(tmp / outputs.MANIFEST, manifest)
     except BaseException:
+        _release(held)
         _prune_empty(recipe_root)
         raise
-
-    with outputs.staged_folder(folder, replace=True) as tmp:
-        for stage in cache.STAGE_ORDER:
-            cache.link_tree(cache.stage_dir(recipe_root, stage, keys[stage]), tmp)
-        manifest = _manifest(variant, keys, records, ran, reused)
-        manifest["files"] = sorted(outputs.list_files(tmp) + [outputs.MANIFEST])
-        outputs.write_json(tmp / outputs.MANIFEST, manifest)
+    finally:
+        _release(held)     # also when another run had finished the variant
     return VariantResult(recipe.name, variant.id, folder, "done", variant.params,
                          manifest["metrics"], time.perf_counter() - start, ran, reused)
 
 
+def _release(held: list) -> None:
+    while held:
+        held.pop().release(remove=True)
+
+
 def _prune_empty(folder: Path) -> None:
-    """Remove the empty folders a failed variant's staging left (never a file)."""
-    for path in sorted(Path(folder).rglob("*"), key=lambda p: len(p.parts), reverse=True):
-        if path.is_dir() and not any(path.iterdir()):
-            path.rmdir()
-    if Path(folder).is_dir() and not any(Path(folder).iterdir()):
-        Path(folder).rmdir()
+    """Remove the empty folders a failed variant's staging left (never a file, never a link).
+
+    Best effort: it runs while an error propagates, and must never replace that error.
+    """
+    folder = Path(folder)
+    try:
+        paths = sorted(folder.rglob("*"), key=lambda p: len(p.parts), reverse=True)
+    except OSError:
+        return
+    for path in paths + [folder]:
+        try:
+            if path.is_dir() and not path.is_symlink() and not any(path.iterdir()):
+                path.rmdir()
+        except OSError as exc:
+            log.debug("clean-up after the failure: %s left: %s", path, exc)
+
+
+def _ensure_stage(stage, variant, recipe_root, keys, memory, progress, force, held):
+    """A finished, verified stage folder, re-used or written now; its lock is left held shared
+    (appended to ``held``) until the variant is assembled. Returns ``(record, ran)``."""
+    key = keys[stage]
+    lock = locks.FolderLock(locks.stage_lock_path(recipe_root, stage, key),
+                            f"{variant.recipe.name} {stage} {key}")
+    if not force:
+        lock.acquire(shared=True)
+        record, _ = cache.check_stage(recipe_root, stage, key)
+        if record is not None:
+            held.append(lock)
+            return record, False
+        lock.release()
+    lock.acquire(shared=False)
+    try:
+        record, problem = (None, None) if force else cache.check_stage(recipe_root, stage, key)
+        ran = record is None
+        if ran:
+            if problem:
+                log.warning("%s/%s: cached %s stage %s fails verification (%s); re-running it",
+                            variant.recipe.name, variant.id, stage, key, problem)
+            record = _run_stage(stage, variant, recipe_root, keys, memory, progress)
+        lock.downgrade()
+    except BaseException:
+        lock.release(remove=True)
+        raise
+    held.append(lock)
+    return record, ran
 
 
 def _run_stage(stage, variant, recipe_root, keys, memory, progress) -> dict:
-    """Run one stage into its content-addressed folder; returns its record."""
+    """Run one stage into its content-addressed folder (its lock held); returns its record."""
     final = cache.stage_dir(recipe_root, stage, keys[stage])
     upstream = {s: cache.stage_dir(recipe_root, s, keys[s]) for s in cache.STAGE_ORDER}
-    with outputs.staged_folder(final, replace=True) as tmp:
+    with outputs.staged_folder(final, replace=True, locked=True) as tmp:
         start = time.perf_counter()
         record = STAGE_FUNCTIONS[stage](variant, tmp, upstream, memory, progress=progress)
         record["seconds"] = round(time.perf_counter() - start, 4)
         record["key"] = keys[stage]
+        record["files"] = cache.seal(tmp)
         outputs.write_json(tmp / cache.DONE, record)
+        _read_only(tmp / cache.DONE)
     return record
+
+
+def _read_only(path: Path) -> None:
+    os.chmod(path, stat.S_IMODE(path.stat().st_mode) & ~0o222)
 
 
 def _manifest(variant, keys, records, ran, reused) -> dict:
