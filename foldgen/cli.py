@@ -12,7 +12,7 @@ import sys
 from pathlib import Path
 
 import foldgen
-from foldgen.errors import FoldgenError
+from foldgen.errors import FoldgenError, run_context
 
 log = logging.getLogger("foldgen")
 
@@ -86,15 +86,52 @@ def _cmd_validate(args) -> int:
     return 0
 
 
+def _check_out(out: Path) -> None:
+    """``-o`` must be a folder, or a path where one can be made (no file on the way)."""
+    path = out
+    while not (path.exists() or path.is_symlink()):
+        if path.parent == path:
+            return
+        path = path.parent
+    if not path.is_dir():
+        where = "is a file" if path == out else f"cannot be made: {path} is a file"
+        raise FoldgenError(f"-o {out}: {where}; expected a folder (it is made if missing)")
+
+
+def _write_reviews(out: Path, names, *, unchanged: bool = False) -> None:
+    """(Re)write the review pages of recipe folders ``names`` under ``out``.
+
+    ``unchanged`` (every variant was cached): only pages that are missing are written, so a
+    run that needs to write nothing does not fail on a full or read-only disk.
+    """
+    from foldgen.pipeline.run import write_review
+
+    for name in names:
+        if unchanged and (out / name / "index.html").is_file():
+            continue
+        with run_context(f"-o {out}", where=out / name):
+            write_review(out / name)
+
+
 def _cmd_run(recipe_path: Path, args) -> int:
-    from foldgen.pipeline import run_recipe
-    from foldgen.recipe import load_recipe
+    from foldgen.pipeline.run import run_variant
+    from foldgen.recipe import expand_variants, load_recipe
 
     recipe = load_recipe(recipe_path, args.overrides)
     out = Path(args.out)
+    _check_out(out)
     existed = out.exists()
+    results = []
     try:
-        results = run_recipe(recipe, out, force=args.force, progress=not args.quiet)
+        with run_context(recipe.display, None, recipe.files, recipe.base_dir):
+            variants = expand_variants(recipe)
+        for variant in variants:
+            # Errors name the recipe file, the variant and the key of a failing input file.
+            with run_context(recipe.display, variant.id, variant.recipe.files, recipe.base_dir,
+                             where=out / recipe.name):
+                results.append(run_variant(variant, out, force=args.force,
+                                           progress=not args.quiet))
+        _write_reviews(out, [recipe.name], unchanged=all(r.status == "cached" for r in results))
     except BaseException:
         # A failed run leaves nothing behind, not even the output folder it created.
         if not existed and out.is_dir() and not any(out.iterdir()):
@@ -114,7 +151,9 @@ def _cmd_batch(args) -> int:
     if args.jobs < 1:
         raise FoldgenError(f"-j/--jobs must be at least 1, got {args.jobs}")
     recipes = [(load_recipe(path, args.overrides), args.overrides) for path in args.recipes]
-    jobs = plan_jobs(recipes, Path(args.out), force=args.force)
+    out = Path(args.out)
+    _check_out(out)
+    jobs = plan_jobs(recipes, out, force=args.force)
     bar = tqdm(total=len(jobs), desc="variants", unit="variant", disable=args.quiet)
 
     def done(rec):
@@ -127,10 +166,12 @@ def _cmd_batch(args) -> int:
     records = execute(jobs, workers=args.jobs, executor=args.executor,
                       scheduler=args.scheduler, on_done=done)
     bar.close()
-    from foldgen.pipeline.run import write_review
-
-    for manifest in update_batch_manifest(Path(args.out), records):
-        write_review(manifest.parent)
+    with run_context(f"-o {out}", where=out):
+        written = update_batch_manifest(out, records)
+    # A recipe whose batch.json did not change (every variant cached) keeps its page.
+    _write_reviews(out, sorted({r["recipe"] for r in records} - {p.parent.name for p in written}),
+                   unchanged=True)
+    _write_reviews(out, [p.parent.name for p in written])
     if not args.quiet:
         print(summary_table(records))
     return 2 if any(r["status"] == "failed" for r in records) else 0

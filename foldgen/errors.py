@@ -5,6 +5,8 @@ subclass of :class:`FoldgenError`; anything else is a bug and keeps its tracebac
 """
 from __future__ import annotations
 
+import contextlib
+
 
 class FoldgenError(Exception):
     """A failure caused by the user's input; the CLI prints it and exits with status 2."""
@@ -48,11 +50,12 @@ _OS_ERRNOS = {
 }
 
 
-def os_error(exc: OSError) -> FoldgenError | None:
+def os_error(exc: OSError, where=None) -> FoldgenError | None:
     """The FoldgenError for an OSError caused by the user's environment, or None (a bug).
 
     The message names the path and what was expected, e.g. ``cannot write out/x/batch.json:
-    no space left on the device; expected free space on the device (or another -o folder)``.
+    no space left on the device; expected free space on the device (or another -o folder)``;
+    ``where`` (a folder) stands in for the path when the error carries none (a failed write).
     """
     import errno as _errno
 
@@ -61,9 +64,12 @@ def os_error(exc: OSError) -> FoldgenError | None:
             break
     else:
         return None
-    path = exc.filename if exc.filename is not None else "(unknown path)"
     verb = "access" if name == "EACCES" else "write"
-    error = FoldgenError(f"cannot {verb} {path}: {what}; expected {expected}")
+    if exc.filename is not None:
+        target = f"{verb} {exc.filename}"
+    else:
+        target = f"write in {where}" if where is not None else verb
+    error = FoldgenError(f"cannot {target}: {what}; expected {expected}")
     error.__cause__ = exc
     return error
 
@@ -87,7 +93,27 @@ def with_context(exc: FoldgenError, prefix: str, files=None, base_dir=None) -> F
             named = f"{key} = {shown!r}: "
             break
     new = type(exc)(f"{prefix}: {named}{message}")
-    new.exit_status = exc.exit_status
+    new.__dict__.update(exc.__dict__)        # e.g. a RecipeError's problems
     new._foldgen_context = True
     new.__cause__ = exc
     return new
+
+
+@contextlib.contextmanager
+def run_context(display: str, variant_id: str | None = None, files=None, base_dir=None,
+                where=None):
+    """Re-raise FoldgenErrors (and the OSErrors of :func:`os_error`, ``where`` the folder
+    being written) raised inside the block with the recipe file and variant id in front:
+    ``recipes/x.toml [variant abc123]: ...``."""
+    prefix = display + (f" [variant {variant_id}]" if variant_id else "")
+    try:
+        yield
+    except FoldgenError as exc:
+        if str(getattr(exc, "recipe", "")).startswith(display):
+            raise                           # a recipe error: it names the file already
+        raise with_context(exc, prefix, files, base_dir) from exc
+    except OSError as exc:
+        mapped = os_error(exc, where)
+        if mapped is None:
+            raise
+        raise with_context(mapped, prefix, files, base_dir) from exc

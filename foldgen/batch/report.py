@@ -8,17 +8,26 @@ from foldgen.pipeline.outputs import write_json
 
 
 def update_batch_manifest(out_root: Path, records: list[dict]) -> list[Path]:
-    """Merge records into each recipe's batch.json (keyed by variant id); return the paths."""
+    """Merge records into each recipe's batch.json (keyed by variant id); return the paths
+    written.
+
+    A recipe whose records are all ``cached`` and already listed as finished in its batch.json
+    is left as it is (nothing changed), so a batch that had nothing to do does not fail on a
+    full or read-only disk.
+    """
     by_recipe: dict[str, list[dict]] = {}
     for rec in records:
         by_recipe.setdefault(rec["recipe"], []).append(rec)
     paths = []
     for recipe, recs in by_recipe.items():
         path = Path(out_root) / recipe / "batch.json"
-        path.parent.mkdir(parents=True, exist_ok=True)
         entries = {}
         if path.exists():
             entries = {e["variant_id"]: e for e in json.loads(path.read_text()).get("variants", [])}
+        if all(rec["status"] == "cached" and entries.get(rec["variant_id"], {}).get("status")
+               in ("done", "cached") for rec in recs):
+            continue
+        path.parent.mkdir(parents=True, exist_ok=True)
         for rec in recs:
             entry = {k: rec.get(k) for k in ("variant_id", "params", "status", "seconds",
                                              "metrics", "stages_run", "stages_reused",
@@ -28,8 +37,14 @@ def update_batch_manifest(out_root: Path, records: list[dict]) -> list[Path]:
                 if manifest.exists():
                     entry["timings"] = json.loads(manifest.read_text()).get("timings")
             entries[rec["variant_id"]] = entry
-        write_json(path, {"recipe": recipe, "variants": sorted(entries.values(),
-                                                               key=lambda e: e["variant_id"])})
+        before = set(path.parent.glob(f".{path.name}.*"))
+        try:
+            write_json(path, {"recipe": recipe, "variants": sorted(entries.values(),
+                                                                   key=lambda e: e["variant_id"])})
+        except BaseException:
+            for tmp in set(path.parent.glob(f".{path.name}.*")) - before:
+                tmp.unlink(missing_ok=True)     # write_json's temporary file of a failed write
+            raise
         paths.append(path)
     return paths
 

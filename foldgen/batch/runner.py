@@ -6,11 +6,21 @@ recipe, so jobs are small and picklable, and the worker writes straight into the
 assumption of ``--executor dask``). A job that fails is reported with its error and its log file
 while the others go on; finished variants are never redone, and the staged folders of
 :mod:`foldgen.pipeline` make a killed batch resumable.
+
+Local workers die with the batch: on Linux each asks the kernel for SIGKILL when its parent
+dies (``prctl(PR_SET_PDEATHSIG)``), elsewhere a watchdog thread polls ``os.getppid()``; so a
+killed ``foldgen batch`` leaves no worker finishing queued variants into the output.
+A job's log ``<out>/<recipe>/logs/<variant-id>.log`` is a new file each run (what is at that
+path is unlinked first and the file made with O_EXCL | O_NOFOLLOW, so the target of a symlink
+or a hard link there is never written); a job whose variant is already finished writes none.
 """
 from __future__ import annotations
 
 import logging
 import os
+import signal
+import sys
+import threading
 import time
 import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -18,7 +28,7 @@ from dataclasses import dataclass
 from multiprocessing import get_context
 from pathlib import Path
 
-from foldgen.errors import FoldgenError
+from foldgen.errors import FoldgenError, run_context
 
 log = logging.getLogger("foldgen")
 
@@ -46,7 +56,9 @@ def plan_jobs(recipes, out_root, *, force=False):
 
     jobs, seen = [], set()
     for recipe, overrides in recipes:
-        for variant in expand_variants(recipe):
+        with run_context(recipe.display, None, recipe.files, recipe.base_dir):
+            variants = expand_variants(recipe)
+        for variant in variants:
             if (recipe.name, variant.id) in seen:
                 # Two sweep points that resolve to the same recipe are one variant.
                 log.info("%s/%s: duplicate sweep point %s, run once", recipe.name, variant.id,
@@ -58,44 +70,126 @@ def plan_jobs(recipes, out_root, *, force=False):
     return jobs
 
 
+class _JobLog(logging.StreamHandler):
+    """A job's log file: always a new file (never a symlink's or hard link's target).
+
+    A write that fails (a full disk) is dropped silently rather than printed as a logging
+    traceback; the job's own record says what went wrong.
+    """
+
+    def __init__(self, path: Path):
+        try:
+            os.unlink(path)                 # a symlink, a hard link or an old log: not ours
+        except FileNotFoundError:
+            pass
+        flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0) \
+            | getattr(os, "O_CLOEXEC", 0)
+        fd = os.open(path, flags, 0o666)
+        super().__init__(os.fdopen(fd, "w", encoding="utf-8"))
+        self.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(message)s"))
+
+    def handleError(self, record):           # noqa: N802 (logging's name)
+        pass
+
+    def close(self):
+        try:
+            self.stream.close()
+        except OSError:
+            pass
+        super().close()
+
+
 def run_job(job: Job) -> dict:
     """Run one job (in a worker); never raises: failures come back as a record."""
     from foldgen.pipeline import run_variant
+    from foldgen.pipeline.outputs import MANIFEST
     from foldgen.recipe import expand_variants, load_recipe
 
-    job.log_path.parent.mkdir(parents=True, exist_ok=True)
-    handler = logging.FileHandler(job.log_path, mode="w")
-    handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(message)s"))
     root = logging.getLogger("foldgen")
-    root.addHandler(handler)
     root.setLevel(logging.INFO)
     start = time.perf_counter()
     record = {"recipe": job.recipe_name, "variant_id": job.variant_id, "params": job.params,
               "log": str(job.log_path), "pid": os.getpid()}
+    handler = None
+
+    def open_log():
+        nonlocal handler
+        job.log_path.parent.mkdir(parents=True, exist_ok=True)
+        handler = _JobLog(job.log_path)
+        root.addHandler(handler)
+
+    display, files, base_dir = job.recipe_path, None, None
     try:
-        recipe = load_recipe(job.recipe_path, list(job.overrides))
-        variants = {v.id: v for v in expand_variants(recipe)}
-        if job.variant_id not in variants:
-            raise FoldgenError(f"variant {job.variant_id} is no longer produced by "
-                               f"{job.recipe_path} (the recipe or an input file changed)")
-        result = run_variant(variants[job.variant_id], Path(job.out_root), force=job.force,
-                             progress=False)
+        with run_context(job.recipe_path, job.variant_id, where=job.log_path.parent.parent):
+            finished = Path(job.out_root) / job.recipe_name / job.variant_id / MANIFEST
+            if job.force or not finished.exists():
+                open_log()                  # a finished variant is only looked up: no log
+            recipe = load_recipe(job.recipe_path, list(job.overrides))
+            display, files, base_dir = recipe.display, recipe.files, recipe.base_dir
+        with run_context(display, job.variant_id, files, base_dir,
+                         where=job.log_path.parent.parent):
+            variants = {v.id: v for v in expand_variants(recipe)}
+            if job.variant_id not in variants:
+                raise FoldgenError(f"variant {job.variant_id} is no longer produced by "
+                                   f"{job.recipe_path} (the recipe or an input file changed)")
+        variant = variants[job.variant_id]
+        with run_context(display, job.variant_id, variant.recipe.files, base_dir,
+                         where=job.log_path.parent.parent):
+            result = run_variant(variant, Path(job.out_root), force=job.force, progress=False)
         record.update(status=result.status, metrics=result.metrics, folder=str(result.folder),
                       stages_run=result.stages_run, stages_reused=result.stages_reused)
     except FoldgenError as exc:
-        log.error("%s", exc)
+        _log_failure(handler, open_log, str(exc))
         record.update(status="failed", error=str(exc))
     except Exception as exc:  # a bug: keep the traceback in the log, report the variant
-        log.error("%s", traceback.format_exc())
+        _log_failure(handler, open_log, traceback.format_exc())
         record.update(status="failed", error=f"internal error: {type(exc).__name__}: {exc}")
     finally:
         record["seconds"] = round(time.perf_counter() - start, 3)
-        root.removeHandler(handler)
-        handler.close()
+        if handler is not None:
+            root.removeHandler(handler)
+            handler.close()
     return record
 
 
+def _log_failure(handler, open_log, text: str) -> None:
+    """Log a job's failure, opening its log first where it was not (the log may be on the
+    disk that failed: then the record alone carries the error)."""
+    if handler is None:
+        try:
+            open_log()
+        except OSError:
+            pass
+    log.error("%s", text)
+
+
+def _die_with_parent() -> None:
+    """Make this worker end when the process that started it does (even by SIGKILL)."""
+    parent = os.getppid()
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            PR_SET_PDEATHSIG = 1
+            if libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) == 0:
+                if os.getppid() != parent:      # the parent died before the prctl
+                    os._exit(1)
+                return
+        except (OSError, AttributeError):
+            pass
+
+    def watch():
+        while True:
+            if os.getppid() != parent:
+                os._exit(1)
+            time.sleep(0.5)
+
+    threading.Thread(target=watch, name="foldgen-parent-watchdog", daemon=True).start()
+
+
 def _worker_init(threads: int) -> None:
+    _die_with_parent()
     # Two processes on two cores: one compute thread each, or they fight over the cores.
     for var in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "DRJIT_NUM_THREADS"):
         os.environ.setdefault(var, str(threads))
