@@ -61,6 +61,16 @@ def _parser() -> argparse.ArgumentParser:
 
     p_keys = sub.add_parser("keys", help="list every recipe key with type, default and meaning")
     p_keys.add_argument("--markdown", action="store_true", help="markdown tables (docs page)")
+
+    p_verify = sub.add_parser("verify", help="re-hash every stage and variant folder; exit 2 "
+                              "if anything was changed or is missing")
+    p_verify.add_argument("recipes", nargs="*", help="recipe names or files (default: all)")
+    p_verify.add_argument("-o", "--out", default="out", help="output root (default: out)")
+
+    p_clean = sub.add_parser("clean", help="remove temporaries of dead runs")
+    p_clean.add_argument("-o", "--out", default="out", help="output root (default: out)")
+    p_clean.add_argument("--stages", action="store_true",
+                         help="also remove cached stages that no finished variant uses")
     return parser
 
 
@@ -188,6 +198,11 @@ def main(argv=None) -> int:
 
             print(keys_reference(markdown=args.markdown))
             return 0
+        if args.command in ("verify", "clean"):
+            from foldgen.pipeline import maintenance
+
+            return (maintenance.cmd_verify if args.command == "verify"
+                    else maintenance.cmd_clean)(args)
         if args.command == "batch":
             return _cmd_batch(args)
         if args.command == "demo":
