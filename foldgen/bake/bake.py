@@ -14,7 +14,7 @@ import numpy as np
 
 from foldgen.bake import cast as _cast
 from foldgen.bake.exr import encode_png, write_exr, write_png
-from foldgen.bake.export import write_glb, write_mtl, write_obj, write_ply
+from foldgen.bake.export import UP_AXES, axes_manifest, write_glb, write_mtl, write_obj, write_ply
 from foldgen.bake.lod import check_mesh, simplify
 from foldgen.bake.maps import Maps, auto_max_distance, bake_maps
 from foldgen.bake.raster import rasterise
@@ -24,7 +24,13 @@ from foldgen.errors import MeshError, RecipeError
 from foldgen.surface.topology import vertex_normals
 
 LOD_KINDS = ("simplified", "base")
-FORMATS = ("ply", "obj", "glb")
+FORMATS = ("ply", "obj", "glb", "usd")
+NORMAL_MAP_CONVENTIONS = ("opengl", "directx")
+# The scalar displacement map's decode, for every file that states it: metres along the LOD's
+# unit normal = (value - midlevel) * scale. The EXR stores metres (midlevel 0, scale 1); the
+# 16-bit PNG stores 0.5 + metres / scale with scale = 2 * max_distance (never clipped).
+EXR_MIDLEVEL, EXR_SCALE = 0.0, 1.0
+PNG_MIDLEVEL = 0.5
 DEFAULT_VARIANTS = ("cuda_ad_rgb", "llvm_ad_rgb", "scalar_rgb")
 
 
@@ -58,6 +64,15 @@ class BakeResult:
         pad, write, total.
     others : list of BakeResult
         Further LODs when ``lod_faces`` listed several counts.
+    split_normals : (s, 3) float64
+        The split LOD's unit vertex normals as written: ``lod_normals[split_vertex_index]``
+        except at the corners :func:`agree_with_winding` gave their face's normal.
+    winding_fixed_corners : int
+        How many such corners.
+    winding_turned_normals : int
+        LOD vertex normals :func:`fit_vertex_normals` turned to agree with their faces.
+    settings : dict
+        Export settings (up axis of the OBJ, normal-map conventions, displacement decode).
     """
 
     paths: dict
@@ -74,6 +89,10 @@ class BakeResult:
     variant: str
     timings: dict
     others: list = field(default_factory=list)
+    split_normals: np.ndarray = None
+    winding_fixed_corners: int = 0
+    winding_turned_normals: int = 0
+    settings: dict = field(default_factory=dict)
 
     @property
     def covered_texels(self):
@@ -103,6 +122,9 @@ class BakeResult:
             "miss_fraction": self.miss_fraction,
             "max_distance": self.max_distance,
             "mitsuba_variant": self.variant,
+            "winding_fixed_corners": int(self.winding_fixed_corners),
+            "winding_turned_normals": int(self.winding_turned_normals),
+            **self.settings,
             "timings": {k: round(v, 4) for k, v in self.timings.items()},
             "others": [o.manifest(root) for o in self.others],
         }
@@ -129,7 +151,8 @@ def _check_options(lod, lod_faces, resolution, padding, max_distance, formats):
 def bake(folded_vertices, faces, *, base_vertices=None, base_faces=None, base_corner_uv=None,
          lod="simplified", lod_faces=5000, resolution=2048, padding=8, max_distance="auto",
          fixed_mask=None, out_dir, formats=("ply", "glb"), variants=DEFAULT_VARIANTS,
-         vertex_attributes=None, glb_normal_bits=8):
+         vertex_attributes=None, glb_normal_bits=8, obj_up_axis="y", normal_maps=("opengl",),
+         usd_folded=None):
     """Bake a folded high-res surface onto a LOD and write the maps and meshes.
 
     Parameters
@@ -159,9 +182,10 @@ def bake(folded_vertices, faces, *, base_vertices=None, base_faces=None, base_co
         Pinned vertices, kept by the simplifier.
     out_dir : Path
         Folder to write into (created).
-    formats : sequence of "ply", "obj", "glb"
-        ``ply``/``obj``: the folded surface as folded.ply / folded.obj; ``glb``: lod.glb. The LOD's
-        OBJ + MTL and the maps are always written.
+    formats : sequence of "ply", "obj", "glb", "usd"
+        ``ply``/``obj``: the folded surface as folded.ply / folded.obj; ``glb``: lod.glb;
+        ``usd``: lod.usda (LOD with its material, and the folded surface; needs usd-core,
+        ``pip install 'foldgen[usd]'``). The LOD's OBJ + MTL and the maps are always written.
     variants : sequence of str
         Mitsuba variants, best first; only vectorised ones (cuda_*, llvm_*) cast rays.
     vertex_attributes : dict of str -> (n,) or (n, k), optional
@@ -169,6 +193,15 @@ def bake(folded_vertices, faces, *, base_vertices=None, base_faces=None, base_co
     glb_normal_bits : 8 or 16
         Bit depth of the PNG embedded in the GLB (8 is what every viewer reads; the 16-bit PNG is
         in maps/ regardless).
+    obj_up_axis : "y" or "z"
+        Up axis of the OBJ files ("y": stored (x, z, -y), what Blender's and Maya's importers
+        expect by default). glTF is always +Y up, PLY and USD +Z up (declared in the files).
+    normal_maps : sequence of "opengl", "directx"
+        Normal-map PNGs to write: ``maps/normal.png`` (OpenGL, +Y = green up; what glTF, USD,
+        Blender and the MTL use) is always written; "directx" adds ``maps/normal_directx.png``
+        with green flipped (Unreal, 3ds Max, DirectX engines).
+    usd_folded : bool, optional
+        Whether lod.usda also holds the folded high-res surface (default: yes).
 
     Returns
     -------
@@ -177,6 +210,16 @@ def bake(folded_vertices, faces, *, base_vertices=None, base_faces=None, base_co
     t_start = time.perf_counter()
     hi_v, hi_f = check_mesh(folded_vertices, faces, "folded surface")
     counts = _check_options(lod, lod_faces, resolution, padding, max_distance, formats)
+    if obj_up_axis not in UP_AXES:
+        raise RecipeError(f"bake.obj_up_axis must be one of {UP_AXES}; got {obj_up_axis!r}")
+    bad = [c for c in normal_maps if c not in NORMAL_MAP_CONVENTIONS]
+    if bad:
+        raise RecipeError(f"bake.normal_maps entries must be among {NORMAL_MAP_CONVENTIONS}; got {bad!r}")
+    if "usd" in formats:
+        from foldgen.bake.usd import require_usd
+
+        require_usd()
+    options = {"obj_up": obj_up_axis, "directx": "directx" in normal_maps}
     if glb_normal_bits not in (8, 16):
         raise RecipeError(f"bake: glb_normal_bits must be 8 or 16; got {glb_normal_bits!r}")
     if fixed_mask is not None and np.asarray(fixed_mask).shape != (len(hi_v),):
@@ -196,7 +239,7 @@ def bake(folded_vertices, faces, *, base_vertices=None, base_faces=None, base_co
     if "ply" in formats:
         paths["folded_ply"] = write_ply(out / "folded.ply", hi_v, hi_f, vertex_attributes)
     if "obj" in formats:
-        paths["folded_obj"] = write_obj(out / "folded.obj", hi_v, hi_f, normals=hi_n)
+        paths["folded_obj"] = write_obj(out / "folded.obj", hi_v, hi_f, normals=hi_n, up=obj_up_axis)
     t_geometry = time.perf_counter() - t
 
     if lod == "base":
@@ -212,12 +255,19 @@ def bake(folded_vertices, faces, *, base_vertices=None, base_faces=None, base_co
     for prefix, count, given in jobs:
         res = _bake_one(hi_v, hi_f, hi_n, caster_hi, diagonal, out, prefix, count, given, base_corner_uv,
                         int(resolution), int(padding), max_distance, fixed_mask, "glb" in formats,
-                        glb_normal_bits, dict(timings))
+                        glb_normal_bits, dict(timings), options)
         results.append(res)
     main = results[0]
     main.others = results[1:]
     main.paths.update(paths)
     main.timings["write"] += t_geometry
+    if "usd" in formats:
+        from foldgen.bake.usd import write_usd
+
+        t = time.perf_counter()
+        main.paths["lod_usd"] = write_usd(out / "lod.usda", main, out,
+                                          folded=(hi_v, hi_f) if usd_folded is not False else None)
+        main.timings["write"] += time.perf_counter() - t
     main.timings["total"] = time.perf_counter() - t_start
     summary = out / "bake.json"
     summary.write_text(json.dumps(main.manifest(out), indent=2))
@@ -225,8 +275,92 @@ def bake(folded_vertices, faces, *, base_vertices=None, base_faces=None, base_co
     return main
 
 
+def fit_vertex_normals(vertices, faces, normals, *, iterations=30, margin=0.05):
+    """Turn welded vertex normals, where needed, until they agree with every incident face.
+
+    A vertex normal whose dot product with an incident face's normal is below ``margin`` is
+    pushed toward that face's normal, a little more than the shortfall, and renormalised; a few
+    passes settle it. Where the incident faces do not fit in a hemisphere (a triangle folded
+    right over) no normal agrees with them all: those vertices keep their area-weighted normal
+    and :func:`agree_with_winding` splits the corners still against their face. Normals stay
+    continuous (one per vertex) everywhere else, so displaced surfaces do not tear.
+
+    Returns
+    -------
+    (n, 3) float64 unit normals, int: vertices turned
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    start = np.asarray(normals, dtype=np.float64)
+    fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    length = np.linalg.norm(fn, axis=1)
+    ok = length > 1e-12 * max(float(length.max()) if len(length) else 0.0, 1e-300)
+    fn = np.where(ok[:, None], fn / np.maximum(length, 1e-300)[:, None], 0.0)
+    n = start.copy()
+    for _ in range(iterations):
+        d = np.einsum("fkj,fj->fk", n[f], fn)
+        bad = (d < margin) & ok[:, None]
+        if not bad.any():
+            break
+        fb, kb = np.nonzero(bad)
+        np.add.at(n, f[fb, kb], (margin - d[fb, kb] + 0.1)[:, None] * fn[fb])
+        n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    d = np.einsum("fkj,fj->fk", n[f], fn)
+    failed = np.zeros(len(v), dtype=bool)
+    failed[f[(d <= 0.0) & ok[:, None]]] = True
+    n[failed] = start[failed]
+    moved = np.any(np.abs(n - start) > 1e-12, axis=1)
+    return n, int(np.count_nonzero(moved))
+
+
+def agree_with_winding(positions, normals, faces, vertex_index, uv):
+    """Make every corner's vertex normal agree with its face's winding (positive dot product).
+
+    A simplified LOD can fold triangles over (the scrunchie's 5k-face LOD had 14 faces with all
+    three vertex normals against the face, 606 with at least one): viewers shade them dark.
+    :func:`fit_vertex_normals` first turns welded normals where one normal can agree with all
+    incident faces; each corner still against its face then gets a vertex of its own (same
+    position and UV) whose normal is the face's. The tangent frames and maps are built on these
+    normals, so the bake stays exact. Zero-area faces are left alone.
+
+    Returns
+    -------
+    positions, normals, faces, vertex_index, uv : the split arrays, extended
+    fixed : int
+        Corners given their own vertex.
+    """
+    pos = np.asarray(positions, dtype=np.float64)
+    nrm = np.asarray(normals, dtype=np.float64)
+    f = np.array(faces, dtype=np.int64)
+    fn = np.cross(pos[f[:, 1]] - pos[f[:, 0]], pos[f[:, 2]] - pos[f[:, 0]])
+    length = np.linalg.norm(fn, axis=1)
+    ok = length > 1e-12 * max(float(length.max()) if len(length) else 0.0, 1e-300)
+    fn = np.where(ok[:, None], fn / np.maximum(length, 1e-300)[:, None], 0.0)
+    dots = np.einsum("fkj,fj->fk", nrm[f], fn)
+    bad_f, bad_k = np.nonzero((dots <= 0.0) & ok[:, None])
+    if len(bad_f) == 0:
+        return pos, nrm, f.astype(np.int32), np.asarray(vertex_index), np.asarray(uv), 0
+    old = f[bad_f, bad_k]
+    new = len(pos) + np.arange(len(old))
+    pos = np.concatenate([pos, pos[old]])
+    nrm = np.concatenate([nrm, fn[bad_f]])
+    vertex_index = np.concatenate([np.asarray(vertex_index), np.asarray(vertex_index)[old]])
+    uv = np.concatenate([np.asarray(uv), np.asarray(uv)[old]])
+    f[bad_f, bad_k] = new
+    return pos, nrm, f.astype(np.int32), vertex_index.astype(np.int32), uv, int(len(old))
+
+
+def winding_disagreements(positions, normals, faces):
+    """Faces (indices) with a corner whose vertex normal has a non-positive dot with the face normal."""
+    pos = np.asarray(positions, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    fn = np.cross(pos[f[:, 1]] - pos[f[:, 0]], pos[f[:, 2]] - pos[f[:, 0]])
+    dots = np.einsum("fkj,fj->fk", np.asarray(normals, dtype=np.float64)[f], fn)
+    return np.nonzero((dots <= 0.0).any(axis=1) & (np.linalg.norm(fn, axis=1) > 0))[0]
+
+
 def _bake_one(hi_v, hi_f, hi_n, caster_hi, diagonal, out, prefix, count, given, base_corner_uv,
-              resolution, padding, max_distance, fixed_mask, want_glb, glb_bits, timings):
+              resolution, padding, max_distance, fixed_mask, want_glb, glb_bits, timings, options):
     t = time.perf_counter()
     if given is None:
         lod_mesh = simplify(hi_v, hi_f, count, fixed_mask=fixed_mask)
@@ -243,14 +377,14 @@ def _bake_one(hi_v, hi_f, hi_n, caster_hi, diagonal, out, prefix, count, given, 
     timings["unwrap"] = time.perf_counter() - t
 
     t = time.perf_counter()
-    lod_n = vertex_normals(lod_v, lod_f)
-    pos = lod_v[atlas.vertex_index]
-    nrm = lod_n[atlas.vertex_index]
-    tan = vertex_tangents(pos, nrm, atlas.uv, atlas.faces)
+    lod_n, turned = fit_vertex_normals(lod_v, lod_f, vertex_normals(lod_v, lod_f))
+    pos, nrm, split_f, split_index, split_uv, fixed = agree_with_winding(
+        lod_v[atlas.vertex_index], lod_n[atlas.vertex_index], atlas.faces, atlas.vertex_index, atlas.uv)
+    tan = vertex_tangents(pos, nrm, split_uv, split_f)
     timings["tangents"] = time.perf_counter() - t
 
     t = time.perf_counter()
-    raster = rasterise(atlas.uv, atlas.faces, resolution)
+    raster = rasterise(split_uv, split_f, resolution)
     timings["rasterise"] = time.perf_counter() - t
 
     t = time.perf_counter()
@@ -261,14 +395,73 @@ def _bake_one(hi_v, hi_f, hi_n, caster_hi, diagonal, out, prefix, count, given, 
         distance = float(max_distance)
     timings["distance"] = time.perf_counter() - t
 
-    maps, part = bake_maps(raster, pos, nrm, tan, atlas.faces, caster_hi, hi_f, hi_n, distance, padding)
+    maps, part = bake_maps(raster, pos, nrm, tan, split_f, caster_hi, hi_f, hi_n, distance, padding)
     timings.update(part)
 
     t = time.perf_counter()
-    paths = _write_maps(out, prefix, maps, lod_v, lod_f, lod_n, atlas, pos, nrm, tan, want_glb, glb_bits)
+    settings = _settings(options, distance)
+    paths = _write_maps(out, prefix, maps, pos, nrm, tan, split_f, split_uv, want_glb, glb_bits, options,
+                        settings)
     timings["write"] = time.perf_counter() - t
-    return BakeResult(paths, lod_v, lod_f, lod_n, atlas.vertex_index, atlas.faces, atlas.uv, tan, maps,
-                      distance, atlas.chart_count, caster_hi.variant, timings)
+    return BakeResult(paths, lod_v, lod_f, lod_n, split_index, split_f, split_uv, tan, maps,
+                      distance, atlas.chart_count, caster_hi.variant, timings, split_normals=nrm,
+                      winding_fixed_corners=fixed, winding_turned_normals=turned, settings=settings)
+
+
+def _settings(options, distance):
+    """The manifest's statement of axes, normal-map conventions and the displacement decode."""
+    png_scale = float(2.0 * distance)
+    return {
+        "axes": axes_manifest(options["obj_up"]),
+        "normal_map": {
+            "space": "tangent, MikkTSpace (glTF TANGENT, w = bitangent sign)",
+            "files": {"maps/normal.png": "OpenGL (+Y green up)", "maps/normal.exr": "OpenGL (+Y green up)",
+                      **({"maps/normal_directx.png": "DirectX (green flipped: G' = 1 - G)"}
+                         if options["directx"] else {})},
+            "encoding": "PNG: (n + 1) / 2, linear (cICP transfer 8, gAMA 1.0); EXR: n in [-1, 1]",
+        },
+        "displacement": {
+            "direction": "LOD unit vertex normal (interpolated, normalised); metres = (value - midlevel) * scale",
+            "exr": {"midlevel": EXR_MIDLEVEL, "scale": EXR_SCALE, "units": "metres"},
+            "png": {"midlevel": PNG_MIDLEVEL, "scale": png_scale, "units": "metres", "bits": 16},
+        },
+        "vector_displacement": {
+            "tangent": "R, G, B = offset along (T, N, B): Blender's Vector Displacement node (tangent "
+                       "space), Mudbox/ZBrush 'Y-up' tangent maps; T, N unit, B = w * cross(N, T)",
+            "object": "R, G, B = offset along foldgen's (x, y, z) = Blender's object axes",
+            "midlevel": 0.0, "scale": 1.0, "units": "metres",
+        },
+        "alpha": "EXR channel A = chart coverage (1 inside a UV chart, 0 in gutters): a mask, not "
+                 "premultiplied alpha; colour channels are not multiplied by it",
+    }
+
+
+def _settings(options, distance):
+    """The manifest's statement of axes, normal-map conventions and the displacement decode."""
+    png_scale = float(2.0 * distance)
+    return {
+        "axes": axes_manifest(options["obj_up"]),
+        "normal_map": {
+            "space": "tangent, MikkTSpace (glTF TANGENT, w = bitangent sign)",
+            "files": {"maps/normal.png": "OpenGL (+Y green up)", "maps/normal.exr": "OpenGL (+Y green up)",
+                      **({"maps/normal_directx.png": "DirectX (green flipped: G' = 1 - G)"}
+                         if options["directx"] else {})},
+            "encoding": "PNG: (n + 1) / 2, linear (cICP transfer 8, gAMA 1.0); EXR: n in [-1, 1]",
+        },
+        "displacement": {
+            "direction": "LOD unit vertex normal (interpolated, normalised); metres = (value - midlevel) * scale",
+            "exr": {"midlevel": EXR_MIDLEVEL, "scale": EXR_SCALE, "units": "metres"},
+            "png": {"midlevel": PNG_MIDLEVEL, "scale": png_scale, "units": "metres", "bits": 16},
+        },
+        "vector_displacement": {
+            "tangent": "R, G, B = offset along (T, N, B): Blender's Vector Displacement node (tangent "
+                       "space), Mudbox/ZBrush 'Y-up' tangent maps; T, N unit, B = w * cross(N, T)",
+            "object": "R, G, B = offset along foldgen's (x, y, z) = Blender's object axes",
+            "midlevel": 0.0, "scale": 1.0, "units": "metres",
+        },
+        "alpha": "EXR channel A = chart coverage (1 inside a UV chart, 0 in gutters): a mask, not "
+                 "premultiplied alpha; colour channels are not multiplied by it",
+    }
 
 
 def _write_maps(out, prefix, maps, lod_v, lod_f, lod_n, atlas, pos, nrm, tan, want_glb, glb_bits):
@@ -321,6 +514,93 @@ def _write_maps(out, prefix, maps, lod_v, lod_f, lod_n, atlas, pos, nrm, tan, wa
         "lod_obj": out / f"{stem}.obj",
         "lod_mtl": out / f"{stem}.mtl",
     }
+    if want_glb:
+        paths["lod_glb"] = out / f"{stem}.glb"
+    return paths
+
+
+def _write_maps(out, prefix, maps, pos, nrm, tan, split_f, split_uv, want_glb, glb_bits, options, settings):
+    from concurrent.futures import ThreadPoolExecutor
+
+    maps_dir = out / "maps" / prefix if prefix else out / "maps"
+    maps_dir.mkdir(parents=True, exist_ok=True)
+    stem = prefix or "lod"
+    common = {"foldgen_uv_origin": "bottom-left (OpenGL); file row 0 is v = 1"}
+    tangent_space = "tangent (MikkTSpace, +Y up / OpenGL, bitangent = w cross(N, T))"
+    coverage_note = "A = chart coverage mask (1 in a chart, 0 in gutters), not premultiplied alpha"
+    n = maps.normal
+    encoded = 0.5 * (n + np.float32(1.0))
+    disp = settings["displacement"]
+    png_scale = disp["png"]["scale"]
+    rel_png = (maps_dir / "normal.png").relative_to(out)
+    rel_disp = (maps_dir / "displacement.png").relative_to(out)
+    material_extras = {"foldgen_displacement": {"texture": str(rel_disp), "midlevel": PNG_MIDLEVEL,
+                                                "scale": png_scale, "units": "metres",
+                                                "exr": str((maps_dir / "displacement.exr").relative_to(out)),
+                                                "exr_midlevel": EXR_MIDLEVEL, "exr_scale": EXR_SCALE}}
+
+    def glb():
+        png = encode_png(encoded, bits=glb_bits)
+        return write_glb(out / f"{stem}.glb", pos, nrm, tan, split_uv, split_f, png, name=stem,
+                         extras={"foldgen_axes": settings["axes"]}, material_extras=material_extras)
+
+    def obj():
+        write_mtl(out / f"{stem}.mtl", "folded", str(rel_png), str(rel_disp), png_scale)
+        return write_obj(out / f"{stem}.obj", pos, split_f, uv=split_uv, normals=nrm,
+                         mtl_name=f"{stem}.mtl", material="folded", up=options["obj_up"])
+
+    vd_t, vd_o = maps.vector_displacement, maps.vector_displacement_object
+    jobs = {
+        "normal_exr": lambda: write_exr(
+            maps_dir / "normal.exr", {"R": n[..., 0], "G": n[..., 1], "B": n[..., 2], "A": maps.coverage},
+            {**common, "foldgen_space": tangent_space, "foldgen_alpha": coverage_note,
+             "foldgen_map": "normal: unit tangent-space vector, components in [-1, 1]"}),
+        "displacement_exr": lambda: write_exr(
+            maps_dir / "displacement.exr", {"Y": maps.displacement, "A": maps.coverage},
+            {**common, "foldgen_space": "object: distance along the LOD's unit vertex normal",
+             "foldgen_map": "displacement: metres = (Y - midlevel) * scale along the unit normal",
+             "foldgen_midlevel": f"{EXR_MIDLEVEL:g}", "foldgen_scale": f"{EXR_SCALE:g}",
+             "foldgen_units": "metres", "foldgen_alpha": coverage_note}),
+        "vector_displacement_exr": lambda: write_exr(
+            maps_dir / "vector_displacement.exr", {"R": vd_t[..., 0], "G": vd_t[..., 1], "B": vd_t[..., 2]},
+            {**common, "foldgen_space": "tangent, Blender Vector Displacement node convention: "
+                                        "offset = R T + G N + B (w cross(N, T)), T and N unit",
+             "foldgen_map": "vector displacement: folded surface minus LOD point",
+             "foldgen_midlevel": "0", "foldgen_scale": "1", "foldgen_units": "metres"}),
+        "vector_displacement_object_exr": lambda: write_exr(
+            maps_dir / "vector_displacement_object.exr",
+            {"R": vd_o[..., 0], "G": vd_o[..., 1], "B": vd_o[..., 2]},
+            {**common, "foldgen_space": "object: foldgen's (x, y, z), +Z up (Blender object axes)",
+             "foldgen_map": "vector displacement: folded surface minus LOD point",
+             "foldgen_midlevel": "0", "foldgen_scale": "1", "foldgen_units": "metres"}),
+        "normal_png": lambda: write_png(maps_dir / "normal.png", encoded, bits=16),
+        "displacement_png": lambda: write_png(
+            maps_dir / "displacement.png", PNG_MIDLEVEL + maps.displacement / np.float32(png_scale), bits=16),
+        "lod_obj": obj,
+    }
+    if options["directx"]:
+        dx = encoded.copy()
+        dx[..., 1] = 1.0 - dx[..., 1]
+        jobs["normal_directx_png"] = lambda: write_png(maps_dir / "normal_directx.png", dx, bits=16)
+    if want_glb:
+        jobs["lod_glb"] = glb
+    # zlib and the EXR encoder release the GIL: two writers overlap on two cores.
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        futures = {k: pool.submit(job) for k, job in jobs.items()}
+        for future in futures.values():
+            future.result()
+    paths = {
+        "normal_exr": maps_dir / "normal.exr",
+        "displacement_exr": maps_dir / "displacement.exr",
+        "displacement_png": maps_dir / "displacement.png",
+        "vector_displacement_exr": maps_dir / "vector_displacement.exr",
+        "vector_displacement_object_exr": maps_dir / "vector_displacement_object.exr",
+        "normal_png": maps_dir / "normal.png",
+        "lod_obj": out / f"{stem}.obj",
+        "lod_mtl": out / f"{stem}.mtl",
+    }
+    if options["directx"]:
+        paths["normal_directx_png"] = maps_dir / "normal_directx.png"
     if want_glb:
         paths["lod_glb"] = out / f"{stem}.glb"
     return paths

@@ -1,5 +1,18 @@
 """Geometry files: binary PLY (with per-vertex attributes), OBJ (+ MTL), and glTF 2.0 binary.
 
+**Axes.** foldgen computes in metres with +Z up. Every file states its up axis, and the defaults
+are what the common importers expect, so that Blender's stock importers with default settings
+put folded.ply, lod.glb, lod.obj and lod.usda on top of each other:
+
+* glTF: +Y up as the specification mandates; a foldgen point (x, y, z) is stored as (x, z, -y)
+  (:func:`to_y_up`). Normals and tangents turn the same way (a rotation: the bitangent sign w is
+  unchanged). Blender's glTF importer turns it back to (x, y, z).
+* OBJ: +Y up by default, the same (x, z, -y): the convention of Maya, three.js and Blender's OBJ
+  importer (forward -Z, up Y). ``up="z"`` writes foldgen's own (x, y, z) for Z-up tools.
+* PLY: +Z up, (x, y, z) as solved, stated in a header comment (``comment up_axis Z``); Blender's
+  PLY importer takes it as is.
+* USD (:mod:`foldgen.bake.usd`): (x, y, z) with ``upAxis = "Z"``, ``metersPerUnit = 1``.
+
 The GLB holds one mesh with POSITION, NORMAL, TANGENT (MikkTSpace, w = bitangent sign),
 TEXCOORD_0 and the normal map as an embedded PNG referenced by the material's ``normalTexture``.
 glTF puts the UV origin at the image's *top*-left corner, the bake at the bottom-left (OpenGL),
@@ -16,6 +29,38 @@ from pathlib import Path
 import numpy as np
 
 from foldgen.errors import FoldgenError
+
+UP_AXES = ("y", "z")
+
+
+def to_y_up(a):
+    """foldgen's +Z-up (x, y, z) as +Y-up (x, z, -y); works on (..., 3) and on (..., 4) tangents."""
+    a = np.asarray(a, dtype=np.float64)
+    out = a.copy()
+    out[..., 1] = a[..., 2]
+    out[..., 2] = -a[..., 1]
+    return out
+
+
+def from_y_up(a):
+    """Inverse of :func:`to_y_up`: +Y-up (x, y, z) back to foldgen's (x, -z, y)."""
+    a = np.asarray(a, dtype=np.float64)
+    out = a.copy()
+    out[..., 1] = -a[..., 2]
+    out[..., 2] = a[..., 1]
+    return out
+
+
+def axes_manifest(obj_up="y"):
+    """What the manifest says about axes and units, per file kind."""
+    return {
+        "units": "metres",
+        "foldgen": "+Z up, right-handed (x, y, z)",
+        "glb": "+Y up (glTF): stored (x, z, -y)",
+        "obj": "+Y up: stored (x, z, -y)" if obj_up == "y" else "+Z up: stored (x, y, z)",
+        "ply": "+Z up: stored (x, y, z) (header comment up_axis Z)",
+        "usd": "upAxis Z, metersPerUnit 1: stored (x, y, z)",
+    }
 
 
 def write_ply(path, vertices, faces, vertex_attributes=None):
@@ -52,7 +97,8 @@ def write_ply(path, vertices, faces, vertex_attributes=None):
     frows = np.empty(len(f), dtype=np.dtype([("count", "u1"), ("idx", "<i4", (3,))]))
     frows["count"] = 3
     frows["idx"] = f
-    head = ["ply", "format binary_little_endian 1.0", "comment written by foldgen", f"element vertex {n}"]
+    head = ["ply", "format binary_little_endian 1.0", "comment written by foldgen",
+            "comment up_axis Z", "comment units metres", f"element vertex {n}"]
     head += [f"property {'double' if nm in 'xyz' else 'float'} {nm}" for nm in names]
     head += [f"element face {len(f)}", "property list uchar int vertex_indices", "end_header"]
     with open(path, "wb") as fh:
@@ -62,7 +108,8 @@ def write_ply(path, vertices, faces, vertex_attributes=None):
     return Path(path)
 
 
-def write_obj(path, vertices, faces, *, uv=None, normals=None, uv_faces=None, mtl_name=None, material=None):
+def write_obj(path, vertices, faces, *, uv=None, normals=None, uv_faces=None, mtl_name=None, material=None,
+              up="y"):
     """Wavefront OBJ; optional per-vertex normals, UVs (own index list) and an MTL reference.
 
     Parameters
@@ -77,10 +124,17 @@ def write_obj(path, vertices, faces, *, uv=None, normals=None, uv_faces=None, mt
         Indices into ``uv``; defaults to ``faces``.
     mtl_name, material : str, optional
         ``mtllib`` file name and ``usemtl`` material name.
+    up : "y" or "z"
+        Up axis of the file (foldgen's arrays are +Z up): "y" stores (x, z, -y).
     """
+    if up not in UP_AXES:
+        raise FoldgenError(f"write_obj {path}: up must be one of {UP_AXES}; got {up!r}")
     v = np.asarray(vertices, dtype=np.float64)
+    if up == "y":
+        v = to_y_up(v)
+        normals = None if normals is None else to_y_up(normals)
     f = np.asarray(faces, dtype=np.int64) + 1
-    lines = ["# written by foldgen"]
+    lines = ["# written by foldgen", f"# metres, +{up.upper()} up" + (" (foldgen's x, y, z stored as x, z, -y)" if up == "y" else "")]
     if mtl_name:
         lines.append(f"mtllib {mtl_name}")
     out = ["\n".join(lines), "\n"]
@@ -104,16 +158,42 @@ def write_obj(path, vertices, faces, *, uv=None, normals=None, uv_faces=None, mt
     return Path(path)
 
 
-def write_mtl(path, material, normal_map):
-    """An MTL with one material whose normal map is ``normal_map`` (a path relative to the MTL)."""
-    text = (f"# written by foldgen\nnewmtl {material}\nKd 0.8 0.8 0.8\nKs 0 0 0\nNs 10\nillum 2\n"
-            f"# tangent-space normal map, MikkTSpace, +Y up (OpenGL)\nnorm {normal_map}\nmap_Bump -bm 1 {normal_map}\n")
-    Path(path).write_text(text)
+def write_mtl(path, material, normal_map, displacement_map=None, displacement_scale=None):
+    """An MTL with one material: ``norm`` = the tangent-space normal map; ``disp`` = height.
+
+    What the common readers do with an MTL's texture statements (read in their sources):
+
+    * three.js ``MTLLoader``: ``norm`` -> ``normalMap`` (linear, as it must be); ``map_Bump`` and
+      ``bump`` -> ``bumpMap``, a *height* map, as the MTL specification defines ``bump``. So a
+      normal map named by ``map_Bump`` is applied twice there, once as a normal map and once as
+      a height map; we write only ``norm``.
+    * Blender's OBJ importer: ``map_Bump`` / ``bump`` -> an image through a Normal Map node, the
+      image in the default (sRGB) colour space; ``norm`` and ``disp`` are ignored. Blender
+      therefore gets no normal map from this MTL; its glTF and USD importers do read the map
+      correctly (Non-Color, tangent space), which is what docs/bake.md recommends for Blender.
+
+    Parameters
+    ----------
+    normal_map : str
+        Path relative to the MTL: OpenGL (+Y up) tangent-space normal map, linear.
+    displacement_map, displacement_scale : str, float, optional
+        A 16-bit height PNG with midlevel 0.5: height = (value - 0.5) * scale metres along the
+        normal. Written as ``disp -mm base gain`` so value * gain + base is that height.
+    """
+    lines = ["# written by foldgen", f"newmtl {material}", "Kd 0.8 0.8 0.8", "Ks 0 0 0", "Ns 10", "illum 2",
+             "# tangent-space normal map, MikkTSpace, +Y up (OpenGL), linear (not sRGB)",
+             f"norm {normal_map}"]
+    if displacement_map is not None:
+        s = float(displacement_scale)
+        lines += [f"# height map: metres = (value - 0.5) * {s:.9g} along the normal (midlevel 0.5, scale {s:.9g})",
+                  f"disp -mm {-0.5 * s:.9g} {s:.9g} {displacement_map}"]
+    Path(path).write_text("\n".join(lines) + "\n")
     return Path(path)
 
 
-def write_glb(path, positions, normals, tangents, uv, faces, normal_png, *, name="lod"):
-    """Write a glTF 2.0 binary with one textured mesh.
+def write_glb(path, positions, normals, tangents, uv, faces, normal_png, *, name="lod", extras=None,
+              material_extras=None):
+    """Write a glTF 2.0 binary with one textured mesh, +Y up (foldgen's +Z-up arrays are turned).
 
     Parameters
     ----------
@@ -125,11 +205,15 @@ def write_glb(path, positions, normals, tangents, uv, faces, normal_png, *, name
     faces : (l, 3) int
     normal_png : bytes
         The normal map as a PNG file's bytes (top row = v = 1).
+    extras, material_extras : dict, optional
+        JSON written as the asset's and the material's ``extras`` (glTF has no displacement
+        field: the scalar map's midlevel and scale go there).
     """
+    tan = np.asarray(tangents, dtype=np.float64)
     attrs = {
-        "POSITION": np.asarray(positions, dtype="<f4"),
-        "NORMAL": np.asarray(normals, dtype="<f4"),
-        "TANGENT": np.asarray(tangents, dtype="<f4"),
+        "POSITION": to_y_up(positions).astype("<f4"),
+        "NORMAL": to_y_up(normals).astype("<f4"),
+        "TANGENT": np.column_stack([to_y_up(tan[:, :3]), tan[:, 3]]).astype("<f4"),
         "TEXCOORD_0": np.column_stack([uv[:, 0], 1.0 - uv[:, 1]]).astype("<f4"),
     }
     index = np.asarray(faces, dtype="<u4").ravel()
@@ -162,17 +246,23 @@ def write_glb(path, positions, normals, tangents, uv, faces, normal_png, *, name
     image_view = add_view(bytes(normal_png))
     while len(blob) % 4:
         blob.append(0)
+    material = {"name": "folded", "doubleSided": True,
+                "pbrMetallicRoughness": {"baseColorFactor": [0.8, 0.8, 0.8, 1.0], "metallicFactor": 0.0,
+                                         "roughnessFactor": 0.8},
+                "normalTexture": {"index": 0, "texCoord": 0, "scale": 1.0}}
+    if material_extras:
+        material["extras"] = material_extras
+    asset = {"version": "2.0", "generator": "foldgen bake"}
+    if extras:
+        asset["extras"] = extras
     gltf = {
-        "asset": {"version": "2.0", "generator": "foldgen bake"},
+        "asset": asset,
         "scene": 0,
         "scenes": [{"nodes": [0]}],
         "nodes": [{"mesh": 0, "name": name}],
         "meshes": [{"name": name, "primitives": [{"attributes": attr_index, "indices": index_accessor,
                                                    "material": 0, "mode": 4}]}],
-        "materials": [{"name": "folded", "doubleSided": True,
-                       "pbrMetallicRoughness": {"baseColorFactor": [0.8, 0.8, 0.8, 1.0], "metallicFactor": 0.0,
-                                                "roughnessFactor": 0.8},
-                       "normalTexture": {"index": 0, "texCoord": 0, "scale": 1.0}}],
+        "materials": [material],
         "textures": [{"sampler": 0, "source": 0}],
         "samplers": [{"magFilter": 9729, "minFilter": 9987, "wrapS": 33071, "wrapT": 33071}],
         "images": [{"bufferView": image_view, "mimeType": "image/png", "name": "normal"}],

@@ -5,6 +5,12 @@ written top row first, as every image format stores them, so the file's first ro
 
 Pillow cannot write 16-bit colour PNGs, so :func:`write_png` encodes PNG itself: one IHDR, one
 IDAT (zlib, each row with the "Up" filter, which suits smooth maps), IEND.
+
+Every map is data, not colour, so the PNGs are tagged *linear*: a ``cICP`` chunk (BT.709
+primaries, transfer characteristic 8 = linear, RGB, full range; PNG 3rd edition) and ``gAMA``
+= 1.0 for older readers, and no ``sRGB`` or ``iCCP`` chunk. Readers that honour the tags (libpng,
+browsers, Pillow's ``info["gamma"]``) decode the values as stored; Blender ignores them (it
+picks a colour space per image node: its glTF and USD importers pick Non-Color for normal maps).
 """
 from __future__ import annotations
 
@@ -66,8 +72,14 @@ def _chunk(kind, payload):
     return struct.pack(">I", len(payload)) + kind + payload + struct.pack(">I", zlib.crc32(kind + payload) & 0xFFFFFFFF)
 
 
-def encode_png(values, bits=16, level=1):
+# cICP: colour primaries 1 (BT.709), transfer 8 (linear), matrix 0 (RGB), full range.
+LINEAR_CICP = bytes([1, 8, 0, 1])
+
+
+def encode_png(values, bits=16, level=1, linear=True):
     """PNG bytes of an (H, W) or (H, W, 3) array of values in [0, 1] (row 0 at the bottom).
+
+    ``linear`` (default) tags the file as linear data (``cICP`` + ``gAMA`` 1.0, see above).
 
     ``level`` is zlib's: 1 (the default) writes a 2048² 16-bit map in half the time of level 3
     for a file about 10 % larger.
@@ -95,11 +107,12 @@ def encode_png(values, bits=16, level=1):
     rows[0, 1:] = raw[0]
     colour_type = 0 if c == 1 else 2
     ihdr = struct.pack(">IIBBBBB", w, h, bits, colour_type, 0, 0, 0)
-    return (b"\x89PNG\r\n\x1a\n" + _chunk(b"IHDR", ihdr)
+    tags = (_chunk(b"cICP", LINEAR_CICP) + _chunk(b"gAMA", struct.pack(">I", 100000))) if linear else b""
+    return (b"\x89PNG\r\n\x1a\n" + _chunk(b"IHDR", ihdr) + tags
             + _chunk(b"IDAT", zlib.compress(rows.tobytes(), level)) + _chunk(b"IEND", b""))
 
 
-def write_png(path, values, bits=16, level=1):
+def write_png(path, values, bits=16, level=1, linear=True):
     """Write :func:`encode_png` bytes to ``path``; return the path."""
-    Path(path).write_bytes(encode_png(values, bits=bits, level=level))
+    Path(path).write_bytes(encode_png(values, bits=bits, level=level, linear=linear))
     return Path(path)

@@ -24,9 +24,12 @@ from foldgen.surface.topology import vertex_normals
 from foldgen.textures import load_texture, sample_texture
 
 
-def read_glb(path):
+def read_glb(path, *, z_up=True):
     """Mesh arrays of a one-primitive GLB: dict with POSITION, NORMAL, TANGENT, TEXCOORD_0,
-    indices (l, 3), and the normal texture's image bytes (``normal_image``)."""
+    indices (l, 3), and the normal texture's image bytes (``normal_image``).
+
+    ``z_up`` (default) turns glTF's +Y-up arrays back into foldgen's +Z-up frame, (x, -z, y);
+    ``z_up=False`` returns them as stored."""
     blob = Path(path).read_bytes()
     magic, version, _ = struct.unpack_from("<III", blob, 0)
     if magic != 0x46546C67 or version != 2:
@@ -49,6 +52,14 @@ def read_glb(path):
     prim = gltf["meshes"][0]["primitives"][0]
     out = {name: accessor(k).astype(np.float64) for name, k in prim["attributes"].items()}
     out["indices"] = accessor(prim["indices"]).astype(np.int64).reshape(-1, 3)
+    if z_up:
+        from foldgen.bake.export import from_y_up
+
+        for key in ("POSITION", "NORMAL"):
+            if key in out:
+                out[key] = from_y_up(out[key])
+        if "TANGENT" in out:
+            out["TANGENT"][:, :3] = from_y_up(out["TANGENT"][:, :3])
     material = gltf["materials"][prim["material"]]
     image = gltf["images"][gltf["textures"][material["normalTexture"]["index"]]["source"]]
     view = gltf["bufferViews"][image["bufferView"]]
@@ -91,8 +102,10 @@ def displacement_fidelity(result, hi_vertices, hi_faces, *, level=6, kind="scala
     hi_vertices : (n, 3) float, hi_faces : (m, 3) int
     level : int
         Each LOD triangle is split into ``level``² triangles.
-    kind : "scalar", "vector" or "none"
-        Which map displaces the points ("none": the bare LOD, for comparison).
+    kind : "scalar", "vector", "vector_object" or "none"
+        Which map displaces the points: the scalar map along the unit normal, the tangent-space
+        vector map decoded as Blender's Vector Displacement node does (``r T + g N + b B``), the
+        object-space vector map, or none (the bare LOD, for comparison).
 
     Returns
     -------
@@ -107,7 +120,7 @@ def displacement_fidelity(result, hi_vertices, hi_faces, *, level=6, kind="scala
     bary, tris = barycentric_grid(level)
     faces = result.split_faces
     pos = result.lod_vertices[result.split_vertex_index]
-    nrm = result.lod_normals[result.split_vertex_index]
+    nrm = result.split_normals if result.split_normals is not None else result.lod_normals[result.split_vertex_index]
     q = len(bary)
     face = np.repeat(np.arange(len(faces)), q)
     b = np.tile(bary, (len(faces), 1))
@@ -122,11 +135,15 @@ def displacement_fidelity(result, hi_vertices, hi_faces, *, level=6, kind="scala
     elif kind == "vector":
         tex = load_texture(result.paths["vector_displacement_exr"])
         c = _sample(tex, uv, ("r", "g", "b"))
-        moved = p + c[:, :1] * vT + c[:, 1:2] * vB + c[:, 2:3] * vN
+        bn = vB / np.maximum(np.linalg.norm(vB, axis=1, keepdims=True), 1e-300)
+        moved = p + c[:, :1] * vT + c[:, 1:2] * n + c[:, 2:3] * bn
+    elif kind == "vector_object":
+        tex = load_texture(result.paths["vector_displacement_object_exr"])
+        moved = p + _sample(tex, uv, ("r", "g", "b"))
     elif kind == "none":
         moved = p
     else:
-        raise ValueError(f"kind must be 'scalar', 'vector' or 'none'; got {kind!r}")
+        raise ValueError(f"kind must be 'scalar', 'vector', 'vector_object' or 'none'; got {kind!r}")
     reach = 4.0 * result.max_distance
     to_hi = RayCaster(hi_v, hi_f, variants).nearest_both_ways(moved, n, reach)
     soup_faces = (np.arange(len(faces))[:, None, None] * q + tris[None]).reshape(-1, 3)

@@ -6,11 +6,13 @@ LOD at the texel centre: position ``p``, normal and tangent interpolants ``vN`` 
 |vN|`` is cast both ways up to ``max_distance``; the nearer hit ``h`` wins. The maps are then
 
 * **displacement** ``s`` (metres, signed, positive along ``n``): ``p + s n`` is the hit;
-* **vector displacement** ``(x, y, z)`` with ``x vT + y vB + z vN = h - p`` (metres): the decode
-  a tangent-space vector-displacement shader applies. Since the ray runs along ``n`` it carries
-  the same information as the scalar map here (``x = y = 0``, ``z = s / |vN|``); it exists for
-  tools that take vector maps, and for LODs whose ``vN`` is not unit length where a scalar map
-  would need ``|vN|`` at decode time;
+* **vector displacement**, the offset ``o = h - p`` (metres) to the folded surface's point ``h``
+  (the ray's hit, or the material correspondence of :func:`material_targets` when the bake has
+  the rest surface), stored twice: in *object* space (foldgen's x, y, z = Blender's object
+  axes), and in *tangent* space in the convention of Blender's Vector Displacement node (and
+  Mudbox / ZBrush "Y-up" tangent maps): ``(r, g, b)`` with ``o = r T + g N + b B``, where ``N``
+  is the unit interpolated normal, ``T`` the interpolated MikkTSpace tangent and
+  ``B = normalize(w cross(N, T))``, the frame Cycles builds (``svm_node_vector_displacement``);
 * **normal** ``(x, y, z)``, unit, with ``normalize(x vT + y vB + z vN)`` equal to the high-res
   surface's interpolated vertex normal at ``h``: exactly how a MikkTSpace / glTF renderer
   decodes it.
@@ -40,7 +42,9 @@ class Maps:
     displacement : (H, W)
         Signed distance along the LOD normal, metres.
     vector_displacement : (H, W, 3)
-        Tangent-space offset, metres.
+        Tangent-space offset, metres, Blender's channel order (T, N, B).
+    vector_displacement_object : (H, W, 3)
+        Object-space offset, metres.
     coverage : (H, W)
         1 where the texel centre lies in a chart, else 0.
     covered_texels, missed_texels : int
@@ -50,6 +54,7 @@ class Maps:
     normal: np.ndarray
     displacement: np.ndarray
     vector_displacement: np.ndarray
+    vector_displacement_object: np.ndarray
     coverage: np.ndarray
     covered_texels: int
     missed_texels: int
@@ -126,9 +131,12 @@ def _solve3(frame, q, v0, v1, v2, out):
 
 
 @numba.njit(cache=True)
-def _encode(jj, ii, n, frame, s, hit_face, hit_bary, hi_faces, hi_normals, stack, known):
-    """Write normal coefficients, displacement and vector displacement into ``stack``."""
+def _encode(jj, ii, n, frame, s, hit_face, hit_bary, hi_faces, hi_normals, offset, stack, known):
+    """Write normal coefficients, displacement and vector displacements into ``stack``.
+
+    ``offset`` (p, 3): object-space offset from the LOD point to the folded surface's point."""
     coeff = np.empty(3)
+    tnb = np.empty((1, 3, 3))
     for q in range(len(jj)):
         j, i = jj[q], ii[q]
         if hit_face[q] < 0:
@@ -145,13 +153,20 @@ def _encode(jj, ii, n, frame, s, hit_face, hit_bary, hi_faces, hi_normals, stack
         ln = max(np.sqrt(coeff[0] ** 2 + coeff[1] ** 2 + coeff[2] ** 2), 1e-300)
         stack[j, i, 0], stack[j, i, 1], stack[j, i, 2] = coeff[0] / ln, coeff[1] / ln, coeff[2] / ln
         stack[j, i, 3] = s[q]
-        _solve3(frame, q, s[q] * n[q, 0], s[q] * n[q, 1], s[q] * n[q, 2], coeff)
-        stack[j, i, 4], stack[j, i, 5], stack[j, i, 6] = coeff[0], coeff[1], coeff[2]
+        # Blender's frame: rows (T, B, N) for _solve3 with N unit and B = normalize(w N x T).
+        lb = max(np.sqrt(frame[q, 1, 0] ** 2 + frame[q, 1, 1] ** 2 + frame[q, 1, 2] ** 2), 1e-300)
+        for k in range(3):
+            tnb[0, 0, k] = frame[q, 0, k]
+            tnb[0, 1, k] = frame[q, 1, k] / lb
+            tnb[0, 2, k] = n[q, k]
+        _solve3(tnb, 0, offset[q, 0], offset[q, 1], offset[q, 2], coeff)
+        stack[j, i, 4], stack[j, i, 5], stack[j, i, 6] = coeff[0], coeff[2], coeff[1]
+        stack[j, i, 7], stack[j, i, 8], stack[j, i, 9] = offset[q, 0], offset[q, 1], offset[q, 2]
         known[j, i] = True
 
 
 def bake_maps(raster, split_positions, split_normals, split_tangents, split_faces,
-              caster_hi, hi_faces, hi_normals, max_distance, padding):
+              caster_hi, hi_faces, hi_normals, max_distance, padding, targets=None):
     """Cast the texels' rays and build the maps.
 
     Parameters
@@ -168,6 +183,9 @@ def bake_maps(raster, split_positions, split_normals, split_tangents, split_face
     max_distance : float
     padding : int
         Texels to dilate past the band.
+    targets : callable, optional
+        ``targets(face, bary, p, hits)`` -> (p, 3) folded-surface points for the vector maps
+        (material correspondence); default: the ray hits ``p + s n``.
 
     Returns
     -------
@@ -188,12 +206,18 @@ def bake_maps(raster, split_positions, split_normals, split_tangents, split_face
     hits = caster_hi.nearest_both_ways(p, n, max_distance)
     t1 = time.perf_counter()
     ok = hits.hit
-    stack = np.zeros((h, w, 7), dtype=np.float32)
+    stack = np.zeros((h, w, 10), dtype=np.float32)
     stack[..., 2] = 1.0  # neutral normal outside charts
     known = np.zeros((h, w), dtype=bool)
-    _encode(jj, ii, n, frame, np.where(ok, hits.t, 0.0), hits.face, hits.bary,
+    s = np.where(ok, hits.t, 0.0)
+    offset = s[:, None] * n
+    if targets is not None:
+        found = targets(raster.face[jj, ii], raster.bary[jj, ii], p, hits)
+        good = np.all(np.isfinite(found), axis=1)
+        offset[good] = found[good] - p[good]
+    _encode(jj, ii, n, frame, s, hits.face, hits.bary,
             np.ascontiguousarray(hi_faces, dtype=np.int64), np.ascontiguousarray(hi_normals, dtype=np.float64),
-            stack, known)
+            np.ascontiguousarray(offset), stack, known)
     t2 = time.perf_counter()
     # Misses inside the band are refilled from neighbours like the gutter; so are holes.
     rings = int(np.ceil(padding)) + 2
@@ -208,6 +232,7 @@ def bake_maps(raster, split_positions, split_normals, split_tangents, split_face
         normal=normal.astype(np.float32),
         displacement=stack[..., 3].astype(np.float32),
         vector_displacement=stack[..., 4:7].astype(np.float32),
+        vector_displacement_object=stack[..., 7:10].astype(np.float32),
         coverage=covered.astype(np.float32),
         covered_texels=int(np.count_nonzero(covered)),
         missed_texels=missed,
