@@ -176,7 +176,8 @@ def bake_stage(variant, tmp: Path, upstream: dict, memory: dict, *, progress: bo
                   max_distance=section.get("max_distance", "auto"), fixed_mask=solved.get("fixed"),
                   out_dir=tmp, formats=tuple(f for f in section.get("formats", ("ply", "glb"))
                                              if f != "ply"),
-                  variants=prefs)
+                  variants=prefs, obj_up_axis=section.get("obj_up_axis", "y"),
+                  normal_maps=tuple(section.get("normal_maps", ("opengl",))))
     memory["bake"] = result
     return {"bake": result.manifest(tmp),
             "timings": {f"bake_{k}": round(float(v), 4) for k, v in result.timings.items()},

@@ -335,8 +335,13 @@ class Bake(Table):
     padding: int = Field(8, ge=0, le=64, description="texels of edge padding around charts")
     max_distance: auto_or(float, minimum=0, inclusive=False, doc='"auto" or float > 0') = Field(
         "auto", description="ray length limit from the LOD to the high-res surface")
-    formats: Annotated[list[Literal["ply", "obj", "glb"]], Field(min_length=1)] = Field(
-        ["ply", "glb"], description="geometry files written")
+    formats: Annotated[list[Literal["ply", "obj", "glb", "usd"]], Field(min_length=1)] = Field(
+        ["ply", "glb"], description="geometry files written (usd: lod.usda, needs the usd extra)")
+    obj_up_axis: Literal["y", "z"] = Field("y", description="up axis of the OBJ files (glTF is "
+                                                             "always +Y up, PLY and USD +Z up)")
+    normal_maps: Annotated[list[Literal["opengl", "directx"]], Field(min_length=1)] = Field(
+        ["opengl"], description="normal-map PNG conventions (OpenGL is always written; directx "
+                                "adds maps/normal_directx.png, green flipped)")
 
     @classmethod
     def table_problems(cls, data):

@@ -456,7 +456,8 @@ def _write_ply(path, surface, columns):
         face["n_uv"] = 6
         face["texcoord"] = surface.corner_uv.reshape(m, 6)
     ply_type = {"<f8": "double", "<f4": "float", "u1": "uchar"}
-    header = ["ply", "format binary_little_endian 1.0", "comment written by foldgen", f"element vertex {n}"]
+    header = ["ply", "format binary_little_endian 1.0", "comment written by foldgen",
+              "comment up_axis Z", "comment units metres", f"element vertex {n}"]
     header += [f"property {ply_type[kind]} {name}" for name, kind in fields]
     header += [f"element face {m}", "property list uchar int vertex_indices"]
     if surface.corner_uv is not None:
