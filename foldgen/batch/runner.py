@@ -117,6 +117,7 @@ def run_job(job: Job) -> dict:
         job.log_path.parent.mkdir(parents=True, exist_ok=True)
         handler = _JobLog(job.log_path)
         root.addHandler(handler)
+        return handler
 
     display, files, base_dir = job.recipe_path, None, None
     try:
@@ -157,15 +158,17 @@ def _log_failure(handler, open_log, text: str) -> None:
     disk that failed: then the record alone carries the error)."""
     if handler is None:
         try:
-            open_log()
+            handler = open_log()
         except OSError:
-            pass
+            return
     log.error("%s", text)
 
 
-def _die_with_parent() -> None:
-    """Make this worker end when the process that started it does (even by SIGKILL)."""
-    parent = os.getppid()
+def _die_with_parent(parent: int) -> None:
+    """Make this worker end when ``parent`` (the batch that started it) does, even by SIGKILL;
+    at once if it is gone already (killed while this worker was starting)."""
+    if os.getppid() != parent:
+        os._exit(1)
     if sys.platform.startswith("linux"):
         try:
             import ctypes
@@ -188,8 +191,8 @@ def _die_with_parent() -> None:
     threading.Thread(target=watch, name="foldgen-parent-watchdog", daemon=True).start()
 
 
-def _worker_init(threads: int) -> None:
-    _die_with_parent()
+def _worker_init(threads: int, parent: int) -> None:
+    _die_with_parent(parent)
     # Two processes on two cores: one compute thread each, or they fight over the cores.
     for var in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "DRJIT_NUM_THREADS"):
         os.environ.setdefault(var, str(threads))
@@ -223,7 +226,7 @@ def execute(jobs, *, workers=1, executor="local", scheduler=None, on_done=None):
     elif executor == "local":
         threads = max(1, (os.cpu_count() or 1) // max(1, workers))
         with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"),
-                                 initializer=_worker_init, initargs=(threads,)) as pool:
+                                 initializer=_worker_init, initargs=(threads, os.getpid())) as pool:
             collect({pool.submit(run_job, job): i for i, job in enumerate(jobs)}, as_completed)
     else:
         raise FoldgenError(f"unknown executor {executor!r}; expected 'local' or 'dask'")
