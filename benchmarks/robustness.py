@@ -1,0 +1,77 @@
+"""Robustness matrix of issue #12 (item 4): every case of foldgen.robustness, one table.
+
+    .venv/bin/python benchmarks/robustness.py [--quick] [--cases REGEX] [--wall 90]
+                                              [--max-iterations N] [--out table.md]
+
+Budget rule: a case passes when it converges within 30 s per 20,000 vertices (30 s at or below
+20k, linear above; wall time on this machine, shared), with |λ error| ≤ 10 % (material frame,
+the manifest's figure), |area error| ≤ 3 % (against the rest lengths' area) and 0
+self-intersecting triangle pairs. Each case is capped at --wall seconds of solve (then
+"stalled") and at --max-iterations per stage (default: the recipe's 20,000; then
+"unconverged"). The world-frame λ is reported beside the material one. --quick runs the
+reduced sizes (λ 0.2 on a 1,681-vertex tarp; meshes at λ 0.16) that tests/test_robustness.py
+uses. Prints a markdown table (and writes it to --out) with the machine and load average.
+"""
+from __future__ import annotations
+
+import argparse
+import datetime
+import os
+import platform
+import subprocess
+import sys
+import time
+
+from foldgen import robustness as R
+
+
+def machine_line():
+    try:
+        out = subprocess.run(["lscpu"], capture_output=True, text=True).stdout
+        model = next((l.split(":", 1)[1].strip() for l in out.splitlines()
+                      if l.startswith("Model name")), platform.processor())
+    except OSError:
+        model = platform.processor() or "unknown"
+    load = " ".join(f"{x:.2f}" for x in os.getloadavg())
+    return (f"{model}, {os.cpu_count()} CPUs, load average {load}, python "
+            f"{platform.python_version()}, {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="reduced sizes (the test suite's)")
+    ap.add_argument("--cases", default=None, help="regular expression on case ids")
+    ap.add_argument("--wall", type=float, default=R.DEFAULT_WALL_S,
+                    help="wall-time cap per case, seconds of solve (then 'stalled')")
+    ap.add_argument("--max-iterations", type=int, default=None,
+                    help="solver.max_iterations per stage (default: the recipe's)")
+    ap.add_argument("--list", action="store_true", help="list the case ids and exit")
+    ap.add_argument("--out", default=None, help="also write the table here")
+    args = ap.parse_args(argv)
+    cases = R.select(R.matrix(), args.cases)
+    if args.list:
+        print("\n".join(c.id for c in cases))
+        return 0
+    print(f"# {machine_line()}", flush=True)
+    print(f"# {len(cases)} cases, {'quick' if args.quick else 'full'} sizes, wall cap "
+          f"{args.wall:.0f} s, budget 30 s per 20k vertices", flush=True)
+    results = []
+    start = time.perf_counter()
+    print(R.table([]), flush=True)
+    for case in cases:
+        r = R.run_case(case, quick=args.quick, wall_s=args.wall,
+                       max_iterations=args.max_iterations)
+        results.append(r)
+        print(R.table_row(r), flush=True)
+    passed = sum(r.passed for r in results)
+    footer = (f"\n{passed} of {len(results)} cases pass; "
+              f"{time.perf_counter() - start:.0f} s in all.")
+    print(footer)
+    if args.out:
+        with open(args.out, "w") as fh:
+            fh.write(f"{machine_line()}\n\n{R.table(results)}\n{footer}\n")
+    return 0 if passed == len(results) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,370 @@
+"""The robustness matrix of issue #12 (item 4): cases, a capped in-process runner, the verdict.
+
+Cases are small base recipes (``recipes/robustness/*.toml``) plus ``--set`` overrides:
+
+- ``angle``: the 1 m tarp grown ×1.5 at 0°–90° in 15° steps × pins {left/right, whole
+  boundary} × refinement {off: the grid at λ/8; on: a grid at λ/4 refined by the default
+  remesh to λ/8 where the folds will be};
+- ``factor``: the tarp at 0°, left/right pins, refinement off, grown ×1.2, 1.5, 2, 3, 4;
+- ``field``: ellipse growth (×1.5 along, ×1.2 across) and gradient growth (×1 → ×1.5 across
+  the sheet), left/right pins;
+- ``mesh``: the three meshes of ``../shared/meshes`` (open teapot, Suzanne, the flat
+  gingerbread outline), scaled to about a metre, with painted spot and gradient growth; the
+  teapot and Suzanne as given (foldgen refuses to load both: a bow-tie vertex, an edge on
+  three faces) and as the repaired copies of ``tests/data/robustness/`` (``-fixed``).
+
+:func:`run_case` runs one case in this process with a wall-time cap (a progress callback
+that raises after ``wall_s``; the case is then "stalled") and an iteration cap
+(``solver.max_iterations``, with ``allow_unconverged`` so a solve that runs out returns its
+residual instead of raising), and measures: vertices, iterations, seconds, converged, final
+residual, λ error in the material frame (``foldgen.metrics`` through the pipeline's own
+``_measure``, the manifest's figure) and in the world frame (``foldgen.analysis_world``), area
+error against the rest lengths' area, and self-intersecting triangle pairs.
+
+**Budget rule** (:func:`budget_s`): a case must converge within 30 s per 20,000 vertices
+(30 s at or below 20k, linear above), wall time on the 2-core development machine shared with
+other jobs; plus |λ error| ≤ 10 % (material frame), |area error| ≤ 3 %, 0 self-intersections.
+The world-frame λ is reported, not gated (it is the issue's second figure).
+"""
+from __future__ import annotations
+
+import math
+import re
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+BASE_DIR = ROOT / "recipes" / "robustness"
+MESH_DIR = ROOT.parent / "shared" / "meshes"
+FIXED_MESH_DIR = ROOT / "tests" / "data" / "robustness"
+
+LAMBDA_TOL = 0.10
+AREA_TOL = 0.03
+BUDGET_S_PER_20K = 30.0
+DEFAULT_WALL_S = 90.0
+
+ANGLES = (0, 15, 30, 45, 60, 75, 90)
+PINS = {"lr": '{groups = ["left", "right"]}', "bnd": "{boundary = true}"}
+FACTORS = (1.2, 1.5, 2.0, 3.0, 4.0)
+# The three meshes: file, scale to about a metre, edge length (a mesh file is subdivided 1-to-4
+# until no edge is longer, then refined to λ/8 where it grows), and the gradient's ramp
+# (world start and end after scaling: from no growth to the full factor).
+# teapot: 6.4 units wide, y up → 1.0 × 0.5 × 0.64 m; suzanne: 2.7 units → 1.1 × 0.8 × 0.7 m
+# (its longest edge 0.72 units: 0.08 m after two subdivisions); woody: 400 units tall → 1.0 m.
+MESHES = {
+    "teapot": ("teapot.obj", 0.16, 0.07, ([0.0, 0.0, 0.0], [0.0, 0.5, 0.0])),
+    "suzanne": ("suzanne.obj", 0.4, 0.08, ([-1.55, 0.0, 0.0], [-0.45, 0.0, 0.0])),
+    "woody": ("woody.obj", 0.0025, 0.05, ([0.0, 0.0, 0.0], [0.0, 1.0, 0.0])),
+}
+
+
+def budget_s(vertices: int) -> float:
+    """Wall seconds a case of ``vertices`` vertices may take: 30 s up to 20k, linear above."""
+    return BUDGET_S_PER_20K * max(1.0, vertices / 20000.0)
+
+
+@dataclass(frozen=True)
+class Case:
+    """One robustness case: a base recipe, overrides, and the quick (reduced) overrides."""
+
+    id: str
+    recipe: str
+    overrides: tuple = ()
+    quick: tuple = ()
+    group: str = ""
+
+    def all_overrides(self, quick: bool) -> list:
+        return list(self.overrides) + (list(self.quick) if quick else [])
+
+
+SHEET_QUICK = ("surface.edge_length=0.025", "folds.wavelength=0.2")
+# meshes: λ 0.16 (full) / 0.25 (quick); the remesh refines to λ/8 where they grow
+MESH_QUICK = ("folds.wavelength=0.25",)
+
+
+def _sheet(id_, group, *over):
+    return Case(id_, "sheet", tuple(over), SHEET_QUICK, group)
+
+
+def matrix() -> list:
+    """Every case of the matrix (full sizes; ``quick=True`` in :func:`run_case` reduces)."""
+    cases = []
+    for angle in ANGLES:
+        for pins, select in PINS.items():
+            common = (f"expansion[0].direction={{uv_angle = {angle}}}",
+                      f"constraint[0].select={select}")
+            # refinement off: the grid at λ/8 as given; on: a grid twice as coarse, refined
+            # by the default remesh to λ/8 where the folds will be (a non-subdivision mesh)
+            cases.append(_sheet(f"angle{angle:02d}-{pins}-refoff", "angle", *common,
+                                "remesh.enabled=false"))
+            cases.append(Case(f"angle{angle:02d}-{pins}-refon", "sheet",
+                              common + ("surface.edge_length=0.025", "remesh.enabled=true"),
+                              ("surface.edge_length=0.05", "folds.wavelength=0.2"), "angle"))
+    for s in FACTORS:
+        cases.append(_sheet(f"factor{s:g}", "factor", f"expansion[0].factor={s}",
+                            "remesh.enabled=false"))
+    cases.append(_sheet("ellipse", "field",
+                        'expansion=[{type = "ellipse", factors = [1.5, 1.2], '
+                        "direction = {uv_angle = 0}}]", "remesh.enabled=false"))
+    cases.append(_sheet("gradient", "field",
+                        'expansion[0].magnitude={type = "gradient", start = [0.0, 0.5], '
+                        "end = [1.0, 0.5], from = 0.0, to = 1.0}", "remesh.enabled=false"))
+    for name, spec in MESHES.items():
+        for paint in ("spots", "gradient"):
+            cases.append(_mesh_case(name, spec, paint, MESH_DIR))
+            if name != "woody":
+                cases.append(_mesh_case(name + "-fixed", spec, paint, FIXED_MESH_DIR))
+    return cases
+
+
+def _mesh_case(name, spec, paint, folder):
+    """Spots: free sheet, 6 spots of radius 0.12 m grown ×1.3 isotropically. Gradient: ×1 →
+    ×1.3 along the mesh's ramp, every boundary vertex pinned (free, the sheet just bends)."""
+    file, scale, edge, (start, end) = spec
+    if folder == FIXED_MESH_DIR:
+        file = file.replace(".obj", "-fixed.obj")
+    over = [f"surface.file={(Path(folder) / file).as_posix()}", f"surface.scale={scale}",
+            f"surface.edge_length={edge}", "folds.wavelength=0.16",
+            # the default remesh.normal_angle (20°) refines these coarse artist meshes far
+            # beyond λ/8: Suzanne 1,979 → 65,645 vertices, the teapot 3,242 → 20,616 (quick)
+            "remesh.normal_angle=60"]
+    if paint == "gradient":
+        over.append(f'expansion[0].magnitude={{type = "gradient", start = {start}, '
+                    f'end = {end}, space = "world"}}')
+        over.append('constraint=[{type = "pin", select = {boundary = true}}]')
+    quick = MESH_QUICK + ("remesh.normal_angle=90",) + (
+        (f"surface.edge_length={2 * edge}",) if name.startswith("suzanne") else ())
+    return Case(f"{name}-{paint}", "mesh", tuple(over), quick, "mesh")
+
+
+def select(cases, pattern=None):
+    """Cases whose id matches the regular expression ``pattern`` (search), all without one."""
+    if not pattern:
+        return list(cases)
+    rx = re.compile(pattern)
+    return [c for c in cases if rx.search(c.id)]
+
+
+class _WallTime(Exception):
+    pass
+
+
+@dataclass
+class CaseResult:
+    id: str
+    status: str = "error"                 # converged | unconverged | stalled | error
+    vertices: int = 0
+    iterations: int = 0
+    seconds: float = 0.0
+    solve_seconds: float = 0.0
+    converged: bool = False
+    residual: float | None = None
+    requested_wavelength: float | None = None
+    wavelength: float | None = None           # material frame (manifest)
+    lambda_error: float | None = None
+    wavelength_world: float | None = None      # world frame, spectral peak
+    lambda_error_world: float | None = None
+    crest_world_p10: float | None = None
+    crest_world_p90: float | None = None
+    wavenumber_base: float | None = None       # UV-free estimator, material frame
+    wavenumber_world: float | None = None      # UV-free estimator, world frame
+    area_gain: float | None = None
+    expected_area_gain: float | None = None
+    area_error: float | None = None
+    self_intersections: int | None = None
+    budget_s: float = 0.0
+    message: str = ""
+    failures: list = field(default_factory=list)
+
+    @property
+    def passed(self) -> bool:
+        return not self.failures
+
+
+def _verdict(r: CaseResult) -> list:
+    out = []
+    if r.status != "converged":
+        out.append(r.status + (f" ({r.message})" if r.message else ""))
+        return out
+    if r.seconds > r.budget_s:
+        out.append(f"over budget {r.seconds:.0f}>{r.budget_s:.0f} s")
+    if r.lambda_error is None:
+        out.append("λ not measured")
+    elif abs(r.lambda_error) > LAMBDA_TOL:
+        out.append(f"λ {r.lambda_error:+.0%}")
+    if r.area_error is None or abs(r.area_error) > AREA_TOL:
+        out.append(f"area {r.area_error:+.1%}" if r.area_error is not None else "area n/a")
+    if r.self_intersections:
+        out.append(f"{r.self_intersections} self-int.")
+    return out
+
+
+def run_case(case: Case, *, quick: bool = False, wall_s: float = DEFAULT_WALL_S,
+             max_iterations: int | None = None, measure_world: bool = True) -> CaseResult:
+    """Run ``case`` in this process, capped at ``wall_s`` seconds of solve and
+    ``max_iterations`` FIRE iterations per stage (default: the recipe's); return its figures."""
+    from foldgen.errors import FoldgenError
+    from foldgen.pipeline import produce
+    from foldgen.pipeline.stages import (build_colliders, build_constraints, build_expansion,
+                                         build_surface, forces_of, solver_params)
+    from foldgen.recipe import load_recipe
+    from foldgen.solver.solve import solve
+    from foldgen.surface.topology import mesh_edges
+
+    r = CaseResult(case.id)
+    over = case.all_overrides(quick) + ["solver.allow_unconverged=true"]
+    if max_iterations is not None:
+        over.append(f"solver.max_iterations={int(max_iterations)}")
+    t0 = time.perf_counter()
+    state = {"calls": 0, "residual": None, "stage": None, "last_it": 0, "iters": 0}
+    try:
+        recipe = load_recipe(BASE_DIR / f"{case.recipe}.toml", over)
+        data = recipe.data
+        surface, _ = build_surface(data["surface"])
+        expansion = build_expansion(surface, data)
+        remesh = data.get("remesh") or {}
+        if remesh.get("enabled", True):
+            from foldgen.pipeline.adapt import adapt_surface
+
+            refined, _ = adapt_surface(surface, expansion, remesh)
+            if refined is not surface:
+                surface = refined
+                expansion = build_expansion(surface, data)
+        r.vertices = int(surface.n_vertices)
+        r.budget_s = budget_s(r.vertices)
+        edges, _ = mesh_edges(surface.faces)
+        base_len = np.linalg.norm(surface.vertices[edges[:, 1]] - surface.vertices[edges[:, 0]],
+                                  axis=1)
+        rest = base_len * expansion.edge_growth
+        constraints = build_constraints(surface, data)
+        colliders = build_colliders(data)
+        t_solve = time.perf_counter()
+
+        def progress(stage, iteration, residual):
+            # called every 50 iterations of each relaxation; iteration restarts per call
+            if iteration < state["last_it"] or stage != state["stage"]:
+                state["iters"] += state["last_it"]
+            state.update(stage=stage, last_it=iteration, residual=float(residual))
+            if time.perf_counter() - t_solve > wall_s:
+                raise _WallTime()
+
+        res = solve(surface.vertices, surface.faces, rest,
+                    vertex_direction=expansion.vertex_direction,
+                    vertex_wavelength=expansion.vertex_wavelength,
+                    vertex_regularity=expansion.vertex_regularity,
+                    vertex_side=expansion.vertex_side,
+                    vertex_anisotropy=expansion.vertex_anisotropy,
+                    params=solver_params(data), constraints=constraints, colliders=colliders,
+                    forces=forces_of(data), seed=int(data.get("seed", 0)), progress=progress)
+        r.solve_seconds = time.perf_counter() - t_solve
+        r.seconds = time.perf_counter() - t0
+        r.iterations = int(res.iterations)
+        r.residual = float(res.residual)
+        r.converged = bool(res.converged)
+        r.status = "converged" if r.converged else "unconverged"
+        folded = res.vertex_position
+        lam = float(np.median(expansion.vertex_wavelength))
+        r.requested_wavelength = lam
+        direction = produce._mean_direction(expansion.vertex_direction,
+                                            expansion.vertex_anisotropy)
+        m = produce._measure(surface, folded, direction, lam, rest, expansion)
+        r.wavelength = m.get("wavelength")
+        if r.wavelength is not None:
+            r.lambda_error = r.wavelength / lam - 1.0
+        r.area_gain = m.get("area_gain")
+        r.expected_area_gain = m.get("expected_area_gain")
+        if r.area_gain is not None and r.expected_area_gain:
+            r.area_error = r.area_gain / r.expected_area_gain - 1.0
+        r.self_intersections = m.get("self_intersections")
+        if m.get("metrics_error"):
+            r.message = "metrics: " + str(m["metrics_error"])[:80]
+        if measure_world:
+            _measure_world(r, surface, folded, direction, lam, constraints)
+    except _WallTime:
+        r.seconds = time.perf_counter() - t0
+        r.status = "stalled"
+        r.iterations = state["iters"] + state["last_it"]
+        r.residual = state["residual"]
+        r.message = f"wall cap {wall_s:.0f} s"
+    except (FoldgenError, ValueError) as exc:
+        r.seconds = time.perf_counter() - t0
+        r.status = "error"
+        r.message = f"{type(exc).__name__}: {_short(exc)}"
+    r.failures = _verdict(r)
+    return r
+
+
+def _measure_world(r, surface, folded, direction, lam, constraints):
+    from foldgen import analysis_world as aw
+    from foldgen.errors import FoldgenError
+
+    planar = produce_is_planar(surface.vertices)
+    free = None if constraints is None else ~np.asarray(constraints.fixed_mask, bool)
+    try:
+        if planar:
+            w = aw.world_wavelength(surface.vertices, surface.faces, folded, direction)
+            r.wavelength_world = w["wavelength"]
+            if r.wavelength_world is not None:
+                r.lambda_error_world = r.wavelength_world / lam - 1.0
+            r.crest_world_p10, r.crest_world_p90 = w["crest_p10"], w["crest_p90"]
+        r.wavenumber_base = aw.wavenumber_wavelength(surface.vertices, surface.faces, folded,
+                                                     frame="base", free_mask=free)
+        r.wavenumber_world = aw.wavenumber_wavelength(surface.vertices, surface.faces, folded,
+                                                      frame="world", wavelength=lam,
+                                                      free_mask=free)
+        if not planar and surface.corner_uv is None:
+            # a curved base without UVs has no height field: the UV-free estimator gives
+            # both frames' figures (it reads ~5 % short at 8 edges per λ on a sinusoid)
+            if r.wavenumber_world is not None:
+                r.wavelength_world = r.wavenumber_world
+                r.lambda_error_world = r.wavenumber_world / lam - 1.0
+            if r.wavelength is None and r.wavenumber_base is not None:
+                r.wavelength = r.wavenumber_base
+                r.lambda_error = r.wavenumber_base / lam - 1.0
+                r.message = "λ by the k̄ estimator (no UVs)"
+    except (FoldgenError, ValueError) as exc:
+        r.message = (r.message + "; " if r.message else "") + f"world λ: {_short(exc)}"
+
+
+def produce_is_planar(vertices):
+    from foldgen.pipeline.produce import _is_planar
+
+    return _is_planar(vertices)
+
+
+def _short(exc, n=110):
+    # a RecipeError names the recipe on its first line and the problem on the next ones
+    lines = [l.strip() for l in str(exc).splitlines() if l.strip()]
+    text = " ".join(lines[1:] if len(lines) > 1 else lines)
+    return text if len(text) <= n else text[: n - 1] + "…"
+
+
+# --------------------------------------------------------------------------- table
+COLUMNS = ("case", "vertices", "budget s", "iterations", "seconds", "status", "residual",
+           "λ asked", "λ mat. err", "λ world err", "world crests p10–p90", "λ k̄ mat./world",
+           "area err", "self-int.", "verdict")
+
+
+def _f(x, fmt):
+    return "—" if x is None or (isinstance(x, float) and not math.isfinite(x)) else format(x, fmt)
+
+
+def table_row(r: CaseResult) -> str:
+    crests = ("—" if r.crest_world_p10 is None
+              else f"{r.crest_world_p10:.3f}–{r.crest_world_p90:.3f}")
+    kbar = f"{_f(r.wavenumber_base, '.3f')} / {_f(r.wavenumber_world, '.3f')}"
+    cells = [r.id, f"{r.vertices:,}", f"{r.budget_s:.0f}", f"{r.iterations:,}",
+             f"{r.seconds:.1f}", r.status, _f(r.residual, ".2g"),
+             _f(r.requested_wavelength, ".3f"), _f(r.lambda_error, "+.1%"),
+             _f(r.lambda_error_world, "+.1%"), crests, kbar, _f(r.area_error, "+.1%"),
+             _f(r.self_intersections, "d"),
+             "pass" if r.passed else "FAIL: " + "; ".join(r.failures)]
+    return "| " + " | ".join(c.replace("|", "/") for c in cells) + " |"
+
+
+def table(results) -> str:
+    head = "| " + " | ".join(COLUMNS) + " |\n|" + "---|" * len(COLUMNS) + "\n"
+    return head + "\n".join(table_row(r) for r in results)
