@@ -71,10 +71,13 @@ def run_recipe(recipe, out_root: Path, *, force: bool = False, progress: bool = 
 
 
 def write_review(recipe_root: Path):
-    """(Re)write the review page of every finished variant under ``recipe_root``."""
+    """(Re)write the review page of every finished variant under ``recipe_root``, and its
+    ``variants.usda`` where variants wrote ``lod.usda`` (foldgen.bake.usd.write_batch_usd)."""
+    from foldgen.bake.usd import write_batch_usd
     from foldgen.render.review import write_review_page
 
     if Path(recipe_root).is_dir():
+        write_batch_usd(recipe_root)
         page = write_review_page(recipe_root)
         log.info("review page: %s", page)
         return page
@@ -91,6 +94,7 @@ def run_variant(variant, out_root: Path, *, force: bool = False, progress: bool 
 
     recipe = variant.recipe
     folder = variant_folder(variant, out_root)
+    _remove_dead_temporaries(folder.parent)
     if (folder / outputs.MANIFEST).exists() and not force:
         log.info("%s/%s: already done (use --force to re-run)", recipe.name, variant.id)
         manifest = json.loads((folder / outputs.MANIFEST).read_text())
@@ -99,9 +103,6 @@ def run_variant(variant, out_root: Path, *, force: bool = False, progress: bool 
     start = time.perf_counter()
     recipe_root = folder.parent
     keys = cache.stage_keys(content_data(recipe))
-    from foldgen.pipeline.maintenance import remove_dead_temporaries
-
-    remove_dead_temporaries(recipe_root)   # killed runs' leftovers, wherever their stage
     records, ran, reused, memory, held = {}, [], [], {}, []
     try:
         for stage in cache.STAGE_ORDER:
@@ -136,6 +137,18 @@ def run_variant(variant, out_root: Path, *, force: bool = False, progress: bool 
         _release(held)     # also when another run had finished the variant
     return VariantResult(recipe.name, variant.id, folder, "done", variant.params,
                          manifest["metrics"], time.perf_counter() - start, ran, reused)
+
+
+def _remove_dead_temporaries(recipe_root: Path) -> None:
+    """Killed runs' leftovers under ``recipe_root``, wherever their stage (never waits; a
+    folder that cannot be changed, e.g. read-only, is left as it is)."""
+    from foldgen.pipeline.maintenance import remove_dead_temporaries
+
+    if Path(recipe_root).is_dir():
+        try:
+            remove_dead_temporaries(recipe_root)
+        except OSError as exc:
+            log.debug("%s: leftovers of earlier runs not removed: %s", recipe_root, exc)
 
 
 def _release(held: list) -> None:
