@@ -170,7 +170,7 @@ def _cmd_batch(args) -> int:
         bar.update(1)
         line = f"{rec['recipe']}/{rec['variant_id']}: {rec['status']} ({rec['seconds']:.1f} s)"
         if rec["status"] == "failed":
-            line += f": {rec.get('error')} (log: {rec['log']})"
+            line += f": {rec.get('error')}" + (f" (log: {rec['log']})" if rec.get("log") else "")
         bar.write(line, file=sys.stderr)
 
     records = execute(jobs, workers=args.jobs, executor=args.executor,

@@ -69,7 +69,7 @@ def summary_table(records: list[dict]) -> str:
     failed = [r for r in records if r["status"] == "failed"]
     for rec in failed:
         lines.append(f"FAILED {rec['recipe']}/{rec['variant_id']}: {rec.get('error')} "
-                     f"(log: {rec.get('log')})")
+                     + (f"(log: {rec.get('log')})" if rec.get("log") else ""))
     counts = {}
     for rec in records:
         counts[rec["status"]] = counts.get(rec["status"], 0) + 1

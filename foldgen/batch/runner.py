@@ -88,8 +88,10 @@ class _JobLog(logging.StreamHandler):
         super().__init__(os.fdopen(fd, "w", encoding="utf-8"))
         self.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(message)s"))
 
+    failed = False
+
     def handleError(self, record):           # noqa: N802 (logging's name)
-        pass
+        self.failed = True
 
     def close(self):
         try:
@@ -111,6 +113,7 @@ def run_job(job: Job) -> dict:
     record = {"recipe": job.recipe_name, "variant_id": job.variant_id, "params": job.params,
               "log": str(job.log_path), "pid": os.getpid()}
     handler = None
+    made_folder = not job.log_path.parent.exists()
 
     def open_log():
         nonlocal handler
@@ -150,7 +153,21 @@ def run_job(job: Job) -> dict:
         if handler is not None:
             root.removeHandler(handler)
             handler.close()
+            if handler.failed:
+                _drop_unwritten_log(job.log_path, made_folder, record)
     return record
+
+
+def _drop_unwritten_log(path: Path, made_folder: bool, record: dict) -> None:
+    """A log the disk refused (full, read-only) is not left behind empty."""
+    try:
+        if path.stat().st_size == 0:
+            path.unlink()
+            record["log"] = None
+            if made_folder:
+                path.parent.rmdir()
+    except OSError:
+        pass
 
 
 def _log_failure(handler, open_log, text: str) -> None:
