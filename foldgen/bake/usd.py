@@ -168,3 +168,33 @@ def write_variants_usd(path, variants):
     prim.SetCustomDataByKey("foldgen:variant_names", {k: str(v) for k, v in names.items()})
     stage.GetRootLayer().Save()
     return path
+
+
+def write_batch_usd(recipe_root):
+    """``<recipe_root>/variants.usda`` over every variant folder that has a ``lod.usda``.
+
+    Variant names are the folder names (the variant ids); each variant's parameters go into its
+    ``customData`` as ``foldgen:variant_params``. Returns the path, or None where no variant
+    wrote USD (then usd-core is not needed).
+    """
+    import json
+
+    root = Path(recipe_root)
+    found = sorted(p for p in root.glob("*/lod.usda") if not p.parent.name.startswith("."))
+    if not found:
+        return None
+    out = write_variants_usd(root / "variants.usda", {p.parent.name: p for p in found})
+    from pxr import Usd
+
+    stage = Usd.Stage.Open(str(out))
+    prim = stage.GetPrimAtPath("/foldgen")
+    params = {}
+    for p in found:
+        try:
+            params[p.parent.name] = json.dumps(json.loads((p.parent / "manifest.json").read_text())
+                                               .get("variant_params", {}), sort_keys=True)
+        except (OSError, ValueError):
+            params[p.parent.name] = "{}"
+    prim.SetCustomDataByKey("foldgen:variant_params", params)
+    stage.GetRootLayer().Save()
+    return out
