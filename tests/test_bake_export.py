@@ -267,3 +267,59 @@ def test_usd_stage_has_axes_units_mesh_material_and_folded_prim(tmp_path):
     tex = UsdShade.Shader(normal_src.GetPrim())
     assert tex.GetInput("sourceColorSpace").Get() == "raw"
     assert (tmp_path / tex.GetInput("file").Get().path).resolve() == Path(res.paths["normal_png"]).resolve()
+
+
+def test_closest_point_distances_to_a_triangle():
+    from foldgen.bake.fidelity import closest_point_distances
+
+    v = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0]])
+    f = np.array([[0, 1, 2]])
+    pts = np.array([[0.2, 0.2, 0.5], [2, 0, 0], [-1, -1, 0], [0.6, 0.6, 0], [0.5, -0.3, 0.4]])
+    want = [0.5, 1.0, np.sqrt(2), 0.2 / np.sqrt(2), 0.5]
+    np.testing.assert_allclose(closest_point_distances(pts, v, f), want, atol=1e-12)
+
+
+def test_vector_maps_follow_the_material_not_the_normal(tmp_path):
+    """A flat sheet whose cloth slid sideways: no height anywhere (the scalar map is 0), but the
+    material moved by up to 2 cm along x; the vector maps carry that shift."""
+    from foldgen.bake.fidelity import _displaced_soup
+
+    _, base, faces, corner_uv = folded_sheet(40)
+    base = base.copy()
+    base[:, 2] = 0.0
+    shift = 0.02 * np.sin(2 * np.pi * base[:, 1])
+    folded = base + np.column_stack([shift, 0 * shift, 0 * shift])
+    res = bake(folded, faces, base_vertices=base, base_corner_uv=corner_uv, lod="base", resolution=256,
+               padding=4, out_dir=tmp_path, formats=("glb",))
+    assert "material correspondence" in res.settings["vector_displacement"]["target"]
+    assert np.abs(read_exr(res.paths["displacement_exr"])["Y"]).max() < 1e-6
+    for kind in ("vector_object", "vector"):
+        moved, _ = _displaced_soup(res, kind, 2)
+        from foldgen.bake.fidelity import barycentric_grid
+
+        bary, _ = barycentric_grid(2)
+        f = res.split_faces
+        b = np.tile(bary, (len(f), 1))
+        face = np.repeat(np.arange(len(f)), len(bary))
+        expected = np.einsum("pk,pkj->pj", b, folded[res.split_vertex_index][f[face]])
+        err = np.linalg.norm(moved - expected, axis=1)
+        assert np.percentile(err, 95) < 0.05 * 0.02, (kind, np.percentile(err, 95))
+    # the ray-only map (no rest surface given) cannot see the slide
+    plain = bake(folded, faces, lod="base", base_vertices=folded, base_corner_uv=corner_uv, resolution=256,
+                 padding=4, out_dir=tmp_path / "plain", formats=("glb",))
+    assert np.abs(read_exr(plain.paths["vector_displacement_object_exr"])["R"]).max() < 1e-3
+
+
+def test_vector_displacement_measured_against_the_folded_surface(tmp_path):
+    from foldgen.bake.fidelity import surface_fidelity
+
+    folded, base, faces, _ = folded_sheet(70)
+    res = bake(folded, faces, base_vertices=base, lod_faces=500, resolution=256, padding=2, out_dir=tmp_path,
+               formats=("glb",))
+    assert "material correspondence" in res.settings["vector_displacement"]["target"]
+    fig = {k: surface_fidelity(res, folded, faces, kind=k, level=3, samples=8000)
+           for k in ("none", "scalar", "vector", "vector_object")}
+    assert fig["scalar"]["rms"] < 0.5 * fig["none"]["rms"], fig
+    for k in ("vector", "vector_object"):
+        assert fig[k]["rms"] < 1.1 * fig["scalar"]["rms"], (k, fig)
+        assert fig[k]["hausdorff"] <= fig["none"]["hausdorff"], (k, fig)

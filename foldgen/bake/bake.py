@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from foldgen.bake import cast as _cast
+from foldgen.bake import correspondence as _corr
 from foldgen.bake.exr import encode_png, write_exr, write_png
 from foldgen.bake.export import UP_AXES, axes_manifest, write_glb, write_mtl, write_obj, write_ply
 from foldgen.bake.lod import check_mesh, simplify
@@ -242,6 +243,11 @@ def bake(folded_vertices, faces, *, base_vertices=None, base_faces=None, base_co
         paths["folded_obj"] = write_obj(out / "folded.obj", hi_v, hi_f, normals=hi_n, up=obj_up_axis)
     t_geometry = time.perf_counter() - t
 
+    # Material correspondence for the vector maps needs the rest surface on the folded one's faces.
+    rest = None
+    if base_vertices is not None and np.shape(base_vertices) == hi_v.shape and (
+            base_faces is None or np.array_equal(np.asarray(base_faces), hi_f)):
+        rest = np.asarray(base_vertices, dtype=np.float64)
     if lod == "base":
         if base_vertices is None:
             raise RecipeError("bake.lod = \"base\" needs the base surface (base_vertices); none was given")
@@ -255,7 +261,7 @@ def bake(folded_vertices, faces, *, base_vertices=None, base_faces=None, base_co
     for prefix, count, given in jobs:
         res = _bake_one(hi_v, hi_f, hi_n, caster_hi, diagonal, out, prefix, count, given, base_corner_uv,
                         int(resolution), int(padding), max_distance, fixed_mask, "glb" in formats,
-                        glb_normal_bits, dict(timings), options)
+                        glb_normal_bits, dict(timings), options, rest)
         results.append(res)
     main = results[0]
     main.others = results[1:]
@@ -360,7 +366,7 @@ def winding_disagreements(positions, normals, faces):
 
 
 def _bake_one(hi_v, hi_f, hi_n, caster_hi, diagonal, out, prefix, count, given, base_corner_uv,
-              resolution, padding, max_distance, fixed_mask, want_glb, glb_bits, timings, options):
+              resolution, padding, max_distance, fixed_mask, want_glb, glb_bits, timings, options, rest=None):
     t = time.perf_counter()
     if given is None:
         lod_mesh = simplify(hi_v, hi_f, count, fixed_mask=fixed_mask)
@@ -395,8 +401,20 @@ def _bake_one(hi_v, hi_f, hi_n, caster_hi, diagonal, out, prefix, count, given, 
         distance = float(max_distance)
     timings["distance"] = time.perf_counter() - t
 
-    maps, part = bake_maps(raster, pos, nrm, tan, split_f, caster_hi, hi_f, hi_n, distance, padding)
+    t = time.perf_counter()
+    targets, vd_source = None, "ray hit along the LOD normal"
+    if given is not None and rest is not None and len(lod_f) == len(hi_f) and np.array_equal(lod_f, hi_f):
+        targets = _corr.base_targets(split_f, np.arange(len(lod_f)), hi_v, hi_f)
+        vd_source = "material correspondence (the LOD is the rest surface)"
+    elif given is None and rest is not None:
+        targets = _corr.simplified_targets(pos, nrm, split_f, caster_hi, hi_v, hi_f, rest, distance,
+                                           (caster_hi.variant,))
+        vd_source = "material correspondence (through the rest surface)"
+    timings["correspondence"] = time.perf_counter() - t
+    maps, part = bake_maps(raster, pos, nrm, tan, split_f, caster_hi, hi_f, hi_n, distance, padding,
+                           targets=targets)
     timings.update(part)
+    options = {**options, "vd_source": vd_source}
 
     t = time.perf_counter()
     settings = _settings(options, distance)
@@ -430,93 +448,11 @@ def _settings(options, distance):
                        "space), Mudbox/ZBrush 'Y-up' tangent maps; T, N unit, B = w * cross(N, T)",
             "object": "R, G, B = offset along foldgen's (x, y, z) = Blender's object axes",
             "midlevel": 0.0, "scale": 1.0, "units": "metres",
+            "target": options.get("vd_source", "ray hit along the LOD normal"),
         },
         "alpha": "EXR channel A = chart coverage (1 inside a UV chart, 0 in gutters): a mask, not "
                  "premultiplied alpha; colour channels are not multiplied by it",
     }
-
-
-def _settings(options, distance):
-    """The manifest's statement of axes, normal-map conventions and the displacement decode."""
-    png_scale = float(2.0 * distance)
-    return {
-        "axes": axes_manifest(options["obj_up"]),
-        "normal_map": {
-            "space": "tangent, MikkTSpace (glTF TANGENT, w = bitangent sign)",
-            "files": {"maps/normal.png": "OpenGL (+Y green up)", "maps/normal.exr": "OpenGL (+Y green up)",
-                      **({"maps/normal_directx.png": "DirectX (green flipped: G' = 1 - G)"}
-                         if options["directx"] else {})},
-            "encoding": "PNG: (n + 1) / 2, linear (cICP transfer 8, gAMA 1.0); EXR: n in [-1, 1]",
-        },
-        "displacement": {
-            "direction": "LOD unit vertex normal (interpolated, normalised); metres = (value - midlevel) * scale",
-            "exr": {"midlevel": EXR_MIDLEVEL, "scale": EXR_SCALE, "units": "metres"},
-            "png": {"midlevel": PNG_MIDLEVEL, "scale": png_scale, "units": "metres", "bits": 16},
-        },
-        "vector_displacement": {
-            "tangent": "R, G, B = offset along (T, N, B): Blender's Vector Displacement node (tangent "
-                       "space), Mudbox/ZBrush 'Y-up' tangent maps; T, N unit, B = w * cross(N, T)",
-            "object": "R, G, B = offset along foldgen's (x, y, z) = Blender's object axes",
-            "midlevel": 0.0, "scale": 1.0, "units": "metres",
-        },
-        "alpha": "EXR channel A = chart coverage (1 inside a UV chart, 0 in gutters): a mask, not "
-                 "premultiplied alpha; colour channels are not multiplied by it",
-    }
-
-
-def _write_maps(out, prefix, maps, lod_v, lod_f, lod_n, atlas, pos, nrm, tan, want_glb, glb_bits):
-    from concurrent.futures import ThreadPoolExecutor
-
-    maps_dir = out / "maps" / prefix if prefix else out / "maps"
-    maps_dir.mkdir(parents=True, exist_ok=True)
-    stem = prefix or "lod"
-    common = {"foldgen_space": "tangent (MikkTSpace, +Y up / OpenGL, bitangent = w cross(N, T))",
-              "foldgen_uv_origin": "bottom-left (OpenGL); file row 0 is v = 1"}
-    n = maps.normal
-    vd = maps.vector_displacement
-    encoded = 0.5 * (n + np.float32(1.0))
-    rel_png = (maps_dir / "normal.png").relative_to(out)
-
-    def glb():
-        png = encode_png(encoded, bits=glb_bits)
-        return write_glb(out / f"{stem}.glb", pos, nrm, tan, atlas.uv, atlas.faces, png, name=stem)
-
-    def obj():
-        write_mtl(out / f"{stem}.mtl", "folded", str(rel_png))
-        return write_obj(out / f"{stem}.obj", pos, atlas.faces, uv=atlas.uv, normals=nrm,
-                         mtl_name=f"{stem}.mtl", material="folded")
-
-    jobs = {
-        "normal_exr": lambda: write_exr(
-            maps_dir / "normal.exr", {"R": n[..., 0], "G": n[..., 1], "B": n[..., 2], "A": maps.coverage},
-            {**common, "foldgen_map": "normal: unit tangent-space vector, components in [-1, 1]; A = chart coverage"}),
-        "displacement_exr": lambda: write_exr(
-            maps_dir / "displacement.exr", {"Y": maps.displacement, "A": maps.coverage},
-            {**common, "foldgen_map": "displacement: signed distance along the LOD normal", "foldgen_units": "metres"}),
-        "vector_displacement_exr": lambda: write_exr(
-            maps_dir / "vector_displacement.exr", {"R": vd[..., 0], "G": vd[..., 1], "B": vd[..., 2]},
-            {**common, "foldgen_map": "vector displacement: x T + y B + z N", "foldgen_units": "metres"}),
-        "normal_png": lambda: write_png(maps_dir / "normal.png", encoded, bits=16),
-        "lod_obj": obj,
-    }
-    if want_glb:
-        jobs["lod_glb"] = glb
-    # zlib and the EXR encoder release the GIL: two writers overlap on two cores.
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        futures = {k: pool.submit(job) for k, job in jobs.items()}
-        for future in futures.values():
-            future.result()
-    paths = {
-        "normal_exr": maps_dir / "normal.exr",
-        "displacement_exr": maps_dir / "displacement.exr",
-        "vector_displacement_exr": maps_dir / "vector_displacement.exr",
-        "normal_png": maps_dir / "normal.png",
-        "lod_obj": out / f"{stem}.obj",
-        "lod_mtl": out / f"{stem}.mtl",
-    }
-    if want_glb:
-        paths["lod_glb"] = out / f"{stem}.glb"
-    return paths
 
 
 def _write_maps(out, prefix, maps, pos, nrm, tan, split_f, split_uv, want_glb, glb_bits, options, settings):

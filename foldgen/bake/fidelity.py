@@ -225,3 +225,107 @@ def normal_fidelity(result, hi_vertices, hi_faces, *, samples=200_000, seed=0, s
             "max_deg": float(err.max()), "viewer_median_deg": float(np.median(err_viewer)),
             "viewer_p95_deg": float(np.percentile(err_viewer, 95)),
             "frame_gap_p95_deg": float(np.percentile(gap, 95)), "miss": float(1 - ok.mean())}
+
+
+def closest_point_distances(points, vertices, faces, candidates=16):
+    """Distance from each point to a triangle mesh: exact among the ``candidates`` triangles whose
+    centroids are nearest (Ericson's closest point on a triangle, vectorised)."""
+    from scipy.spatial import cKDTree
+
+    p = np.asarray(points, dtype=np.float64)
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    k = min(candidates, len(f))
+    _, near = cKDTree(v[f].mean(axis=1)).query(p, k=k)
+    near = near.reshape(len(p), k)
+    a, b, c = (v[f[near, i]] for i in range(3))
+    q = p[:, None, :]
+    ab, ac, ap = b - a, c - a, q - a
+    dot = lambda x, y: np.einsum("pkj,pkj->pk", x, y)  # noqa: E731
+    d1, d2 = dot(ab, ap), dot(ac, ap)
+    bp = q - b
+    d3, d4 = dot(ab, bp), dot(ac, bp)
+    cp = q - c
+    d5, d6 = dot(ab, cp), dot(ac, cp)
+    va = d3 * d6 - d5 * d4
+    vb = d5 * d2 - d1 * d6
+    vc = d1 * d4 - d3 * d2
+    denom = np.where(va + vb + vc == 0, 1e-300, va + vb + vc)
+    v_ = vb / denom
+    w_ = vc / denom
+    out = a + ab * v_[..., None] + ac * w_[..., None]                      # inside the face
+    t = np.clip(d1 / np.where(d1 - d3 == 0, 1e-300, d1 - d3), 0, 1)
+    edge_ab = (vc <= 0) & (d1 >= 0) & (d3 <= 0)
+    out = np.where(edge_ab[..., None], a + t[..., None] * ab, out)
+    t = np.clip(d2 / np.where(d2 - d6 == 0, 1e-300, d2 - d6), 0, 1)
+    edge_ac = (vb <= 0) & (d2 >= 0) & (d6 <= 0)
+    out = np.where(edge_ac[..., None], a + t[..., None] * ac, out)
+    t = np.clip((d4 - d3) / np.where((d4 - d3) + (d5 - d6) == 0, 1e-300, (d4 - d3) + (d5 - d6)), 0, 1)
+    edge_bc = (va <= 0) & ((d4 - d3) >= 0) & ((d5 - d6) >= 0)
+    out = np.where(edge_bc[..., None], b + t[..., None] * (c - b), out)
+    out = np.where(((d1 <= 0) & (d2 <= 0))[..., None], a, out)
+    out = np.where(((d3 >= 0) & (d4 <= d3))[..., None], b, out)
+    out = np.where(((d6 >= 0) & (d5 <= d6))[..., None], c, out)
+    return np.linalg.norm(out - q, axis=2).min(axis=1)
+
+
+def surface_fidelity(result, hi_vertices, hi_faces, *, kind="scalar", level=4, samples=60_000, seed=0):
+    """Symmetric closest-point distances between the displaced LOD and the high-res surface.
+
+    The LOD's triangles are split into ``level``² each and displaced by the map (as in
+    :func:`displacement_fidelity`); then, for a random sample of points of each surface, the
+    distance to the other surface (closest point, not along a ray). Returns ``rms_to_hi``,
+    ``rms_from_hi``, ``rms`` (of both samples together), ``hausdorff`` (the largest sampled
+    distance either way), in metres, and ``diagonal``.
+    """
+    hi_v = np.asarray(hi_vertices, dtype=np.float64)
+    hi_f = np.asarray(hi_faces, dtype=np.int64)
+    moved, soup = _displaced_soup(result, kind, level)
+    rng = np.random.default_rng(seed)
+    pick = rng.choice(len(moved), min(samples, len(moved)), replace=False)
+    to_hi = closest_point_distances(moved[pick], hi_v, hi_f)
+    hi_pts = _surface_samples(hi_v, hi_f, samples, rng)
+    from_hi = closest_point_distances(hi_pts, moved, soup)
+    both = np.concatenate([to_hi, from_hi])
+    diag = float(np.linalg.norm(hi_v.max(0) - hi_v.min(0)))
+    return {"rms_to_hi": float(np.sqrt(np.mean(to_hi ** 2))), "rms_from_hi": float(np.sqrt(np.mean(from_hi ** 2))),
+            "rms": float(np.sqrt(np.mean(both ** 2))), "hausdorff": float(both.max()), "diagonal": diag}
+
+
+def _surface_samples(v, f, count, rng):
+    face = rng.integers(0, len(f), count)
+    r = rng.random((count, 2))
+    flip = r.sum(axis=1) > 1
+    r[flip] = 1 - r[flip]
+    b = np.column_stack([1 - r.sum(axis=1), r])
+    return np.einsum("pk,pkj->pj", b, v[f[face]])
+
+
+def _displaced_soup(result, kind, level):
+    """Points of the LOD split ``level``² per triangle and displaced by map ``kind``; and the soup's
+    triangles over them."""
+    bary, tris = barycentric_grid(level)
+    faces = result.split_faces
+    pos = result.lod_vertices[result.split_vertex_index]
+    nrm = result.split_normals if result.split_normals is not None else result.lod_normals[result.split_vertex_index]
+    q = len(bary)
+    face = np.repeat(np.arange(len(faces)), q)
+    b = np.tile(bary, (len(faces), 1))
+    p = np.einsum("pk,pkj->pj", b, pos[faces[face]])
+    uv = np.einsum("pk,pkj->pj", b, result.split_uv[faces[face]])
+    vT, vB, vN = pixel_frames(nrm, result.split_tangents, faces, face, b)
+    n = vN / np.linalg.norm(vN, axis=1, keepdims=True)
+    if kind == "scalar":
+        moved = p + sample_texture(load_texture(result.paths["displacement_exr"]), uv, "r", wrap="clamp")[:, None] * n
+    elif kind == "vector":
+        c = _sample(load_texture(result.paths["vector_displacement_exr"]), uv, ("r", "g", "b"))
+        bn = vB / np.maximum(np.linalg.norm(vB, axis=1, keepdims=True), 1e-300)
+        moved = p + c[:, :1] * vT + c[:, 1:2] * n + c[:, 2:3] * bn
+    elif kind == "vector_object":
+        moved = p + _sample(load_texture(result.paths["vector_displacement_object_exr"]), uv, ("r", "g", "b"))
+    elif kind == "none":
+        moved = p
+    else:
+        raise ValueError(f"kind must be 'scalar', 'vector', 'vector_object' or 'none'; got {kind!r}")
+    soup = (np.arange(len(faces))[:, None, None] * q + tris[None]).reshape(-1, 3)
+    return moved, soup

@@ -203,7 +203,12 @@ def bake_maps(raster, split_positions, split_normals, split_tangents, split_face
                                 np.ascontiguousarray(split_faces, dtype=np.int64))
 
     t0 = time.perf_counter()
-    hits = caster_hi.nearest_both_ways(p, n, max_distance)
+    # A ray that starts exactly on a triangle is not reported as hitting it (Mitsuba's
+    # self-intersection epsilon): where the LOD coincides with the high-res surface (a flat
+    # region, lod="base" on an unmoved patch) every texel would miss. Start a hair off, along n.
+    delta = 2e-6 * max(float(np.abs(p).max()) if len(p) else 0.0, float(max_distance))
+    hits = caster_hi.nearest_both_ways(p + delta * n, n, max_distance + delta)
+    hits = type(hits)(np.where(np.isnan(hits.t), hits.t, hits.t + delta), hits.face, hits.bary)
     t1 = time.perf_counter()
     ok = hits.hit
     stack = np.zeros((h, w, 10), dtype=np.float32)
