@@ -324,8 +324,7 @@ def build_recipe(tree: dict, *, path: Path, display: str, sources: tuple[Path, .
     axes: list = []
     if isinstance(tree.get("variants"), dict) and tree["variants"]:
         lines += _identity_key_lines(tree["variants"])
-        axes, variant_lines = variant_axes(
-            {k: v for k, v in tree["variants"].items() if not _is_identity_key(k)}, tree)
+        axes, variant_lines = variant_axes(_without_identity_keys(tree["variants"]), tree)
         lines += variant_lines
         if axes and not variant_lines:
             # Counted, never expanded: 10^6 variants must not be built to be refused.
@@ -373,6 +372,18 @@ def _identity_keys() -> tuple[str, ...]:
 
 def _is_identity_key(key: str) -> bool:
     return key != "zip" and key.split(".")[0].split("[")[0].strip('"') in _identity_keys()
+
+
+def _without_identity_keys(table: dict) -> dict:
+    """[variants] less the keys refused by :func:`_identity_key_lines` (zip groups too, so the
+    refusal is the one message about them)."""
+    result = {k: v for k, v in table.items() if not _is_identity_key(k)}
+    zips = table.get("zip")
+    if isinstance(zips, list) and zips:
+        result["zip"] = [[k for k in g if not (isinstance(k, str) and _is_identity_key(k))]
+                         if isinstance(g, list) else g for g in zips]
+        result["zip"] = [g for g in result["zip"] if g != []]
+    return result
 
 
 def _identity_key_lines(table: dict) -> list[str]:
