@@ -47,6 +47,15 @@ SCENE_KEY = "render.scene"
 _PREVIEW_SAMPLES = 384 * 384 * 16 + 512 * 512 * 16
 _COMPARE_PIXELS = 384 * 384
 
+# Largest effective expansion factor 1 + w·(s − 1) (above it edge growth overflows, and such a
+# factor is a unit mistake anyway).
+MAX_FACTOR = 100.0
+# Smallest primitive dimension (below it the primitives' vertices weld into duplicates).
+MIN_DIMENSION = 1e-6
+# Mesh colliders' distance grid (foldgen.solver.mesh_collider): spacing diagonal / 100, padded
+# by margin + 4 spacings, at most this many cells.
+COLLIDER_MAX_CELLS = 4_000_000
+
 _MESH_CACHE: dict = {}
 _IMAGE_CACHE: dict = {}
 _SCENE_CACHE: dict = {}
@@ -194,6 +203,126 @@ def mesh_header_counts(path: Path) -> tuple[int | None, int | None]:
     return None, None
 
 
+_PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2",
+              "int16": "i2", "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4",
+              "uint": "u4", "uint32": "u4", "float": "f4", "float32": "f4", "double": "f8",
+              "float64": "f8"}
+
+
+def _read_obj(path: Path):
+    import numpy as np
+
+    verts, faces = [], []
+    with open(path, "rb") as handle:
+        for line in handle:
+            if line.startswith(b"v "):
+                verts.append([float(t) for t in line.split()[1:4]])
+            elif line.startswith(b"f "):
+                ids = [int(t.split(b"/")[0]) for t in line.split()[1:]]
+                ids = [i - 1 if i > 0 else len(verts) + i for i in ids]
+                faces.extend([ids[0], ids[k], ids[k + 1]] for k in range(1, len(ids) - 1))
+    return np.asarray(verts, float).reshape(-1, 3), np.asarray(faces, np.int64).reshape(-1, 3)
+
+
+def _read_ply(path: Path):
+    """Vertices and triangles of a PLY whose header is simple enough (None otherwise)."""
+    import numpy as np
+
+    blob = path.read_bytes()
+    end = blob.find(b"end_header")
+    if end < 0:
+        return None
+    body = blob[blob.index(b"\n", end) + 1:]
+    fmt, elements = None, []
+    for line in blob[:end].decode("ascii", "replace").splitlines():
+        parts = line.split()
+        if parts[:1] == ["format"]:
+            fmt = parts[1]
+        elif parts[:1] == ["element"]:
+            elements.append([parts[1], int(parts[2]), []])
+        elif parts[:1] == ["property"] and elements:
+            elements[-1][2].append(parts[1:])
+    if [e[0] for e in elements][:2] != ["vertex", "face"]:
+        return None
+    (_, nv, vprops), (_, nf, fprops) = elements[:2]
+    names = [p[-1] for p in vprops]
+    if fmt == "ascii":
+        rows = body.decode("ascii").split("\n")
+        v = np.array([[float(t) for t in r.split()] for r in rows[:nv]])
+        v = v[:, [names.index(c) for c in "xyz"]]
+        f = [[int(t) for t in r.split()] for r in rows[nv:nv + nf]]
+    elif fmt in ("binary_little_endian", "binary_big_endian") and len(fprops) == 1 \
+            and fprops[0][0] == "list" and all(p[0] in _PLY_TYPES for p in vprops):
+        order = "<" if fmt == "binary_little_endian" else ">"
+        vdtype = np.dtype([(p[-1], order + _PLY_TYPES[p[0]]) for p in vprops])
+        v = np.frombuffer(body, vdtype, count=nv)
+        v = np.stack([v[c].astype(float) for c in "xyz"], 1)
+        count_t, index_t = _PLY_TYPES[fprops[0][1]], _PLY_TYPES[fprops[0][2]]
+        rest = body[vdtype.itemsize * nv:]
+        first = np.frombuffer(rest, order + count_t, count=1)
+        n = int(first[0]) if len(first) else 3
+        fdtype = np.dtype([("n", order + count_t), ("i", order + index_t, n)])
+        rec = np.frombuffer(rest, fdtype, count=nf)
+        if not np.all(rec["n"] == n):
+            return None
+        f = [[n] + list(r) for r in rec["i"].tolist()]
+    else:
+        return None
+    tris = [[r[1], r[k], r[k + 1]] for r in f for k in range(2, r[0])]
+    return v, np.asarray(tris, np.int64).reshape(-1, 3)
+
+
+def _read_stl(path: Path):
+    import numpy as np
+
+    blob = path.read_bytes()
+    if len(blob) >= 84:
+        (n,) = struct.unpack("<I", blob[80:84])
+        if 84 + 50 * n == len(blob):
+            rec = np.frombuffer(blob, np.dtype([("n", "<f4", 3), ("v", "<f4", (3, 3)),
+                                                ("a", "<u2")]), count=n, offset=84)
+            corners = rec["v"].reshape(-1, 3).astype(float)
+            return corners, np.arange(len(corners)).reshape(-1, 3)
+    import re
+
+    numbers = re.findall(rb"vertex\s+(\S+)\s+(\S+)\s+(\S+)", blob)
+    corners = np.array(numbers, dtype=float).reshape(-1, 3)
+    return corners, np.arange(len(corners) - len(corners) % 3).reshape(-1, 3)
+
+
+def _geometry(path: Path, scale: float) -> dict | None:
+    """Longest edge, edge count, area, bounds and open edges from a quick numpy parse of an
+    OBJ / PLY / STL file (vertices welded by position); None when the file is not simple."""
+    import numpy as np
+
+    readers = {".obj": _read_obj, ".ply": _read_ply, ".stl": _read_stl}
+    reader = readers.get(path.suffix.lower())
+    if reader is None:
+        return None
+    try:
+        read = reader(path)
+    except (ValueError, IndexError, OSError, UnicodeDecodeError, struct.error):
+        return None
+    if read is None:
+        return None
+    v, f = read
+    if len(f) == 0 or len(v) == 0 or f.min() < 0 or f.max() >= len(v) \
+            or not np.isfinite(v).all():
+        return None
+    v = v * float(scale)
+    v, inverse = np.unique(v, axis=0, return_inverse=True)
+    f = inverse.reshape(-1)[f]
+    pairs = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+    edges, uses = np.unique(pairs, axis=0, return_counts=True)
+    lengths = np.linalg.norm(v[edges[:, 1]] - v[edges[:, 0]], axis=1)
+    area = 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]),
+                                axis=1).sum()
+    return {"vertices": len(v), "faces": len(f), "edges": len(edges),
+            "longest": float(lengths.max()), "area": float(area),
+            "open_edges": int(np.count_nonzero(uses == 1)),
+            "bounds": (v.min(axis=0).tolist(), v.max(axis=0).tolist())}
+
+
 def mesh_info(path: str, scale: float, repair: bool) -> dict:
     """Header counts of a mesh file and, when small enough to load, its longest edge, edge
     count and area after ``scale`` (cached by path, size and modification time)."""
@@ -207,7 +336,10 @@ def mesh_info(path: str, scale: float, repair: bool) -> dict:
         return _MESH_CACHE[key]
     verts, faces = mesh_header_counts(p)
     info: dict = {"vertices": verts, "faces": faces}
-    if faces is not None and faces <= LOAD_FACES:
+    quick = _geometry(p, scale) if faces is not None and faces <= LOAD_FACES else None
+    if quick is not None:
+        info.update(quick)
+    elif faces is not None and faces <= LOAD_FACES:
         import numpy as np
 
         from foldgen.surface.io import load_mesh
@@ -224,7 +356,9 @@ def mesh_info(path: str, scale: float, repair: bool) -> dict:
             info.update(vertices=surface.n_vertices, faces=surface.n_faces, edges=len(edges),
                         longest=float(lengths.max()) if len(lengths) else 0.0,
                         area=float(face_normals_and_areas(x, surface.faces)[1].sum()),
-                        open_edges=len(boundary_edges(surface.faces)))
+                        open_edges=len(boundary_edges(surface.faces)),
+                        bounds=(x.min(axis=0).tolist(), x.max(axis=0).tolist())
+                        if len(x) else None)
     _MESH_CACHE[key] = info
     return info
 
@@ -256,6 +390,8 @@ def field_range(value: Any) -> tuple[float, float] | None:
         lo, hi = min(value.low, value.high), max(value.low, value.high)
     elif kind == "radial":
         lo, hi = min(value.inner, value.outer), max(value.inner, value.outer)
+    elif kind == "stroke":
+        lo, hi = min(0.0, value.strength), max(0.0, value.strength)
     else:
         return None
     a, b = lo * value.scale_by + value.add, hi * value.scale_by + value.add
@@ -297,6 +433,10 @@ def field_problems(model: Any) -> list[str]:
         lines.append(f"  folds.regularity = {show(folds.regularity)}: the field's values span "
                      f"{_span(reg)}; expected >= 0 everywhere")
     for index, layer in enumerate(model.expansion):
+        if layer.type == "ellipse" and max(layer.factors) > MAX_FACTOR:
+            lines.append(f"  expansion[{index}].factors = {show(layer.factors)}: above "
+                         f"{MAX_FACTOR:g}; expected factors in (0, {MAX_FACTOR:g}]")
+            continue
         w = field_range(layer.magnitude)
         if w is None:
             continue
@@ -304,6 +444,12 @@ def field_problems(model: Any) -> list[str]:
         weights = [a * b for a in w for b in mask]
         factors = layer.factors if layer.type == "ellipse" else [layer.factor]
         low = min(1 + wv * (s - 1) for wv in weights for s in factors)
+        high = max(1 + wv * (s - 1) for wv in weights for s in factors)
+        if high > MAX_FACTOR:
+            lines.append(f"  expansion[{index}].magnitude = {show(layer.magnitude)}: the "
+                         f"effective factor 1 + w·(s − 1) can reach {high:.4g} (w in "
+                         f"{_span((min(weights), max(weights)))}); expected at most "
+                         f"{MAX_FACTOR:g}")
         if low <= 0:
             lines.append(f"  expansion[{index}].magnitude = {show(layer.magnitude)}: the "
                          f"effective factor 1 + w·(s − 1) can reach {low:.4g} (w in "
@@ -323,6 +469,99 @@ def collider_problem(key: str, path: str) -> str | None:
         return (f"  {key} = {show(Path(path).name)}: the mesh is not closed ({info['open_edges']} "
                 "edges have one face); expected a closed triangle mesh")
     return None
+
+
+def collider_grid_cells(bounds, margin: float) -> float:
+    """Cells of a mesh collider's distance grid, as foldgen.solver.mesh_collider sizes it."""
+    lo, hi = bounds
+    extent = [b - a for a, b in zip(lo, hi)]
+    h = math.sqrt(sum(e * e for e in extent)) / 100.0
+    if not h > 0:
+        return math.inf
+    pad = margin + 4.0 * h
+    cells = 1.0
+    for e in extent:
+        cells *= math.ceil((e + 2 * pad) / h)
+    return cells
+
+
+def collider_problems(model: Any, files: dict) -> list[str]:
+    lines = []
+    for index, collider in enumerate(model.collider):
+        if collider.type != "mesh":
+            continue
+        key = f"collider[{index}].file"
+        if key not in files:
+            continue
+        line = collider_problem(key, str(files[key]))
+        if line:
+            lines.append(line)
+            continue
+        info = mesh_info(str(files[key]), 1.0, True)
+        if info.get("bounds"):
+            try:
+                cells = collider_grid_cells(info["bounds"], collider.margin)
+            except OverflowError:
+                cells = math.inf
+            if cells > COLLIDER_MAX_CELLS:
+                lines.append(f"  collider[{index}].margin = {show(collider.margin)}: the mesh "
+                             f"collider's distance grid would have ~{count_text(cells)} cells "
+                             f"(spacing = diagonal / 100, padded by the margin), over "
+                             f"{COLLIDER_MAX_CELLS}; expected a smaller margin")
+    return lines
+
+
+# Vertex groups of each primitive (tests/test_faults_limits.py checks them against
+# foldgen.surface.primitives, which is not imported here: it pulls in scipy).
+PRIMITIVE_GROUPS = {
+    "grid": ("bottom", "boundary", "left", "right", "top"),
+    "disk": ("rim",),
+    "annulus": ("inner", "outer"),
+    "cylinder": ("bottom", "top"),
+    "cylinder capped": ("bottom_cap", "top_cap"),
+    "torus": (),
+    "sphere": (),
+    "capsule": ("bottom_cap", "top_cap"),
+    "box": ("x_max", "x_min", "y_max", "y_min", "z_max", "z_min"),
+}
+
+
+def primitive_groups(surface: Any) -> tuple[str, ...] | None:
+    """Vertex group names of the recipe's primitive."""
+    kind = surface.primitive
+    if kind == "cylinder" and surface.capped:
+        kind = "cylinder capped"
+    return PRIMITIVE_GROUPS.get(kind)
+
+
+def _selections(model: Any):
+    for index, item in enumerate(model.constraint):
+        yield f"constraint[{index}].select", item.select
+    for index, layer in enumerate(model.expansion):
+        if layer.mask is not None and getattr(layer.mask, "type", None) is None:
+            yield f"expansion[{index}].mask", layer.mask
+
+
+def group_problems(model: Any) -> list[str]:
+    """Selections naming vertex groups the primitive does not have (its groups are known)."""
+    if model.surface.primitive is None:
+        return []
+    import difflib
+
+    lines = []
+    existing: Any = False
+    for where, select in _selections(model):
+        names = ([select.group] if getattr(select, "group", None) else []) + list(
+            getattr(select, "groups", None) or [])
+        for name in names:
+            existing = primitive_groups(model.surface) if existing is False else existing
+            if existing is not None and name not in existing:
+                near = difflib.get_close_matches(name, existing, n=1)
+                hint = f"; did you mean {near[0]!r}?" if near else ""
+                lines.append(f"  {where} = {show(select)}: primitive {model.surface.primitive!r} "
+                             f"has no vertex group {name!r}; its groups are: "
+                             f"{', '.join(existing) or 'none'}{hint}")
+    return lines
 
 
 # ------------------------------------------------------------------ images and scenes
@@ -418,7 +657,15 @@ def vertex_estimate(model: Any) -> tuple[str, Any, str, float] | None:
 def budget_problems(model: Any, files: dict[str, Any] | None = None) -> list[str]:
     """Report lines of every estimate over its limit, and of unusable image / scene files."""
     limits = model.limits
-    lines: list[str] = field_problems(model)
+    lines: list[str] = field_problems(model) + group_problems(model)
+    surface = model.surface
+    dims = {"grid": ("size", surface.size), "box": ("box_size", surface.box_size)}
+    if surface.primitive in dims:
+        key, values = dims[surface.primitive]
+        if min(values) < MIN_DIMENSION:
+            lines.append(f"  surface.{key} = {show(values)}: a dimension below "
+                         f"{MIN_DIMENSION:g} m; expected every dimension >= {MIN_DIMENSION:g} m")
+    lines += collider_problems(model, files or {})
     found = vertex_estimate(model)
     if found is not None:
         key, value, what, estimate = found
@@ -461,7 +708,7 @@ def budget_problems(model: Any, files: dict[str, Any] | None = None) -> list[str
         if key in MESH_KEYS:
             continue
         if key.startswith("collider["):
-            line = collider_problem(key, path)
+            continue
         elif key == SCENE_KEY:
             line = scene_problem(path, show(render.scene))
         else:
@@ -482,6 +729,6 @@ def variant_count_problem(counts: list[int], tree: dict) -> str | None:
     total = math.prod(counts)
     if total > limit:
         sizes = " × ".join(str(c) for c in counts)
-        return (f"  variants: the product of its lists ({sizes}) gives {total:.3g} variants, "
+        return (f"  variants: the product of its lists ({sizes}) gives {count_text(total)} variants, "
                 f"over limits.max_variants = {limit:g}; expected fewer values or a zip group")
     return None

@@ -175,13 +175,14 @@ class SpotsField(FieldBase):
     """Scalar field `type = "spots"`: smooth bumps at seeded random centres (max 1)."""
 
     type: Literal["spots"] = Field("spots", description="field kind")
-    count: int = Field(gt=0, description="number of spots")
+    count: int = Field(gt=0, le=100000, description="number of spots")
     radius: float = Field(gt=0, description="spot radius")
     radius_jitter: float = Field(0.0, ge=0, le=1, description="relative random variation of radius")
     softness: float = Field(0.5, ge=0, le=1, description="fraction of the radius that fades out")
     space: Space = Field("uv", description="uv or world coordinates")
-    seed_offset: int = Field(0, description="added to the recipe seed for this field")
-    min_distance: float = Field(0.0, ge=0, description="minimum distance between centres "
+    seed_offset: int = Field(0, ge=0, description="added to the recipe seed for this field "
+                                                   "(numpy seeds are >= 0)")
+    min_distance: float = Field(0.0, ge=0, le=1e6, description="minimum distance between centres "
                                                        "(Poisson-disk-like when > 0)")
 
 
@@ -189,11 +190,12 @@ class NoiseField(FieldBase):
     """Scalar field `type = "noise"`: seeded fractal noise mapped to [low, high]."""
 
     type: Literal["noise"] = Field("noise", description="field kind")
-    scale: float = Field(gt=0, description="feature size")
+    scale: float = Field(ge=1e-6, description="feature size")
     octaves: int = Field(4, ge=1, le=12, description="number of octaves")
     persistence: float = Field(0.5, ge=0, le=1, description="amplitude ratio between octaves")
     space: Space = Field("world", description="uv or world coordinates")
-    seed_offset: int = Field(0, description="added to the recipe seed for this field")
+    seed_offset: int = Field(0, ge=0, description="added to the recipe seed for this field "
+                                                   "(numpy seeds are >= 0)")
     low: float = Field(0.0, description="value at the noise minimum")
     high: float = Field(1.0, description="value at the noise maximum")
 

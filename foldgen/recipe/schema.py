@@ -37,14 +37,14 @@ class Surface(Table):
                                    "edge is longer")
     size: vector(2, positive=True) = Field([1.0, 1.0], description="grid: extent in x and y "
                                                                    "(z = 0, centred)")
-    radius: float = Field(0.5, gt=0, description="disk, cylinder, sphere, capsule radius; "
+    radius: float = Field(0.5, ge=1e-6, description="disk, cylinder, sphere, capsule radius; "
                                                  "annulus outer radius")
-    inner_radius: float = Field(0.25, gt=0, description="annulus inner radius (< radius)")
-    height: float = Field(1.0, gt=0, description="cylinder / capsule length of the straight "
+    inner_radius: float = Field(0.25, ge=1e-6, description="annulus inner radius (< radius)")
+    height: float = Field(1.0, ge=1e-6, description="cylinder / capsule length of the straight "
                                                  "part (along z, centred)")
     capped: bool = Field(False, description="cylinder: close both ends with disks")
-    major_radius: float = Field(0.5, gt=0, description="torus: centre circle radius (around z)")
-    minor_radius: float = Field(0.15, gt=0, description="torus: tube radius (< major_radius)")
+    major_radius: float = Field(0.5, ge=1e-6, description="torus: centre circle radius (around z)")
+    minor_radius: float = Field(0.15, ge=1e-6, description="torus: tube radius (< major_radius)")
     box_size: Vec3Positive = Field([1.0, 1.0, 1.0], description="box extents")
     scale: float = Field(1.0, gt=0, description="file: uniform scale applied after loading")
     repair: bool = Field(True, description="file: repair what can be repaired, with a report "
@@ -78,7 +78,8 @@ class ExpansionLayer(Table):
 
     type: Literal["unidirectional", "isotropic", "ellipse"] = Field(
         "unidirectional", description="tensor kind")
-    factor: float = Field(1.5, gt=0, description="s (unidirectional, isotropic); < 1 contracts")
+    factor: float = Field(1.5, gt=0, le=100, description="s (unidirectional, isotropic); < 1 "
+                                                          "contracts")
     factors: vector(2, positive=True) | None = Field(
         None, description="ellipse (required): (s1 along direction, s2 across)")
     angle: float = Field(0.0, description="ellipse: extra rotation of the ellipse's axis from "
@@ -367,7 +368,7 @@ class Render(Table):
     turntable_frames: int = Field(8, ge=0, le=3600, description="frames of the turntable "
                                                                 "(0: none)")
     elevation: float = Field(25.0, ge=-90, le=90, description="camera elevation, degrees")
-    fov: float = Field(35.0, gt=0, lt=180, description="camera field of view, degrees")
+    fov: float = Field(35.0, ge=1, le=179, description="camera field of view, degrees")
     material: Literal["clay", "cloth", "plastic"] = Field("cloth", description="surface look")
     compare: bool = Field(True, description="render the before/after comparison sheet")
 
