@@ -282,10 +282,11 @@ def test_editing_a_delivered_file_leaves_the_cache_and_later_variants_alone(out)
     with open(delivered, "r+b") as fh:                               # edit in place
         fh.write(b"edited by hand")
     assert cached.read_bytes() == original
+    os.utime(_stage(out, "solve") / "folded.ply")   # a new mtime alone: hashed, not re-solved
     assert main(["-q", "run", str(recipe), "-o", str(out), "--set", "render.spp=2"]) == 0
     (later,) = [v for v in _variants(out) if v != variant]
     assert (later / "maps" / "normal.png").read_bytes() == original
-    _assert_consistent(later)
+    assert _assert_consistent(later)["stages_reused"] == ["solve", "bake"]
 
 
 def test_a_deleted_stage_file_makes_the_stage_run_again(out, caplog):

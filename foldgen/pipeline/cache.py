@@ -24,6 +24,7 @@ import stat
 from pathlib import Path
 
 import foldgen
+from foldgen.errors import FoldgenError
 
 # Recipe sections each stage reads (top-level keys of the resolved recipe).
 STAGE_SECTIONS = {
@@ -52,7 +53,7 @@ def stage_dir(recipe_root: Path, stage: str, key: str) -> Path:
     return Path(recipe_root) / ".stages" / stage / key
 
 
-class StageProblem(Exception):
+class StageProblem(FoldgenError):
     """A cached stage that cannot be re-used; the message says why."""
 
 
@@ -66,8 +67,9 @@ def check_stage(recipe_root: Path, stage: str, key: str, *, full: bool = False):
     """``(record, None)`` for a re-usable stage, ``(None, None)`` when there is none, and
     ``(None, problem)`` when there is one that fails verification (``problem``: what is wrong).
 
-    The cheap check (on every re-use) compares each recorded file's size and ``mtime_ns``;
-    ``full`` also compares sha256 and reports files that are not in the record.
+    The cheap check (on every re-use) compares each recorded file's size and ``mtime_ns`` (and
+    the sha256 of a file whose mtime alone differs); ``full`` compares every sha256 and
+    reports files that are not in the record.
     """
     folder = stage_dir(recipe_root, stage, key)
     problems = stage_problems(folder, key, full=full)
@@ -106,7 +108,9 @@ def stage_problems(folder: Path, key: str | None = None, *, full: bool = False):
             problems.append(f"{rel}: size {st.st_size}, recorded {want.get('size')}")
         elif full and sha256(path) != want.get("sha256"):
             problems.append(f"{rel}: content differs from its recorded sha256")
-        elif not full and st.st_mtime_ns != want.get("mtime_ns"):
+        elif not full and st.st_mtime_ns != want.get("mtime_ns") \
+                and sha256(path) != want.get("sha256"):
+            # Another mtime alone (a copy that did not keep it) costs a hash, not a re-run.
             problems.append(f"{rel}: modified after the stage was written")
     if full:
         for rel in file_list(folder):

@@ -13,8 +13,10 @@ from __future__ import annotations
 import json
 import logging
 import shutil
+import sys
 from pathlib import Path
 
+from foldgen.errors import FoldgenError
 from foldgen.pipeline import cache, locks, outputs
 
 log = logging.getLogger("foldgen")
@@ -186,6 +188,8 @@ def _remove_unreferenced(root: Path, report=None) -> list[Path]:
 
 def cmd_verify(args) -> int:
     """``foldgen verify [-o out] [recipe ...]``: exit 2 when anything is wrong."""
+    if not Path(args.out).is_dir():
+        raise FoldgenError(f"-o {args.out}: no such output folder")
     names = [_recipe_name(r) for r in args.recipes]
     problems, counts = verify(Path(args.out), names)
     for line in problems:
@@ -193,7 +197,7 @@ def cmd_verify(args) -> int:
     summary = f"{counts['stages']} stage folders, {counts['variants']} variant folders checked"
     if problems:
         print(f"foldgen verify: {len(problems)} problem{'s' if len(problems) != 1 else ''} "
-              f"({summary})", file=__import__("sys").stderr)
+              f"({summary})", file=sys.stderr)
         return 2
     print(f"ok: {summary}")
     return 0
