@@ -179,7 +179,10 @@ def test_exr_headers_state_space_midlevel_scale_and_alpha(sheet_bake):
     h = OpenEXR.File(str(res.paths["displacement_exr"])).header()
     assert h["foldgen_midlevel"] == "0" and h["foldgen_scale"] == "1" and h["foldgen_units"] == "metres"
     assert not h["foldgen_space"].startswith("tangent")
-    assert "not premultiplied" in h["foldgen_alpha"]
+    assert "no alpha channel" in h["foldgen_alpha"]
+    # coverage is not called A: readers would take it for (premultiplied) alpha
+    assert set(read_exr(res.paths["displacement_exr"])) == {"Y", "coverage"}
+    assert set(read_exr(res.paths["normal_exr"])) == {"R", "G", "B", "coverage"}
     hv = OpenEXR.File(str(res.paths["vector_displacement_exr"])).header()
     assert "Blender" in hv["foldgen_space"] and "R T + G N" in hv["foldgen_space"]
 
@@ -188,7 +191,7 @@ def test_vector_maps_are_in_blenders_channel_order_and_displace_like_the_scalar(
     folded, faces, res, _ = sheet_bake
     vt = read_exr(res.paths["vector_displacement_exr"])
     vo = read_exr(res.paths["vector_displacement_object_exr"])
-    cov = read_exr(res.paths["normal_exr"])["A"] > 0
+    cov = read_exr(res.paths["normal_exr"])["coverage"] > 0
     # Green is the normal component in Blender's (T, N, B) order: it carries the folds
     g = np.abs(vt["G"][cov]).mean()
     assert g > 3 * np.abs(vt["R"][cov]).mean() and g > 3 * np.abs(vt["B"][cov]).mean()

@@ -299,6 +299,6 @@ def test_bake_writes_every_file_and_lists_it(tmp_path, sheet):
     assert summary["mitsuba_variant"] == res.variant
     assert len(res.others) == 1 and (tmp_path / "lod_400.glb").is_file()
     assert (tmp_path / "maps" / "lod_400" / "normal.exr").is_file()
-    assert set(read_exr(res.paths["normal_exr"])) == {"R", "G", "B", "A"}
+    assert set(read_exr(res.paths["normal_exr"])) == {"R", "G", "B", "coverage"}
     assert set(read_exr(res.paths["vector_displacement_exr"])) == {"R", "G", "B"}
     assert set(summary["timings"]) >= {"simplify", "unwrap", "rasterise", "cast", "write", "total"}

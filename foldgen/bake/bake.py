@@ -450,8 +450,8 @@ def _settings(options, distance):
             "midlevel": 0.0, "scale": 1.0, "units": "metres",
             "target": options.get("vd_source", "ray hit along the LOD normal"),
         },
-        "alpha": "EXR channel A = chart coverage (1 inside a UV chart, 0 in gutters): a mask, not "
-                 "premultiplied alpha; colour channels are not multiplied by it",
+        "alpha": "no EXR or PNG has an alpha channel; the EXRs' channel 'coverage' is the chart mask (1 "
+                 "inside a UV chart, 0 in gutters, which hold dilated values): not premultiplied alpha",
     }
 
 
@@ -463,7 +463,8 @@ def _write_maps(out, prefix, maps, pos, nrm, tan, split_f, split_uv, want_glb, g
     stem = prefix or "lod"
     common = {"foldgen_uv_origin": "bottom-left (OpenGL); file row 0 is v = 1"}
     tangent_space = "tangent (MikkTSpace, +Y up / OpenGL, bitangent = w cross(N, T))"
-    coverage_note = "A = chart coverage mask (1 in a chart, 0 in gutters), not premultiplied alpha"
+    coverage_note = ("no alpha channel: channel 'coverage' = chart mask (1 in a chart, 0 in gutters, "
+                     "which hold dilated values); not an alpha, nothing is premultiplied")
     n = maps.normal
     encoded = 0.5 * (n + np.float32(1.0))
     disp = settings["displacement"]
@@ -488,11 +489,11 @@ def _write_maps(out, prefix, maps, pos, nrm, tan, split_f, split_uv, want_glb, g
     vd_t, vd_o = maps.vector_displacement, maps.vector_displacement_object
     jobs = {
         "normal_exr": lambda: write_exr(
-            maps_dir / "normal.exr", {"R": n[..., 0], "G": n[..., 1], "B": n[..., 2], "A": maps.coverage},
+            maps_dir / "normal.exr", {"R": n[..., 0], "G": n[..., 1], "B": n[..., 2], "coverage": maps.coverage},
             {**common, "foldgen_space": tangent_space, "foldgen_alpha": coverage_note,
              "foldgen_map": "normal: unit tangent-space vector, components in [-1, 1]"}),
         "displacement_exr": lambda: write_exr(
-            maps_dir / "displacement.exr", {"Y": maps.displacement, "A": maps.coverage},
+            maps_dir / "displacement.exr", {"Y": maps.displacement, "coverage": maps.coverage},
             {**common, "foldgen_space": "object: distance along the LOD's unit vertex normal",
              "foldgen_map": "displacement: metres = (Y - midlevel) * scale along the unit normal",
              "foldgen_midlevel": f"{EXR_MIDLEVEL:g}", "foldgen_scale": f"{EXR_SCALE:g}",
