@@ -86,8 +86,8 @@ def staged_folder(final: Path, *, replace: bool = False, locked: bool = False):
     # mkdtemp makes it owner-only; once renamed it is an ordinary output folder that other
     # people (a review page, Dask workers of another user) read, so give it the usual mode.
     os.chmod(tmp, 0o777 & ~_umask())
-    (tmp / OWNER).write_text(json.dumps(owner_record()))   # who writes it (foldgen clean)
     try:
+        (tmp / OWNER).write_text(json.dumps(owner_record()))   # who writes it (foldgen clean)
         yield tmp
         (tmp / OWNER).unlink(missing_ok=True)
     except BaseException:
