@@ -37,6 +37,8 @@ select = { groups = ["left", "right"] }
 [solver]
 allow_unconverged = true
 max_iterations = 60
+[folds]
+wavelength = 0.25
 [bake]
 enabled = false
 [render]
