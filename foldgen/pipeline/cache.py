@@ -15,7 +15,6 @@ system shares blocks), never links: editing a delivered map cannot change the ca
 """
 from __future__ import annotations
 
-import fcntl
 import hashlib
 import json
 import os
@@ -178,8 +177,10 @@ _FICLONE = 0x40049409          # linux/fs.h: share the source's blocks (copy on 
 def _copy(src: Path, dest: Path) -> None:
     with open(src, "rb") as fin, open(dest, "wb") as fout:
         try:
+            import fcntl
+
             fcntl.ioctl(fout.fileno(), _FICLONE, fin.fileno())
-        except OSError:
+        except (ImportError, OSError):
             shutil.copyfileobj(fin, fout, 1 << 20)
     shutil.copystat(src, dest)
 

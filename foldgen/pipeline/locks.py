@@ -20,7 +20,6 @@ logged once and folders are written unlocked (the pre-lock behaviour).
 from __future__ import annotations
 
 import errno
-import fcntl
 import json
 import logging
 import os
@@ -28,6 +27,11 @@ import socket
 import threading
 import time
 from pathlib import Path
+
+try:
+    import fcntl
+except ImportError:            # Windows: no flock; folders are written unlocked (warned)
+    fcntl = None
 
 log = logging.getLogger("foldgen")
 
@@ -188,8 +192,10 @@ class FolderLock:
         return True
 
     def _flock(self, shared: bool, blocking: bool) -> bool:
-        op = fcntl.LOCK_SH if shared else fcntl.LOCK_EX
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        if fcntl is None:
+            return self._unlocked("no fcntl on this platform")
+        op = fcntl.LOCK_SH if shared else fcntl.LOCK_EX
         waited = False
         while True:
             try:
@@ -216,12 +222,7 @@ class FolderLock:
                 os.close(fd)
                 if exc.errno not in _NO_LOCK_ERRNOS:
                     raise
-                if str(self.path.parent) not in _UNSUPPORTED_WARNED:
-                    _UNSUPPORTED_WARNED.add(str(self.path.parent))
-                    log.warning("%s: the file system refuses locks (%s); concurrent runs into "
-                                "this output folder are not kept apart", self.path.parent, exc)
-                self.fd = -1
-                return True
+                return self._unlocked(f"the file system refuses locks ({exc})")
             except BaseException:
                 os.close(fd)
                 raise
@@ -233,6 +234,14 @@ class FolderLock:
                 self.fd = fd
                 return True
             os.close(fd)           # removed (or replaced) while we waited: lock the new one
+
+    def _unlocked(self, why: str) -> bool:
+        if str(self.path.parent) not in _UNSUPPORTED_WARNED:
+            _UNSUPPORTED_WARNED.add(str(self.path.parent))
+            log.warning("%s: %s; concurrent runs into this output folder are not kept apart",
+                        self.path.parent, why)
+        self.fd = -1
+        return True
 
     def _write_owner(self) -> None:
         if self.fd is None or self.fd < 0:

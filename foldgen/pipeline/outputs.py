@@ -141,9 +141,3 @@ def write_json(path: Path, data: dict) -> None:
         json.dump(_jsonable(data), fh, indent=2, sort_keys=False)
         fh.write("\n")
     os.replace(tmp, path)
-
-
-def list_files(folder: Path) -> list[str]:
-    """Every file under ``folder`` as a sorted POSIX relative path."""
-    folder = Path(folder)
-    return sorted(p.relative_to(folder).as_posix() for p in folder.rglob("*") if p.is_file())
