@@ -148,6 +148,22 @@ def test_latin1_obj_and_stl_load_without_charset_normalizer(tmp_path, monkeypatc
     surface, _ = load_mesh(stl, repair=False)
     assert surface.n_faces == 1
 
+    # glTF's JSON must be UTF-8: a Latin-1 one is a MeshError, not a missing module.
+    import struct
+
+    from foldgen.errors import MeshError
+
+    chunk = '{"asset": {"version": "2.0", "generator": "café"}}'.encode("latin-1")
+    chunk += b" " * (-len(chunk) % 4)
+    body = struct.pack("<I", len(chunk)) + b"JSON" + chunk
+    glb = tmp_path / "latin.glb"
+    glb.write_bytes(b"glTF" + struct.pack("<II", 2, 12 + len(body)) + body)
+    with pytest.raises(MeshError, match="latin.glb: not UTF-8 text"):
+        load_mesh(glb)
+    (tmp_path / "latin.gltf").write_bytes(chunk)
+    with pytest.raises(MeshError, match=r"latin.gltf: not UTF-8 text \(byte \d+\); expected a glTF"):
+        load_mesh(tmp_path / "latin.gltf")
+
 
 def test_latin1_obj_runs_from_the_command_line(tmp_path):
     text = grid_obj_text()
