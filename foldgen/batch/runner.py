@@ -155,6 +155,8 @@ def run_job(job: Job) -> dict:
             handler.close()
             if handler.failed:
                 _drop_unwritten_log(job.log_path, made_folder, record)
+        elif not job.log_path.is_file():
+            record["log"] = None            # none could be made (and none is there)
     return record
 
 
