@@ -7,7 +7,7 @@ LOCK := requirements.lock
 # The lock also constrains pip's isolated build environment (setuptools), which `-c` does not.
 PIP_LOCKED := PIP_CONSTRAINT=$(abspath $(LOCK)) $(PY) -m pip install -c $(LOCK)
 
-.PHONY: demo test test-slow test-latest lock venv clean bench keys browser
+.PHONY: demo test test-slow test-latest test-interop lock venv clean bench keys browser
 
 $(STAMP): pyproject.toml $(LOCK)
 	$(PYTHON) -m venv $(VENV)
@@ -43,6 +43,18 @@ test-latest: browser
 	.venv-latest/bin/python -m pip install -q --upgrade --upgrade-strategy eager -e '.[test]'
 	.venv-latest/bin/python -m pip freeze --exclude-editable | grep -iE '^(numpy|scipy|numba|trimesh|mitsuba|drjit|pydantic|pillow)=='
 	.venv-latest/bin/python -m pytest -n 2 -q
+
+# The bake's files in the tools they are made for (tests/interop, issue #13), in its own venv:
+# Blender as a Python module (bpy 4.5 LTS: needs Python 3.11 and numpy 1.26), usd-core, and the
+# Khronos glTF validator from npm (needs node). Not from the lock: bpy pins its own numpy.
+INTEROP := .venv-interop
+PYTHON_INTEROP ?= python3.11
+test-interop:
+	test -x $(INTEROP)/bin/python || $(PYTHON_INTEROP) -m venv $(INTEROP)
+	$(INTEROP)/bin/python -m pip install -q --upgrade pip
+	$(INTEROP)/bin/python -m pip install -q -e '.[usd]' 'bpy>=4.5,<4.6' 'numpy==1.26.4' pytest
+	npm install -s --no-save --prefix $(INTEROP)/node gltf-validator@2.0.0-dev.3.10
+	$(INTEROP)/bin/python -m pytest -p no:cacheprovider -q -m interop tests/interop
 
 # Re-resolve requirements.lock to the newest allowed versions (then run `make test`, commit).
 lock:

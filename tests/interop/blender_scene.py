@@ -1,0 +1,150 @@
+"""Blender (the `bpy` module) side of the interop tests: stock importers, default options.
+
+Only called from tests/interop (where `bpy` is installed: `make test-interop`).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+
+def bpy():
+    import bpy as module
+
+    return module
+
+
+def reset():
+    bpy().ops.wm.read_factory_settings(use_empty=True)
+
+
+def import_file(path):
+    """Import with Blender's stock importer for the suffix, default options; return new meshes."""
+    b = bpy()
+    before = set(b.data.objects)
+    path = str(path)
+    suffix = Path(path).suffix.lower()
+    if suffix == ".ply":
+        b.ops.wm.ply_import(filepath=path)
+    elif suffix in (".glb", ".gltf"):
+        b.ops.import_scene.gltf(filepath=path)
+    elif suffix == ".obj":
+        b.ops.wm.obj_import(filepath=path)
+    elif suffix in (".usd", ".usda", ".usdc"):
+        b.ops.wm.usd_import(filepath=path)
+    else:
+        raise ValueError(path)
+    b.context.view_layer.update()
+    return [o for o in b.data.objects if o not in before and o.type == "MESH"]
+
+
+def world_points(obj):
+    m = np.array(obj.matrix_world)
+    co = np.empty(len(obj.data.vertices) * 3)
+    obj.data.vertices.foreach_get("co", co)
+    co = co.reshape(-1, 3)
+    return co @ m[:3, :3].T + m[:3, 3]
+
+
+def bbox(objs):
+    pts = np.concatenate([world_points(o) for o in objs])
+    return pts.min(axis=0), pts.max(axis=0)
+
+
+def normal_map_nodes(material):
+    """(normal_map_node, image_node) of a material whose BSDF Normal comes from a Normal Map."""
+    nodes = material.node_tree.nodes
+    bsdf = next(n for n in nodes if n.type == "BSDF_PRINCIPLED")
+    links = bsdf.inputs["Normal"].links
+    if not links or links[0].from_node.type != "NORMAL_MAP":
+        return None, None
+    nm = links[0].from_node
+    src = nm.inputs["Color"].links
+    image = src[0].from_node if src and src[0].from_node.type == "TEX_IMAGE" else None
+    return nm, image
+
+
+def bare_copy(material):
+    """A copy of ``material`` with nothing plugged into the BSDF's Normal."""
+    copy = material.copy()
+    bsdf = next(n for n in copy.node_tree.nodes if n.type == "BSDF_PRINCIPLED")
+    for link in list(bsdf.inputs["Normal"].links):
+        copy.node_tree.links.remove(link)
+    return copy
+
+
+def setup_render(objs, *, resolution=128, samples=16, elevation=12.0, azimuth=35.0):
+    """Cycles CPU, direct light only, a grazing sun without shadows, an orthographic top view."""
+    b = bpy()
+    scene = b.context.scene
+    scene.render.engine = "CYCLES"
+    scene.cycles.device = "CPU"
+    scene.cycles.samples = samples
+    scene.cycles.use_denoising = False
+    scene.cycles.max_bounces = 0
+    scene.cycles.seed = 0
+    scene.render.resolution_x = scene.render.resolution_y = resolution
+    scene.render.resolution_percentage = 100
+    scene.render.film_transparent = True
+    scene.render.image_settings.file_format = "OPEN_EXR"
+    scene.render.image_settings.color_depth = "32"
+    scene.view_settings.view_transform = "Standard"
+    if scene.world is None:
+        scene.world = b.data.worlds.new("black")
+    scene.world.use_nodes = True
+    bg = scene.world.node_tree.nodes.get("Background")
+    if bg is not None:
+        bg.inputs["Strength"].default_value = 0.0
+    lo, hi = bbox(objs)
+    centre = 0.5 * (lo + hi)
+    cam_data = b.data.cameras.new("cam")
+    cam_data.type = "ORTHO"
+    cam_data.ortho_scale = float(max(hi[0] - lo[0], hi[1] - lo[1]) * 1.02)
+    cam = b.data.objects.new("cam", cam_data)
+    cam.location = (float(centre[0]), float(centre[1]), float(hi[2] + 2.0))
+    cam.rotation_euler = (0.0, 0.0, 0.0)   # looks down -Z
+    cam_data.clip_end = 100.0
+    scene.collection.objects.link(cam)
+    scene.camera = cam
+    sun_data = b.data.lights.new("sun", "SUN")
+    sun_data.energy = 3.0
+    if hasattr(sun_data, "use_shadow"):
+        sun_data.use_shadow = False
+    if hasattr(sun_data, "cycles") and hasattr(sun_data.cycles, "cast_shadow"):
+        sun_data.cycles.cast_shadow = False
+    sun = b.data.objects.new("sun", sun_data)
+    # A sun shines along its local -Z: tilt it to `elevation` degrees above the horizon.
+    sun.rotation_euler = (np.radians(90.0 - elevation), 0.0, np.radians(azimuth))
+    scene.collection.objects.link(sun)
+    return scene
+
+
+def render(scene, path, *, seed=0):
+    """Render to an EXR and return (H, W, 4) float pixels (row 0 at the bottom)."""
+    b = bpy()
+    scene.cycles.seed = seed
+    scene.render.filepath = str(path)
+    b.ops.render.render(write_still=True)
+    image = b.data.images.load(str(path), check_existing=False)
+    w, h = image.size
+    px = np.empty(w * h * 4, dtype=np.float32)
+    image.pixels.foreach_get(px)
+    b.data.images.remove(image)
+    return px.reshape(h, w, 4)
+
+
+def show_only(objs):
+    b = bpy()
+    keep = set(objs)
+    for o in b.data.objects:
+        if o.type == "MESH":
+            o.hide_render = o not in keep
+
+
+def shade_smooth(obj):
+    """Smooth shading (interpolated vertex normals): folded.ply carries no normals, and Blender's
+    PLY importer shades a mesh without normals flat."""
+    polys = obj.data.polygons
+    polys.foreach_set("use_smooth", np.ones(len(polys), dtype=bool))
+    obj.data.update()

@@ -1,0 +1,157 @@
+"""The bake's files in the tools people import them into (issue #13), run by `make test-interop`.
+
+* Khronos glTF validator on every GLB: 0 errors, 0 warnings.
+* usd-core opens lod.usda and variants.usda: upAxis, metersPerUnit, material binding, textures.
+* Blender (`bpy` 4.5) imports folded.ply, lod.glb, lod.obj and lod.usda with its stock importers
+  and default options: their bounding boxes coincide; the glTF material has a tangent-space
+  Normal Map node reading a Non-Color image; under a grazing sun (Cycles CPU, 128², 16 samples,
+  direct light, no shadows) the LOD with its normal map renders much closer to the folded surface
+  than the bare LOD does.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.interop
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parents[1]
+VALIDATOR = ROOT / ".venv-interop" / "node" / "node_modules" / "gltf-validator"
+
+
+def test_gltf_validator_reports_nothing(assets):
+    name, folder = assets
+    node = shutil.which("node")
+    if node is None or not VALIDATOR.is_dir():
+        pytest.fail("node and the npm package gltf-validator are needed (make test-interop installs it)")
+    glbs = sorted(folder.glob("*.glb"))
+    assert glbs
+    done = subprocess.run([node, str(HERE / "validate_gltf.js"), *map(str, glbs)], capture_output=True,
+                          text=True, timeout=300, env={**os.environ, "GLTF_VALIDATOR": str(VALIDATOR)})
+    assert done.returncode == 0, done.stderr
+    reports = [json.loads(line) for line in done.stdout.splitlines() if line.strip()]
+    assert len(reports) == len(glbs)
+    for r in reports:
+        assert r["numErrors"] == 0 and r["numWarnings"] == 0, r
+
+
+def test_usd_core_reads_axes_units_binding_and_variants(assets):
+    from pxr import Usd, UsdGeom, UsdShade
+
+    name, folder = assets
+    stage = Usd.Stage.Open(str(folder / "lod.usda"))
+    assert UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.z
+    assert UsdGeom.GetStageMetersPerUnit(stage) == 1.0
+    lod = stage.GetPrimAtPath("/foldgen/lod")
+    folded = stage.GetPrimAtPath("/foldgen/folded")
+    assert lod.IsA(UsdGeom.Mesh) and folded.IsA(UsdGeom.Mesh)
+    material, _ = UsdShade.MaterialBindingAPI(lod).ComputeBoundMaterial()
+    assert material and material.GetPath() == "/foldgen/materials/folded"
+    surface = material.ComputeSurfaceSource()[0]
+    assert surface.GetIdAttr().Get() == "UsdPreviewSurface"
+    for input_name in ("normal", "displacement"):
+        src = surface.GetInput(input_name).GetConnectedSources()[0][0].source
+        tex = UsdShade.Shader(src.GetPrim())
+        assert tex.GetIdAttr().Get() == "UsdUVTexture" and tex.GetInput("sourceColorSpace").Get() == "raw"
+        resolved = tex.GetInput("file").Get().resolvedPath
+        assert resolved and Path(resolved).is_file(), (input_name, resolved)
+    # the batch file: a VariantSet over every variant folder of the recipe
+    variants = Usd.Stage.Open(str(folder.parent / "variants.usda"))
+    prim = variants.GetDefaultPrim()
+    vset = prim.GetVariantSets().GetVariantSet("variant")
+    assert len(vset.GetVariantNames()) == len(list(folder.parent.glob("*/lod.usda")))
+    assert variants.GetPrimAtPath("/foldgen/lod").IsA(UsdGeom.Mesh)
+    assert UsdGeom.GetStageUpAxis(variants) == UsdGeom.Tokens.z
+
+
+@pytest.fixture(scope="module")
+def blender_import(assets):
+    pytest.importorskip("bpy")
+    import blender_scene as B
+
+    name, folder = assets
+    B.reset()
+    objs = {kind: B.import_file(folder / file) for kind, file in
+            (("ply", "folded.ply"), ("glb", "lod.glb"), ("obj", "lod.obj"), ("usd", "lod.usda"))}
+    return name, folder, objs
+
+
+def test_blender_imports_line_up(blender_import):
+    import blender_scene as B
+
+    name, folder, objs = blender_import
+    assert all(objs.values()), {k: len(v) for k, v in objs.items()}
+    lo, hi = B.bbox(objs["ply"])
+    diag = float(np.linalg.norm(hi - lo))
+    usd = {o.name.split(".")[0]: o for o in objs["usd"]}
+    assert set(usd) == {"lod", "folded"}
+    boxes = {"glb": B.bbox(objs["glb"]), "obj": B.bbox(objs["obj"]), "usd_lod": B.bbox([usd["lod"]]),
+             "usd_folded": B.bbox([usd["folded"]])}
+    for kind, (a, b) in boxes.items():
+        # the LOD is a simplification: its box is the folded one's within 1 % of the diagonal
+        assert np.abs(a - lo).max() < 0.01 * diag and np.abs(b - hi).max() < 0.01 * diag, (kind, a, b, lo, hi)
+    # and an axis swap would show: the boxes are far from cubes
+    ext = hi - lo
+    assert ext.max() - ext.min() > 0.1 * diag
+    np.testing.assert_allclose(B.bbox([usd["folded"]])[0], lo, atol=1e-6)
+
+
+def test_blender_gltf_material_has_tangent_space_non_color_normal_map(blender_import):
+    import blender_scene as B
+
+    name, folder, objs = blender_import
+    for kind in ("glb", "usd"):
+        lod = next(o for o in objs[kind] if o.name.startswith("lod"))
+        nm, image = B.normal_map_nodes(lod.active_material)
+        assert nm is not None, kind
+        assert nm.space == "TANGENT", kind
+        assert image is not None and image.image.colorspace_settings.name == "Non-Color", kind
+
+
+def test_blender_render_normal_map_restores_the_folds(blender_import, tmp_path):
+    import blender_scene as B
+
+    name, folder, objs = blender_import
+    folded = objs["ply"][0]
+    lod = objs["glb"][0]
+    for o in objs["obj"] + objs["usd"]:
+        o.hide_render = True
+    material = lod.active_material
+    bare = B.bare_copy(material)
+    B.shade_smooth(folded)
+    folded.data.materials.clear()
+    folded.data.materials.append(bare)
+    scene = B.setup_render([folded])
+    B.show_only([folded])
+    ref = B.render(scene, tmp_path / "folded.exr")
+    ref2 = B.render(scene, tmp_path / "folded_seed.exr", seed=7)
+    B.show_only([lod])
+    with_map = B.render(scene, tmp_path / "lod_nm.exr")
+    lod.data.materials[0] = bare
+    without = B.render(scene, tmp_path / "lod_bare.exr")
+    lod.data.materials[0] = material
+    mask = (ref[..., 3] > 0.99) & (with_map[..., 3] > 0.99) & (without[..., 3] > 0.99)
+    assert mask.mean() > 0.3
+
+    def rms(a, b):
+        return float(np.sqrt(np.mean((a[..., :3].mean(-1) - b[..., :3].mean(-1))[mask] ** 2)))
+
+    figures = {"lod_normal_map": rms(with_map, ref), "bare_lod": rms(without, ref), "noise_floor": rms(ref2, ref),
+               "mean_radiance": float(ref[..., :3].mean(-1)[mask].mean())}
+    print(f"\n{name} render RMS vs folded: {json.dumps(figures)}")
+    (ROOT / "out").mkdir(exist_ok=True)
+    (ROOT / "out" / f"interop-render-{name}.json").write_text(json.dumps(figures, indent=2))
+    assert figures["bare_lod"] > 3 * figures["noise_floor"], figures   # the folds show at all
+    # Clearly closer: by a quarter at least, and by more than three times the render noise.
+    # (Measured: tarp 0.017 against 0.050, noise 0.002; scrunchie 0.089 against 0.136, noise
+    # 0.013: its gathers' walls stand steep under the top view, where a normal map cannot move
+    # what the LOD's flatter triangles cover.)
+    assert figures["lod_normal_map"] < 0.75 * figures["bare_lod"], figures
+    assert figures["bare_lod"] - figures["lod_normal_map"] > 3 * figures["noise_floor"], figures
