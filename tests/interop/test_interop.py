@@ -151,7 +151,7 @@ def test_blender_render_normal_map_restores_the_folds(blender_import, tmp_path):
     assert figures["bare_lod"] > 3 * figures["noise_floor"], figures   # the folds show at all
     # Clearly closer: by a quarter at least, and by more than three times the render noise.
     # (Measured: tarp 0.017 against 0.050, noise 0.002; scrunchie 0.089 against 0.136, noise
-    # 0.013: its gathers' walls stand steep under the top view, where a normal map cannot move
+    # 0.012: its gathers' walls stand steep under the top view, where a normal map cannot move
     # what the LOD's flatter triangles cover.)
     assert figures["lod_normal_map"] < 0.75 * figures["bare_lod"], figures
     assert figures["bare_lod"] - figures["lod_normal_map"] > 3 * figures["noise_floor"], figures
