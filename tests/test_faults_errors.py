@@ -355,19 +355,16 @@ def test_full_disk_fails_only_runs_that_write(tmp_path, capsys, monkeypatch):
             assert status == 2 and "Traceback" not in err, err[-2000:]
             assert "no space left on the device" in err and str(out) in err, err
             assert "expected free space" in err, err
-        # (A stage's temporary folder is the pipeline's: see the xfail test below.)
-        left = [str(p) for p in sorted(set(_tree(out)) - set(before)) if ".tmp-" not in str(p)]
+        left = [str(p) for p in sorted(set(_tree(out)) - set(before))]
         assert left == [], f"a failed run left {left}"
         new = out.parent / "new"
         status, err = run("-q", "run", recipe, "-o", new)
         assert status == 2 and "Traceback" not in err, err[-2000:]
         assert err.startswith(f"foldgen: error: {recipe} [variant "), err
         assert "no space left on the device" in err and str(new) in err, err
+        assert not new.exists()
 
 
-@pytest.mark.xfail(strict=True, reason="foldgen/pipeline/outputs.py staged_folder writes the "
-                   ".owner.json of its temporary before its try: on a full disk the temporary "
-                   "stays (the pipeline engineer's file)")
 def test_full_disk_leaves_no_temporary(tmp_path):
     recipe = write(tmp_path, "r.toml", TINY)
     with tmpfs(tmp_path / "disk", "2m") as disk:
