@@ -46,6 +46,7 @@ class RelaxOutcome:
     history: list = field(default_factory=list)
     seconds: float = 0.0
     stalled: bool = False
+    best_iteration: int | None = None   # the state handed over after a stall
 
 
 class RelaxProblem:
@@ -71,7 +72,12 @@ def relax(problem, x0, *, tolerance, max_iterations, allow_unconverged=False, me
     ``stall_window``: stop early (not converged, ``stalled`` set) when the residual has not
     fallen below STALL_FACTOR × its best value for that many iterations — the fold pressure
     has no equilibrium where a compressed strip cannot fold, and the settle phase takes over
-    (solve.py). Returns a :class:`RelaxOutcome`; raises SolverError on NaN/divergence, or when
+    (solve.py). A stalled relaxation hands over the state of its lowest residual, not its last
+    one (``best_iteration``): after a stall the search wanders without an equilibrium and its
+    last state is an arbitrary moment of that wander (reduced scrunchie, stage 3: 1.27 handed
+    over where 0.016 had been reached; docs/solver.md "Convergence robustness"). A search
+    that runs out of ``max_iterations`` was still progressing and hands over its last state.
+    Returns a :class:`RelaxOutcome`; raises SolverError on NaN/divergence, or when
     ``max_iterations`` is reached (or a stall) and ``allow_unconverged`` is false.
     """
     if method not in ("fire", "explicit"):
@@ -90,6 +96,10 @@ def relax(problem, x0, *, tolerance, max_iterations, allow_unconverged=False, me
     it = 0
     converged = residual < tolerance
     best, best_it, stalled = residual, 0, False
+    # The lowest-residual state so far, handed over if the search stalls (a copy per
+    # improvement: one (n,3) array).
+    keep = stall_window is not None
+    kept_x, kept_res, kept_it = (x.copy(), residual, 0) if keep else (None, math.inf, None)
     while not converged and it < max_iterations:
         it += 1
         if method == "fire":
@@ -126,6 +136,9 @@ def relax(problem, x0, *, tolerance, max_iterations, allow_unconverged=False, me
             force = problem.force(x, True)
             residual = kernels.max_norm_rows(force, fixed) / scale
             converged = residual < tolerance
+        if keep and residual < kept_res:
+            kept_x[:] = x
+            kept_res, kept_it = residual, it
         if residual < STALL_FACTOR * best:
             best, best_it = residual, it
         elif stall_window is not None and it - best_it >= stall_window:
@@ -136,10 +149,13 @@ def relax(problem, x0, *, tolerance, max_iterations, allow_unconverged=False, me
             if progress is not None:
                 progress(stage, it, residual)
     history.append((it, residual))
+    best_iteration = None
+    if stalled and kept_res < residual:
+        x, residual, best_iteration = kept_x, kept_res, kept_it
     _check(float(np.sum(x)), stage, it, residual, "a vertex position")
     if not converged and not allow_unconverged:
         raise SolverError(f"solver did not converge at stage {stage}: residual {residual:.3g} "
                           f"> tolerance {tolerance:.3g} after {it} iterations "
                           "(raise solver.max_iterations, or set solver.allow_unconverged)")
     return RelaxOutcome(x, it, residual, converged, history, time.perf_counter() - t0,
-                        stalled)
+                        stalled, best_iteration)

@@ -521,6 +521,7 @@ class Solver:
                 "vertices": len(level.vertices), "phase": phase, "pressure_scale": scale,
                 "iterations": outcome.iterations, "residual": outcome.residual,
                 "converged": outcome.converged, "stalled": outcome.stalled,
+                "best_iteration": outcome.best_iteration,
                 "seconds": outcome.seconds, "curve": outcome.history,
                 "repaired_triangles": rest.n_repaired}
 
