@@ -55,6 +55,10 @@ def main(argv=None):
     print(f"# {machine_line()}", flush=True)
     print(f"# {len(cases)} cases, {'quick' if args.quick else 'full'} sizes, wall cap "
           f"{args.wall:.0f} s, budget 30 s per 20k vertices", flush=True)
+    # warm-up: numba compiles the kernels on the first solve of a process (seconds); not timed
+    # and the remesher on its first pass; both warm-up cases are discarded
+    for warm in ("^angle00-bnd-refoff$", "^angle45-bnd-refon$"):
+        R.run_case(R.select(R.matrix(), warm)[0], quick=True, measure_world=False)
     results = []
     start = time.perf_counter()
     print(R.table([]), flush=True)

@@ -168,6 +168,7 @@ class CaseResult:
     wavelength_world: float | None = None      # world frame, spectral peak
     lambda_error_world: float | None = None
     crest_world_p10: float | None = None
+    crest_world_median: float | None = None
     crest_world_p90: float | None = None
     wavenumber_base: float | None = None       # UV-free estimator, material frame
     wavenumber_world: float | None = None      # UV-free estimator, world frame
@@ -310,6 +311,7 @@ def _measure_world(r, surface, folded, direction, lam, constraints):
             if r.wavelength_world is not None:
                 r.lambda_error_world = r.wavelength_world / lam - 1.0
             r.crest_world_p10, r.crest_world_p90 = w["crest_p10"], w["crest_p90"]
+            r.crest_world_median = w["crest_median"]
         r.wavenumber_base = aw.wavenumber_wavelength(surface.vertices, surface.faces, folded,
                                                      frame="base", free_mask=free)
         r.wavenumber_world = aw.wavenumber_wavelength(surface.vertices, surface.faces, folded,
@@ -344,7 +346,7 @@ def _short(exc, n=110):
 
 # --------------------------------------------------------------------------- table
 COLUMNS = ("case", "vertices", "budget s", "iterations", "seconds", "status", "residual",
-           "λ asked", "λ mat. err", "λ world err", "world crests p10–p90", "λ k̄ mat./world",
+           "λ asked", "λ mat. err", "λ world err", "world crests p10/50/90", "λ k̄ mat./world",
            "area err", "self-int.", "verdict")
 
 
@@ -353,8 +355,8 @@ def _f(x, fmt):
 
 
 def table_row(r: CaseResult) -> str:
-    crests = ("—" if r.crest_world_p10 is None
-              else f"{r.crest_world_p10:.3f}–{r.crest_world_p90:.3f}")
+    crests = ("—" if r.crest_world_p10 is None else
+              f"{r.crest_world_p10:.3f}/{r.crest_world_median:.3f}/{r.crest_world_p90:.3f}")
     kbar = f"{_f(r.wavenumber_base, '.3f')} / {_f(r.wavenumber_world, '.3f')}"
     cells = [r.id, f"{r.vertices:,}", f"{r.budget_s:.0f}", f"{r.iterations:,}",
              f"{r.seconds:.1f}", r.status, _f(r.residual, ".2g"),
