@@ -198,6 +198,24 @@ def test_validate_refuses_fast_and_small(files, case):
     assert rss < MAX_RSS_MB, f"{case}: validate peaked at {rss:.0f} MB"
 
 
+@pytest.mark.parametrize("case", ["wavelength 1e-9", "2M-face mesh", "96 Mpx 8-bit PNG",
+                                  "spp 1e11", "scene not a scene", "10^6 variants"])
+def test_run_refuses_the_same_before_any_stage(files, tmp_path, case):
+    """`foldgen run` goes through the same load: it refuses before solving and leaves no
+    output folder (no .stages) behind."""
+    recipe, overrides, fragments, _ = CASES[case]
+    out = tmp_path / "out"
+    start = time.perf_counter()
+    done = subprocess.run([sys.executable, "-m", "foldgen.cli", "run", recipe, "-o", str(out)]
+                          + [f"--set={o}" for o in overrides], cwd=files, capture_output=True,
+                          text=True, timeout=60)
+    assert done.returncode == 2, done.stderr
+    assert all(f in done.stderr for f in fragments), done.stderr
+    assert "Traceback" not in done.stderr
+    assert time.perf_counter() - start < MAX_SECONDS * 2
+    assert not out.exists()
+
+
 def test_raised_limit_accepts_what_the_default_refuses(files):
     # λ / 8 = 3.75e-4 m edges over 1 m²: (2/√3) / 3.75e-4² ≈ 8.2e6 vertices.
     status, text, _, _ = validate([str(TARP), "--set=folds.wavelength=0.003"], files)
@@ -428,14 +446,34 @@ def _run_path(recipe):
 # Rejections of the run path that depend on the built surface, not on settings: validate
 # cannot know them without building it (seconds and gigabytes for a large one).
 DATA_DEPENDENT = ("picks no vertex",)
+# ... and so are the values of noise and image fields (validate refuses only a range that is
+# wholly on the wrong side; the run evaluates the noise / texels on every vertex).
+FIELD_VALUES = ("vertices get a value that is", "effective factor 1 + w (s - 1) reaches")
+
+
+def _build(sample, tmp_path, *, budget=True):
+    """load_recipe's validation of a tree; budget=False leaves out foldgen.recipe.budget."""
+    import foldgen.recipe.load as load
+
+    keep = load.budget_problems
+    if not budget:
+        load.budget_problems = lambda *args, **kwargs: []
+    try:
+        return load.build_recipe(sample, path=tmp_path / "p.toml", display="p", sources=(),
+                                 check_files=True)
+    finally:
+        load.budget_problems = keep
 
 
 def test_validate_and_run_reject_the_same_recipes(tmp_path):
+    """Accepted ⇒ the run path accepts; refused by an estimate rule (not a resource limit)
+    ⇒ the run path refuses too (the estimates are not stricter than the stages)."""
     from foldgen.recipe import schema_key_paths
-    from foldgen.recipe.load import build_recipe
+    from foldgen.recipe.budget import budget_problems
 
     start = time.perf_counter()
     covered, disagreements, rejected, accepted, data_dependent = set(), [], 0, 0, 0
+    by_budget = 0
     for path, subtree in _contexts(tmp_path):
         tree = _set(BASE, path, subtree) if path else dict(BASE)
         model = _model_at(path, subtree)
@@ -451,20 +489,36 @@ def test_validate_and_run_reject_the_same_recipes(tmp_path):
         sub = subtree[0] if isinstance(subtree, list) else subtree
         for where, table in tables:
             for full, kind, bounds in _leaves(where, table, sub if where == item else {}):
-                if sub.get("type") == "mesh" and not full.endswith(".margin"):
+                mesh = sub.get("type") == "mesh"
+                if mesh and not full.endswith(".margin"):
                     continue        # friction is sampled on the other colliders
                 covered.add(re.sub(r"\[\d+\]", "[]", full))
-                for value in _samples(kind, bounds):
+                # A mesh collider's distance grid takes seconds: few margins, both sides of
+                # the 4M-cell limit (the tetrahedron's grid passes it near margin 0.7).
+                values = [0.0, 0.5, 1.0, 1e300] if mesh else _samples(kind, bounds)
+                for value in values:
                     sample = _set(tree, full, value)
                     try:
-                        recipe = build_recipe(sample, path=tmp_path / "p.toml", display="p",
-                                              sources=(), check_files=True)
+                        recipe = _build(sample, tmp_path)
                     except RecipeError:
                         rejected += 1
+                        try:
+                            unbudgeted = _build(sample, tmp_path, budget=False)
+                        except RecipeError:
+                            continue                    # refused by the schema itself
+                        lines = budget_problems(unbudgeted.model, unbudgeted.files)
+                        if any("over limits." in line for line in lines):
+                            continue                    # a resource limit: policy, not error
+                        by_budget += 1
+                        if _run_path(unbudgeted) is None:
+                            disagreements.append(f"{full} = {value!r}: validate refuses "
+                                                 f"({lines}), the run path accepts")
                         continue
                     accepted += 1
                     error = _run_path(recipe)
-                    if error is not None and any(t in str(error) for t in DATA_DEPENDENT):
+                    loose = sub.get("type") in ("noise", "image") and FIELD_VALUES
+                    if error is not None and any(t in str(error)
+                                                 for t in DATA_DEPENDENT + (loose or ())):
                         data_dependent += 1
                     elif error is not None:
                         disagreements.append(f"{full} = {value!r}: validate accepts, the run "
@@ -474,7 +528,10 @@ def test_validate_and_run_reject_the_same_recipes(tmp_path):
     assert disagreements == [], "\n".join(disagreements)
     # The sampling bites: most out-of-range values are refused, and every table was run.
     assert rejected > 500 and accepted > 300, (rejected, accepted)
-    assert data_dependent < 40, data_dependent
+    print(f"samples: {rejected} refused, {accepted} accepted, {by_budget} refused by an estimate "
+          f"rule and checked against the run path, {data_dependent} data-dependent")
+    assert data_dependent < 80, data_dependent
+    assert by_budget > 20, by_budget
     assert time.perf_counter() - start < 45
 
 

@@ -47,9 +47,6 @@ SCENE_KEY = "render.scene"
 _PREVIEW_SAMPLES = 384 * 384 * 16 + 512 * 512 * 16
 _COMPARE_PIXELS = 384 * 384
 
-# Largest effective expansion factor 1 + w·(s − 1) (above it edge growth overflows, and such a
-# factor is a unit mistake anyway).
-MAX_FACTOR = 100.0
 # Smallest primitive dimension (below it the primitives' vertices weld into duplicates).
 MIN_DIMENSION = 1e-6
 # Mesh colliders' distance grid (foldgen.solver.mesh_collider): spacing diagonal / 100, padded
@@ -415,44 +412,62 @@ def _may_fold(model: Any) -> bool:
     return False
 
 
+# Fields whose extremes the values reach on a surface that spans them; noise and image values
+# depend on the noise and the texels, so only the run (which evaluates them) can tell.
+TIGHT_KINDS = (None, "uniform", "gradient", "bands", "spots", "radial", "stroke")
+
+
+def tight_range(value: Any) -> tuple[float, float] | None:
+    """field_range for the fields whose bounds are values they take, else None."""
+    return field_range(value) if getattr(value, "type", None) in TIGHT_KINDS else None
+
+
 def _span(value: Any) -> str:
     return f"[{value[0]:.4g}, {value[1]:.4g}]"
 
 
+def _reaches(value: Any) -> tuple[tuple[float, float] | None, bool]:
+    """(range, tight): a tight range's ends are values the field takes; a loose one (noise,
+    image) only bounds them, so only a rule broken over the whole range is certain."""
+    return field_range(value), getattr(value, "type", None) in TIGHT_KINDS
+
+
 def field_problems(model: Any) -> list[str]:
     """Fields whose range (from their keys alone) breaks a rule the expansion stage enforces
-    on every vertex: λ > 0, Λ >= 0, an effective factor 1 + w·(s − 1) > 0."""
+    on every vertex: λ > 0, Λ >= 0, an effective factor 1 + w·(s − 1) > 0. Tight fields
+    (uniform, gradient, bands, spots, radial, stroke) are refused when the range reaches the
+    bad side, loose ones (noise, image) when all of it is there."""
     lines = []
     folds = model.folds
-    lam = field_range(folds.wavelength)
-    if lam is not None and lam[0] <= 0:
+    lam, tight = _reaches(folds.wavelength)
+    if lam is not None and (lam[0] if tight else lam[1]) <= 0:
         lines.append(f"  folds.wavelength = {show(folds.wavelength)}: the field's values span "
                      f"{_span(lam)}; expected > 0 everywhere (λ sets the mesh size λ / N)")
-    reg = field_range(folds.regularity)
-    if reg is not None and reg[0] < 0:
+    reg, tight = _reaches(folds.regularity)
+    if reg is not None and (reg[0] if tight else reg[1]) < 0:
         lines.append(f"  folds.regularity = {show(folds.regularity)}: the field's values span "
                      f"{_span(reg)}; expected >= 0 everywhere")
     for index, layer in enumerate(model.expansion):
-        if layer.type == "ellipse" and max(layer.factors) > MAX_FACTOR:
-            lines.append(f"  expansion[{index}].factors = {show(layer.factors)}: above "
-                         f"{MAX_FACTOR:g}; expected factors in (0, {MAX_FACTOR:g}]")
-            continue
-        w = field_range(layer.magnitude)
+        w, tight = _reaches(layer.magnitude)
         if w is None:
             continue
-        mask = (1.0, 1.0) if layer.mask is None else (field_range(layer.mask) or (0.0, 1.0))
+        if layer.mask is None:
+            mask = (1.0, 1.0)
+        elif getattr(layer.mask, "type", "selection") in ("selection", None) or hasattr(
+                layer.mask, "groups"):
+            mask = (0.0, 1.0)                   # a selection: 1 inside, 0 outside
+        else:
+            mask, mask_tight = _reaches(layer.mask)
+            tight = tight and mask_tight
+            if mask is None:
+                continue
         weights = [a * b for a in w for b in mask]
         factors = layer.factors if layer.type == "ellipse" else [layer.factor]
-        low = min(1 + wv * (s - 1) for wv in weights for s in factors)
-        high = max(1 + wv * (s - 1) for wv in weights for s in factors)
-        if high > MAX_FACTOR:
+        ends = [1 + wv * (s - 1) for wv in weights for s in factors]
+        if (min(ends) if tight else max(ends)) <= 0:
             lines.append(f"  expansion[{index}].magnitude = {show(layer.magnitude)}: the "
-                         f"effective factor 1 + w·(s − 1) can reach {high:.4g} (w in "
-                         f"{_span((min(weights), max(weights)))}); expected at most "
-                         f"{MAX_FACTOR:g}")
-        if low <= 0:
-            lines.append(f"  expansion[{index}].magnitude = {show(layer.magnitude)}: the "
-                         f"effective factor 1 + w·(s − 1) can reach {low:.4g} (w in "
+                         f"effective factor 1 + w·(s − 1) {'can reach' if tight else 'is at most'}"
+                         f" {(min(ends) if tight else max(ends)):.4g} (w in "
                          f"{_span((min(weights), max(weights)))}); expected > 0 everywhere "
                          "(lower the magnitude or raise the factor)")
     return lines

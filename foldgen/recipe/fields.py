@@ -97,15 +97,17 @@ def _space_problems(data: dict, keys: tuple[str, ...], *, nested: bool = False) 
 
 
 class FieldBase(Table):
-    scale_by: float = Field(1.0, description="the field's value is multiplied by this")
-    add: float = Field(0.0, description="then this is added: value·scale_by + add")
+    scale_by: float = Field(1.0, ge=-1e6, le=1e6, description="the field's value is "
+                                                              "multiplied by this")
+    add: float = Field(0.0, ge=-1e6, le=1e6, description="then this is added: "
+                                                         "value·scale_by + add")
 
 
 class UniformField(FieldBase):
     """Scalar field `type = "uniform"`: a constant."""
 
     type: Literal["uniform"] = Field("uniform", description="field kind")
-    value: float = Field(1.0, description="the constant value")
+    value: float = Field(1.0, ge=-1e6, le=1e6, description="the constant value")
 
 
 class GradientField(FieldBase):
@@ -115,8 +117,8 @@ class GradientField(FieldBase):
     start: Point = Field(description="point where the ramp has value `from` ([u, v] or [x, y, z])")
     end: Point = Field(description="point where the ramp has value `to` (same length as start)")
     space: Space = Field("uv", description="uv or world coordinates (default: from start's length)")
-    from_: float = Field(0.0, alias="from", description="value at start")
-    to: float = Field(1.0, description="value at end")
+    from_: float = Field(0.0, ge=-1e6, le=1e6, alias="from", description="value at start")
+    to: float = Field(1.0, ge=-1e6, le=1e6, description="value at end")
 
     @classmethod
     def prepare_table(cls, data):
@@ -196,8 +198,8 @@ class NoiseField(FieldBase):
     space: Space = Field("world", description="uv or world coordinates")
     seed_offset: int = Field(0, ge=0, description="added to the recipe seed for this field "
                                                    "(numpy seeds are >= 0)")
-    low: float = Field(0.0, description="value at the noise minimum")
-    high: float = Field(1.0, description="value at the noise maximum")
+    low: float = Field(0.0, ge=-1e6, le=1e6, description="value at the noise minimum")
+    high: float = Field(1.0, ge=-1e6, le=1e6, description="value at the noise maximum")
 
 
 class RadialField(FieldBase):
@@ -209,8 +211,8 @@ class RadialField(FieldBase):
     falloff: Falloff = Field("smooth", description="profile between centre and radius")
     space: Space = Field("uv", description="uv or world coordinates (default: from center's "
                                            "length)")
-    inner: float = Field(1.0, description="value at the centre")
-    outer: float = Field(0.0, description="value at and beyond radius")
+    inner: float = Field(1.0, ge=-1e6, le=1e6, description="value at the centre")
+    outer: float = Field(0.0, ge=-1e6, le=1e6, description="value at and beyond radius")
 
     @classmethod
     def prepare_table(cls, data):
@@ -228,8 +230,8 @@ class ImageField(FieldBase):
     file: PathStr = Field(description="PNG (8/16-bit) or EXR, relative to the recipe")
     channel: Literal["r", "g", "b", "a", "luminance"] = Field("r", description="channel read")
     wrap: Literal["repeat", "clamp"] = Field("repeat", description="behaviour outside [0, 1]²")
-    low: float = Field(0.0, description="value for texel 0")
-    high: float = Field(1.0, description="value for texel 1")
+    low: float = Field(0.0, ge=-1e6, le=1e6, description="value for texel 0")
+    high: float = Field(1.0, ge=-1e6, le=1e6, description="value for texel 1")
 
 
 class StrokeField(FieldBase):
@@ -239,7 +241,7 @@ class StrokeField(FieldBase):
     points: Points = Field(description="polyline points, [u, v] or [x, y, z]")
     space: Space = Field("uv", description="uv or world coordinates (default: from the points)")
     radius: float = Field(gt=0, description="brush radius")
-    strength: float = Field(1.0, description="value on the stroke")
+    strength: float = Field(1.0, ge=-1e6, le=1e6, description="value on the stroke")
     falloff: Falloff = Field("smooth", description="profile away from the stroke")
 
     @classmethod
