@@ -217,17 +217,20 @@ def test_run_refuses_the_same_before_any_stage(files, tmp_path, case):
 
 
 def test_raised_limit_accepts_what_the_default_refuses(files):
-    # λ / 8 = 3.75e-4 m edges over 1 m²: (2/√3) / 3.75e-4² ≈ 8.2e6 vertices.
-    status, text, _, _ = validate([str(TARP), "--set=folds.wavelength=0.003"], files)
+    # λ / 8 = 6.25e-4 m edges over 1 m²: (2/√3) / 6.25e-4² ≈ 2.96e6 vertices.
+    status, text, _, _ = validate([str(TARP), "--set=folds.wavelength=0.005"], files)
     assert status == 2 and "limits.max_vertices = 1000000" in text, text
-    assert _estimate(text, "vertices") == pytest.approx(2 / math.sqrt(3) / (0.003 / 8) ** 2,
+    assert _estimate(text, "vertices") == pytest.approx(2 / math.sqrt(3) / (0.005 / 8) ** 2,
                                                         rel=2e-3)
-    status, text, _, _ = validate([str(TARP), "--set=folds.wavelength=0.003",
-                                   "--set=limits.max_vertices=8e6"], files)
-    assert status == 2 and "limits.max_vertices = 8000000" in text, text
-    status, text, _, _ = validate([str(TARP), "--set=folds.wavelength=0.003",
-                                   "--set=limits.max_vertices=1e7"], files)
+    status, text, _, _ = validate([str(TARP), "--set=folds.wavelength=0.005",
+                                   "--set=limits.max_vertices=2.9e6"], files)
+    assert status == 2 and "limits.max_vertices = 2900000" in text, text
+    status, text, _, _ = validate([str(TARP), "--set=folds.wavelength=0.005",
+                                   "--set=limits.max_vertices=3e6"], files)
     assert status == 0, text
+    # The primitives refuse more than 5e6 vertices themselves: the limit cannot exceed it.
+    status, text, _, _ = validate([str(TARP), "--set=limits.max_vertices=6e6"], files)
+    assert status == 2 and "limits.max_vertices = 6000000.0: too large" in text, text
 
 
 def test_primitive_group_table_matches_the_primitives():
