@@ -4,7 +4,7 @@ Part 1 runs `foldgen validate` in a subprocess for each oversized input of issue
 wavelength, a coarse mesh file with a tiny edge length, a 2-million-face mesh, a 16-bit PNG
 bomb, a 96 Mpx 8-bit PNG, huge render settings, a bad scene, 10^6 variants, absurd edge
 lengths) and asserts exit status 2, a message naming the key, the estimate and the limit, the
-wall time (< 2 s) and the child's peak memory (os.wait4's ru_maxrss, < 600 MB).
+wall time (< 2 s) and the child's peak memory (its own VmHWM, < 600 MB; see _CHILD).
 
 Part 2 walks every numeric key of the schema, samples boundary and out-of-range values, and
 asserts that `validate` (load_recipe) rejects exactly the recipes the run path would reject
@@ -98,22 +98,34 @@ def files(tmp_path_factory):
     return folder
 
 
+# Runs the CLI, then records the peak resident memory of this process's own address space
+# (VmHWM). ru_maxrss (getrusage / wait4) is no good here: Linux carries the parent's peak over
+# fork and exec, so a child of a pytest process that once held 1.7 GB reports 1.7 GB.
+_CHILD = ("import os, sys\n"
+          "from foldgen.cli import main\n"
+          "try:\n"
+          "    status = main(sys.argv[1:])\n"
+          "finally:\n"
+          "    with open('/proc/self/status') as f:\n"
+          "        peak = [l.split()[1] for l in f if l.startswith('VmHWM')][0]\n"
+          "    with open(os.environ['FOLDGEN_TEST_PEAK'], 'w') as f:\n"
+          "        f.write(peak)\n"
+          "sys.exit(status)\n")
+
+
 def validate(args, cwd):
-    """Run `foldgen validate` as a child; (exit status, stderr, seconds, peak RSS in MB)."""
+    """Run `foldgen validate` as a child; (exit status, output, seconds, peak RSS in MB)."""
     import tempfile
 
-    with tempfile.TemporaryFile() as output:
+    with tempfile.TemporaryDirectory() as scratch:
+        peak_file = Path(scratch) / "peak"
         start = time.perf_counter()
-        child = subprocess.Popen([sys.executable, "-m", "foldgen.cli", "validate", *args],
-                                 cwd=cwd, stdout=output, stderr=subprocess.STDOUT)
-        # wait4 reports this child's own peak RSS (RUSAGE_CHILDREN would be the largest child
-        # of the whole test session).
-        _, status, usage = os.wait4(child.pid, 0)
+        done = subprocess.run([sys.executable, "-c", _CHILD, "validate", *args], cwd=cwd,
+                              capture_output=True, text=True, timeout=60,
+                              env=dict(os.environ, FOLDGEN_TEST_PEAK=str(peak_file)))
         seconds = time.perf_counter() - start
-        child.returncode = os.waitstatus_to_exitcode(status)
-        output.seek(0)
-        text = output.read().decode("utf-8", "replace")
-    return child.returncode, text, seconds, usage.ru_maxrss / 1024
+        peak_mb = int(peak_file.read_text()) / 1024          # VmHWM is in kB
+    return done.returncode, done.stdout + done.stderr, seconds, peak_mb
 
 
 def _estimate(text, unit):
@@ -195,7 +207,7 @@ def test_validate_refuses_fast_and_small(files, case):
         assert got == expected if math.isinf(expected) else got == pytest.approx(expected,
                                                                                 rel=2e-3), text
     assert seconds < MAX_SECONDS, f"{case}: validate took {seconds:.2f} s"
-    assert rss < MAX_RSS_MB, f"{case}: validate peaked at {rss:.0f} MB"
+    assert 10 < rss < MAX_RSS_MB, f"{case}: validate peaked at {rss:.0f} MB"
 
 
 @pytest.mark.parametrize("case", ["wavelength 1e-9", "2M-face mesh", "96 Mpx 8-bit PNG",
