@@ -223,6 +223,11 @@ def test_scrunchie_lod_normals_agree_with_winding(tmp_path):
                                      res.split_faces)) == 0
     glb = read_glb(res.paths["lod_glb"])
     assert len(winding_disagreements(glb["POSITION"], glb["NORMAL"], glb["indices"])) == 0
+    # what the glTF validator requires of every element: unit normals and tangents, w = ±1
+    np.testing.assert_allclose(np.linalg.norm(glb["NORMAL"], axis=1), 1.0, atol=1e-4)
+    np.testing.assert_allclose(np.linalg.norm(glb["TANGENT"][:, :3], axis=1), 1.0, atol=1e-4)
+    assert set(np.unique(glb["TANGENT"][:, 3])) <= {-1.0, 1.0}
+    assert len(np.unique(glb["indices"])) == len(glb["POSITION"])
     manifest = json.loads((tmp_path / "bake.json").read_text())
     assert manifest["winding_fixed_corners"] == res.winding_fixed_corners
 
@@ -326,3 +331,22 @@ def test_vector_displacement_measured_against_the_folded_surface(tmp_path):
     for k in ("vector", "vector_object"):
         assert fig[k]["rms"] < 1.1 * fig["scalar"]["rms"], (k, fig)
         assert fig[k]["hausdorff"] <= fig["none"]["hausdorff"], (k, fig)
+
+
+def test_vanishing_normals_and_orphaned_vertices_are_not_written():
+    """A triangle folded flat back onto its neighbour: the shared vertices' area-weighted normals
+    cancel to zero. Every written normal must be unit and every written vertex used."""
+    v = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [0.0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]])
+    v = v[[0, 1, 2, 6]]
+    f = np.array([[0, 1, 2], [0, 2, 1], [1, 3, 2]])      # faces 0 and 1 cancel at 0, 1, 2
+    from foldgen.bake.bake import fit_vertex_normals
+
+    n0 = vertex_normals(v, f)
+    assert np.linalg.norm(n0[0]) < 1e-9                   # the case: a zero normal
+    n, _ = fit_vertex_normals(v, f, n0)
+    np.testing.assert_allclose(np.linalg.norm(n, axis=1), 1.0, atol=1e-12)
+    pos, nrm, f2, vi, uv, fixed = agree_with_winding(v, n, f, np.arange(len(v)), np.zeros((len(v), 2)))
+    assert fixed > 0 and len(winding_disagreements(pos, nrm, f2)) == 0
+    np.testing.assert_allclose(np.linalg.norm(nrm, axis=1), 1.0, atol=1e-12)
+    assert set(np.unique(f2)) == set(range(len(pos)))     # no orphan left in the arrays
+    np.testing.assert_array_equal(pos[f2], v[f])

@@ -310,11 +310,24 @@ def fit_vertex_normals(vertices, faces, normals, *, iterations=30, margin=0.05):
             break
         fb, kb = np.nonzero(bad)
         np.add.at(n, f[fb, kb], (margin - d[fb, kb] + 0.1)[:, None] * fn[fb])
-        n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+        length = np.linalg.norm(n, axis=1, keepdims=True)
+        n = np.where(length > 1e-6, n / np.maximum(length, 1e-300), start)  # pushes that cancel: give up
     d = np.einsum("fkj,fj->fk", n[f], fn)
-    failed = np.zeros(len(v), dtype=bool)
+    failed = ~np.all(np.isfinite(n), axis=1)
     failed[f[(d <= 0.0) & ok[:, None]]] = True
     n[failed] = start[failed]
+    # An area-weighted normal can vanish (a fan whose faces cancel: a triangle folded flat onto
+    # its neighbour): give such a vertex its largest incident face's normal, so that no normal
+    # written is zero (glTF requires unit normals).
+    zero = ~(np.linalg.norm(n, axis=1) > 0.5)
+    if zero.any():
+        pick = np.zeros((len(v), 3))
+        corner_face = np.repeat(np.arange(len(f)), 3)
+        order = np.argsort(length[corner_face], kind="stable")   # ascending: the largest face writes last
+        pick[f.ravel()[order]] = fn[corner_face[order]]
+        n[zero] = pick[zero]
+        still = zero & ~(np.linalg.norm(n, axis=1) > 0.5)
+        n[still] = [0.0, 0.0, 1.0]
     moved = np.any(np.abs(n - start) > 1e-12, axis=1)
     return n, int(np.count_nonzero(moved))
 
@@ -353,7 +366,13 @@ def agree_with_winding(positions, normals, faces, vertex_index, uv):
     vertex_index = np.concatenate([np.asarray(vertex_index), np.asarray(vertex_index)[old]])
     uv = np.concatenate([np.asarray(uv), np.asarray(uv)[old]])
     f[bad_f, bad_k] = new
-    return pos, nrm, f.astype(np.int32), vertex_index.astype(np.int32), uv, int(len(old))
+    # Vertices all of whose corners moved to copies are left unreferenced: drop them (a glTF
+    # validator checks every accessor element, used or not).
+    used = np.zeros(len(pos), dtype=bool)
+    used[f.ravel()] = True
+    remap = np.cumsum(used) - 1
+    return (pos[used], nrm[used], remap[f].astype(np.int32), vertex_index[used].astype(np.int32), uv[used],
+            int(len(old)))
 
 
 def winding_disagreements(positions, normals, faces):

@@ -210,6 +210,15 @@ def write_glb(path, positions, normals, tangents, uv, faces, normal_png, *, name
         field: the scalar map's midlevel and scale go there).
     """
     tan = np.asarray(tangents, dtype=np.float64)
+    # glTF requires unit NORMAL and TANGENT.xyz and w = +-1 in every element (the validator's errors).
+    for what, arr in (("normals", np.asarray(normals, dtype=np.float64)), ("tangents", tan[:, :3])):
+        length = np.linalg.norm(arr, axis=1)
+        bad = ~(np.abs(length - 1.0) < 1e-3)
+        if bad.any():
+            raise FoldgenError(f"write_glb {path}: {int(bad.sum())} {what} are not unit length "
+                               f"(e.g. element {int(np.nonzero(bad)[0][0])}); glTF requires unit vectors")
+    if not np.all(np.abs(tan[:, 3]) == 1.0):
+        raise FoldgenError(f"write_glb {path}: TANGENT.w must be +1 or -1")
     attrs = {
         "POSITION": to_y_up(positions).astype("<f4"),
         "NORMAL": to_y_up(normals).astype("<f4"),

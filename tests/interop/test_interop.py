@@ -39,7 +39,8 @@ def test_gltf_validator_reports_nothing(assets):
     reports = [json.loads(line) for line in done.stdout.splitlines() if line.strip()]
     assert len(reports) == len(glbs)
     for r in reports:
-        assert r["numErrors"] == 0 and r["numWarnings"] == 0, r
+        found = [(m.get("code"), m.get("pointer"), m.get("message")) for m in r["messages"]]
+        assert r["numErrors"] == 0 and r["numWarnings"] == 0, (r["file"], r["numErrors"], r["numWarnings"], found)
 
 
 def test_usd_core_reads_axes_units_binding_and_variants(assets):
