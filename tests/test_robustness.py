@@ -1,0 +1,225 @@
+"""Robustness matrix of issue #12 (item 4): foldgen.robustness cases run to the matrix's rule.
+
+A case passes when its solve converges (residual below the tolerance) with |λ error| ≤ 10 %
+(material frame), |area error| ≤ 3 % (against the rest lengths' area) and no self-intersecting
+triangle pair. Time is not asserted here (the budget, 30 s per 20k vertices, is the benchmark's:
+benchmarks/robustness.py); a case is capped at a wall time and counts as failed ("stalled")
+beyond it.
+
+The default suite runs a few reduced cases (quick sizes, ~1,700 vertices); cases that fail today
+are ``xfail(strict=True)`` with the failure measured (docs/benchmarks.md, "Robustness matrix
+(before the new equilibrium method)"), so a fix shows up as an unexpected pass. The whole
+matrix at full size is ``-m slow``. The world-frame wavelength (foldgen.analysis_world) is
+tested on synthetic folds here.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from foldgen import analysis_world as aw
+from foldgen import robustness as R
+
+CASES = {c.id: c for c in R.matrix()}
+
+
+def _assert_case(r):
+    assert r.status == "converged", (r.status, r.message, r.residual, r.iterations)
+    assert r.residual < 1e-3, r.residual
+    assert r.lambda_error is not None, r.message
+    assert abs(r.lambda_error) <= R.LAMBDA_TOL, (r.wavelength, r.requested_wavelength)
+    assert abs(r.area_error) <= R.AREA_TOL, (r.area_gain, r.expected_area_gain)
+    assert r.self_intersections == 0, r.self_intersections
+
+
+# Reduced cases that pass today (quick table at d0ae330, i.e. with fdd1462's solver: 0.5–2 s
+# each; all six passed at 28c1607 too).
+QUICK_PASS = ["angle00-bnd-refoff", "angle45-lr-refoff", "angle60-lr-refon", "angle90-bnd-refon",
+              "factor1.2", "gradient"]
+
+# Reduced cases that fail today, with what was measured (quick table at d0ae330).
+# (angle30-lr-refon failed at 28c1607 — λ +26 %, 55 pairs — and passes since fdd1462.)
+QUICK_FAIL = {
+    "factor2": "1,021 self-intersecting pairs: the folds of ×2 lie over each other",
+    "factor3": "λ +29 % (material frame), 692 self-intersecting pairs",
+    "ellipse": "64 self-intersecting pairs",
+    "teapot-spots": "the original teapot.obj does not load: a bow-tie vertex (MeshError)",
+}
+
+
+@pytest.mark.parametrize("case_id", QUICK_PASS)
+def test_reduced_case_meets_the_rule(case_id):
+    _assert_case(R.run_case(CASES[case_id], quick=True, wall_s=60))
+
+
+@pytest.mark.parametrize("case_id", [
+    pytest.param(k, marks=pytest.mark.xfail(strict=True, reason=v)) for k, v in QUICK_FAIL.items()])
+def test_reduced_case_known_failure(case_id):
+    _assert_case(R.run_case(CASES[case_id], quick=True, wall_s=60))
+
+
+# Full-size cases that fail today: benchmarks/robustness.py without --quick at d0ae330 (the
+# solver of fdd1462), 2026-12-17, docs/benchmarks.md. Deterministic failures are strict.
+_MESH_LOAD = "the original mesh does not load (MeshError: {})"
+FULL_FAIL = {
+    "angle60-lr-refoff": "4 self-intersecting pairs",
+    "angle75-lr-refoff": "λ +206 % by the spectral peak (crest median 0.115, k̄ 0.104 for 0.1)",
+    "factor3": "793 self-intersecting pairs",
+    "factor4": "3,252 self-intersecting pairs",
+    "teapot-spots": _MESH_LOAD.format("bow-tie vertex"),
+    "teapot-gradient": _MESH_LOAD.format("bow-tie vertex"),
+    "suzanne-spots": _MESH_LOAD.format("edge on three faces"),
+    "suzanne-gradient": _MESH_LOAD.format("edge on three faces"),
+    "teapot-fixed-gradient": "SolverError: diverged at stage 2, iteration 201 (7,487 vertices)",
+    "suzanne-fixed-spots": "SolverError: diverged at stage 2, iteration 768 (27,274 vertices)",
+    "suzanne-fixed-gradient": "SolverError: diverged at stage 1, iteration 525 (27,032 vertices)",
+    "woody-spots": "λ +191 % by the radial spectrum (k̄ 0.193 for 0.16)",
+    "woody-gradient": "λ +188 % by the radial spectrum (k̄ 0.159 for 0.16), area −6.0 %",
+}
+# Stopped by the 90 s wall cap on the shared machine (load 4–8): whether it converges at the
+# iteration cap (20,000 per stage) was not measured, so not strict.
+FULL_STALLED = {
+    "teapot-fixed-spots": "stalled at 90 s: residual 0.04 after 20,300 iterations",
+}
+
+
+def _full_marks(case_id):
+    if case_id in FULL_FAIL:
+        return [pytest.mark.xfail(strict=True, reason=FULL_FAIL[case_id])]
+    if case_id in FULL_STALLED:
+        return [pytest.mark.xfail(strict=False, reason=FULL_STALLED[case_id])]
+    return []
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case_id", [pytest.param(k, marks=_full_marks(k)) for k in CASES])
+def test_full_case_meets_the_rule(case_id):
+    _assert_case(R.run_case(CASES[case_id], quick=False, wall_s=R.DEFAULT_WALL_S))
+
+
+def test_known_failures_name_real_cases():
+    assert set(QUICK_PASS) | set(QUICK_FAIL) <= set(CASES)
+    assert set(FULL_FAIL) | set(FULL_STALLED) <= set(CASES)
+    assert not set(FULL_FAIL) & set(FULL_STALLED)
+
+
+# --------------------------------------------------------------------------- the matrix itself
+def test_matrix_covers_the_issue():
+    ids = list(CASES)
+    assert len(ids) == len(set(ids))
+    angle = [i for i in ids if i.startswith("angle")]
+    assert len(angle) == 7 * 2 * 2                 # 0–90° by 15° × pins × refinement
+    assert {int(i[5:7]) for i in angle} == {0, 15, 30, 45, 60, 75, 90}
+    assert {i for i in ids if i.startswith("factor")} == {
+        "factor1.2", "factor1.5", "factor2", "factor3", "factor4"}
+    assert {"ellipse", "gradient"} <= set(ids)
+    for mesh in ("teapot", "suzanne", "woody"):
+        for paint in ("spots", "gradient"):
+            assert f"{mesh}-{paint}" in ids
+    assert R.select(R.matrix(), "^factor") == [CASES[i] for i in ids if i.startswith("factor")]
+
+
+def test_budget_rule():
+    assert R.budget_s(1_000) == 30.0
+    assert R.budget_s(20_000) == 30.0
+    assert R.budget_s(40_000) == 60.0
+
+
+def test_a_case_past_its_wall_cap_is_stalled():
+    r = R.run_case(CASES["factor4"], quick=True, wall_s=0.0)
+    assert r.status == "stalled" and not r.passed
+    assert r.iterations >= 50 and r.residual is not None
+
+
+def test_a_mesh_that_does_not_load_is_an_error_not_a_crash():
+    r = R.run_case(CASES["suzanne-spots"], quick=True)
+    assert r.status == "error" and "non-manifold edge" in r.message
+
+
+# --------------------------------------------------------------------------- world-frame λ
+def _sheet(edge=0.0125):
+    from foldgen.surface.primitives import grid
+
+    s = grid(edge_length=edge, size=(1.0, 1.0))
+    return np.asarray(s.vertices, float), np.asarray(s.faces)
+
+
+@pytest.mark.parametrize("angle", [0.0, 45.0])
+def test_world_wavelength_follows_the_sheet_when_it_stretches(angle):
+    from foldgen import metrics
+
+    v, f = _sheet()
+    lam, stretch = 0.1, 1.2
+    t = np.radians(angle)
+    d = np.array([np.cos(t), np.sin(t), 0.0])
+    xi = v @ d
+    folded = v + ((stretch - 1) * xi)[:, None] * d           # the sheet slides along d
+    folded[:, 2] = 0.02 * np.sin(2 * np.pi * xi / lam)       # folds of λ in the material
+    assert metrics.dominant_wavelength(v, f, folded, d) == pytest.approx(lam, rel=0.01)
+    w = aw.world_wavelength(v, f, folded, d)
+    assert w["wavelength"] == pytest.approx(stretch * lam, rel=0.01)
+    assert w["crest_median"] == pytest.approx(stretch * lam, rel=0.01)
+    assert w["crest_p10"] > 0.97 * stretch * lam and w["crest_p90"] < 1.03 * stretch * lam
+
+
+def test_world_wavelength_ignores_sliding_within_each_fold():
+    # material points move back and forth along d within each period (as on a buckle's
+    # flanks): the world period is the material one
+    v, f = _sheet(0.025)
+    lam = 0.2
+    d = np.array([1.0, 0.0, 0.0])
+    xi = v[:, 0]
+    folded = v - (0.9 * lam / (2 * np.pi) * np.sin(2 * np.pi * xi / lam))[:, None] * d
+    folded[:, 2] = 0.05 * np.cos(2 * np.pi * xi / lam)
+    w = aw.world_wavelength(v, f, folded, d)
+    assert w["wavelength"] == pytest.approx(lam, rel=0.01)
+
+
+def test_crest_spacing_sees_two_wavelengths():
+    v, f = _sheet()
+    folded = v.copy()
+    x = v[:, 0]
+    # λ 0.08 on the left half, 0.16 on the right (continuous phase)
+    phase = np.where(x < 0, 2 * np.pi * x / 0.08, 2 * np.pi * x / 0.16)
+    folded[:, 2] = 0.01 * np.sin(phase)
+    w = aw.world_wavelength(v, f, folded, np.array([1.0, 0.0, 0.0]))
+    assert w["crest_p10"] == pytest.approx(0.08, rel=0.05)
+    assert w["crest_p90"] == pytest.approx(0.16, rel=0.05)
+
+
+def test_wavenumber_wavelength_on_a_sinusoid():
+    v, f = _sheet()
+    lam = 0.1
+    folded = v.copy()
+    folded[:, 2] = 0.02 * np.sin(2 * np.pi * v[:, 0] / lam)
+    got = aw.wavenumber_wavelength(v, f, folded, frame="base")
+    # measured 0.0947 at 8 edges per λ (the discrete operators read k ~5 % high)
+    assert got == pytest.approx(lam, rel=0.07)
+    stretched = folded.copy()
+    stretched[:, 0] *= 1.2
+    world = aw.wavenumber_wavelength(v, f, stretched, frame="world", wavelength=lam)
+    assert world / got == pytest.approx(1.2, rel=0.05)
+    assert aw.wavenumber_wavelength(v, f, v.copy()) is None
+
+
+def test_project_onto_base_sphere():
+    from foldgen.surface.primitives import make_primitive
+
+    s = make_primitive("sphere", 0.05, radius=0.5)
+    v, f = np.asarray(s.vertices), np.asarray(s.faces)
+    rng = np.random.default_rng(0)
+    p = v[rng.choice(len(v), 200)] * 1.1                     # 10 % outside
+    q, face, signed = aw.project_onto_base(v, f, p)
+    dist = np.linalg.norm(p - q, axis=1)
+    # straight out from a vertex of the polyhedron: that vertex is the closest point
+    np.testing.assert_allclose(dist, 0.05, rtol=1e-9)
+    np.testing.assert_allclose(q, v[np.argmin(np.linalg.norm(v[:, None] - q[None], axis=2),
+                                              axis=0)], atol=1e-12)
+    assert np.all(signed > 0.98 * dist) and np.all(signed <= dist + 1e-15)
+    # a point just above a face's centre projects onto that face, at its distance
+    c = v[f[7]].mean(axis=0)
+    n = np.cross(v[f[7, 1]] - v[f[7, 0]], v[f[7, 2]] - v[f[7, 0]])
+    n /= np.linalg.norm(n)
+    q, face, signed = aw.project_onto_base(v, f, (c + 0.001 * n)[None])
+    assert face[0] == 7 and signed[0] == pytest.approx(0.001, rel=1e-6)
+    np.testing.assert_allclose(q[0], c, atol=1e-12)
