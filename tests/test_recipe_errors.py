@@ -153,8 +153,8 @@ CASES = {
          "folds.wavelength = -1)"]),
     "bad literal inside a list": (
         {"r.toml": GRID + '[bake]\nformats = ["ply", "fbx"]\n'},
-        ["  bake.formats[1] = 'fbx': not an allowed value; expected one of 'ply', 'obj' or "
-         "'glb'"]),
+        ["  bake.formats[1] = 'fbx': not an allowed value; expected one of 'ply', 'obj', "
+         "'glb' or 'usd'"]),
 }
 
 

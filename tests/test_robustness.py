@@ -47,13 +47,25 @@ QUICK_FAIL = {
 }
 
 
+# The original meshes are not in the repository: they live in shared/ beside the checkout (the
+# development tree and CI have it; a bare clone elsewhere does not).
+needs_shared = pytest.mark.skipif(not R.MESH_DIR.is_dir(),
+                                  reason=f"{R.MESH_DIR} is absent (shared/ is not beside this checkout)")
+
+
+def _uses_shared(case_id):
+    return any(case_id.startswith(m + "-") and "-fixed-" not in case_id
+               for m in ("teapot", "suzanne", "woody"))
+
+
 @pytest.mark.parametrize("case_id", QUICK_PASS)
 def test_reduced_case_meets_the_rule(case_id):
     _assert_case(R.run_case(CASES[case_id], quick=True, wall_s=60))
 
 
 @pytest.mark.parametrize("case_id", [
-    pytest.param(k, marks=pytest.mark.xfail(strict=True, reason=v)) for k, v in QUICK_FAIL.items()])
+    pytest.param(k, marks=[pytest.mark.xfail(strict=True, reason=v)]
+                 + ([needs_shared] if _uses_shared(k) else [])) for k, v in QUICK_FAIL.items()])
 def test_reduced_case_known_failure(case_id):
     _assert_case(R.run_case(CASES[case_id], quick=True, wall_s=60))
 
@@ -84,6 +96,8 @@ FULL_STALLED = {
 
 
 def _full_marks(case_id):
+    if _uses_shared(case_id) and not R.MESH_DIR.is_dir():
+        return [needs_shared]
     if case_id in FULL_FAIL:
         return [pytest.mark.xfail(strict=True, reason=FULL_FAIL[case_id])]
     if case_id in FULL_STALLED:
@@ -131,6 +145,7 @@ def test_a_case_past_its_wall_cap_is_stalled():
     assert r.iterations >= 50 and r.residual is not None
 
 
+@needs_shared
 def test_a_mesh_that_does_not_load_is_an_error_not_a_crash():
     r = R.run_case(CASES["suzanne-spots"], quick=True)
     assert r.status == "error" and "non-manifold edge" in r.message
