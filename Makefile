@@ -46,13 +46,15 @@ test-latest: browser
 
 # The bake's files in the tools they are made for (tests/interop, issue #13), in its own venv:
 # Blender as a Python module (bpy 4.5 LTS: needs Python 3.11 and numpy 1.26), usd-core, and the
-# Khronos glTF validator from npm (needs node). Not from the lock: bpy pins its own numpy.
+# Khronos glTF validator from npm (needs node). Its own lock (requirements-interop.lock): bpy
+# pins its own numpy.
 INTEROP := .venv-interop
 PYTHON_INTEROP ?= python3.11
+INTEROP_LOCK ?= requirements-interop.lock
 test-interop:
 	test -x $(INTEROP)/bin/python || $(PYTHON_INTEROP) -m venv $(INTEROP)
-	$(INTEROP)/bin/python -m pip install -q --upgrade pip
-	$(INTEROP)/bin/python -m pip install -q -e '.[usd]' 'bpy>=4.5,<4.6' 'numpy==1.26.4' pytest
+	$(INTEROP)/bin/python -m pip install -q $(if $(INTEROP_LOCK),-c $(INTEROP_LOCK)) pip
+	$(INTEROP)/bin/python -m pip install -q $(if $(INTEROP_LOCK),-c $(INTEROP_LOCK)) -e '.[usd]' 'bpy>=4.5,<4.6' 'numpy==1.26.4' pytest
 	npm install -s --no-save --prefix $(INTEROP)/node gltf-validator@2.0.0-dev.3.10
 	$(INTEROP)/bin/python -m pytest -p no:cacheprovider -q -m interop tests/interop
 

@@ -116,6 +116,17 @@ def test_blender_gltf_material_has_tangent_space_non_color_normal_map(blender_im
         assert image is not None and image.image.colorspace_settings.name == "Non-Color", kind
 
 
+def _contact_sheet(path, images):
+    """folded | LOD + normal map | bare LOD | |LOD+NM − folded| | |bare − folded| (×1, sRGB-ish),
+    so a reviewer sees what the figures measure."""
+    from PIL import Image
+
+    scale = max(float(np.percentile(images[0][..., :3], 99.5)), 1e-6)
+    tiles = [np.flipud(np.clip(im[..., :3] / scale, 0, 1) ** (1 / 2.2)) for im in images]
+    sheet = np.concatenate(tiles, axis=1)
+    Image.fromarray((sheet * 255 + 0.5).astype(np.uint8)).save(path)
+
+
 def test_blender_render_normal_map_restores_the_folds(blender_import, tmp_path):
     import blender_scene as B
 
@@ -149,6 +160,8 @@ def test_blender_render_normal_map_restores_the_folds(blender_import, tmp_path):
     print(f"\n{name} render RMS vs folded: {json.dumps(figures)}")
     (ROOT / "out").mkdir(exist_ok=True)
     (ROOT / "out" / f"interop-render-{name}.json").write_text(json.dumps(figures, indent=2))
+    _contact_sheet(ROOT / "out" / f"interop-render-{name}.png",
+                   [ref, with_map, without, np.abs(with_map - ref), np.abs(without - ref)])
     assert figures["bare_lod"] > 3 * figures["noise_floor"], figures   # the folds show at all
     # Clearly closer: by a quarter at least, and by more than three times the render noise.
     # (Measured: tarp 0.017 against 0.050, noise 0.002; scrunchie 0.089 against 0.136, noise
