@@ -96,6 +96,9 @@ def setup_render(objs, *, resolution=128, samples=16, elevation=12.0, azimuth=35
     bg = scene.world.node_tree.nodes.get("Background")
     if bg is not None:
         bg.inputs["Strength"].default_value = 0.0
+    # one camera and one sun: a second call (another test on the same import) replaces them
+    for o in [o for o in b.data.objects if o.type in ("CAMERA", "LIGHT")]:
+        b.data.objects.remove(o, do_unlink=True)
     lo, hi = bbox(objs)
     centre = 0.5 * (lo + hi)
     cam_data = b.data.cameras.new("cam")
@@ -134,6 +137,33 @@ def render(scene, path, *, seed=0):
     return px.reshape(h, w, 4)
 
 
+def render_with_depth(scene, path, *, seed=0):
+    """Render to a multilayer EXR with the Z pass; return ((H, W, 4) radiance, (H, W) depth along
+    the view axis in metres), row 0 at the bottom. Leaves the scene's output settings as found."""
+    import OpenEXR
+
+    b = bpy()
+    layer = b.context.view_layer
+    settings = scene.render.image_settings
+    saved = settings.file_format, layer.use_pass_z
+    settings.file_format = "OPEN_EXR_MULTILAYER"
+    layer.use_pass_z = True
+    try:
+        scene.cycles.seed = seed
+        scene.render.filepath = str(path)
+        b.ops.render.render(write_still=True)
+    finally:
+        settings.file_format, layer.use_pass_z = saved
+    channels = OpenEXR.File(str(path), separate_channels=True).channels()
+
+    def channel(suffix):
+        (name,) = [n for n in channels if n.endswith(suffix)]
+        return np.asarray(channels[name].pixels, dtype=np.float32)[::-1]
+
+    rgba = np.stack([channel(f".Combined.{c}") for c in "RGBA"], axis=-1)
+    return rgba, channel(".Depth.Z")
+
+
 def show_only(objs):
     b = bpy()
     keep = set(objs)
@@ -148,3 +178,79 @@ def shade_smooth(obj):
     polys = obj.data.polygons
     polys.foreach_set("use_smooth", np.ones(len(polys), dtype=bool))
     obj.data.update()
+
+
+def evaluated_vertex_count(obj):
+    b = bpy()
+    depsgraph = b.context.evaluated_depsgraph_get()
+    return len(obj.evaluated_get(depsgraph).data.vertices)
+
+
+def subdivide(obj, target_vertices, max_level=5):
+    """A Simple Subdivision Surface modifier (linear UVs, custom normals interpolated) at the
+    smallest level whose mesh has at least ``target_vertices`` vertices, capped at ``max_level``.
+    Returns (modifier, level, vertex count)."""
+    mod = obj.modifiers.new("foldgen_subdiv", "SUBSURF")
+    mod.subdivision_type = "SIMPLE"
+    mod.uv_smooth = "NONE"            # UVs interpolated linearly, as the bake's barycentrics
+    mod.use_custom_normals = True     # keep the glTF NORMALs the maps were baked in
+    mod.use_limit_surface = False
+
+    def count_at(level):
+        mod.levels = mod.render_levels = level
+        bpy().context.view_layer.update()
+        return evaluated_vertex_count(obj)
+
+    counts = [count_at(0)]
+    while counts[-1] < target_vertices and len(counts) <= max_level:
+        counts.append(count_at(len(counts)))
+    return mod, len(counts) - 1, counts[-1]
+
+
+def displacement_material(base, image_path, kind, uv_map):
+    """A copy of ``base`` (its Normal input unplugged) whose Material Output Displacement comes from
+    ``image_path`` (Image Texture: Non-Color, Linear, UV Map node ``uv_map``), displacement only.
+
+    ``kind``: "scalar" (Displacement node, Height = the image's red = its Y, Midlevel 0, Scale 1,
+    along the normal), "tangent" or "object" (Vector Displacement node in that space, Midlevel 0,
+    Scale 1), "tangent_gb_swapped" (tangent space with G and B exchanged: a wrong reading)."""
+    b = bpy()
+    mat = bare_copy(base)
+    mat.name = f"{base.name}_{kind}_displacement"
+    mat.displacement_method = "DISPLACEMENT"
+    nodes, links = mat.node_tree.nodes, mat.node_tree.links
+    out = next(n for n in nodes if n.type == "OUTPUT_MATERIAL" and n.is_active_output)
+    uv = nodes.new("ShaderNodeUVMap")
+    uv.uv_map = uv_map
+    tex = nodes.new("ShaderNodeTexImage")
+    tex.image = b.data.images.load(str(image_path), check_existing=False)
+    tex.image.colorspace_settings.name = "Non-Color"
+    tex.interpolation = "Linear"
+    tex.extension = "EXTEND"
+    links.new(uv.outputs["UV"], tex.inputs["Vector"])
+    if kind == "scalar":
+        sep = nodes.new("ShaderNodeSeparateColor")
+        links.new(tex.outputs["Color"], sep.inputs["Color"])
+        disp = nodes.new("ShaderNodeDisplacement")
+        disp.space = "OBJECT"
+        links.new(sep.outputs["Red"], disp.inputs["Height"])
+    elif kind in ("tangent", "object"):
+        disp = nodes.new("ShaderNodeVectorDisplacement")
+        disp.space = kind.upper()
+        links.new(tex.outputs["Color"], disp.inputs["Vector"])
+    elif kind == "tangent_gb_swapped":
+        # a negative control: the map read as (T, B, N), the other ("Z-up") tangent convention
+        disp = nodes.new("ShaderNodeVectorDisplacement")
+        disp.space = "TANGENT"
+        sep = nodes.new("ShaderNodeSeparateColor")
+        comb = nodes.new("ShaderNodeCombineColor")
+        links.new(tex.outputs["Color"], sep.inputs["Color"])
+        for a, b_ in (("Red", "Red"), ("Green", "Blue"), ("Blue", "Green")):
+            links.new(sep.outputs[a], comb.inputs[b_])
+        links.new(comb.outputs["Color"], disp.inputs["Vector"])
+    else:
+        raise ValueError(kind)
+    disp.inputs["Midlevel"].default_value = 0.0
+    disp.inputs["Scale"].default_value = 1.0
+    links.new(disp.outputs["Displacement"], out.inputs["Displacement"])
+    return mat

@@ -169,3 +169,115 @@ def test_blender_render_normal_map_restores_the_folds(blender_import, tmp_path):
     # what the LOD's flatter triangles cover.)
     assert figures["lod_normal_map"] < 0.75 * figures["bare_lod"], figures
     assert figures["bare_lod"] - figures["lod_normal_map"] > 3 * figures["noise_floor"], figures
+
+
+VDISP_MAPS = {"scalar_displacement": ("scalar", "displacement.exr"),
+              "vector_tangent": ("tangent", "vector_displacement.exr"),
+              "vector_object": ("object", "vector_displacement_object.exr"),
+              "vector_tangent_gb_swapped": ("tangent_gb_swapped", "vector_displacement.exr")}
+CONTROLS = {"vector_tangent_gb_swapped"}
+
+
+def render_displacement_figures(name, folder, objs, tmp_path):
+    """Renders of folded.ply, the bare LOD, the LOD with its normal map, and the LOD subdivided
+    (Simple) and displaced by each of displacement.exr, vector_displacement.exr (Tangent) and
+    vector_displacement_object.exr (Object), all under the normal-map test's camera and sun.
+    Returns (figures, radiance images by name, Z-pass depths by name); leaves the LOD as found."""
+    import blender_scene as B
+
+    folded = objs["ply"][0]
+    lod = objs["glb"][0]
+    for o in objs["obj"] + objs["usd"]:
+        o.hide_render = True
+    material = lod.active_material
+    bare = B.bare_copy(material)
+    B.shade_smooth(folded)
+    folded.data.materials.clear()
+    folded.data.materials.append(bare)
+    # What the displacement nodes read: the one UV map, which is also the render UV map whose
+    # tangents (Blender's MikkTSpace) Tangent space uses; object space = the glTF importer's, with
+    # +Y up turned into Blender's +Z up in the vertex data (identity object matrix, no parent), so
+    # Blender's object axes are foldgen's (x, y, z) as the object-space map stores them.
+    uv_layers = lod.data.uv_layers
+    assert len(uv_layers) == 1 and uv_layers[0].active_render, [u.name for u in uv_layers]
+    assert lod.parent is None
+    np.testing.assert_allclose(np.array(lod.matrix_world), np.eye(4), atol=1e-9)
+    scene = B.setup_render([folded])
+    images, depths = {}, {}
+
+    def shoot(key, seed=0):
+        images[key], depths[key] = B.render_with_depth(scene, tmp_path / f"{key}.exr", seed=seed)
+
+    B.show_only([folded])
+    shoot("folded")
+    shoot("folded_seed", seed=7)
+    B.show_only([lod])
+    shoot("lod_normal_map")
+    lod.data.materials[0] = bare
+    shoot("bare_lod")
+    target = len(folded.data.vertices)
+    mod, level, count = B.subdivide(lod, target)
+    try:
+        shoot("bare_subdivided")
+        for key, (kind, file) in VDISP_MAPS.items():
+            lod.data.materials[0] = B.displacement_material(material, folder / "maps" / file, kind,
+                                                            uv_layers[0].name)
+            shoot(key)
+    finally:
+        lod.modifiers.remove(mod)
+        lod.data.materials[0] = material
+    # pixels every render covers (but the negative control, which may tear the surface open)
+    mask = np.all([im[..., 3] > 0.99 for key, im in images.items() if key not in CONTROLS], axis=0)
+    assert mask.mean() > 0.3, mask.mean()
+    ref = images["folded"]
+
+    def rms(a):
+        return float(np.sqrt(np.mean((a[..., :3].mean(-1) - ref[..., :3].mean(-1))[mask] ** 2)))
+
+    figures = {key: rms(im) for key, im in images.items() if key != "folded"}
+    figures["noise_floor"] = figures.pop("folded_seed")
+    # The geometry itself: the Z pass (depth along the top view) against folded.ply's, in mm.
+    # Steep walls (the scrunchie's gathers) put single pixels on another layer: the median too.
+    # (A negative control over the pixels it covers too: where it tears, the Z pass sees 1e10 m.)
+    dz = {key: 1e3 * np.abs(z - depths["folded"])[mask & (images[key][..., 3] > 0.99)]
+          for key, z in depths.items() if key != "folded"}
+    for stat, f in (("rms", lambda d: np.sqrt(np.mean(d ** 2))), ("median", np.median)):
+        figures[f"height_{stat}_mm"] = {("noise_floor" if k == "folded_seed" else k): float(f(d)) for k, d in dz.items()}
+    figures.update(mean_radiance=float(ref[..., :3].mean(-1)[mask].mean()), subdivision_level=level,
+                   subdivided_vertices=count, folded_vertices=target, lod_vertices=len(lod.data.vertices),
+                   mask_fraction=float(mask.mean()))
+    return figures, images, depths
+
+
+def test_blender_render_vector_displacement_restores_the_folds(blender_import, tmp_path):
+    name, folder, objs = blender_import
+    figures, images, _ = render_displacement_figures(name, folder, objs, tmp_path)
+    print(f"\n{name} displacement render RMS vs folded: {json.dumps(figures)}")
+    (ROOT / "out").mkdir(exist_ok=True)
+    (ROOT / "out" / f"interop-vdisp-{name}.json").write_text(json.dumps(figures, indent=2))
+    ref = images["folded"]
+    keys = ["vector_tangent", "vector_object", "scalar_displacement"]
+    # folded | vector tangent | vector object | scalar | bare | then |each - folded| in that order
+    _contact_sheet(ROOT / "out" / f"interop-vdisp-{name}.png",
+                   [ref] + [images[k] for k in keys] + [images["bare_lod"]]
+                   + [np.abs(images[k] - ref) for k in keys + ["bare_lod"]])
+    noise, bare = figures["noise_floor"], figures["bare_lod"]
+    height = figures["height_median_mm"]
+    assert bare > 3 * noise, figures   # the folds show at all
+    # Subdividing alone (Simple, custom normals kept) changes nothing the figures could see.
+    assert abs(figures["bare_subdivided"] - bare) < 0.1 * bare + 2 * noise, figures
+    assert abs(height["bare_subdivided"] - height["bare_lod"]) < 0.05 * height["bare_lod"], figures
+    # Both vector maps, as Blender's Vector Displacement node reads them (Tangent, Object), restore
+    # the folds: radiance closer by a quarter at least and by more than three times the render
+    # noise, and the surface's height under the camera (median) within half the bare LOD's error.
+    # (Measured: radiance tarp 0.029 against 0.050, noise 0.002; scrunchie 0.064 / 0.061 against
+    # 0.137, noise 0.012; height median 0.38 against 1.91 mm, 0.46 / 0.43 against 2.63 mm.)
+    for key in ("vector_tangent", "vector_object"):
+        assert figures[key] < 0.75 * bare, (key, figures)
+        assert bare - figures[key] > 3 * noise, (key, figures)
+        assert height[key] < 0.5 * height["bare_lod"], (key, figures)
+    # And the test can tell a wrong reading: G and B exchanged (the "Z-up" tangent convention)
+    # restores nothing (measured 0.068 / 0.119; height 2.0 / 2.5 mm).
+    swapped = figures["vector_tangent_gb_swapped"]
+    assert swapped - figures["vector_tangent"] > 3 * noise, figures
+    assert height["vector_tangent"] < 0.5 * height["vector_tangent_gb_swapped"], figures
