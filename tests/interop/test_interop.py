@@ -6,7 +6,11 @@
   and default options: their bounding boxes coincide; the glTF material has a tangent-space
   Normal Map node reading a Non-Color image; under a grazing sun (Cycles CPU, 128², 16 samples,
   direct light, no shadows) the LOD with its normal map renders much closer to the folded surface
-  than the bare LOD does.
+  than the bare LOD does; so does the LOD subdivided (Simple, to about folded.ply's vertex count)
+  and displaced (displacement only) by vector_displacement.exr through a Vector Displacement node
+  in Tangent space and by vector_displacement_object.exr in Object space (displacement.exr through
+  a Displacement node reported beside them), in radiance and in the Z pass's height; the tangent
+  map read with G and B exchanged does not (the test can fail).
 """
 from __future__ import annotations
 
