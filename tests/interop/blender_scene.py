@@ -254,3 +254,23 @@ def displacement_material(base, image_path, kind, uv_map):
     disp.inputs["Scale"].default_value = 1.0
     links.new(disp.outputs["Displacement"], out.inputs["Displacement"])
     return mat
+
+
+def corner_frames(obj, uv_map):
+    """Per corner (loop) of ``obj``'s mesh: position, UV, corner normal, and Blender's own
+    MikkTSpace tangent and bitangent sign for ``uv_map`` (what Cycles' tangent-space nodes use)."""
+    me = obj.data
+    me.calc_tangents(uvmap=uv_map)
+    nl = len(me.loops)
+
+    def get(seq, attr, width):
+        a = np.empty(nl * width)
+        seq.foreach_get(attr, a)
+        return a.reshape(nl, width) if width > 1 else a
+
+    vi = get(me.loops, "vertex_index", 1).astype(int)
+    out = {"position": world_points(obj)[vi], "uv": get(me.uv_layers[uv_map].data, "uv", 2),
+           "normal": get(me.corner_normals, "vector", 3), "tangent": get(me.loops, "tangent", 3),
+           "sign": get(me.loops, "bitangent_sign", 1)}
+    me.free_tangents()
+    return out

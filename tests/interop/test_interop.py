@@ -182,6 +182,27 @@ VDISP_MAPS = {"scalar_displacement": ("scalar", "displacement.exr"),
 CONTROLS = {"vector_tangent_gb_swapped"}
 
 
+def _blender_tangents_against_glb(glb_path, corners):
+    """Blender's MikkTSpace tangents on the imported LOD against the GLB's TANGENT (the frames the
+    tangent-space maps were baked in), each corner matched to its GLB vertex by position, UV and
+    normal."""
+    from scipy.spatial import cKDTree
+
+    from foldgen.bake.fidelity import read_glb
+
+    g = read_glb(glb_path)
+    uv = g["TEXCOORD_0"].copy()
+    uv[:, 1] = 1.0 - uv[:, 1]      # glTF's (u, 1 - v) back to Blender's (and foldgen's) v
+    key = lambda p, t, n: np.column_stack([p, t, 0.01 * n])   # noqa: E731
+    dist, j = cKDTree(key(g["POSITION"], uv, g["NORMAL"])).query(
+        key(corners["position"], corners["uv"], corners["normal"]))
+    assert dist.max() < 1e-3, dist.max()
+    dot = np.einsum("ij,ij->i", corners["tangent"], g["TANGENT"][j, :3])
+    return {"corners": int(len(dot)), "sign_agreement": float(np.mean(corners["sign"] == g["TANGENT"][j, 3])),
+            "median_dot": float(np.median(dot)), "p1_dot": float(np.percentile(dot, 1)),
+            "min_dot": float(dot.min()), "below_0.99": float(np.mean(dot < 0.99))}
+
+
 def render_displacement_figures(name, folder, objs, tmp_path):
     """Renders of folded.ply, the bare LOD, the LOD with its normal map, and the LOD subdivided
     (Simple) and displaced by each of displacement.exr, vector_displacement.exr (Tangent) and
@@ -206,6 +227,7 @@ def render_displacement_figures(name, folder, objs, tmp_path):
     assert len(uv_layers) == 1 and uv_layers[0].active_render, [u.name for u in uv_layers]
     assert lod.parent is None
     np.testing.assert_allclose(np.array(lod.matrix_world), np.eye(4), atol=1e-9)
+    tangents = _blender_tangents_against_glb(folder / "lod.glb", B.corner_frames(lod, uv_layers[0].name))
     scene = B.setup_render([folded])
     images, depths = {}, {}
 
@@ -247,6 +269,7 @@ def render_displacement_figures(name, folder, objs, tmp_path):
           for key, z in depths.items() if key != "folded"}
     for stat, f in (("rms", lambda d: np.sqrt(np.mean(d ** 2))), ("median", np.median)):
         figures[f"height_{stat}_mm"] = {("noise_floor" if k == "folded_seed" else k): float(f(d)) for k, d in dz.items()}
+    figures["blender_tangents_vs_glb"] = tangents
     figures.update(mean_radiance=float(ref[..., :3].mean(-1)[mask].mean()), subdivision_level=level,
                    subdivided_vertices=count, folded_vertices=target, lod_vertices=len(lod.data.vertices),
                    mask_fraction=float(mask.mean()))
@@ -282,6 +305,11 @@ def test_blender_render_vector_displacement_restores_the_folds(blender_import, t
         assert height[key] < 0.5 * height["bare_lod"], (key, figures)
     # And the test can tell a wrong reading: G and B exchanged (the "Z-up" tangent convention)
     # restores nothing (measured 0.068 / 0.119; height 2.0 / 2.5 mm).
+    # Blender's own tangents (MikkTSpace on the imported LOD) are the GLB's, signs included
+    # (measured: median dot 1.0000 both; 1st percentile 0.9994 tarp, 0.968 scrunchie).
+    frames = figures["blender_tangents_vs_glb"]
+    assert frames["sign_agreement"] > 0.999 and frames["median_dot"] > 0.9999, frames
+    assert frames["below_0.99"] < 0.05, frames
     swapped = figures["vector_tangent_gb_swapped"]
     assert swapped - figures["vector_tangent"] > 3 * noise, figures
     assert height["vector_tangent"] < 0.5 * height["vector_tangent_gb_swapped"], figures
