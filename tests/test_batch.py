@@ -10,32 +10,14 @@ import time
 from pathlib import Path
 
 import pytest
+from tiny_recipe import NO_BAKE_NO_RENDER, tiny_recipe
 
 from foldgen.batch import execute, plan_jobs, update_batch_manifest
 from foldgen.cli import main
 from foldgen.recipe import load_recipe
 
-SWEEP = """
-name = "sweep"
-[surface]
-primitive = "grid"
-size = [0.3, 0.3]
-edge_length = 0.03
-[[expansion]]
-factor = 1.2
-[[constraint]]
-select = { groups = ["left", "right"] }
-[solver]
-allow_unconverged = true
-max_iterations = 60
-[bake]
-enabled = false
-[render]
-enabled = false
-[variants]
-seed = [0, 1, 2]
-"folds.wavelength" = [0.1, 0.2]
-"""
+SWEEP = tiny_recipe("sweep", seed=None, tail=NO_BAKE_NO_RENDER + '[variants]\nseed = [0, 1, 2]\n'
+                    '"folds.wavelength" = [0.1, 0.2]\n')
 
 
 def _recipe(tmp_path, text=SWEEP, name="sweep.toml"):

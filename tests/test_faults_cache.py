@@ -24,6 +24,7 @@ import time
 from pathlib import Path
 
 import pytest
+from tiny_recipe import tiny_recipe
 
 from foldgen.cli import main
 from foldgen.pipeline import locks, outputs
@@ -31,21 +32,7 @@ from foldgen.pipeline import locks, outputs
 pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="POSIX locks and signals")
 
 # Every stage on, each tiny: 60 solver iterations, a 32-texel bake, 48 px renders at 1 spp.
-TINY = """
-name = "tiny"
-seed = 1
-[surface]
-primitive = "grid"
-size = [0.3, 0.3]
-edge_length = 0.03
-[[expansion]]
-factor = 1.2
-[[constraint]]
-select = { groups = ["left", "right"] }
-[solver]
-allow_unconverged = true
-max_iterations = 60
-[bake]
+TINY = tiny_recipe(tail="""[bake]
 resolution = 32
 lod_faces = 50
 padding = 2
@@ -55,7 +42,7 @@ spp = 1
 turntable_frames = 4
 compare = false
 variants = ["llvm_ad_rgb"]
-"""
+""")
 
 
 def _sha(path: Path) -> str:

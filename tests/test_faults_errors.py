@@ -20,30 +20,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from tiny_recipe import NO_BAKE_NO_RENDER, tiny_recipe
 
 ROOT = Path(__file__).resolve().parent.parent
 
-TINY = """
-name = "tiny"
-seed = 1
-[surface]
-primitive = "grid"
-size = [0.3, 0.3]
-edge_length = 0.03
-[[expansion]]
-factor = 1.2
-[[constraint]]
-select = { groups = ["left", "right"] }
-[solver]
-allow_unconverged = true
-max_iterations = 60
-[folds]
-wavelength = 0.25
-[bake]
-enabled = false
-[render]
-enabled = false
-"""
+TINY = tiny_recipe(tail=NO_BAKE_NO_RENDER.replace("[bake]", "[folds]\nwavelength = 0.25\n[bake]"))
 
 # A recipe on a mesh file (boundary pinned: files have no left/right groups).
 ON_FILE = TINY.replace('primitive = "grid"\nsize = [0.3, 0.3]\n', 'file = "MESH"\n').replace(
