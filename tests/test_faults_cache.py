@@ -70,6 +70,9 @@ def _leftovers(out: Path) -> list[Path]:
 def _assert_consistent(variant: Path) -> dict:
     """Every file the manifest lists is there with the delivered hash, and is the cache's."""
     manifest = json.loads((variant / "manifest.json").read_text())
+    stage_seconds = [manifest["timings"][f"{s}_total"] for s in manifest["stage_keys"]]
+    assert all(t > 0 for t in stage_seconds), manifest["timings"]
+    assert manifest["timings"]["total"] == pytest.approx(sum(stage_seconds), abs=1e-3)
     on_disk = sorted(p.relative_to(variant).as_posix() for p in variant.rglob("*") if p.is_file())
     assert on_disk == manifest["files"]
     assert set(manifest["checksums"]) == set(manifest["files"]) - {"manifest.json"}

@@ -230,6 +230,9 @@ def _manifest(variant, keys, records, ran, reused) -> dict:
     for stage in cache.STAGE_ORDER:
         timings.update(records[stage].get("timings", {}))
         timings[f"{stage}_total"] = records[stage].get("seconds")
+    # What the variant cost to make: its stages' own times, a re-used stage counted at what it
+    # took when it ran (the review page's "total s"; "stages_reused" says which were re-used).
+    timings["total"] = round(sum(records[s].get("seconds") or 0.0 for s in cache.STAGE_ORDER), 4)
     return {
         "foldgen": foldgen.__version__,
         "recipe": recipe.name,
