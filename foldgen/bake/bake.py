@@ -281,6 +281,16 @@ def bake(folded_vertices, faces, *, base_vertices=None, base_faces=None, base_co
     return main
 
 
+def _unit_face_normals(vertices, faces):
+    """Unit face normals (0 for degenerate faces), twice the face areas, and which faces are not
+    degenerate (area above 1e-12 of the largest)."""
+    fn = np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]],
+                  vertices[faces[:, 2]] - vertices[faces[:, 0]])
+    length = np.linalg.norm(fn, axis=1)
+    ok = length > 1e-12 * max(float(length.max()) if len(length) else 0.0, 1e-300)
+    return np.where(ok[:, None], fn / np.maximum(length, 1e-300)[:, None], 0.0), length, ok
+
+
 def fit_vertex_normals(vertices, faces, normals, *, iterations=30, margin=0.05):
     """Turn welded vertex normals, where needed, until they agree with every incident face.
 
@@ -298,10 +308,7 @@ def fit_vertex_normals(vertices, faces, normals, *, iterations=30, margin=0.05):
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
     start = np.asarray(normals, dtype=np.float64)
-    fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
-    length = np.linalg.norm(fn, axis=1)
-    ok = length > 1e-12 * max(float(length.max()) if len(length) else 0.0, 1e-300)
-    fn = np.where(ok[:, None], fn / np.maximum(length, 1e-300)[:, None], 0.0)
+    fn, length, ok = _unit_face_normals(v, f)
     n = start.copy()
     for _ in range(iterations):
         d = np.einsum("fkj,fj->fk", n[f], fn)
@@ -351,10 +358,7 @@ def agree_with_winding(positions, normals, faces, vertex_index, uv):
     pos = np.asarray(positions, dtype=np.float64)
     nrm = np.asarray(normals, dtype=np.float64)
     f = np.array(faces, dtype=np.int64)
-    fn = np.cross(pos[f[:, 1]] - pos[f[:, 0]], pos[f[:, 2]] - pos[f[:, 0]])
-    length = np.linalg.norm(fn, axis=1)
-    ok = length > 1e-12 * max(float(length.max()) if len(length) else 0.0, 1e-300)
-    fn = np.where(ok[:, None], fn / np.maximum(length, 1e-300)[:, None], 0.0)
+    fn, _, ok = _unit_face_normals(pos, f)
     dots = np.einsum("fkj,fj->fk", nrm[f], fn)
     bad_f, bad_k = np.nonzero((dots <= 0.0) & ok[:, None])
     if len(bad_f) == 0:

@@ -117,36 +117,9 @@ def displacement_fidelity(result, hi_vertices, hi_faces, *, level=6, kind="scala
     hi_f = np.asarray(hi_faces, dtype=np.int64)
     diag = float(np.linalg.norm(hi_v.max(0) - hi_v.min(0)))
     variants = variants or (result.variant,)
-    bary, tris = barycentric_grid(level)
-    faces = result.split_faces
-    pos = result.lod_vertices[result.split_vertex_index]
-    nrm = result.split_normals if result.split_normals is not None else result.lod_normals[result.split_vertex_index]
-    q = len(bary)
-    face = np.repeat(np.arange(len(faces)), q)
-    b = np.tile(bary, (len(faces), 1))
-    p = np.einsum("pk,pkj->pj", b, pos[faces[face]])
-    uv = np.einsum("pk,pkj->pj", b, result.split_uv[faces[face]])
-    vT, vB, vN = pixel_frames(nrm, result.split_tangents, faces, face, b)
-    n = vN / np.linalg.norm(vN, axis=1, keepdims=True)
-    if kind == "scalar":
-        tex = load_texture(result.paths["displacement_exr"])
-        d = sample_texture(tex, uv, "r", wrap="clamp")
-        moved = p + d[:, None] * n
-    elif kind == "vector":
-        tex = load_texture(result.paths["vector_displacement_exr"])
-        c = _sample(tex, uv, ("r", "g", "b"))
-        bn = vB / np.maximum(np.linalg.norm(vB, axis=1, keepdims=True), 1e-300)
-        moved = p + c[:, :1] * vT + c[:, 1:2] * n + c[:, 2:3] * bn
-    elif kind == "vector_object":
-        tex = load_texture(result.paths["vector_displacement_object_exr"])
-        moved = p + _sample(tex, uv, ("r", "g", "b"))
-    elif kind == "none":
-        moved = p
-    else:
-        raise ValueError(f"kind must be 'scalar', 'vector', 'vector_object' or 'none'; got {kind!r}")
+    moved, soup_faces, n = _displaced_soup(result, kind, level, with_normals=True)
     reach = 4.0 * result.max_distance
     to_hi = RayCaster(hi_v, hi_f, variants).nearest_both_ways(moved, n, reach)
-    soup_faces = (np.arange(len(faces))[:, None, None] * q + tris[None]).reshape(-1, 3)
     hi_n = vertex_normals(hi_v, hi_f)
     from_hi = RayCaster(moved, soup_faces, variants).nearest_both_ways(hi_v, hi_n, reach)
     rms_to = float(np.sqrt(np.mean(to_hi.t[to_hi.hit] ** 2)))
@@ -301,9 +274,9 @@ def _surface_samples(v, f, count, rng):
     return np.einsum("pk,pkj->pj", b, v[f[face]])
 
 
-def _displaced_soup(result, kind, level):
-    """Points of the LOD split ``level``² per triangle and displaced by map ``kind``; and the soup's
-    triangles over them."""
+def _displaced_soup(result, kind, level, *, with_normals=False):
+    """Points of the LOD split ``level``² per triangle and displaced by map ``kind``; the soup's
+    triangles over them; and (``with_normals``) the LOD's unit normal at each point."""
     bary, tris = barycentric_grid(level)
     faces = result.split_faces
     pos = result.lod_vertices[result.split_vertex_index]
@@ -328,4 +301,4 @@ def _displaced_soup(result, kind, level):
     else:
         raise ValueError(f"kind must be 'scalar', 'vector', 'vector_object' or 'none'; got {kind!r}")
     soup = (np.arange(len(faces))[:, None, None] * q + tris[None]).reshape(-1, 3)
-    return moved, soup
+    return (moved, soup, n) if with_normals else (moved, soup)
