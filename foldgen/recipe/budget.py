@@ -200,129 +200,10 @@ def mesh_header_counts(path: Path) -> tuple[int | None, int | None]:
     return None, None
 
 
-_PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2",
-              "int16": "i2", "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4",
-              "uint": "u4", "uint32": "u4", "float": "f4", "float32": "f4", "double": "f8",
-              "float64": "f8"}
-
-
-def _read_obj(path: Path):
-    import numpy as np
-
-    verts, faces = [], []
-    with open(path, "rb") as handle:
-        for line in handle:
-            if line.startswith(b"v "):
-                verts.append([float(t) for t in line.split()[1:4]])
-            elif line.startswith(b"f "):
-                ids = [int(t.split(b"/")[0]) for t in line.split()[1:]]
-                ids = [i - 1 if i > 0 else len(verts) + i for i in ids]
-                faces.extend([ids[0], ids[k], ids[k + 1]] for k in range(1, len(ids) - 1))
-    return np.asarray(verts, float).reshape(-1, 3), np.asarray(faces, np.int64).reshape(-1, 3)
-
-
-def _read_ply(path: Path):
-    """Vertices and triangles of a PLY whose header is simple enough (None otherwise)."""
-    import numpy as np
-
-    blob = path.read_bytes()
-    end = blob.find(b"end_header")
-    if end < 0:
-        return None
-    body = blob[blob.index(b"\n", end) + 1:]
-    fmt, elements = None, []
-    for line in blob[:end].decode("ascii", "replace").splitlines():
-        parts = line.split()
-        if parts[:1] == ["format"]:
-            fmt = parts[1]
-        elif parts[:1] == ["element"]:
-            elements.append([parts[1], int(parts[2]), []])
-        elif parts[:1] == ["property"] and elements:
-            elements[-1][2].append(parts[1:])
-    if [e[0] for e in elements][:2] != ["vertex", "face"]:
-        return None
-    (_, nv, vprops), (_, nf, fprops) = elements[:2]
-    names = [p[-1] for p in vprops]
-    if fmt == "ascii":
-        rows = body.decode("ascii").split("\n")
-        v = np.array([[float(t) for t in r.split()] for r in rows[:nv]])
-        v = v[:, [names.index(c) for c in "xyz"]]
-        f = [[int(t) for t in r.split()] for r in rows[nv:nv + nf]]
-    elif fmt in ("binary_little_endian", "binary_big_endian") and len(fprops) == 1 \
-            and fprops[0][0] == "list" and all(p[0] in _PLY_TYPES for p in vprops):
-        order = "<" if fmt == "binary_little_endian" else ">"
-        vdtype = np.dtype([(p[-1], order + _PLY_TYPES[p[0]]) for p in vprops])
-        v = np.frombuffer(body, vdtype, count=nv)
-        v = np.stack([v[c].astype(float) for c in "xyz"], 1)
-        count_t, index_t = _PLY_TYPES[fprops[0][1]], _PLY_TYPES[fprops[0][2]]
-        rest = body[vdtype.itemsize * nv:]
-        first = np.frombuffer(rest, order + count_t, count=1)
-        n = int(first[0]) if len(first) else 3
-        fdtype = np.dtype([("n", order + count_t), ("i", order + index_t, n)])
-        rec = np.frombuffer(rest, fdtype, count=nf)
-        if not np.all(rec["n"] == n):
-            return None
-        f = [[n] + list(r) for r in rec["i"].tolist()]
-    else:
-        return None
-    tris = [[r[1], r[k], r[k + 1]] for r in f for k in range(2, r[0])]
-    return v, np.asarray(tris, np.int64).reshape(-1, 3)
-
-
-def _read_stl(path: Path):
-    import numpy as np
-
-    blob = path.read_bytes()
-    if len(blob) >= 84:
-        (n,) = struct.unpack("<I", blob[80:84])
-        if 84 + 50 * n == len(blob):
-            rec = np.frombuffer(blob, np.dtype([("n", "<f4", 3), ("v", "<f4", (3, 3)),
-                                                ("a", "<u2")]), count=n, offset=84)
-            corners = rec["v"].reshape(-1, 3).astype(float)
-            return corners, np.arange(len(corners)).reshape(-1, 3)
-    import re
-
-    numbers = re.findall(rb"vertex\s+(\S+)\s+(\S+)\s+(\S+)", blob)
-    corners = np.array(numbers, dtype=float).reshape(-1, 3)
-    return corners, np.arange(len(corners) - len(corners) % 3).reshape(-1, 3)
-
-
-def _geometry(path: Path, scale: float) -> dict | None:
-    """Longest edge, edge count, area, bounds and open edges from a quick numpy parse of an
-    OBJ / PLY / STL file (vertices welded by position); None when the file is not simple."""
-    import numpy as np
-
-    readers = {".obj": _read_obj, ".ply": _read_ply, ".stl": _read_stl}
-    reader = readers.get(path.suffix.lower())
-    if reader is None:
-        return None
-    try:
-        read = reader(path)
-    except (ValueError, IndexError, OSError, UnicodeDecodeError, struct.error):
-        return None
-    if read is None:
-        return None
-    v, f = read
-    if len(f) == 0 or len(v) == 0 or f.min() < 0 or f.max() >= len(v) \
-            or not np.isfinite(v).all():
-        return None
-    v = v * float(scale)
-    v, inverse = np.unique(v, axis=0, return_inverse=True)
-    f = inverse.reshape(-1)[f]
-    pairs = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
-    edges, uses = np.unique(pairs, axis=0, return_counts=True)
-    lengths = np.linalg.norm(v[edges[:, 1]] - v[edges[:, 0]], axis=1)
-    area = 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]),
-                                axis=1).sum()
-    return {"vertices": len(v), "faces": len(f), "edges": len(edges),
-            "longest": float(lengths.max()), "area": float(area),
-            "open_edges": int(np.count_nonzero(uses == 1)),
-            "bounds": (v.min(axis=0).tolist(), v.max(axis=0).tolist())}
-
-
 def mesh_info(path: str, scale: float, repair: bool) -> dict:
-    """Header counts of a mesh file and, when small enough to load, its longest edge, edge
-    count and area after ``scale`` (cached by path, size and modification time)."""
+    """Header counts of a mesh file and, when small enough to load (``LOAD_FACES``), what the
+    surface stage's loader makes of it: longest edge, edge count, area, open edges and bounds
+    after ``scale``, or its error (cached by path, size and modification time)."""
     p = Path(path)
     try:
         stat = p.stat()
@@ -333,10 +214,8 @@ def mesh_info(path: str, scale: float, repair: bool) -> dict:
         return _MESH_CACHE[key]
     verts, faces = mesh_header_counts(p)
     info: dict = {"vertices": verts, "faces": faces}
-    quick = _geometry(p, scale) if faces is not None and faces <= LOAD_FACES else None
-    if quick is not None:
-        info.update(quick)
-    elif faces is not None and faces <= LOAD_FACES:
+    # The run's own loader (foldgen.surface.io), so validate refuses what the surface stage would.
+    if faces is not None and faces <= LOAD_FACES:
         import numpy as np
 
         from foldgen.surface.io import load_mesh
