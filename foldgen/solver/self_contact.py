@@ -51,6 +51,7 @@ RING_MARGIN_FACTOR = 0.2
 # between triangles one edge apart — creases sharper than the mesh, which the contact of the
 # two-ring resists. At rest the nearest two-ring triangle is 0.7 edge lengths away (> 0.5).
 EXCLUDE_RING = 1
+_NO_OUT = np.zeros((0, 3))   # the force buffer of an energy-only pass (never written)
 
 
 @njit(cache=True, fastmath=False, inline="always")
@@ -182,9 +183,15 @@ def _candidates(x, faces, reach, reach_ring, nbr_ptr, nbr_idx, ring):
 
 
 @njit(cache=True, fastmath=False)
-def _contact_force(x, faces, pv, pt, pair_h, k, out):
-    """Add the penalty forces of the listed pairs to ``out`` (n,3); returns the active count."""
+def _contact(x, faces, pv, pt, pair_h, k, out, add):
+    """Energy Σ ½ k (h − d)² of the listed pairs within their thickness, and (``add``) their
+    forces added to ``out`` (n,3); returns (energy, active count).
+
+    A pair at d ≤ 1e-9 h (the vertex in the triangle) counts its energy ½ k h² but gets no
+    force: the direction is undefined there (the energy's kink); it is not counted active.
+    """
     active = 0
+    energy = 0.0
     for q in range(pv.shape[0]):
         v = pv[q]
         t = pt[q]
@@ -197,9 +204,14 @@ def _contact_force(x, faces, pv, pt, pair_h, k, out):
         r1 = x[v, 1] - (wa * x[a, 1] + wb * x[b, 1] + wc * x[c, 1])
         r2 = x[v, 2] - (wa * x[a, 2] + wb * x[b, 2] + wc * x[c, 2])
         d = np.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
-        if d >= h or d <= 1e-9 * h:
+        if d >= h:
+            continue
+        energy += 0.5 * k * (h - d) * (h - d)
+        if d <= 1e-9 * h:
             continue
         active += 1
+        if not add:
+            continue
         f = k * (h - d) / d
         for c3, rc in ((0, r0), (1, r1), (2, r2)):
             fc = f * rc
@@ -207,7 +219,7 @@ def _contact_force(x, faces, pv, pt, pair_h, k, out):
             out[a, c3] -= wa * fc
             out[b, c3] -= wb * fc
             out[c, c3] -= wc * fc
-    return active
+    return energy, active
 
 
 def vertex_edge_length(vertices, faces):
@@ -276,15 +288,30 @@ class SelfContact:
             self._rebuild(x)
 
     def force(self, x, out=None):
-        """Penalty forces (n,3) at positions ``x`` (added to ``out`` when given)."""
+        """Penalty forces (n,3) at positions ``x`` (added to ``out`` when given): −∂E/∂x of
+        :meth:`energy` over the same pair list."""
+        return self.energy_and_force(x, out)[1]
+
+    def energy(self, x):
+        """Penalty energy Σ ½ k (h − d)² at positions ``x`` (n,3), the energy whose negative
+        gradient :meth:`force` returns; the pair list is updated exactly as by ``force`` (so
+        ``energy(x)`` and ``force(x)`` use the same pairs). Sets ``active`` too."""
+        x = np.ascontiguousarray(x, dtype=np.float64)
+        self.update(x)
+        e, self.active = _contact(x, self.faces, self.pair_vertex, self.pair_triangle,
+                                  self.pair_thickness, self.stiffness, _NO_OUT, False)
+        return float(e)
+
+    def energy_and_force(self, x, out=None):
+        """(energy, forces (n,3)) at ``x`` in one pass; the forces are added to ``out`` when
+        given (and ``out`` is returned)."""
         x = np.ascontiguousarray(x, dtype=np.float64)
         self.update(x)
         if out is None:
             out = np.zeros((self.n, 3))
-        self.active = _contact_force(x, self.faces, self.pair_vertex, self.pair_triangle,
-                                     self.pair_thickness, self.stiffness, out)
-        return out
-
+        e, self.active = _contact(x, self.faces, self.pair_vertex, self.pair_triangle,
+                                  self.pair_thickness, self.stiffness, out, True)
+        return float(e), out
 
 def self_contact_force(vertices, faces, positions, stiffness, thickness=0.5):
     """One-shot :class:`SelfContact` force (n,3) at ``positions`` for the base ``vertices``."""
