@@ -10,8 +10,9 @@ Cases are small base recipes (``recipes/robustness/*.toml``) plus ``--set`` over
   the sheet), left/right pins;
 - ``mesh``: the three meshes of ``../shared/meshes`` (open teapot, Suzanne, the flat
   gingerbread outline), scaled to about a metre, with painted spot and gradient growth; the
-  teapot and Suzanne as given (foldgen refuses to load both: a bow-tie vertex, an edge on
-  three faces) and as the repaired copies of ``tests/data/robustness/`` (``-fixed``).
+  teapot and Suzanne as given (non-manifold: a bow-tie vertex, an edge on three faces, so
+  loaded with ``surface.repair_nonmanifold = true``) and as the repaired copies of
+  ``tests/data/robustness/`` (``-fixed``).
 
 :func:`run_case` runs one case in this process with a wall-time cap (a progress callback
 that raises after ``wall_s``; the case is then "stalled") and an iteration cap
@@ -59,6 +60,8 @@ MESHES = {
     "suzanne": ("suzanne.obj", 0.4, 0.08, ([-1.55, 0.0, 0.0], [-0.45, 0.0, 0.0])),
     "woody": ("woody.obj", 0.0025, 0.05, ([0.0, 0.0, 0.0], [0.0, 1.0, 0.0])),
 }
+# The originals that are non-manifold as given (their cases repair them on load).
+NONMANIFOLD_MESHES = ("teapot", "suzanne")
 
 
 def budget_s(vertices: int) -> float:
@@ -131,6 +134,8 @@ def _mesh_case(name, spec, paint, folder):
             # the default remesh.normal_angle (20°) refines these coarse artist meshes far
             # beyond λ/8: Suzanne 1,979 → 65,645 vertices, the teapot 3,242 → 20,616 (quick)
             "remesh.normal_angle=60"]
+    if folder == MESH_DIR and name in NONMANIFOLD_MESHES:
+        over.append("surface.repair_nonmanifold=true")
     if paint == "gradient":
         over.append(f'expansion[0].magnitude={{type = "gradient", start = {start}, '
                     f'end = {end}, space = "world"}}')

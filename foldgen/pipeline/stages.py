@@ -58,7 +58,8 @@ def build_surface(section: dict):
         from foldgen.surface.refine import refine_to_edge_length
 
         surface, report = load_mesh(section["file"], scale=section.get("scale", 1.0),
-                                    repair=section.get("repair", True))
+                                    repair=section.get("repair", True),
+                                    repair_nonmanifold=section.get("repair_nonmanifold", False))
         surface, levels = refine_to_edge_length(surface, section["edge_length"])
         if levels:
             report = list(report) + [

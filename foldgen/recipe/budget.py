@@ -200,7 +200,7 @@ def mesh_header_counts(path: Path) -> tuple[int | None, int | None]:
     return None, None
 
 
-def mesh_info(path: str, scale: float, repair: bool) -> dict:
+def mesh_info(path: str, scale: float, repair: bool, repair_nonmanifold: bool = False) -> dict:
     """Header counts of a mesh file and, when small enough to load (``LOAD_FACES``), what the
     surface stage's loader makes of it: longest edge, edge count, area, open edges and bounds
     after ``scale``, or its error (cached by path, size and modification time)."""
@@ -209,7 +209,7 @@ def mesh_info(path: str, scale: float, repair: bool) -> dict:
         stat = p.stat()
     except OSError:
         return {}
-    key = (str(p), stat.st_size, stat.st_mtime_ns, scale, repair)
+    key = (str(p), stat.st_size, stat.st_mtime_ns, scale, repair, repair_nonmanifold)
     if key in _MESH_CACHE:
         return _MESH_CACHE[key]
     verts, faces = mesh_header_counts(p)
@@ -222,7 +222,8 @@ def mesh_info(path: str, scale: float, repair: bool) -> dict:
         from foldgen.surface.topology import boundary_edges, face_normals_and_areas, mesh_edges
 
         try:
-            surface, _ = load_mesh(p, scale=scale, repair=repair)
+            surface, _ = load_mesh(p, scale=scale, repair=repair,
+                                   repair_nonmanifold=repair_nonmanifold)
         except FoldgenError as exc:
             info["error"] = str(exc)
         else:
@@ -518,7 +519,8 @@ def vertex_estimate(model: Any) -> tuple[str, Any, str, float] | None:
         found = ("surface.edge_length", edge, f"a {surface.primitive} of area {area:.3g} m² "
                  "would have", base)
     elif surface.file is not None:
-        info = mesh_info(surface.file, surface.scale, surface.repair)
+        info = mesh_info(surface.file, surface.scale, surface.repair,
+                         surface.repair_nonmanifold)
         if info.get("longest") is not None:
             base, levels = subdivided_counts(info, edge)
             area = info["area"]
@@ -567,7 +569,8 @@ def budget_problems(model: Any, files: dict[str, Any] | None = None) -> list[str
         if estimate > limit:
             lines.append(_over(key, value, what, estimate, "vertices", "max_vertices", limit))
     if model.surface.file is not None:
-        info = mesh_info(model.surface.file, model.surface.scale, model.surface.repair)
+        info = mesh_info(model.surface.file, model.surface.scale, model.surface.repair,
+                         model.surface.repair_nonmanifold)
         if info.get("error"):
             lines.append(f"  surface.file = {show(Path(model.surface.file).name)}: "
                          f"{info['error']}")

@@ -49,6 +49,9 @@ class Surface(Table):
     scale: float = Field(1.0, gt=0, description="file: uniform scale applied after loading")
     repair: bool = Field(True, description="file: repair what can be repaired, with a report "
                                            "line; false refuses a broken mesh instead")
+    repair_nonmanifold: bool = Field(False, description="file: drop the faces beyond two on an "
+                                     "edge and split bow-tie vertices, with report lines; false "
+                                     "refuses a non-manifold mesh")
 
     @classmethod
     def table_problems(cls, data):

@@ -10,14 +10,18 @@
 4. Duplicate faces (the same three vertices in any order or orientation): the first one kept.
 5. Unreferenced vertices: dropped.
 6. Non-manifold edges (more than two faces) and non-manifold vertices (faces around a vertex
-   that do not form one fan, a bow-tie): always refused, with counts and the first vertex ids.
+   that do not form one fan, a bow-tie): refused, with counts and the first vertex ids, unless
+   ``repair_nonmanifold=True`` (``surface.repair_nonmanifold``): then
+   :func:`foldgen.surface.repair.repair_surface_arrays` drops the faces beyond a consistently
+   oriented pair on each such edge and splits each bow-tie, after the steps above (so the merge
+   of duplicates cannot undo a split) and with a report line each.
 7. Orientation: faces flipped to agree with their neighbours (per component, keeping the
    majority's orientation), then each closed component turned outward (positive volume).
    A non-orientable component (a Möbius strip) is refused.
 8. Several components are allowed and reported.
 
-Each repair adds a report line; with ``repair=False`` each repairable problem is refused with a
-:class:`~foldgen.errors.MeshError` instead.
+Each repair adds a report line; with ``repair=False`` each repairable problem of steps 2–5 and 7
+is refused with a :class:`~foldgen.errors.MeshError` instead (``repair_nonmanifold`` is separate).
 """
 from __future__ import annotations
 
@@ -160,7 +164,10 @@ def _signed_volumes(vertices, faces, face_component, n_components):
 
 # ----------------------------------------------------------------------------- the check
 
-def check_surface(surface: Surface, *, repair=True, source="<surface>"):
+_NONMANIFOLD_HINT = "set surface.repair_nonmanifold = true to split/drop them"
+
+
+def check_surface(surface: Surface, *, repair=True, repair_nonmanifold=False, source="<surface>"):
     """Validate a surface, repairing what can be repaired.
 
     Parameters
@@ -168,6 +175,9 @@ def check_surface(surface: Surface, *, repair=True, source="<surface>"):
     surface : Surface
     repair : bool
         False refuses every repairable problem with a MeshError instead.
+    repair_nonmanifold : bool
+        True drops the faces beyond two on an edge and splits bow-tie vertices (vertex groups,
+        attributes and vertex UVs copied to the split vertices) instead of refusing them.
     source : str
         Name used in messages (the file path).
 
@@ -181,8 +191,9 @@ def check_surface(surface: Surface, *, repair=True, source="<surface>"):
     Raises
     ------
     MeshError
-        NaN/inf coordinates, non-manifold edges or vertices, a non-orientable component, an empty
-        mesh, or (with ``repair=False``) any repairable problem.
+        NaN/inf coordinates, (without ``repair_nonmanifold``) non-manifold edges or vertices, a
+        non-orientable component, an empty mesh, or (with ``repair=False``) any repairable
+        problem.
     """
     report = []
     vertices = surface.vertices
@@ -255,6 +266,19 @@ def check_surface(surface: Surface, *, repair=True, source="<surface>"):
         changed = True
     vertices_kept = vertices[keep_vertex]
 
+    if repair_nonmanifold:
+        # Imported here: foldgen.surface.repair builds on this module's fan labelling.
+        from foldgen.surface.repair import repair_surface_arrays
+
+        fixed = repair_surface_arrays(vertices_kept, faces, vertex_ids=keep_vertex)
+        if fixed.report:
+            drop_faces(~fixed.kept_faces)
+            faces = fixed.faces
+            vertices_kept = fixed.vertices
+            keep_vertex = keep_vertex[fixed.source_vertex]
+            report += fixed.report
+            changed = True
+
     edges, face_edges = mesh_edges(faces)
     counts = np.bincount(face_edges.ravel(), minlength=len(edges))
     crowded = edges[counts > 2]
@@ -263,14 +287,16 @@ def check_surface(surface: Surface, *, repair=True, source="<surface>"):
         raise MeshError(
             f"{source}: {_plural(len(crowded), 'non-manifold edge')} shared by more than two faces (up to "
             f"{int(counts.max())}) at vertex ids {_first(ids)}; expected each edge on one or two faces. "
-            "This is not repaired: split or delete the extra faces in a modelling tool"
+            f"This is not repaired by default: {_NONMANIFOLD_HINT} (or split or delete the extra "
+            "faces in a modelling tool)"
         )
     bowties = nonmanifold_vertices(faces, face_edges)
     if len(bowties):
         raise MeshError(
             f"{source}: {_plural(len(bowties), 'non-manifold vertex', 'non-manifold vertices')} where separate fans of faces touch "
             f"(bow-ties) at vertex ids {_first(keep_vertex[bowties])}; expected one fan of faces "
-            "around each vertex. This is not repaired: split those vertices in a modelling tool"
+            f"around each vertex. This is not repaired by default: {_NONMANIFOLD_HINT} (or split "
+            "those vertices in a modelling tool)"
         )
 
     flip, nonorientable = _orientation_flips(faces, face_edges)

@@ -17,8 +17,8 @@ Loading (:func:`load_mesh`) returns a welded :class:`Surface` and a report:
   under its own name. OBJ ``g`` groups (or, without any ``g``, several ``o`` objects) become
   groups named as in the file, a vertex on the border of two groups being in both.
   STL carries none of these.
-* **Checks.** The result goes through :func:`check_surface` with ``repair``, and positions are
-  multiplied by ``scale`` first.
+* **Checks.** The result goes through :func:`check_surface` with ``repair`` and
+  ``repair_nonmanifold``, and positions are multiplied by ``scale`` first.
 
 Vertex and face order follow the file where the parser keeps it (PLY, STL after welding in
 order of first appearance); trimesh regroups OBJ faces by group and material.
@@ -348,7 +348,7 @@ def _reason(exc: Exception) -> str:
     return type(exc).__name__
 
 
-def load_mesh(path, *, scale=1.0, repair=True):
+def load_mesh(path, *, scale=1.0, repair=True, repair_nonmanifold=False):
     """Read a mesh file into a checked :class:`Surface`.
 
     Parameters
@@ -359,6 +359,9 @@ def load_mesh(path, *, scale=1.0, repair=True):
         Uniform scale applied to positions after loading.
     repair : bool
         Passed to :func:`check_surface`.
+    repair_nonmanifold : bool
+        Passed to :func:`check_surface`: drop the faces beyond two on an edge and split bow-tie
+        vertices instead of refusing them (after the weld, so the weld cannot undo a split).
 
     Returns
     -------
@@ -402,7 +405,8 @@ def load_mesh(path, *, scale=1.0, repair=True):
         loaded.attributes,
         path.stem,
     )
-    surface, check_report = check_surface(surface, repair=repair, source=str(path))
+    surface, check_report = check_surface(surface, repair=repair,
+                                          repair_nonmanifold=repair_nonmanifold, source=str(path))
     return surface, report + check_report
 
 
