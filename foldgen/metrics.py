@@ -79,6 +79,7 @@ class FoldSpectrum:
         rows, cols = np.flatnonzero(valid.any(axis=1)), np.flatnonzero(valid.any(axis=0))
         self.size = np.array([cols[-1] - cols[0] + 1, rows[-1] - rows[0] + 1]) * h  # (Lx, Ly)
         z = _detrend(field.height, valid, detrend_degree)
+        self.detrended = z              # kept for analysis_coherence (the lstsq is the cost)
         self.height_rms = float(np.sqrt(np.mean(z[valid] ** 2)))
         scale = max(float(self.size.max()), float(np.abs(field.height).max()))
         self.flat = self.height_rms <= 1e-9 * scale
@@ -485,7 +486,7 @@ def uv_growth_direction(base_vertices, faces, uv, vertex_direction, vertex_weigh
 
 def fold_metrics(base_vertices, faces, folded_vertices, *, expected_direction=None,
                  requested_wavelength=None, edge_rest_length=None, count_intersections=True,
-                 **kw):
+                 requested_regularity=None, **kw):
     """JSON-ready summary of the fold measures for manifests.
 
     Parameters
@@ -499,6 +500,8 @@ def fold_metrics(base_vertices, faces, folded_vertices, *, expected_direction=No
     requested_wavelength : float, optional
     edge_rest_length : (E,) float array, optional
     count_intersections : bool
+    requested_regularity : float, optional
+        Λ (m), for ``ridge_coherence_over_regularity``.
     **kw
         Passed to :func:`height_field` (``base_normals``, ``resolution``, ``uv``, ``frame``).
 
@@ -509,10 +512,16 @@ def fold_metrics(base_vertices, faces, folded_vertices, *, expected_direction=No
         ``wavelength_radial``, ``wavelength_method``, ``requested_wavelength``,
         ``wavelength_error`` (signed, relative), ``ridge_direction_deg``,
         ``expected_ridge_direction_deg``, ``ridge_direction_error_deg`` (in [0, 90]),
-        ``ridge_anisotropy``, ``regularity``, ``coherence_length``, ``regularity_saturated``,
-        ``height_rms``, ``area_gain``, ``expected_area_gain``, ``self_intersections``,
-        ``grid_shape``, ``grid_spacing``, ``parameterisation``, ``frame``. Unmeasurable values
-        are None.
+        ``ridge_anisotropy``, ``regularity``, ``coherence_length``, ``regularity_saturated``
+        (the spectral estimate, kept), ``ridge_coherence_length`` (m, the 1/e length of the
+        correlation of profiles along the growth direction at increasing separation along
+        the ridges, :mod:`foldgen.analysis_coherence`; with ``ridge_coherence_saturated``
+        True it is the measuring window ``ridge_coherence_window``, a lower bound),
+        ``ridge_coherence_at_window`` (the correlation at the window),
+        ``ridge_coherence_method``, ``requested_regularity``,
+        ``ridge_coherence_over_regularity`` (length / Λ), ``height_rms``, ``area_gain``,
+        ``expected_area_gain``, ``self_intersections``, ``grid_shape``, ``grid_spacing``,
+        ``parameterisation``, ``frame``. Unmeasurable values are None.
     """
     field = height_field(base_vertices, faces, folded_vertices, **kw)
     spectrum = FoldSpectrum(field)
@@ -521,6 +530,10 @@ def fold_metrics(base_vertices, faces, folded_vertices, *, expected_direction=No
            else spectrum.dominant_wavelength(expected_direction))
     ridge, aniso = spectrum.ridge_direction()
     coherence, saturated = spectrum.coherence_length()
+    from foldgen.analysis_coherence import coherence_metrics, ridge_coherence
+
+    ridge_coh = ridge_coherence(field, expected_direction,
+                                wavelength=lam if np.isfinite(lam) else None, spectrum=spectrum)
     out = {
         "wavelength": _json(lam),
         "wavelength_radial": _json(lam_radial),
@@ -534,6 +547,7 @@ def fold_metrics(base_vertices, faces, folded_vertices, *, expected_direction=No
         "regularity": _json(coherence / lam_radial if np.isfinite(lam_radial) else math.nan),
         "coherence_length": _json(coherence),
         "regularity_saturated": bool(saturated),
+        **coherence_metrics(ridge_coh, requested_regularity),
         "height_rms": spectrum.height_rms,
         "area_gain": area_gain(base_vertices, folded_vertices, faces),
         "expected_area_gain": None,

@@ -64,6 +64,7 @@ def solve_stage(variant, tmp: Path, upstream: dict, memory: dict, *, progress: b
     m = timer.run("metrics", _measure, surface, folded, direction, lam, edge_rest_length,
                   expansion)
     m["requested_wavelength"] = lam
+    m.update(timer.run("metrics_world", _measure_world, surface, folded, direction, lam))
     m["residual"] = float(result.residual)
     m["iterations"] = int(result.iterations)
 
@@ -83,12 +84,48 @@ def solve_stage(variant, tmp: Path, upstream: dict, memory: dict, *, progress: b
     return {
         "surface": {"vertices": surface.n_vertices, "faces": surface.n_faces, "report": report},
         "remesh": remesh_stats,
-        "solver": {"iterations": int(result.iterations), "residual": float(result.residual),
+        "solver": {"method": solver_method(result, data),
+                   "iterations": int(result.iterations), "residual": float(result.residual),
                    "stages": int(result.stages), "converged": bool(result.converged),
-                   "timings": {k: round(float(v), 4) for k, v in result.timings.items()}},
+                   "timings": {k: round(float(v), 4) for k, v in result.timings.items()},
+                   "history": solver_history(result)},
         "timings": timer.seconds,
         "metrics": m,
     }
+
+
+def solver_method(result, data) -> str:
+    """The equilibrium method that ran: ``result.method`` when the solver reports it, else
+    the recipe's ``solver.method``, else ``"fire"`` (the solver's default)."""
+    method = getattr(result, "method", None)
+    if method is None:
+        method = (data.get("solver") or {}).get("method") or "fire"
+    return str(method)
+
+
+HISTORY_KEYS = ("stage", "level", "phase", "iterations", "residual", "converged", "seconds")
+
+
+def solver_history(result) -> list:
+    """One compact JSON-ready entry per ``result.history`` element: stage, level, phase,
+    iterations, residual, converged, seconds (None where the entry lacks one), and
+    ``method`` where the entry has it (the residual curves are left out)."""
+    out = []
+    for entry in getattr(result, "history", None) or []:
+        row = {k: _plain(entry.get(k)) for k in HISTORY_KEYS}
+        if entry.get("method") is not None:
+            row["method"] = str(entry["method"])
+        out.append(row)
+    return out
+
+
+def _plain(value):
+    """numpy scalars as Python ones; floats rounded like the solver timings."""
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float):
+        return round(value, 6) if np.isfinite(value) else None
+    return value
 
 
 def _is_planar(vertices, rtol=1e-6) -> bool:
@@ -108,6 +145,9 @@ def _measure(surface, folded, direction, wavelength, edge_rest_length, expansion
     from foldgen.errors import FoldgenError
 
     uv = None if _is_planar(surface.vertices) else surface.corner_uv
+    regularity = (float(np.median(expansion.vertex_regularity))
+                  if expansion is not None and getattr(expansion, "vertex_regularity", None)
+                  is not None else None)
     error = None
     if uv is not None and expansion is not None:
         try:
@@ -126,6 +166,7 @@ def _measure(surface, folded, direction, wavelength, edge_rest_length, expansion
             out = fold_metrics.fold_metrics(surface.vertices, surface.faces, folded,
                                             expected_direction=d,
                                             requested_wavelength=wavelength,
+                                            requested_regularity=regularity,
                                             edge_rest_length=edge_rest_length, uv=uv)
             if error is not None:
                 out["metrics_error"] = error
@@ -142,6 +183,45 @@ def _measure(surface, folded, direction, wavelength, edge_rest_length, expansion
                                                                   edge_rest_length),
             "self_intersections": fold_metrics.self_intersections(folded, surface.faces),
             "metrics_error": error}
+
+
+WORLD_KEYS = ("wavelength_world", "wavelength_world_error", "crest_spacing_world_p10",
+              "crest_spacing_world_p50", "crest_spacing_world_p90", "crest_count_world")
+
+
+def _measure_world(surface, folded, direction, wavelength) -> dict:
+    """World-frame λ beside the material-frame ``wavelength`` (foldgen.analysis_world).
+
+    Flat bases: the spectral peak along the growth direction of the heights placed at the
+    folded vertices' projections on the base plane (radial without a direction), and the
+    local crest spacing along it (p10/p50/p90, up-crossings of the mean height; None without
+    a direction). Curved bases: None, with ``wavelength_world_reason`` saying why.
+    """
+    from foldgen.errors import FoldgenError
+
+    out = dict.fromkeys(WORLD_KEYS)
+    out["crest_count_world"] = 0
+    if not _is_planar(surface.vertices):
+        out["wavelength_world_reason"] = ("curved base: the world frame is measured on flat "
+                                          "bases only (analysis_world.world_wavelength)")
+        return out
+    from foldgen import analysis_world
+
+    try:
+        w = analysis_world.world_wavelength(surface.vertices, surface.faces, folded, direction)
+    except (FoldgenError, ValueError) as exc:
+        log.warning("metrics: world-frame wavelength skipped: %s", exc)
+        out["wavelength_world_reason"] = str(exc)
+        return out
+    lam = w["wavelength"]
+    out.update(wavelength_world=lam,
+               wavelength_world_error=(lam / wavelength - 1.0 if lam is not None and wavelength
+                                       else None),
+               crest_spacing_world_p10=w["crest_p10"], crest_spacing_world_p50=w["crest_median"],
+               crest_spacing_world_p90=w["crest_p90"], crest_count_world=int(w["crest_count"]))
+    out["wavelength_world_reason"] = (None if lam is not None else
+                                      "no spectral peak in the world-frame heights")
+    return out
 
 
 def _load_solved(upstream: dict, memory: dict) -> dict:
