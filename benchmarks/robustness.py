@@ -15,6 +15,7 @@ uses. Prints a markdown table (and writes it to --out) with the machine and load
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import datetime
 import os
 import platform
@@ -47,8 +48,13 @@ def main(argv=None):
                     help="solver.max_iterations per stage (default: the recipe's)")
     ap.add_argument("--list", action="store_true", help="list the case ids and exit")
     ap.add_argument("--out", default=None, help="also write the table here")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="an extra recipe override for every case (repeatable), e.g. "
+                         "solver.method=fire to compare methods")
+    ap.add_argument("--no-warmup", action="store_true", help="skip the untimed warm-up cases")
     args = ap.parse_args(argv)
-    cases = R.select(R.matrix(), args.cases)
+    cases = [dataclasses.replace(c, overrides=c.overrides + tuple(args.set))
+             for c in R.select(R.matrix(), args.cases)]
     if args.list:
         print("\n".join(c.id for c in cases))
         return 0
@@ -57,7 +63,7 @@ def main(argv=None):
           f"{args.wall:.0f} s, budget 30 s per 20k vertices", flush=True)
     # warm-up: numba compiles the kernels on the first solve of a process (seconds); not timed
     # and the remesher on its first pass; both warm-up cases are discarded
-    for warm in ("^angle00-bnd-refoff$", "^angle45-bnd-refon$"):
+    for warm in (() if args.no_warmup else ("^angle00-bnd-refoff$", "^angle45-bnd-refon$")):
         R.run_case(R.select(R.matrix(), warm)[0], quick=True, measure_world=False)
     results = []
     start = time.perf_counter()

@@ -171,7 +171,7 @@ def test_solver_class_reuses_state_and_plasticity_moves_rest_lengths():
 
 
 def test_filter_wavelength_of_a_coarse_level_matches_the_fine_pass_band():
-    from foldgen.solver.solve import _filter_wavelength
+    from foldgen.solver.hierarchy import filter_wavelength as _filter_wavelength
 
     lam = 0.08
     np.testing.assert_allclose(_filter_wavelength(lam, 0.01, 0.01), lam, rtol=1e-12)

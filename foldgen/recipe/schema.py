@@ -14,6 +14,7 @@ from pydantic import BaseModel, BeforeValidator, Discriminator, Field, Tag
 from foldgen.recipe.fields import (Direction, Selection, Table, Vec3, Vec3NonZero, Vec3Positive,
                                    mask_field, scalar_field, unknown_tag)
 from foldgen.recipe.types import (Choice, Doc, LodFaces, PathKey, PathStr, Resolution, auto_or,
+                                  auto_or_bool,
                                   is_number, kind_of, problem, recipe_error, vector)
 
 PRIMITIVES = ("grid", "disk", "annulus", "cylinder", "torus", "sphere", "capsule", "box")
@@ -274,7 +275,7 @@ class Solver(Table):
                                                          "unless allow_unconverged")
     allow_unconverged: bool = Field(False, description="accept a stage that reached "
                                                        "max_iterations")
-    method: Literal["fire", "explicit"] = Field("fire", description="equilibrium search")
+    method: Literal["fire", "explicit", "lbfgs"] = Field("fire", description="equilibrium search")
     backend: Literal["numba", "numpy"] = Field("numba", description="force kernels")
     multilevel: auto_or(int, minimum=0, inclusive=True, doc='"auto" or int >= 0') = Field(
         "auto", description="coarse levels solved first on subdivided meshes (0: one mesh)")
@@ -288,8 +289,11 @@ class Solver(Table):
     foundation: float = Field(0.0, ge=0, description="stiffness of an elastic foundation holding "
                                                      "the surface near its base along the normal "
                                                      "(relative; 0: none)")
-    self_contact: bool = Field(False, description="keep the sheet from passing through itself "
-                                                 "(vertex-triangle repulsion, docs/solver.md)")
+    self_contact: auto_or_bool(doc='"auto" or bool') = Field(
+        "auto", description="keep the sheet from passing through itself (vertex-triangle and "
+                            "edge-edge repulsion, docs/solver.md); \"auto\": on where the growth "
+                            "can pack folds (area gain >= 1.25) or a collider or foundation "
+                            "presses them")
     collider_cushion: bool = Field(True, description="smooth penalty layer of the contact "
                                                      "thickness over every collider "
                                                      "(docs/solver.md)")

@@ -224,3 +224,14 @@ def _check_bands_axis(value: Any) -> Any:
 BandsAxis = Annotated[Any, PlainValidator(_check_bands_axis), Doc('"u" | "v" | [x, y, z]')]
 
 PathStr = Annotated[str, PathKey(), Doc("path")]
+
+
+def auto_or_bool(doc: str):
+    """An annotated type accepting the string "auto" or a bool."""
+    def check(value: Any) -> Any:
+        if value == "auto" or isinstance(value, bool):
+            return value
+        what = "not \"auto\"" if isinstance(value, str) else f"wrong type ({kind_of(value)})"
+        raise recipe_error(f'{what}; expected "auto", true or false')
+
+    return Annotated[Any, PlainValidator(check), Doc(doc)]

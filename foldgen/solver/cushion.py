@@ -88,3 +88,21 @@ class ColliderCushion:
             out[near[on]] += (self.stiffness * depth)[:, None] * normal[on]
         self.active = active
         return out
+
+    def energy(self, x):
+        """The energy whose negative gradient :meth:`force` adds: ½ k depth² up to the cap of
+        two thicknesses, linear beyond it (the force is capped there)."""
+        self.update(x)
+        total = 0.0
+        for c, near in zip(self.colliders, self._near):
+            if len(near) == 0:
+                continue
+            sd = c.signed_distance(x[near])
+            h = self.vertex_thickness[near]
+            depth = c.margin + h - sd
+            on = depth > 0
+            d, cap = depth[on], 2.0 * h[on]
+            inner = np.minimum(d, cap)
+            total += float(np.sum(0.5 * self.stiffness * inner ** 2
+                                  + self.stiffness * cap * (d - inner)))
+        return total

@@ -236,3 +236,48 @@ def unsubdivide(faces, n_vertices, vertices):
             return None
         halves[:, j] = p2
     return Coarsening(coarse_vertex, cfaces.astype(np.int32), cedges3, mid, halves)
+
+
+class _RestrictedConstraints:
+    """Constraints of a fine mesh seen from a coarse level: positions and velocities are
+    prolonged (midpoints), constrained on the fine mesh and read back at the coarse vertices.
+    Used for constraint objects other than :class:`Constraints` (which are rebuilt)."""
+
+    def __init__(self, fine, coarsening, n_fine):
+        self.fine, self.coarsening, self.n_fine = fine, coarsening, n_fine
+        self.fixed_mask = coarsening.restrict(np.asarray(fine.fixed_mask, bool))
+
+    def project_velocity(self, v):
+        return np.asarray(self.fine.project_velocity(self.coarsening.prolong(v, self.n_fine)))[
+            self.coarsening.coarse_vertex]
+
+    def apply(self, x):
+        return np.asarray(self.fine.apply(self.coarsening.prolong(x, self.n_fine)))[
+            self.coarsening.coarse_vertex]
+
+
+def coarse_constraints(constraints, coarsening, n_fine, coarse_vertices, coarse_faces):
+    if constraints is None:
+        return None
+    from dataclasses import replace
+
+    from foldgen.solver.constraints import Constraints
+
+    if type(constraints) is Constraints:
+        cv = coarsening.coarse_vertex
+        specs = [replace(s, vertex_mask=np.asarray(s.vertex_mask, bool)[cv])
+                 for s in constraints.specs]
+        return Constraints(coarse_vertices, specs, faces=coarse_faces)
+    return _RestrictedConstraints(constraints, coarsening, n_fine)
+
+
+def filter_wavelength(wavelength, h_fine, h_coarse):
+    """λ for the fold filter of a coarse level, so that its pass band falls where the fine
+    level's does. The discrete Laplacian of spacing h sees a wave of wavenumber k as
+    (2/h)·sin(kh/2): the fine filter passes k_f with sin(k_f h_f/2) = h_f/2ν; the coarse one
+    passes the same k_f with ν_c = h_c / (2 sin(k_f h_c/2)). (At 4 edges per λ this is 8 %:
+    uncorrected, the coarse folds came out that much shorter than the fine mesh's.)"""
+    nu = wavelength / (2 * np.pi)
+    k = (2.0 / h_fine) * np.arcsin(np.minimum(h_fine / (2 * nu), 1.0))
+    arg = np.minimum(k * h_coarse / 2, 0.5 * np.pi)
+    return 2 * np.pi * h_coarse / (2 * np.sin(arg))

@@ -49,6 +49,35 @@ class RelaxOutcome:
     best_iteration: int | None = None   # the state handed over after a stall
 
 
+class StallTracker:
+    """The stall test and the lowest-residual state of one relaxation (relax and
+    lbfgs.minimise): stalled when the residual has not fallen below STALL_FACTOR × its best for
+    ``window`` iterations; a stalled search hands over its lowest-residual state."""
+
+    def __init__(self, x, residual, window):
+        self.window = window
+        self.best, self.best_it = residual, 0
+        keep = window is not None
+        self.x = x.copy() if keep else None
+        self.residual, self.iteration = (residual, 0) if keep else (math.inf, None)
+
+    def update(self, x, residual, it):
+        """Record iteration ``it``; True when the search has stalled."""
+        if self.x is not None and residual < self.residual:
+            self.x[:] = x
+            self.residual, self.iteration = residual, it
+        if residual < STALL_FACTOR * self.best:
+            self.best, self.best_it = residual, it
+            return False
+        return self.window is not None and it - self.best_it >= self.window
+
+    def hand_over(self, x, residual, stalled):
+        """(positions, residual, best_iteration or None) to hand on."""
+        if stalled and self.residual < residual:
+            return self.x, self.residual, self.iteration
+        return x, residual, None
+
+
 class RelaxProblem:
     """What the equilibrium search needs from a stage (built by solve.Solver).
 
@@ -95,11 +124,8 @@ def relax(problem, x0, *, tolerance, max_iterations, allow_unconverged=False, me
     dt, alpha, n_pos = FIRE_DT_START, FIRE_ALPHA0, 0
     it = 0
     converged = residual < tolerance
-    best, best_it, stalled = residual, 0, False
-    # The lowest-residual state so far, handed over if the search stalls (a copy per
-    # improvement: one (n,3) array).
-    keep = stall_window is not None
-    kept_x, kept_res, kept_it = (x.copy(), residual, 0) if keep else (None, math.inf, None)
+    stalled = False
+    tracker = StallTracker(x, residual, stall_window)
     while not converged and it < max_iterations:
         it += 1
         if method == "fire":
@@ -136,12 +162,7 @@ def relax(problem, x0, *, tolerance, max_iterations, allow_unconverged=False, me
             force = problem.force(x, True)
             residual = kernels.max_norm_rows(force, fixed) / scale
             converged = residual < tolerance
-        if keep and residual < kept_res:
-            kept_x[:] = x
-            kept_res, kept_it = residual, it
-        if residual < STALL_FACTOR * best:
-            best, best_it = residual, it
-        elif stall_window is not None and it - best_it >= stall_window:
+        if tracker.update(x, residual, it):
             stalled = True
             break
         if it % 50 == 0:
@@ -149,9 +170,7 @@ def relax(problem, x0, *, tolerance, max_iterations, allow_unconverged=False, me
             if progress is not None:
                 progress(stage, it, residual)
     history.append((it, residual))
-    best_iteration = None
-    if stalled and kept_res < residual:
-        x, residual, best_iteration = kept_x, kept_res, kept_it
+    x, residual, best_iteration = tracker.hand_over(x, residual, stalled)
     _check(float(np.sum(x)), stage, it, residual, "a vertex position")
     if not converged and not allow_unconverged:
         raise SolverError(f"solver did not converge at stage {stage}: residual {residual:.3g} "

@@ -19,11 +19,13 @@ from foldgen.solver._threads import single_threaded_blas
 from foldgen.solver.diffusion import BandPassFilter
 from foldgen.solver.forces import ForceModel, Loads, vertex_side_bias
 from foldgen.solver.foundation import Foundation
-from foldgen.solver.relax import relax
+from foldgen.solver.lbfgs import relax_stage
 from foldgen.solver.rest import RestModel
 from foldgen.solver.cushion import CUSHION_THICKNESS, ColliderCushion
 from foldgen.solver.self_contact import SelfContact, vertex_edge_length
 from foldgen.solver.settle import SettleBending
+from foldgen.solver.hierarchy import coarse_constraints, filter_wavelength, unsubdivide
+from foldgen.solver.contact_policy import decide_self_contact
 from foldgen.solver.staging import (apply_plasticity, edge_lengths, stage_count,
                                     stage_ratio)
 
@@ -37,6 +39,8 @@ COARSE_TOLERANCE_FACTOR = 3.0
 # The fold phase of a stage hands over to the settle phase when its residual has not fallen by
 # 30 % for this many iterations (relax.STALL_FACTOR).
 SETTLE_STALL_WINDOW = 1000
+# Largest step of a vertex in one iteration, in units of its mean edge length (after_step).
+STEP_CAP = 0.5
 
 
 @dataclass(frozen=True)
@@ -71,7 +75,8 @@ class SolverParams:
     foundation: float = 0.0
     # Self-contact (self_contact.py): vertices kept contact_thickness × the local edge length
     # away from the triangles beyond their two-ring, by a penalty of contact_stiffness × μ.
-    self_contact: bool = False
+    # "auto": on where folds can pack (Solver.self_contact_decision).
+    self_contact: object = "auto"
     collider_cushion: bool = True   # smooth penalty layer over the colliders (cushion.py)
     contact_thickness: float = 0.5
     contact_stiffness: float = 10.0
@@ -91,8 +96,8 @@ class SolverParams:
             bad("tolerance", self.tolerance, "> 0")
         if not (isinstance(self.max_iterations, (int, np.integer)) and self.max_iterations >= 1):
             bad("max_iterations", self.max_iterations, "an int >= 1")
-        if self.method not in ("fire", "explicit"):
-            bad("method", self.method, "'fire' or 'explicit'")
+        if self.method not in ("fire", "explicit", "lbfgs"):
+            bad("method", self.method, "'fire', 'explicit' or 'lbfgs'")
         if self.backend not in ("numba", "numpy"):
             bad("backend", self.backend, "'numba' or 'numpy'")
         if self.multilevel != "auto" and not (isinstance(self.multilevel, (int, np.integer))
@@ -106,9 +111,10 @@ class SolverParams:
             bad("settle_rounds", self.settle_rounds, "an int >= 0")
         if not self.foundation >= 0:
             bad("foundation", self.foundation, ">= 0")
-        for key in ("self_contact", "collider_cushion"):
-            if not isinstance(getattr(self, key), (bool, np.bool_)):
-                bad(key, getattr(self, key), "a bool")
+        if not (self.self_contact == "auto" or isinstance(self.self_contact, (bool, np.bool_))):
+            bad("self_contact", self.self_contact, "'auto' or a bool")
+        if not isinstance(self.collider_cushion, (bool, np.bool_)):
+            bad("collider_cushion", self.collider_cushion, "a bool")
         if not self.contact_thickness > 0:
             bad("contact_thickness", self.contact_thickness, "> 0")
         if not self.contact_stiffness > 0:
@@ -175,7 +181,7 @@ class _StageProblem:
 
     def force(self, x, refresh):
         s = self.solver
-        self._x_prev = x.copy() if s.self_contact is not None else None
+        self._x_prev = x.copy()
         geom = self.model.geometry(x)
         if refresh or s.kstar is None:
             t = time.perf_counter()
@@ -227,11 +233,15 @@ class _StageProblem:
 
     def after_step(self, x, v):
         s = self.solver
-        if s.self_contact is not None and self._x_prev is not None:
-            # No vertex crosses half its contact thickness in one step (self_contact.py).
+        if self._x_prev is not None:
+            # No vertex moves more than half its mean edge length in one step, nor (with
+            # self-contact) half its contact thickness, so it cannot tunnel through the layer.
+            # The first cap is a trust region: FIRE's velocity mixing is global, and on a
+            # remeshed Suzanne one vertex whose triangles were 50× smaller than the mean gained
+            # 20 edge lengths in three steps and the solve diverged (residual 7e5, stage 1).
             d = x - self._x_prev
             step = np.sqrt(np.einsum("nc,nc->n", d, d))
-            cap = 0.5 * s.self_contact.vertex_thickness
+            cap = s.step_cap
             over = step > cap
             if over.any():
                 shrink = cap[over] / step[over]
@@ -263,51 +273,6 @@ class _StageProblem:
         return np.ascontiguousarray(x, dtype=np.float64)
 
 
-class _RestrictedConstraints:
-    """Constraints of a fine mesh seen from a coarse level: positions and velocities are
-    prolonged (midpoints), constrained on the fine mesh and read back at the coarse vertices.
-    Used for constraint objects other than :class:`Constraints` (which are rebuilt)."""
-
-    def __init__(self, fine, coarsening, n_fine):
-        self.fine, self.coarsening, self.n_fine = fine, coarsening, n_fine
-        self.fixed_mask = coarsening.restrict(np.asarray(fine.fixed_mask, bool))
-
-    def project_velocity(self, v):
-        return np.asarray(self.fine.project_velocity(self.coarsening.prolong(v, self.n_fine)))[
-            self.coarsening.coarse_vertex]
-
-    def apply(self, x):
-        return np.asarray(self.fine.apply(self.coarsening.prolong(x, self.n_fine)))[
-            self.coarsening.coarse_vertex]
-
-
-def _coarse_constraints(constraints, coarsening, n_fine, coarse_vertices, coarse_faces):
-    if constraints is None:
-        return None
-    from dataclasses import replace
-
-    from foldgen.solver.constraints import Constraints
-
-    if type(constraints) is Constraints:
-        cv = coarsening.coarse_vertex
-        specs = [replace(s, vertex_mask=np.asarray(s.vertex_mask, bool)[cv])
-                 for s in constraints.specs]
-        return Constraints(coarse_vertices, specs, faces=coarse_faces)
-    return _RestrictedConstraints(constraints, coarsening, n_fine)
-
-
-def _filter_wavelength(wavelength, h_fine, h_coarse):
-    """λ for the fold filter of a coarse level, so that its pass band falls where the fine
-    level's does. The discrete Laplacian of spacing h sees a wave of wavenumber k as
-    (2/h)·sin(kh/2): the fine filter passes k_f with sin(k_f h_f/2) = h_f/2ν; the coarse one
-    passes the same k_f with ν_c = h_c / (2 sin(k_f h_c/2)). (At 4 edges per λ this is 8 %:
-    uncorrected, the coarse folds came out that much shorter than the fine mesh's.)"""
-    nu = wavelength / (2 * np.pi)
-    k = (2.0 / h_fine) * np.arcsin(np.minimum(h_fine / (2 * nu), 1.0))
-    arg = np.minimum(k * h_coarse / 2, 0.5 * np.pi)
-    return 2 * np.pi * h_coarse / (2 * np.sin(arg))
-
-
 class _Level:
     """One mesh of the hierarchy with everything a stage on it needs."""
 
@@ -334,12 +299,15 @@ class _Level:
         self.kstar = None
         self.filter_seconds = 0.0
         self.coarsening = None      # from the next coarser level to this one
+        self.step_cap = STEP_CAP * vertex_edge_length(vertices, self.rest.faces)
         self.foundation = (Foundation(vertices, self.rest.faces, foundation, stretch_stiffness,
                                       wavelength) if foundation > 0 else None)
         # self_contact: (thickness, stiffness relative to μ) or None
         self.self_contact = (None if self_contact is None else
                              SelfContact(vertices, self.rest.faces,
                                          self_contact[1] * stretch_stiffness, self_contact[0]))
+        if self.self_contact is not None:
+            self.step_cap = np.minimum(self.step_cap, 0.5 * self.self_contact.vertex_thickness)
         # cushion: (thickness, stiffness relative to μ) or None
         self.cushion = None
         if cushion is not None and getattr(colliders, "colliders", None):
@@ -385,6 +353,8 @@ class Solver:
         regularity = np.broadcast_to(np.asarray(vertex_regularity, np.float64), (n,))
         anisotropy = (None if vertex_anisotropy is None else
                       np.broadcast_to(np.asarray(vertex_anisotropy, np.float64), (n,)))
+        self.self_contact_decision = decide_self_contact(
+            p, self.vertices, faces, edge_rest_length, colliders)
         fine = _Level(self.vertices, faces, edge_rest_length, wavelength, wavelength, bias,
                       direction, regularity, anisotropy, constraints, colliders,
                       p.foundation, p.stretch_stiffness, *self._contact_specs())
@@ -399,8 +369,6 @@ class Solver:
         self.setup_seconds = time.perf_counter() - t0
 
     def _build_coarse_levels(self, direction, regularity, anisotropy):
-        from foldgen.solver.hierarchy import unsubdivide
-
         p = self.params
         limit = 8 if p.multilevel == "auto" else int(p.multilevel)
         if p.plasticity > 0:
@@ -424,9 +392,9 @@ class Solver:
                 break
             if float(np.min(regularity)) / h_c < MIN_EDGES_PER_REGULARITY:
                 break
-            cons = _coarse_constraints(top.constraints, c, n, cv, c.faces)
+            cons = coarse_constraints(top.constraints, c, n, cv, c.faces)
             level = _Level(cv, c.faces, c.restrict_length(top.target_length), wl,
-                           _filter_wavelength(wl, h_fine, h_c), c.restrict(top.bias),
+                           filter_wavelength(wl, h_fine, h_c), c.restrict(top.bias),
                            c.restrict(direction), c.restrict(regularity),
                            None if anisotropy is None else c.restrict(anisotropy),
                            cons, top.colliders, p.foundation, p.stretch_stiffness,
@@ -439,7 +407,8 @@ class Solver:
     def _contact_specs(self):
         p = self.params
         spec = (p.contact_thickness, p.contact_stiffness)
-        return (spec if p.self_contact else None), (spec if p.collider_cushion else None)
+        on = self.self_contact_decision["self_contact"]
+        return (spec if on else None), (spec if p.collider_cushion else None)
 
     def _model(self, level, rest):
         p = self.params
@@ -487,7 +456,8 @@ class Solver:
                 # of the budget the finer level goes on from where it stopped. With the settle
                 # phase, a fold phase that stalls (no equilibrium under the pressure, see
                 # docs/solver.md) hands over too: only the settled state must converge.
-                outcome = relax(problem, x, tolerance=tol,
+                outcome = relax_stage(problem, x, lagged=True, proximal=p.settle_bending,
+                                tolerance=tol,
                                 max_iterations=(max(1, p.max_iterations // 4) if not fine
                                                 else p.max_iterations),
                                 allow_unconverged=p.allow_unconverged or not fine or settle,
@@ -513,15 +483,19 @@ class Solver:
             converged = final["converged"]
         else:
             converged = all(h["converged"] for h in history if h["level"] == 0)
-        return SolveResult(x, rest_length, total_it, final["residual"], self.n_stages, timings,
-                           history, converged)
+        out = SolveResult(x, rest_length, total_it, final["residual"], self.n_stages, timings,
+                          history, converged)
+        out.method = p.method
+        out.self_contact = dict(self.self_contact_decision)
+        return out
 
     def _record(self, stage, depth, level, outcome, rest, phase, scale):
         return {"stage": stage, "level": len(self.levels) - 1 - depth,
                 "vertices": len(level.vertices), "phase": phase, "pressure_scale": scale,
                 "iterations": outcome.iterations, "residual": outcome.residual,
                 "converged": outcome.converged, "stalled": outcome.stalled,
-                "best_iteration": outcome.best_iteration,
+                "best_iteration": outcome.best_iteration, "method": getattr(outcome, "method", self.params.method),
+                "evaluations": getattr(outcome, "evaluations", outcome.iterations),
                 "seconds": outcome.seconds, "curve": outcome.history,
                 "repaired_triangles": rest.n_repaired}
 
@@ -542,7 +516,8 @@ class Solver:
             scale *= p.settle_decay
             problem.model.set_drive_scale(scale, scale)
             problem.drive = None
-            outcome = relax(problem, x, tolerance=p.tolerance * INTERMEDIATE_TOLERANCE_FACTOR,
+            outcome = relax_stage(problem, x, lagged=True, proximal=0.0,
+                            tolerance=p.tolerance * INTERMEDIATE_TOLERANCE_FACTOR,
                             max_iterations=max(1, p.max_iterations // (4 * p.settle_rounds)),
                             allow_unconverged=True, method=p.method, stage=stage,
                             progress=progress, stall_window=SETTLE_STALL_WINDOW)
@@ -551,7 +526,8 @@ class Solver:
             history.append(self._record(stage, depth, level, outcome, rest, "settle", scale))
         problem.model.set_drive_scale(0.0, 0.0)
         problem.drive = None
-        outcome = relax(problem, x, tolerance=p.tolerance, max_iterations=p.max_iterations,
+        outcome = relax_stage(problem, x, lagged=False, proximal=0.0, tolerance=p.tolerance,
+                        max_iterations=p.max_iterations,
                         allow_unconverged=p.allow_unconverged, method=p.method, stage=stage,
                         progress=progress)
         history.append(self._record(stage, depth, level, outcome, rest, "settle", 0.0))
