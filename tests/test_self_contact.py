@@ -46,7 +46,7 @@ def test_vertex_over_a_triangle_exact_force_and_zero_net_force():
     v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0.2, 0.3, 0.1], [1.2, 0.3, 0.1],
                   [0.2, 1.3, 0.1]], float)
     f = np.array([[0, 1, 2], [3, 4, 5]])
-    sc = SelfContact(v, f, stiffness=2.0, thickness=0.2)
+    sc = SelfContact(v, f, stiffness=2.0, thickness=0.2, edges=False)   # vertex–triangle only
     h = sc.vertex_thickness
     force = sc.force(v)
     assert sc.active > 0
@@ -57,7 +57,7 @@ def test_vertex_over_a_triangle_exact_force_and_zero_net_force():
     assert (3, 0) in pair
     q = pair.index((3, 0))
     expected = 2.0 * (sc.pair_thickness[q] - 0.1)
-    lone = SelfContact(v, f, stiffness=2.0, thickness=0.2)
+    lone = SelfContact(v, f, stiffness=2.0, thickness=0.2, edges=False)
     lone._rebuild(v)
     keep = [q]
     lone.pair_vertex, lone.pair_triangle = lone.pair_vertex[keep], lone.pair_triangle[keep]
@@ -73,7 +73,7 @@ def test_forces_are_minus_the_energy_gradient():
     v, f = _two_sheets(gap=0.018)
     rng = np.random.default_rng(3)
     x = v + rng.normal(scale=0.002, size=v.shape)
-    sc = SelfContact(v, f, stiffness=5.0, thickness=0.5)
+    sc = SelfContact(v, f, stiffness=5.0, thickness=0.5, edges=False)   # vertex–triangle only
     force = sc.force(x)
     pairs = list(zip(sc.pair_vertex, sc.pair_triangle))
     assert np.abs(force).max() > 1e-3          # the layer is engaged
