@@ -32,7 +32,10 @@ from foldgen.errors import FieldError, FoldgenError, RecipeError
 
 ROOT = Path(__file__).resolve().parents[1]
 TARP = ROOT / "recipes" / "tarp.toml"
-MAX_SECONDS = 2.0
+# CPU seconds of the validating child: it must refuse without doing the work (a refined mesh
+# or a solve takes far longer). The mesh cases import the surface stage and read the file:
+# 2.09 s was measured with the suite's two workers beside four other solves (load 3.5).
+MAX_SECONDS = 3.0
 MAX_RSS_MB = 600
 
 

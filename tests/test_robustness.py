@@ -32,18 +32,15 @@ def _assert_case(r):
     assert r.self_intersections == 0, r.self_intersections
 
 
-# Reduced cases that pass today (quick table at d0ae330, i.e. with fdd1462's solver: 0.5–2 s
-# each; all six passed at 28c1607 too).
+# Reduced cases that pass today (quick table of docs/benchmarks.md at c9f04a1: self_contact
+# "auto", the per-vertex step cap; factor2 and ellipse crossed themselves before).
 QUICK_PASS = ["angle00-bnd-refoff", "angle45-lr-refoff", "angle60-lr-refon", "angle90-bnd-refon",
-              "factor1.2", "gradient"]
+              "factor1.2", "factor2", "ellipse", "gradient"]
 
-# Reduced cases that fail today, with what was measured (quick table at d0ae330).
-# (angle30-lr-refon failed at 28c1607 — λ +26 %, 55 pairs — and passes since fdd1462.)
+# Reduced cases that fail today, with what was measured (quick table at c9f04a1).
 QUICK_FAIL = {
-    "factor2": "1,021 self-intersecting pairs: the folds of ×2 lie over each other",
-    "factor3": "λ +29 % (material frame), 692 self-intersecting pairs",
-    "ellipse": "64 self-intersecting pairs",
-    "teapot-spots": "the original teapot.obj does not load: a bow-tie vertex (MeshError)",
+    "teapot-spots": "λ −91 %: the six spots (radius 0.12 m) bulge rather than fold at λ 0.25 "
+                    "(the k̄ estimator reads 0.023 m, mesh-scale roughness)",
 }
 
 
@@ -147,7 +144,12 @@ def test_a_case_past_its_wall_cap_is_stalled():
 
 @needs_shared
 def test_a_mesh_that_does_not_load_is_an_error_not_a_crash():
-    r = R.run_case(CASES["suzanne-spots"], quick=True)
+    import dataclasses
+
+    case = CASES["suzanne-spots"]
+    case = dataclasses.replace(case, overrides=case.overrides
+                               + ("surface.repair_nonmanifold=false",))
+    r = R.run_case(case, quick=True)
     assert r.status == "error" and "non-manifold edge" in r.message
 
 

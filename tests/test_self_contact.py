@@ -46,7 +46,10 @@ def test_vertex_over_a_triangle_exact_force_and_zero_net_force():
     v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0.2, 0.3, 0.1], [1.2, 0.3, 0.1],
                   [0.2, 1.3, 0.1]], float)
     f = np.array([[0, 1, 2], [3, 4, 5]])
-    sc = SelfContact(v, f, stiffness=2.0, thickness=0.2, edges=False)   # vertex–triangle only
+    # at rest the second triangle lies 1 m higher: pair thicknesses are capped at the rest
+    # distance, so a rest state that touches would have no contact
+    rest = v + np.array([0.0, 0.0, 1.0]) * (np.arange(6) >= 3)[:, None]
+    sc = SelfContact(rest, f, stiffness=2.0, thickness=0.2, edges=False)   # vertex–triangle only
     h = sc.vertex_thickness
     force = sc.force(v)
     assert sc.active > 0
@@ -57,7 +60,7 @@ def test_vertex_over_a_triangle_exact_force_and_zero_net_force():
     assert (3, 0) in pair
     q = pair.index((3, 0))
     expected = 2.0 * (sc.pair_thickness[q] - 0.1)
-    lone = SelfContact(v, f, stiffness=2.0, thickness=0.2, edges=False)
+    lone = SelfContact(rest, f, stiffness=2.0, thickness=0.2, edges=False)
     lone._rebuild(v)
     keep = [q]
     lone.pair_vertex, lone.pair_triangle = lone.pair_vertex[keep], lone.pair_triangle[keep]
@@ -185,3 +188,17 @@ def test_settle_laplacian_weights_are_bounded_on_crumpled_triangles():
     x = np.array([[0, 0, 0], [1, 0, 0], [0.5, 1e-9, 0], [0.5, -1, 0]], float)
     lap = cotangent_laplacian(x, np.array([[0, 1, 2], [0, 3, 1]]))
     assert np.abs(lap.toarray()).max() <= MAX_COT + 1.0
+
+
+def test_parts_touching_at_rest_are_not_pushed_apart():
+    # two parallel triangles 0.05 apart at rest, thickness 0.2 × edge ≈ 0.2: capped at the rest
+    # distance, the rest state carries no contact; pressed closer, the pair resists
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0.2, 0.2, 0.05], [1.2, 0.2, 0.05],
+                  [0.2, 1.2, 0.05]], float)
+    f = np.array([[0, 1, 2], [3, 4, 5]])
+    sc = SelfContact(v, f, stiffness=2.0, thickness=0.2)
+    assert sc.energy(v) == 0.0 and sc.active == 0
+    assert len(sc.pair_vertex) > 0                      # listed, within reach
+    closer = v.copy()
+    closer[3:, 2] = 0.03
+    assert sc.energy(closer) > 0.0 and sc.active > 0

@@ -495,6 +495,24 @@ def _edge_contact(x, edges, p1, p2, pair_h, k, out, add):
     return energy, active
 
 
+@njit(cache=True, fastmath=False)
+def _rest_gap(x_rest, faces, pv, pt):
+    """Point–triangle distance (P,) of each listed pair in the rest positions ``x_rest``."""
+    out = np.empty(pv.shape[0])
+    for q in range(pv.shape[0]):
+        v = pv[q]
+        a = faces[pt[q], 0]
+        b = faces[pt[q], 1]
+        c = faces[pt[q], 2]
+        wa, wb, wc, region = _closest(x_rest, v, a, b, c)
+        d2 = 0.0
+        for k in range(3):
+            r = x_rest[v, k] - (wa * x_rest[a, k] + wb * x_rest[b, k] + wc * x_rest[c, k])
+            d2 += r * r
+        out[q] = np.sqrt(d2)
+    return out
+
+
 def vertex_edge_length(vertices, faces):
     """Mean length (n,) of the edges at each vertex of ``vertices`` (n,3), ``faces`` (m,3)."""
     edges, _ = mesh_edges(faces)
@@ -559,7 +577,11 @@ class SelfContact:
                              self.nbr_idx, EXCLUDE_RING)
         self.pair_vertex, self.pair_triangle = pv, pt
         tri_h = self.vertex_thickness[self.faces].mean(axis=1)
-        self.pair_thickness = 0.5 * (self.vertex_thickness[pv] + tri_h[pt])
+        # Capped at the pair's rest distance, as the edge pairs are: artist meshes have parts
+        # that touch at rest (the repaired teapot and Suzanne: thousands of active pairs before
+        # any growth), which the layer would otherwise push apart as if they had crossed.
+        self.pair_thickness = np.minimum(0.5 * (self.vertex_thickness[pv] + tri_h[pt]),
+                                         _rest_gap(self.rest_vertices, self.faces, pv, pt))
         diag = np.bincount(pv, minlength=self.n).astype(np.float64)
         for c in range(3):
             diag += np.bincount(self.faces[pt, c], minlength=self.n)
