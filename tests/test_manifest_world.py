@@ -59,6 +59,9 @@ def test_manifest_reports_the_ridge_coherence_beside_the_old_regularity(manifest
 def test_manifest_solver_method_and_history(manifest):
     solver = manifest["solver"]
     assert solver["method"] == "fire"                          # the recipe sets none
+    # self_contact "auto" (the default) records its decision and the reason
+    assert isinstance(solver["self_contact"]["self_contact"], bool)
+    assert solver["self_contact"]["reason"].startswith("auto: ")
     history = solver["history"]
     assert history and isinstance(history, list)
     for entry in history:

@@ -85,6 +85,8 @@ def solve_stage(variant, tmp: Path, upstream: dict, memory: dict, *, progress: b
         "surface": {"vertices": surface.n_vertices, "faces": surface.n_faces, "report": report},
         "remesh": remesh_stats,
         "solver": {"method": solver_method(result, data),
+                   # what self_contact = "auto" decided, and why (solver/contact_policy.py)
+                   "self_contact": getattr(result, "self_contact", None),
                    "iterations": int(result.iterations), "residual": float(result.residual),
                    "stages": int(result.stages), "converged": bool(result.converged),
                    "timings": {k: round(float(v), 4) for k, v in result.timings.items()},
