@@ -67,29 +67,23 @@ def test_reduced_case_known_failure(case_id):
     _assert_case(R.run_case(CASES[case_id], quick=True, wall_s=60))
 
 
-# Full-size cases that fail today: benchmarks/robustness.py without --quick at d0ae330 (the
-# solver of fdd1462), 2026-12-17, docs/benchmarks.md. Deterministic failures are strict.
-_MESH_LOAD = "the original mesh does not load (MeshError: {})"
+# Full-size cases that fail today: benchmarks/robustness.py --wall 90 at 10e84b8 (FIRE,
+# self_contact "auto" with edge–edge pairs), 2026-12-17, docs/benchmarks.md. Deterministic
+# failures of the rule (not of time, which the tests do not assert) are strict.
 FULL_FAIL = {
-    "angle60-lr-refoff": "4 self-intersecting pairs",
-    "angle75-lr-refoff": "λ +206 % by the spectral peak (crest median 0.115, k̄ 0.104 for 0.1)",
-    "factor3": "793 self-intersecting pairs",
-    "factor4": "3,252 self-intersecting pairs",
-    "teapot-spots": _MESH_LOAD.format("bow-tie vertex"),
-    "teapot-gradient": _MESH_LOAD.format("bow-tie vertex"),
-    "suzanne-spots": _MESH_LOAD.format("edge on three faces"),
-    "suzanne-gradient": _MESH_LOAD.format("edge on three faces"),
-    "teapot-fixed-gradient": "SolverError: diverged at stage 2, iteration 201 (7,487 vertices)",
-    "suzanne-fixed-spots": "SolverError: diverged at stage 2, iteration 768 (27,274 vertices)",
-    "suzanne-fixed-gradient": "SolverError: diverged at stage 1, iteration 525 (27,032 vertices)",
-    "woody-spots": "λ +191 % by the radial spectrum (k̄ 0.193 for 0.16)",
-    "woody-gradient": "λ +188 % by the radial spectrum (k̄ 0.159 for 0.16), area −6.0 %",
+    "angle75-lr-refoff": "λ +256 % by the spectral peak (world crests p10/50/90 "
+                         "0.096/0.260/0.380 m, k̄ 0.142 for 0.1)",
+    "woody-spots": "λ +191 % by the radial spectrum",
+    "woody-gradient": "λ +191 % by the radial spectrum, area −6.1 %",
 }
-# Stopped by the 90 s wall cap on the shared machine (load 4–8): whether it converges at the
-# iteration cap (20,000 per stage) was not measured, so not strict.
-FULL_STALLED = {
-    "teapot-fixed-spots": "stalled at 90 s: residual 0.04 after 20,300 iterations",
-}
+# Stopped by the 90 s wall cap on the shared machine (load 2–4; the self-contact rebuilds
+# dominate): whether they converge at the iteration cap was not measured, so not strict.
+FULL_STALLED = {k: "stalled at the 90 s wall cap (docs/benchmarks.md, full matrix at 10e84b8)"
+                for k in ("angle45-lr-refon", "angle60-lr-refoff", "angle75-lr-refon",
+                          "angle90-lr-refoff", "angle90-lr-refon", "factor4", "ellipse",
+                          "teapot-spots", "teapot-fixed-spots", "teapot-gradient",
+                          "teapot-fixed-gradient", "suzanne-spots", "suzanne-fixed-spots",
+                          "suzanne-gradient", "suzanne-fixed-gradient")}
 
 
 def _full_marks(case_id):
