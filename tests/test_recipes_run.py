@@ -155,8 +155,11 @@ CASES = [
     pytest.param("floor-drape", ["surface.edge_length=0.025", "folds.wavelength=0.2",
                                  "remesh.enabled=false", "solver.max_iterations=3000"],
                  check_floor_drape, id="floor-drape"),
+    # 8,000: with edge–edge contact the random variant's final settle needs 2,499 FIRE
+    # iterations after settle rounds of 666 (at 3,000 the rounds get 250 each and the settle
+    # stopped at residual 0.0076; measured at 42162e0)
     pytest.param("annulus", ["surface.edge_length=0.025", "remesh.enabled=false",
-                             "solver.max_iterations=3000"],
+                             "solver.max_iterations=8000"],
                  check_annulus, id="annulus"),
     pytest.param("scrunchie", ["surface.edge_length=0.02", "folds.wavelength=0.12",
                                "remesh.enabled=false", "solver.max_iterations=3000"],
