@@ -41,7 +41,8 @@ def decide_self_contact(params, vertices, faces, edge_rest_length, colliders):
     if gain >= AUTO_CONTACT_AREA_GAIN:
         return {"self_contact": True, "reason": f"auto: area gain {gain:.3f} >= "
                                                 f"{AUTO_CONTACT_AREA_GAIN}"}
-    if colliders is not None and len(getattr(colliders, "colliders", [1])):
+    # a ColliderSet may be empty; any other object with resolve() counts as one collider
+    if colliders is not None and len(getattr(colliders, "colliders", (colliders,))):
         return {"self_contact": True, "reason": "auto: a collider presses the folds"}
     if params.foundation > 0:
         return {"self_contact": True, "reason": "auto: an elastic foundation"}

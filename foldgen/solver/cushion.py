@@ -72,37 +72,34 @@ class ColliderCushion:
         if np.any(moved > (0.5 * SKIN_FACTOR * self.vertex_thickness) ** 2):
             self._rebuild(x)
 
-    def force(self, x, out):
-        """Add the cushion forces at positions ``x`` (n,3) to ``out`` (n,3); returns ``out``."""
+    def energy_and_force(self, x, out):
+        """(E, out): the cushion energy at positions ``x`` (n,3) — ½ k depth² up to the cap
+        of two thicknesses, linear beyond it, where the force is capped — and its negative
+        gradient added to ``out`` (n,3), in one pass."""
         self.update(x)
         active = 0
-        for c, near in zip(self.colliders, self._near):
-            if len(near) == 0:
-                continue
-            sd, normal = c._distance_normal(x[near])
-            depth = c.margin + self.vertex_thickness[near] - sd
-            on = depth > 0
-            active += int(on.sum())
-            # Deep vertices (past the margin: the projection puts them back) get a bounded push.
-            depth = np.minimum(depth[on], 2.0 * self.vertex_thickness[near][on])
-            out[near[on]] += (self.stiffness * depth)[:, None] * normal[on]
-        self.active = active
-        return out
-
-    def energy(self, x):
-        """The energy whose negative gradient :meth:`force` adds: ½ k depth² up to the cap of
-        two thicknesses, linear beyond it (the force is capped there)."""
-        self.update(x)
         total = 0.0
         for c, near in zip(self.colliders, self._near):
             if len(near) == 0:
                 continue
-            sd = c.signed_distance(x[near])
+            sd, normal = c._distance_normal(x[near])
             h = self.vertex_thickness[near]
             depth = c.margin + h - sd
             on = depth > 0
+            active += int(on.sum())
+            # Deep vertices (past the margin: the projection puts them back) get a bounded push.
             d, cap = depth[on], 2.0 * h[on]
             inner = np.minimum(d, cap)
             total += float(np.sum(0.5 * self.stiffness * inner ** 2
                                   + self.stiffness * cap * (d - inner)))
-        return total
+            out[near[on]] += (self.stiffness * inner)[:, None] * normal[on]
+        self.active = active
+        return total, out
+
+    def force(self, x, out):
+        """Add the cushion forces at positions ``x`` (n,3) to ``out`` (n,3); returns ``out``."""
+        return self.energy_and_force(x, out)[1]
+
+    def energy(self, x):
+        """The energy whose negative gradient :meth:`force` adds."""
+        return self.energy_and_force(x, np.zeros((len(x), 3)))[0]

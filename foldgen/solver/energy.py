@@ -25,6 +25,8 @@ energy the relaxation provably decreases.
 """
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import splu
@@ -44,15 +46,9 @@ class StageEnergy:
         False in the final settle: then only the load on the current area is frozen.
     proximal : float
         β of H_S (k_b = β μ ν²); 0 for none.
-    preconditioner : {"gauss-newton", "laplacian"}
-        P of the L-BFGS recursion (:meth:`_factor`; "laplacian": :meth:`_factor_scalar`).
     """
 
-    def __init__(self, problem, x, *, lagged, proximal, preconditioner="gauss-newton"):
-        if preconditioner not in ("gauss-newton", "laplacian"):
-            raise ValueError(f"preconditioner must be 'gauss-newton' or 'laplacian'; received "
-                             f"{preconditioner!r}")
-        self.preconditioner = preconditioner
+    def __init__(self, problem, x, *, lagged, proximal):
         self.problem = problem
         self.model = problem.model
         self.level = problem.solver
@@ -70,6 +66,7 @@ class StageEnergy:
                                       np.zeros(len(x)), proximal * m.mu * m.vertex_nu ** 2)
         self.lag = np.zeros_like(x)
         self.refreshes = 0
+        self.factorisations = 0
         self.refresh(x)
         self._factor(x)
 
@@ -81,8 +78,6 @@ class StageEnergy:
         area, normal = geom.area, geom.normal
         lag = area[:, None] * m.load
         if self.lagged:
-            import time
-
             t = time.perf_counter()
             s.kstar = s.filter.apply(geom.kappa - m.rest.vertex_kappa0)
             drive = m.fold_drive(s.kstar, geom.compression)
@@ -111,8 +106,7 @@ class StageEnergy:
                 f += term.force(x)
         for layer in (s.self_contact, s.cushion):
             if layer is not None:
-                e += layer.energy(x)
-                layer.force(x, out=f)
+                e += layer.energy_and_force(x, f)[0]     # one pass over the pairs
         return e, self.project(f)
 
     def project(self, f):
@@ -132,14 +126,13 @@ class StageEnergy:
         exact Hessian with its compressive stress clipped (membrane_hessian), the bending's
         Lᵀ diag(k/A) L per coordinate, the foundation's A k n nᵀ, and the contact layers'
         stiffness per vertex. Refactorised every REFACTOR_EVERY iterations by the minimiser.
-        (A scalar Laplacian preconditioner, the same for x, y and z, was tried first: it reads
-        the membrane's in-plane stiffness into the out-of-plane directions, where only
-        tension and bending resist, and the scrunchie's settle crawled: 1,069 iterations on
-        the coarse mesh, 7,124 on the reduced one.)"""
+        (A scalar (λ + 2μ) K0 + bending, the same for x, y and z, was tried first and removed:
+        it reads the membrane's in-plane stiffness into the out-of-plane directions, where
+        only tension and bending resist. Neither won clearly — coarse scrunchie settle 1,069
+        iterations with it against 1,515 with this one, bending square 11 against 5 —
+        docs/solver.md.)"""
         m, s, p = self.model, self.level, self.problem
         n = len(x)
-        if self.preconditioner == "laplacian":
-            return self._factor_scalar(x)
         mat = membrane_hessian(x, m.rest, m.lam, m.mu)
         eye3 = sp.identity(3, format="csr")
         for term in (p.bending, self.prox):
@@ -162,43 +155,9 @@ class StageEnergy:
             keep = sp.diags((~fixed3).astype(np.float64))
             mat = keep @ mat @ keep + sp.diags(fixed3.astype(np.float64))
         self._lu = splu(sp.csc_matrix(mat), permc_spec="MMD_AT_PLUS_A")
-        self.factorisations = getattr(self, "factorisations", 0) + 1
-
-    def _factor_scalar(self, x):
-        """P = (λ + 2μ) K0 + bending + diagonal terms, one n×n matrix for x, y and z (K0 the
-        rest cotangent stiffness Σ a0 ∇φ_i·∇φ_j), factorised once per relaxation."""
-        m, s, p = self.model, self.level, self.problem
-        grad, a0, faces = m.rest.tri_shape_gradient, m.rest.tri_rest_area, m.rest.faces
-        n = len(x)
-        rows, cols, vals = [], [], []
-        for a in range(3):
-            for b in range(3):
-                rows.append(faces[:, a])
-                cols.append(faces[:, b])
-                vals.append(a0 * np.einsum("mc,mc->m", grad[:, a], grad[:, b]))
-        k0 = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                           shape=(n, n))
-        mat = (m.lam + 2.0 * m.mu) * k0
-        for term in (p.bending, self.prox):
-            if term is not None:
-                lap = term.laplacian
-                mat = mat + lap.T @ sp.diags(term.weight) @ lap
-        diag = np.zeros(n)
-        for term in (s.foundation, s.self_contact, s.cushion):
-            if term is not None:
-                diag += term.diag
-        diag += 1e-6 * float(np.mean(mat.diagonal()))
-        mat = mat + sp.diags(diag)
-        if self.fixed.any():
-            keep = sp.diags((~self.fixed).astype(np.float64))
-            mat = keep @ mat @ keep + sp.diags(self.fixed.astype(np.float64))
-        mat = sp.kron(mat, sp.identity(3), format="csc")
-        self._lu = splu(mat, permc_spec="MMD_AT_PLUS_A")
-        self.factorisations = getattr(self, "factorisations", 0) + 1
+        self.factorisations += 1
 
     def refactor(self, x):
-        if self.preconditioner == "laplacian":
-            return
         self._factor(x)
 
     def precondition(self, r):

@@ -21,7 +21,8 @@ import numpy as np
 
 from foldgen.errors import SolverError
 from foldgen.solver import kernels
-from foldgen.solver.relax import DIVERGENCE_FACTOR, RelaxOutcome, StallTracker, _check
+from foldgen.solver.energy import StageEnergy
+from foldgen.solver.relax import DIVERGENCE_FACTOR, RelaxOutcome, StallTracker, _check, relax
 
 MEMORY = 8
 ARMIJO = 1e-4
@@ -178,9 +179,6 @@ def relax_stage(problem, x, *, method, lagged, proximal, stall_window=None, **kw
     """One relaxation of a stage by ``method``: "fire"/"explicit" (relax.relax, on forces) or
     "lbfgs" (:func:`minimise` on the frozen energies of ``problem``; ``lagged``: the stage has
     a fold drive to freeze; ``proximal``: β of H_S). Keyword arguments as relax.relax."""
-    from foldgen.solver.energy import StageEnergy
-    from foldgen.solver.relax import relax
-
     if method == "lbfgs" and lagged:
         # The fold drive has no energy, and the lagged continuation of energy.py does not
         # converge the fold phases (docs/solver.md, "Equilibrium by minimisation"): they stay
