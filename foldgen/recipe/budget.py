@@ -617,7 +617,7 @@ def budget_problems(model: Any, files: dict[str, Any] | None = None) -> list[str
 
 def variant_count_problem(counts: list[int], tree: dict) -> str | None:
     """The report line of a [variants] product over limits.max_variants (counted, not built)."""
-    from foldgen.recipe.schema import Limits
+    from foldgen.settings.limits import LimitSettings as Limits
 
     raw = (tree.get("limits") or {}).get("max_variants") if isinstance(
         tree.get("limits"), dict) else None

@@ -15,7 +15,7 @@ from pydantic import BaseModel
 from pydantic_core import PydanticUndefined
 
 from foldgen.recipe.errors import show
-from foldgen.recipe.types import Choice, Doc
+from foldgen.settings.types import Choice, Doc
 from foldgen.recipe.walk import (Node, choice_members, field_node, model_fields_by_key, node_of,
                                  root, schema_key_paths)
 

@@ -20,7 +20,7 @@ from typing import Any, Iterable, Literal
 from pydantic import BaseModel, ValidationError
 
 from foldgen.errors import RecipeError
-from foldgen.recipe.types import RECIPE_ERROR, kind_of
+from foldgen.settings.types import RECIPE_ERROR, kind_of
 from foldgen.recipe.walk import Located, Node, children, join, locate, node_of
 
 

@@ -25,8 +25,8 @@ from foldgen.recipe.budget import budget_problems, variant_count_problem
 from foldgen.recipe.errors import raise_problems, show, validation_lines
 from foldgen.recipe.keypaths import (apply_overrides, flatten_variants, get_key, set_key,
                                      variant_axes)
-from foldgen.recipe.schema import RecipeModel
-from foldgen.recipe.types import PathKey
+from foldgen.settings.recipe import RecipeModel
+from foldgen.settings.types import PathKey
 from foldgen.recipe.walk import (Node, choice_members, field_node, join, model_fields_by_key,
                                  node_at, node_of, parse_path, root)
 
@@ -239,7 +239,7 @@ def _resolve_paths(tree: dict, check_files: bool, lines: list[str]) -> dict:
         if check_files and not target.is_file():
             if where == "render.scene" and not (raw.endswith(".xml") or "/" in raw
                                                 or os.sep in raw):
-                from foldgen.recipe.schema import SCENES
+                from foldgen.settings.render import SCENES
 
                 lines.append(f"  {where} = {show(raw)}: not a built-in scene and no such file; "
                              f"expected one of {', '.join(SCENES)} or the path of a Mitsuba "

@@ -18,7 +18,7 @@ from typing import Annotated, Any
 from pydantic import BaseModel
 from pydantic.fields import FieldInfo
 
-from foldgen.recipe.types import Choice
+from foldgen.settings.types import Choice
 
 _SEGMENT = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)((?:\[\d+\])*)$")
 
@@ -103,7 +103,7 @@ def children(node: Node) -> dict[str, Node]:
 
 
 def root() -> Node:
-    from foldgen.recipe.schema import RecipeModel
+    from foldgen.settings.recipe import RecipeModel
     return Node("model", RecipeModel)
 
 

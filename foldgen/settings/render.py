@@ -1,7 +1,39 @@
-"""Settings of the render stage (filled in by the settings work of #14)."""
+"""Settings of the render stage: the `[render]` table."""
 from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from pydantic import Field
+
+from foldgen.settings.table import Table
+from foldgen.settings.types import Doc, PathKey, Resolution
+
 
 #: Mitsuba variants tried in order; the first that loads is used and recorded in the manifest.
 #: The one declaration of this list: the recipe default, the bake's ray caster and the render
 #: stage all read it from here.
 MITSUBA_VARIANTS = ("cuda_ad_rgb", "llvm_ad_rgb", "scalar_rgb")
+
+SCENES = ("studio", "clay", "backlit")
+
+
+class RenderSettings(Table):
+    """`[render]`: Mitsuba look-dev renders."""
+
+    enabled: bool = Field(True, description="run the render stage")
+    variants: Annotated[list[str], Field(min_length=1)] = Field(
+        list(MITSUBA_VARIANTS), description="Mitsuba variants, first "
+                                                                  "that loads is used")
+    scene: Annotated[str, PathKey(builtins=SCENES), Doc('"studio" | "clay" | "backlit" | path')] \
+        = Field("studio", description="built-in look-dev scene, or a scene file")
+    resolution: Resolution = Field([512, 512], description="[width, height] in pixels")
+    spp: int = Field(64, ge=1, le=65536, description="samples per pixel (see "
+                                                      "limits.max_render_samples)")
+    turntable_frames: int = Field(8, ge=0, le=3600, description="frames of the turntable "
+                                                                "(0: none)")
+    elevation: float = Field(25.0, ge=-90, le=90, description="camera elevation, degrees")
+    fov: float = Field(35.0, ge=1, le=179, description="camera field of view, degrees")
+    material: Literal["clay", "cloth", "plastic"] = Field("cloth", description="surface look")
+    compare: bool = Field(True, description="render the before/after comparison sheet")
+
+

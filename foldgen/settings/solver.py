@@ -1,0 +1,57 @@
+"""Settings of the solver stage: the `[solver]` table."""
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field
+
+from foldgen.settings.table import Table
+from foldgen.settings.types import auto_or, auto_or_bool
+
+
+class SolverSettings(Table):
+    """`[solver]`: equilibrium search."""
+
+    stretch_stiffness: float = Field(1.0, gt=0, description="μ of Hooke's law (4.2)")
+    incompressibility: float = Field(0.5, ge=0, description="λ of Hooke's law (4.2)")
+    curvature_stiffness: float = Field(1.0, ge=0, description="k_κ (4.4), relative")
+    pressure: float = Field(1.0, ge=0, description="k_p (4.5), relative")
+    stages: auto_or(int, minimum=1, inclusive=True, doc='"auto" or int >= 1') = Field(
+        "auto", description="number of partial expansions")
+    plasticity: float = Field(0.0, ge=0, le=1, description="ε: l0 ← (1−ε) l0 + ε l at each "
+                                                           "stage's equilibrium")
+    tolerance: float = Field(1e-3, gt=0, description="relative residual at which a stage is in "
+                                                     "equilibrium")
+    max_iterations: int = Field(20000, ge=1, description="per stage; reaching it is an error "
+                                                         "unless allow_unconverged")
+    allow_unconverged: bool = Field(False, description="accept a stage that reached "
+                                                       "max_iterations")
+    method: Literal["fire", "explicit", "lbfgs"] = Field("fire", description="equilibrium search")
+    backend: Literal["numba", "numpy"] = Field("numba", description="force kernels")
+    multilevel: auto_or(int, minimum=0, inclusive=True, doc='"auto" or int >= 0') = Field(
+        "auto", description="coarse levels solved first on subdivided meshes (0: one mesh)")
+    settle: bool = Field(True, description="after the growth, fade the fold pressure out and "
+                                           "relax membrane + bending to equilibrium "
+                                           "(docs/solver.md)")
+    settle_rounds: int = Field(3, ge=0, description="rounds of the pressure fade-out")
+    settle_decay: float = Field(0.3, ge=0, lt=1, description="pressure factor per settle round")
+    settle_bending: float = Field(0.1, ge=0, description="bending stiffness of the settle phase, "
+                                                         "relative to μ ν²")
+    foundation: float = Field(0.0, ge=0, description="stiffness of an elastic foundation holding "
+                                                     "the surface near its base along the normal "
+                                                     "(relative; 0: none)")
+    self_contact: auto_or_bool(doc='"auto" or bool') = Field(
+        "auto", description="keep the sheet from passing through itself (vertex-triangle and "
+                            "edge-edge repulsion, docs/solver.md); \"auto\": on where the growth "
+                            "can pack folds (area gain >= 1.25) or a collider or foundation "
+                            "presses them")
+    collider_cushion: bool = Field(True, description="smooth penalty layer of the contact "
+                                                     "thickness over every collider "
+                                                     "(docs/solver.md)")
+    contact_thickness: float = Field(0.5, gt=0, description="self-contact and cushion "
+                                                            "thickness relative to the local "
+                                                            "edge length")
+    contact_stiffness: float = Field(10.0, gt=0, description="self-contact penalty stiffness "
+                                                             "relative to μ")
+
+
