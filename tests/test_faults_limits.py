@@ -445,7 +445,7 @@ def _run_path(recipe):
     data = recipe.data
     try:
         solver_params(data)
-        RemeshParams.from_table(data["remesh"])
+        RemeshParams.from_settings(data["remesh"])
         bake = data["bake"]
         if bake["enabled"]:
             _check_options(bake["lod"], bake["lod_faces"], bake["resolution"], bake["padding"],

@@ -2,7 +2,9 @@
 import numpy as np
 import pytest
 
-from foldgen.errors import MeshError, RecipeError
+from pydantic import ValidationError
+
+from foldgen.errors import MeshError
 from foldgen.remesh import (RemeshParams, RemeshState, check_invariants, edge_measure,
                             remesh_pass, sizing_field, vertex_growth_from_edges)
 from foldgen.remesh.invariants import assert_invariants
@@ -209,13 +211,14 @@ def test_invariants_catch_broken_meshes():
 
 
 def test_params_and_inputs_are_validated():
-    with pytest.raises(RecipeError, match="split_ratio"):
+    # One declaration (foldgen/settings/remesh.py): the recipe's rules hold for the core too.
+    with pytest.raises(ValidationError, match="split_ratio"):
         RemeshParams(split_ratio=1.0)
-    with pytest.raises(RecipeError, match="collapse_ratio"):
+    with pytest.raises(ValidationError, match="collapse_ratio"):
         RemeshParams(split_ratio=1.2, collapse_ratio=0.7)
-    with pytest.raises(RecipeError, match="unknown key"):
-        RemeshParams.from_table({"edges_per_wavlength": 8})
-    assert RemeshParams.from_table({"edges_per_wavelength": 6}).edges_per_wavelength == 6
+    with pytest.raises(ValidationError, match="edges_per_wavlength"):
+        RemeshParams.from_settings({"edges_per_wavlength": 8})
+    assert RemeshParams.from_settings({"edges_per_wavelength": 6}).edges_per_wavelength == 6
     s = own_state(grid(0.5))
     with pytest.raises(MeshError, match="sizing"):
         remesh_pass(s, np.ones(3))

@@ -35,7 +35,7 @@ def adapt_surface(surface, expansion, section: dict):
     from foldgen.remesh.sizing import vertex_growth_from_edges
     from foldgen.surface.mesh import Surface
 
-    params = RemeshParams.from_table(section)
+    params = RemeshParams.from_settings(section)
     edges = surface.edges
     base_length = np.linalg.norm(surface.vertices[edges[:, 1]] - surface.vertices[edges[:, 0]], axis=1)
     growth = vertex_growth_from_edges(edges, expansion.edge_growth, surface.n_vertices)
