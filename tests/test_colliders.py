@@ -246,15 +246,15 @@ def test_build_colliders_from_recipe_tables(tmp_path):
     open_mesh.export(open_path)
     with pytest.raises(MeshError, match=r"collider\[0\].*not closed"):
         build_colliders([{"type": "mesh", "file": str(open_path)}])
-    with pytest.raises(RecipeError, match=r"collider\[1\].*`radius` is required"):
+    with pytest.raises(RecipeError, match=r"collider\[1\]\.radius: missing required key"):
         build_colliders([{"type": "plane"}, {"type": "sphere"}])
-    with pytest.raises(RecipeError, match=r"unknown keys \['radus'\]"):
+    with pytest.raises(RecipeError, match=r"collider\[0\]\.radus: unknown key"):
         build_colliders([{"type": "sphere", "radus": 1.0}])
     with pytest.raises(RecipeError, match="absolute path"):
         build_colliders([{"type": "mesh", "file": "ball.ply"}])
-    with pytest.raises(RecipeError, match="must be one of"):
+    with pytest.raises(RecipeError, match="unknown collider type; expected one of"):
         build_colliders([{"type": "cone"}])
-    with pytest.raises(RecipeError, match=r"`friction` must be in \[0, 1\]"):
+    with pytest.raises(RecipeError, match=r"collider\[0\]\.friction: Input should be less than or equal to 1 \(received 2\.0\)"):
         build_colliders([{"type": "plane", "friction": 2.0}])
     with pytest.raises(RecipeError, match="non-zero length"):
         build_colliders([{"type": "plane", "normal": [0, 0, 0]}])

@@ -12,6 +12,7 @@ from foldgen.expansion import build
 from foldgen.expansion.build import evaluate_expansion
 from foldgen.expansion.directions import face_uv_jacobians
 from foldgen.expansion.integrate import gauss_legendre_01, integrate_edge_growth, sample_edges
+from foldgen.settings.expansion import ExpansionLayer, FoldSettings
 from foldgen.surface.topology import mesh_edges, vertex_normals
 
 
@@ -224,14 +225,14 @@ def test_fold_fields_and_determinism():
 
 def test_nan_and_bad_factor_errors_name_the_layer():
     surf = grid_surface(3, 3)
-    with pytest.raises(FieldError, match=r"expansion\[1\] \(bad\).*NaN"):
+    with pytest.raises(FieldError, match=r"expansion\[1\]\.magnitude.*scale_by.*finite.*nan"):
         evaluate_expansion(surf, [{"factor": 1.2},
                                   {"factor": 1.3, "name": "bad",
                                    "magnitude": {"type": "uniform", "scale_by": float("nan")}}],
                            {}, seed=0)
     with pytest.raises(FieldError, match=r"expansion\[0\].*effective factor"):
         evaluate_expansion(surf, [{"factor": 0.5, "magnitude": 3.0}], {}, seed=0)
-    with pytest.raises(FieldError, match=r"expansion\[0\].*unknown key.*strength"):
+    with pytest.raises(FieldError, match=r"expansion\[0\]\.strength: unknown key"):
         evaluate_expansion(surf, [{"factor": 0.5, "strength": 3.0}], {}, seed=0)
     with pytest.raises(FieldError, match=r"expansion\[0\]\.factors"):
         evaluate_expansion(surf, [{"type": "ellipse"}], {}, seed=0)
@@ -252,23 +253,18 @@ def test_no_layers_and_degenerate_direction_report():
     np.testing.assert_allclose(res.edge_growth[along_x], 1.5)  # fell back to the u direction
 
 
-def test_with_the_real_surface_and_selections_on_schema_shaped_dicts():
+def test_with_the_real_surface_and_selections_on_settings_models():
     mesh = pytest.importorskip("foldgen.surface.mesh")
     pytest.importorskip("foldgen.surface.selections")
     stand_in = grid_surface(4, 4)
     surf = mesh.Surface(stand_in.vertices, stand_in.faces, stand_in.corner_uv, stand_in.vertex_uv,
                         {"left": stand_in.vertex_groups["left"]}, {}, "grid")
-    # Shaped like a schema dump: every selection / direction key present, unset ones None.
-    mask = {"group": "left", "groups": None, "boundary": None, "box": None, "sphere": None,
-            "halfspace": None, "image": None, "invert": False}
-    direction = {"uv_angle": None, "vector": [0.0, 1.0, 0.0], "around": None, "along": None,
-                 "radial": None, "center": None, "map": None, "follow_stroke": None}
-    layer = {"type": "unidirectional", "factor": 1.4, "factors": None, "angle": 0.0,
-             "direction": direction, "magnitude": {"scale_by": 1.0, "add": 0.0,
-                                                   "type": "uniform", "value": 1.0},
-             "mask": mask, "samples": 3, "name": "left side"}
-    res = evaluate_expansion(surf, [layer], {"wavelength": 0.03, "regularity": 0.02,
-                                             "side": "random", "side_bias": 0.02}, seed=0)
+    # What the pipeline passes: the recipe's settings models (every key, defaults filled).
+    layer = ExpansionLayer(type="unidirectional", factor=1.4, direction={"vector": [0.0, 1.0, 0.0]},
+                           magnitude={"type": "uniform", "value": 1.0}, mask={"group": "left"},
+                           samples=3, name="left side")
+    folds = FoldSettings(wavelength=0.03, regularity=0.02, side="random", side_bias=0.02)
+    res = evaluate_expansion(surf, [layer], folds, seed=0)
     left = stand_in.vertex_groups["left"]
     np.testing.assert_allclose(res.vertex_factor, np.where(left, 1.4, 1.0), rtol=1e-14)
     edges, _, _, along_y = edge_kinds(stand_in)
@@ -284,7 +280,8 @@ def test_errors_name_the_layer_and_key_without_uvs():
     _, _, along_x, _ = edge_kinds(stand_in)  # the world axis least aligned with +z is x
     np.testing.assert_allclose(res.edge_growth[along_x], 1.5, rtol=1e-14)
     with pytest.raises(FieldError, match=r"expansion\[0\]\.mask: .*without UVs"):
-        evaluate_expansion(surf, [{"mask": {"type": "bands", "period": 0.5, "width": 0.1}}], {},
+        evaluate_expansion(surf, [{"mask": {"type": "bands", "axis": "u", "period": 0.5,
+                                            "width": 0.1}}], {},
                            seed=0)
     with pytest.raises(FieldError, match=r"expansion\[0\]\.direction: .*exactly one"):
         evaluate_expansion(surf, [{"direction": {"vector": [1, 0, 0], "along": [0, 1, 0]}}], {},

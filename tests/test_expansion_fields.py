@@ -8,7 +8,8 @@ import pytest
 from PIL import Image
 
 from foldgen.errors import FieldError
-from foldgen.expansion.fields import FIELD_KEYS, make_field, normalise_spec
+from foldgen.expansion.fields import make_field, normalise_spec
+from foldgen.settings.fields import FIELD_TYPES
 from foldgen.expansion.strokes import Stroke, falloff_profile, nearest_on_polyline
 
 RNG = np.random.default_rng(11)
@@ -26,14 +27,14 @@ def test_float_is_uniform_and_scale_by_add_apply_to_every_type(tmp_path):
     specs = {
         "uniform": {"value": 0.3},
         "gradient": {"start": [0, 0], "end": [1, 0]},
-        "bands": {"period": 0.2, "width": 0.05, "softness": 0.02},
+        "bands": {"axis": "u", "period": 0.2, "width": 0.05, "softness": 0.02},
         "spots": {"count": 5, "radius": 0.2},
         "noise": {"scale": 0.3},
         "radial": {"center": [0.5, 0.5], "radius": 0.4},
         "image": {"file": str(tmp_path / "m.png")},
         "stroke": {"points": [[0.1, 0.1], [0.9, 0.8]], "radius": 0.3},
     }
-    assert set(specs) == set(FIELD_KEYS)
+    assert set(specs) == set(FIELD_TYPES)
     for kind, keys in specs.items():
         base = make_field({"type": kind, **keys}, seed=4).evaluate(p, uv)
         scaled = make_field({"type": kind, **keys, "scale_by": -2.0, "add": 0.25},
@@ -46,7 +47,7 @@ def test_gradient_uv_and_world_clamped():
                     "to": 3.0}, seed=0)
     p, uv = _pts([[0.0, 0.3], [0.2, 0.9], [0.3, 0.1], [0.6, 0.0], [1.0, 0.5]])
     np.testing.assert_allclose(f.evaluate(p, uv), [1.0, 1.0, 1.5, 3.0, 3.0], atol=1e-14)
-    g = make_field({"type": "gradient", "start": [0, 0, 0], "end": [0, 0, 2], "from_": 0.0,
+    g = make_field({"type": "gradient", "start": [0, 0, 0], "end": [0, 0, 2], "from": 0.0,
                     "to": 1.0}, seed=0)
     pts = np.array([[5.0, 1.0, 0.5], [0.0, 0.0, 1.5]])
     np.testing.assert_allclose(g.evaluate(pts, None), [0.25, 0.75], atol=1e-15)
@@ -143,15 +144,16 @@ def test_image_field_texel_centres_and_base_dir(tmp_path):
 
 
 def test_spec_errors():
-    with pytest.raises(FieldError, match="unknown key.*colour"):
+    # The messages come from the recipe's own field models (foldgen/settings/fields.py).
+    with pytest.raises(FieldError, match="scalar field colour: unknown key"):
         make_field({"type": "uniform", "colour": 3}, seed=0)
-    with pytest.raises(FieldError, match="type must be one of"):
+    with pytest.raises(FieldError, match="unknown scalar field type; expected one of"):
         make_field({"type": "plaid"}, seed=0)
-    with pytest.raises(FieldError, match="missing required.*period"):
-        make_field({"type": "bands", "width": 0.1}, seed=0)
-    with pytest.raises(FieldError, match="width must be < period"):
-        make_field({"type": "bands", "width": 0.3, "period": 0.2}, seed=0)
-    with pytest.raises(FieldError, match="space='world'"):
+    with pytest.raises(FieldError, match="scalar field period: missing required key"):
+        make_field({"type": "bands", "axis": "u", "width": 0.1}, seed=0)
+    with pytest.raises(FieldError, match="scalar field width: is not smaller than period 0.2"):
+        make_field({"type": "bands", "axis": "u", "width": 0.3, "period": 0.2}, seed=0)
+    with pytest.raises(FieldError, match="scalar field center: has 2-D points but space is .world."):
         make_field({"type": "radial", "center": [0, 0], "radius": 1, "space": "world"}, seed=0)
     with pytest.raises(FieldError, match="without UVs"):
         make_field({"type": "gradient", "start": [0, 0], "end": [1, 0]}, seed=0).evaluate(

@@ -13,19 +13,18 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from pydantic import BaseModel, ValidationError
 
 from foldgen.errors import FieldError
 from foldgen.expansion import tensor
 from foldgen.expansion.directions import (face_uv_jacobians, make_direction,
                                           orthonormal_uv_frame, vertex_uv_jacobians)
 from foldgen.expansion.fields import make_field
+from foldgen.settings.errors import problem_lines
+from foldgen.settings.expansion import ExpansionLayer, FoldSettings
 from foldgen.expansion.integrate import integrate_edge_growth, sample_edges
 from foldgen.surface.topology import vertex_normals as _vertex_normals
 
-LAYER_KEYS = {"type": "unidirectional", "factor": 1.5, "factors": None, "angle": 0.0,
-              "direction": None, "magnitude": 1.0, "mask": None, "samples": 5, "name": ""}
-LAYER_TYPES = ("unidirectional", "isotropic", "ellipse")
-FOLD_KEYS = {"wavelength": 0.05, "regularity": 0.05, "side": "random", "side_bias": 0.02}
 SIDES = {"out": 1, "in": -1, "random": 0}
 SELECTION_KEYS = ("group", "groups", "boundary", "box", "sphere", "halfspace", "image")
 
@@ -69,13 +68,24 @@ class ExpansionResult:
     report: list = field(default_factory=list)
 
 
-def _complete(spec, defaults, where):
-    spec = {} if spec is None else dict(spec)
-    unknown = sorted(k for k, v in spec.items() if k not in defaults and v is not None)
-    if unknown:
-        raise FieldError(f"{where}: unknown key(s) {', '.join(unknown)}; expected "
-                         f"{', '.join(defaults)}")
-    return {**defaults, **{k: v for k, v in spec.items() if v is not None}}
+def _without_none(value):
+    # TOML has no null: a None is an unset key (a flat dump may carry every key as None).
+    if isinstance(value, dict):
+        return {k: _without_none(v) for k, v in value.items() if v is not None}
+    return value
+
+
+def _complete(spec, model, where):
+    """``spec`` (the settings ``model`` itself, or a table of its keys as a recipe gives them)
+    as a dict with every top-level key, defaults filled, unset ones None; a table is checked
+    by the recipe's own model (foldgen/settings/expansion.py), errors naming ``where``."""
+    if not isinstance(spec, BaseModel):
+        try:
+            spec = model(**_without_none(dict(spec or {})))
+        except ValidationError as exc:
+            raise FieldError("; ".join(problem_lines(exc, where))) from None
+    dump = spec.model_dump(mode="json", by_alias=True, exclude_none=True)
+    return {**dict.fromkeys(type(spec).model_fields), **dump}
 
 
 def _is_selection(spec):
@@ -150,22 +160,6 @@ def _layer_operator(layer, index, magnitude, mask, direction, points):
                          "point(s); expected > 0 (lower the magnitude or raise the factor)")
     # Only fallbacks where the layer acts are worth reporting.
     return F, int(np.count_nonzero(fallback & (w != 0)))
-
-
-def _validate_layer(layer, index):
-    where = f"expansion[{index}]"
-    if layer["type"] not in LAYER_TYPES:
-        raise FieldError(f"{where}.type: expected one of {', '.join(LAYER_TYPES)}, got "
-                         f"{layer['type']!r}")
-    if layer["type"] == "ellipse":
-        factors = layer["factors"]
-        if factors is None or len(factors) != 2 or not all(float(x) > 0 for x in factors):
-            raise FieldError(f"{where}.factors: ellipse needs [s1, s2] > 0, got {factors!r}")
-    elif not float(layer["factor"]) > 0:
-        raise FieldError(f"{where}.factor: expected > 0, got {layer['factor']!r}")
-    samples = layer["samples"]
-    if int(samples) != samples or not 1 <= samples <= 64:
-        raise FieldError(f"{where}.samples: expected an integer 1..64, got {samples!r}")
 
 
 def _apply_layer(layer, i, surface, seed, base_dir, at_edges, at_vertices, edge_F, vertex_F,
@@ -243,10 +237,9 @@ def evaluate_expansion(surface, layers, folds, *, seed, normals=None, base_dir=N
     vn = _vertex_normals(vertices, faces) if normals is None else np.asarray(normals, np.float64)
     if vn.shape != (n, 3):
         raise FieldError(f"normals must have shape ({n}, 3), got {vn.shape}")
-    layers = [_complete(layer, LAYER_KEYS, f"expansion[{i}]") for i, layer in enumerate(layers)]
-    for i, layer in enumerate(layers):
-        _validate_layer(layer, i)
-    folds = _complete(folds, FOLD_KEYS, "folds")
+    layers = [_complete(layer, ExpansionLayer, f"expansion[{i}]")
+              for i, layer in enumerate(layers)]
+    folds = _complete(folds, FoldSettings, "folds")
     report = []
 
     k = max([int(layer["samples"]) for layer in layers], default=1)

@@ -18,27 +18,16 @@ from pathlib import Path
 
 import numpy as np
 
+from pydantic import BaseModel, TypeAdapter, ValidationError
+
 from foldgen.errors import FieldError
 from foldgen.expansion.strokes import FALLOFFS, Stroke, falloff_profile
+from foldgen.settings.errors import problem_lines
+from foldgen.settings.fields import FIELD_TYPES, scalar_field
 
-# Documented keys and defaults per type; None marks a required key.
-_COMMON = {"type": None, "scale_by": 1.0, "add": 0.0}
-FIELD_KEYS = {
-    "uniform": {"value": 1.0},
-    "gradient": {"start": None, "end": None, "space": "uv", "from": 0.0, "to": 1.0},
-    "bands": {"axis": "u", "period": None, "width": None, "offset": 0.0, "softness": 0.0,
-              "space": "uv"},
-    "spots": {"count": None, "radius": None, "radius_jitter": 0.0, "softness": 0.5,
-              "space": "uv", "seed_offset": 0, "min_distance": 0.0},
-    "noise": {"scale": None, "octaves": 4, "persistence": 0.5, "space": "world",
-              "seed_offset": 0, "low": 0.0, "high": 1.0},
-    "radial": {"center": None, "radius": None, "falloff": "smooth", "space": "uv", "inner": 1.0,
-               "outer": 0.0},
-    "image": {"file": None, "channel": "r", "wrap": "repeat", "low": 0.0, "high": 1.0},
-    "stroke": {"points": None, "space": "uv", "radius": None, "strength": 1.0,
-               "falloff": "smooth"},
-}
-_ALIASES = {"from_": "from", "to_": "to"}
+# The recipe's scalar-field type: its models declare every key, default and rule once.
+_SPEC = TypeAdapter(scalar_field())
+
 # fBm normalised by sqrt(sum of squared amplitudes) has a standard deviation near 0.2 whatever
 # the octaves (measured: 0.19 in 3D, 0.21 in 2D); 0.5 + 1.0 * n maps about ±2.5 sigma onto
 # [low, high] and clamps the rest (measured: 0.2-1.5 % of points).
@@ -427,29 +416,24 @@ def _place(draw, count, min_distance, periodic):
 
 
 def normalise_spec(spec):
-    """Complete a field table with the documented defaults; refuse unknown keys and types.
+    """A field table as a dict with every key of its type, defaults filled.
 
-    A float (or int) stands for ``{"type": "uniform", "value": x}``. Keys whose value is None are
-    treated as absent (a flat schema may dump every type's keys).
+    The keys, defaults and rules are those of :mod:`foldgen.settings.fields` (the recipe's own
+    scalar-field models): ``spec`` may be such a model, a dict of its keys, or a number (a
+    uniform field). A dict that breaks the rules raises :class:`FieldError` naming each key.
     """
-    if isinstance(spec, (int, float)) and not isinstance(spec, bool):
-        spec = {"type": "uniform", "value": float(spec)}
-    if not isinstance(spec, dict):
-        raise FieldError(f"a scalar field must be a number or a table with 'type', got {spec!r}")
-    given = {_ALIASES.get(k, k): v for k, v in spec.items() if v is not None}
-    kind = given.get("type", "uniform")
-    if kind not in FIELD_KEYS:
-        raise FieldError(f"scalar field type must be one of {', '.join(FIELD_KEYS)}, got {kind!r}")
-    allowed = {**_COMMON, **FIELD_KEYS[kind]}
-    unknown = sorted(set(given) - set(allowed))
-    if unknown:
-        raise FieldError(f"{kind} field: unknown key(s) {', '.join(unknown)}; expected "
-                         f"{', '.join(sorted(allowed))}")
-    out = {**allowed, **given, "type": kind}
-    missing = [k for k, v in out.items() if v is None]
-    if missing:
-        raise FieldError(f"{kind} field: missing required key(s) {', '.join(missing)}")
-    return out
+    if isinstance(spec, BaseModel):
+        model = spec
+    else:
+        if isinstance(spec, dict):
+            spec = {k: v for k, v in spec.items() if v is not None}
+        try:
+            model = _SPEC.validate_python(spec)
+        except ValidationError as exc:
+            raise FieldError("; ".join(problem_lines(exc, "scalar field"))) from None
+    if not isinstance(model, BaseModel):
+        model = FIELD_TYPES["uniform"](value=float(model))
+    return model.model_dump(by_alias=True)
 
 
 def make_field(spec, *, seed, surface=None, base_dir=None):

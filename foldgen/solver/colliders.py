@@ -15,8 +15,11 @@ from __future__ import annotations
 import os
 
 import numpy as np
+from pydantic import BaseModel, TypeAdapter, ValidationError
 
 from foldgen.errors import MeshError, RecipeError
+from foldgen.settings.colliders import Collider as ColliderSpec
+from foldgen.settings.errors import problem_lines
 from foldgen.solver._collider_base import Collider, _dot, _normalise_rows, _points
 from foldgen.solver.mesh_collider import MeshCollider
 
@@ -349,47 +352,45 @@ class ColliderSet:
         return v
 
 
-_KEYS = ("type", "point", "normal", "center", "radius", "size", "start", "end",
-         "major_radius", "minor_radius", "axis", "file", "margin", "friction")
+_COLLIDER_SPEC = TypeAdapter(ColliderSpec)
+
+
+def _spec_model(spec, label):
+    if isinstance(spec, BaseModel):
+        return spec
+    try:
+        return _COLLIDER_SPEC.validate_python({k: v for k, v in dict(spec).items()
+                                               if v is not None})
+    except ValidationError as exc:
+        raise RecipeError("; ".join(problem_lines(exc, label))) from None
 
 
 def build_colliders(specs):
-    """Colliders from ``[[collider]]`` tables (docs/recipe-keys.md), as plain dicts.
+    """Colliders from ``[[collider]]`` specs: the settings models of
+    :mod:`foldgen.settings.colliders` (what the pipeline passes), or tables of their keys.
 
     ``file`` must be an absolute path (the pipeline resolves it against the recipe's folder);
-    the mesh is loaded with trimesh and refused unless closed. Keys a type does not use are
-    ignored (a schema may fill defaults for all of them); unknown keys are refused.
+    the mesh is loaded with trimesh and refused unless closed. The keys, defaults and rules are
+    the recipe's own (declared once, in the settings models).
     """
     colliders = []
     for index, spec in enumerate(specs):
         label = f"collider[{index}]"
-        unknown = sorted(set(spec) - set(_KEYS))
-        if unknown:
-            raise RecipeError(f"{label}: unknown keys {unknown}; expected some of {list(_KEYS)}")
-        kind = spec.get("type")
-
-        def get(key, default=None):
-            value = spec.get(key)
-            return default if value is None else value
-
-        common = dict(margin=get("margin", 0.002), friction=get("friction", 0.0), name=label)
-
+        spec = _spec_model(spec, label)
+        common = dict(margin=spec.margin, friction=spec.friction, name=label)
+        kind = spec.type
         if kind == "plane":
-            col = Plane(get("point", (0, 0, 0)), get("normal", (0, 0, 1)), **common)
+            col = Plane(spec.point, spec.normal, **common)
         elif kind == "sphere":
-            col = Sphere(get("center", (0, 0, 0)), get("radius"), **common)
+            col = Sphere(spec.center, spec.radius, **common)
         elif kind == "box":
-            col = Box(get("center", (0, 0, 0)), get("size"), **common)
+            col = Box(spec.center, spec.size, **common)
         elif kind == "capsule":
-            col = Capsule(get("start"), get("end"), get("radius"), **common)
+            col = Capsule(spec.start, spec.end, spec.radius, **common)
         elif kind == "torus":
-            col = Torus(get("center", (0, 0, 0)), get("axis", (0, 0, 1)), get("major_radius"),
-                        get("minor_radius"), **common)
-        elif kind == "mesh":
-            col = _load_mesh_collider(get("file"), label, common)
+            col = Torus(spec.center, spec.axis, spec.major_radius, spec.minor_radius, **common)
         else:
-            raise RecipeError(f"{label}: `type` must be one of plane, sphere, box, capsule, "
-                              f"torus, mesh; got {kind!r}")
+            col = _load_mesh_collider(spec.file, label, common)
         colliders.append(col)
     return ColliderSet(colliders)
 
