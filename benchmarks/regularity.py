@@ -203,9 +203,8 @@ def target_side(vertices, direction, wavelength, regularity, seed, count=200):
 
 def run(wavelength, ratio, seed, extra=(), side_field="white"):
     """One tarp solve; returns a dict of figures plus the per-vertex heights."""
-    from foldgen.analysis_coherence import coherence_metrics, ridge_coherence
-    from foldgen.metrics import FoldSpectrum, height_field
-    from foldgen.pipeline import produce
+    from foldgen.analysis import (FoldSpectrum, coherence_metrics, height_field,
+                                  mean_direction, ridge_coherence)
     from foldgen.pipeline.stages import (build_constraints, build_expansion, build_surface,
                                          forces_of, solver_params)
     from foldgen.recipe import load_recipe
@@ -223,7 +222,7 @@ def run(wavelength, ratio, seed, extra=(), side_field="white"):
     if side_field != "white":
         import dataclasses
 
-        axis = produce._mean_direction(expansion.vertex_direction, expansion.vertex_anisotropy)
+        axis = mean_direction(expansion.vertex_direction, expansion.vertex_anisotropy)
         make = ridge_correlated_side if side_field == "ridge-correlated" else target_side
         expansion = dataclasses.replace(expansion, vertex_side=make(
             surface.vertices, axis, wavelength, reg, seed))
@@ -240,7 +239,7 @@ def run(wavelength, ratio, seed, extra=(), side_field="white"):
                 colliders=None, forces=forces_of(data), seed=int(data.get("seed", 0)))
     seconds = time.perf_counter() - t0
     folded = res.vertex_position
-    direction = produce._mean_direction(expansion.vertex_direction, expansion.vertex_anisotropy)
+    direction = mean_direction(expansion.vertex_direction, expansion.vertex_anisotropy)
     field = height_field(surface.vertices, surface.faces, folded)
     spec = FoldSpectrum(field)
     coh = ridge_coherence(field, direction, spectrum=spec)

@@ -212,8 +212,8 @@ def run_case(case: Case, *, quick: bool = False, wall_s: float = DEFAULT_WALL_S,
              max_iterations: int | None = None, measure_world: bool = True) -> CaseResult:
     """Run ``case`` in this process, capped at ``wall_s`` seconds of solve and
     ``max_iterations`` FIRE iterations per stage (default: the recipe's); return its figures."""
+    from foldgen.analysis.variant import mean_direction, measure_material
     from foldgen.errors import FoldgenError
-    from foldgen.pipeline import produce
     from foldgen.pipeline.stages import (build_colliders, build_constraints, build_expansion,
                                          build_surface, forces_of, solver_params)
     from foldgen.recipe import load_recipe
@@ -274,9 +274,12 @@ def run_case(case: Case, *, quick: bool = False, wall_s: float = DEFAULT_WALL_S,
         folded = res.vertex_position
         lam = float(np.median(expansion.vertex_wavelength))
         r.requested_wavelength = lam
-        direction = produce._mean_direction(expansion.vertex_direction,
-                                            expansion.vertex_anisotropy)
-        m = produce._measure(surface, folded, direction, lam, rest, expansion)
+        direction = mean_direction(expansion.vertex_direction, expansion.vertex_anisotropy)
+        m = measure_material(surface.vertices, surface.faces, folded, direction, lam, rest,
+                             corner_uv=surface.corner_uv,
+                             vertex_direction=expansion.vertex_direction,
+                             vertex_anisotropy=expansion.vertex_anisotropy,
+                             vertex_regularity=expansion.vertex_regularity)
         r.wavelength = m.get("wavelength")
         if r.wavelength is not None:
             r.lambda_error = r.wavelength / lam - 1.0
@@ -304,10 +307,11 @@ def run_case(case: Case, *, quick: bool = False, wall_s: float = DEFAULT_WALL_S,
 
 
 def _measure_world(r, surface, folded, direction, lam, constraints):
-    from foldgen import analysis_world as aw
+    from foldgen.analysis import world as aw
+    from foldgen.analysis.variant import is_planar
     from foldgen.errors import FoldgenError
 
-    planar = produce_is_planar(surface.vertices)
+    planar = is_planar(surface.vertices)
     free = None if constraints is None else ~np.asarray(constraints.fixed_mask, bool)
     try:
         if planar:
@@ -334,12 +338,6 @@ def _measure_world(r, surface, folded, direction, lam, constraints):
                 r.message = "λ by the k̄ estimator (no UVs)"
     except (FoldgenError, ValueError) as exc:
         r.message = (r.message + "; " if r.message else "") + f"world λ: {_short(exc)}"
-
-
-def produce_is_planar(vertices):
-    from foldgen.pipeline.produce import _is_planar
-
-    return _is_planar(vertices)
 
 
 def _short(exc, n=110):

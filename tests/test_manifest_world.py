@@ -1,7 +1,8 @@
 """The manifest's world-frame λ, ridge coherence and solver method/history (issue #12).
 
 One tiny run (tests/tiny_recipe.py: a 0.3 m grid of 0.03 m edges, 60 solver iterations)
-through the real CLI; the rest are the produce-stage helpers on their own.
+through the real CLI; the rest are the produce-stage helpers and the per-variant measurement
+(foldgen.analysis.variant) on their own.
 """
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ import numpy as np
 import pytest
 from tiny_recipe import tiny_recipe
 
+from foldgen.analysis import variant
 from foldgen.cli import main
 from foldgen.pipeline import produce
 
@@ -30,7 +32,7 @@ def manifest(tmp_path_factory):
 def test_manifest_reports_lambda_in_both_frames(manifest):
     m = manifest["metrics"]
     assert m["frame"] == "base"                               # ``wavelength``: material frame
-    for key in produce.WORLD_KEYS + ("wavelength_world_reason",):
+    for key in variant.WORLD_KEYS + ("wavelength_world_reason",):
         assert key in m, key
     if m["wavelength_world"] is not None:
         assert m["wavelength_world_reason"] is None
@@ -114,32 +116,29 @@ def _sheet(n=40, size=1.0):
     a = j * (n + 1) + i
     f = np.concatenate([np.stack([a, a + 1, a + n + 2], 1),
                         np.stack([a, a + n + 2, a + n + 1], 1)])
-    return SimpleNamespace(vertices=v, faces=f)
+    return v, f
 
 
 def test_world_wavelength_of_a_flat_base_reads_the_slid_crests():
-    sheet = _sheet(80)
-    v = sheet.vertices
+    v, f = _sheet(80)
     lam = 0.1
     folded = v.copy()
     folded[:, 2] = 0.01 * np.cos(2 * np.pi * v[:, 0] / lam)
     folded[:, 0] *= 1.2                       # the sheet stretched 20 % in its plane
-    out = produce._measure_world(sheet, folded, np.array([1.0, 0.0, 0.0]), lam)
+    out = variant.measure_world(v, f, folded, np.array([1.0, 0.0, 0.0]), lam)
     json.dumps(out, allow_nan=False)
     assert out["wavelength_world"] == pytest.approx(1.2 * lam, rel=0.03)
     assert out["wavelength_world_error"] == pytest.approx(0.2, abs=0.03)
     assert out["crest_spacing_world_p50"] == pytest.approx(1.2 * lam, rel=0.03)
     assert out["crest_count_world"] > 0 and out["wavelength_world_reason"] is None
-    radial = produce._measure_world(sheet, folded, None, lam)     # no direction: no crests
+    radial = variant.measure_world(v, f, folded, None, lam)     # no direction: no crests
     assert radial["wavelength_world"] == pytest.approx(1.2 * lam, rel=0.05)
     assert radial["crest_spacing_world_p50"] is None and radial["crest_count_world"] == 0
 
 
 def test_world_wavelength_of_a_curved_base_is_null_with_its_reason():
-    sheet = _sheet(20)
-    v = sheet.vertices.copy()
+    v, f = _sheet(20)
     v[:, 2] = 0.5 * v[:, 0] ** 2                        # a curved base
-    curved = SimpleNamespace(vertices=v, faces=sheet.faces)
-    out = produce._measure_world(curved, v + 0.01, np.array([1.0, 0.0, 0.0]), 0.1)
-    assert all(out[k] is None for k in produce.WORLD_KEYS if k != "crest_count_world")
+    out = variant.measure_world(v, f, v + 0.01, np.array([1.0, 0.0, 0.0]), 0.1)
+    assert all(out[k] is None for k in variant.WORLD_KEYS if k != "crest_count_world")
     assert "curved base" in out["wavelength_world_reason"]

@@ -70,19 +70,21 @@ def test_height_field_default_resolution_is_four_samples_per_edge():
 
 def test_height_field_is_re_exported_from_its_own_module():
     from foldgen import _heightfield
+    from foldgen.analysis import heightfield
     from foldgen.metrics import HeightField, height_field
 
-    assert height_field is _heightfield.height_field and HeightField is _heightfield.HeightField
-    assert M.MAX_GRID_PIXELS == _heightfield.MAX_GRID_PIXELS
+    assert height_field is heightfield.height_field and HeightField is heightfield.HeightField
+    assert _heightfield.height_field is height_field                 # the old private home
+    assert M.MAX_GRID_PIXELS == heightfield.MAX_GRID_PIXELS == _heightfield.MAX_GRID_PIXELS
     assert {"HeightField", "height_field"} <= set(M.__all__)
 
 
 def test_height_field_grid_is_capped(monkeypatch):
-    from foldgen import _heightfield
+    from foldgen.analysis import heightfield
 
     v, f = grid(64, 64)
     # The cap is read where the grid is built (foldgen.metrics only re-exports it).
-    monkeypatch.setattr(_heightfield, "MAX_GRID_PIXELS", 100 * 100)
+    monkeypatch.setattr(heightfield, "MAX_GRID_PIXELS", 100 * 100)
     hf = M.height_field(v, f, v)
     assert hf.height.size <= 100 * 100 and hf.height.size > 0.95 * 100 * 100
 

@@ -213,11 +213,11 @@ def test_full_recipe_converges_and_does_its_job(tmp_path, request, name, overrid
 
 
 def test_fold_direction_for_metrics_is_none_when_the_growth_turns():
-    from foldgen.pipeline.produce import _mean_direction
+    from foldgen.analysis.variant import mean_direction
 
     t = np.linspace(0, 2 * np.pi, 100, endpoint=False)
     around = np.c_[-np.sin(t), np.cos(t), 0 * t]          # annulus / torus: no one axis
-    assert _mean_direction(around, None) is None
-    d = _mean_direction(np.tile([0.6, -0.8, 0.0], (10, 1)), None)   # sign-free axis
+    assert mean_direction(around, None) is None
+    d = mean_direction(np.tile([0.6, -0.8, 0.0], (10, 1)), None)   # sign-free axis
     np.testing.assert_allclose(np.abs(d), [0.6, 0.8, 0.0], atol=1e-12)
-    assert _mean_direction(np.zeros((5, 3)), None) is None
+    assert mean_direction(np.zeros((5, 3)), None) is None

@@ -19,6 +19,8 @@ log = logging.getLogger("foldgen")
 
 def solve_stage(variant, tmp: Path, upstream: dict, memory: dict, *, progress: bool) -> dict:
     """Surface → expansion → equilibrium; writes rest.ply, folded.ply, expansion.npz."""
+    from foldgen.analysis.variant import (mean_direction, measure_material, measure_world,
+                                          vertex_area_ratio, vertex_mean)
     from foldgen.solver.solve import solve
     from foldgen.surface.io import save_mesh
     from foldgen.surface.topology import mesh_edges, vertex_normals
@@ -60,20 +62,24 @@ def solve_stage(variant, tmp: Path, upstream: dict, memory: dict, *, progress: b
     folded = result.vertex_position
 
     lam = float(np.median(expansion.vertex_wavelength))
-    direction = _mean_direction(expansion.vertex_direction, expansion.vertex_anisotropy)
-    m = timer.run("metrics", _measure, surface, folded, direction, lam, edge_rest_length,
-                  expansion)
+    direction = mean_direction(expansion.vertex_direction, expansion.vertex_anisotropy)
+    m = timer.run("metrics", measure_material, surface.vertices, surface.faces, folded,
+                  direction, lam, edge_rest_length, corner_uv=surface.corner_uv,
+                  vertex_direction=expansion.vertex_direction,
+                  vertex_anisotropy=expansion.vertex_anisotropy,
+                  vertex_regularity=expansion.vertex_regularity)
     m["requested_wavelength"] = lam
-    m.update(timer.run("metrics_world", _measure_world, surface, folded, direction, lam))
+    m.update(timer.run("metrics_world", measure_world, surface.vertices, surface.faces, folded,
+                       direction, lam))
     m["residual"] = float(result.residual)
     m["iterations"] = int(result.iterations)
 
     normals = vertex_normals(surface.vertices, surface.faces)
     height = np.einsum("ij,ij->i", folded - surface.vertices, normals)
-    growth = _vertex_mean(surface.n_vertices, edges, expansion.edge_growth)
+    growth = vertex_mean(surface.n_vertices, edges, expansion.edge_growth)
     attrs = {"expansion_factor": expansion.vertex_factor, "edge_growth_mean": growth}
     timer.run("write", save_mesh, tmp / "rest.ply", surface, vertex_attributes=attrs)
-    strain = _vertex_area_ratio(surface.faces, folded, edges, result.edge_rest_length)
+    strain = vertex_area_ratio(surface.faces, folded, result.edge_rest_length)
     timer.run("write", save_mesh, tmp / "folded.ply", surface.with_vertices(folded),
               vertex_attributes=dict(attrs, height=height, area_strain=strain))
     np.savez_compressed(tmp / "expansion.npz", edges=edges, edge_growth=expansion.edge_growth,
@@ -128,102 +134,6 @@ def _plain(value):
     if isinstance(value, float):
         return round(value, 6) if np.isfinite(value) else None
     return value
-
-
-def _is_planar(vertices, rtol=1e-6) -> bool:
-    centred = vertices - vertices.mean(axis=0)
-    sv = np.linalg.svd(centred, compute_uv=False)
-    return bool(sv[-1] <= rtol * max(sv[0], 1e-300))
-
-
-def _measure(surface, folded, direction, wavelength, edge_rest_length, expansion=None) -> dict:
-    """Fold metrics; a curved base is measured through its UVs, along the growth axis mapped
-    into the UV chart (metrics.uv_growth_direction) when there is one.
-
-    A measurement that cannot be made (no UVs on a curved surface, a UV layout that folds over)
-    is recorded as such rather than failing a variant whose solve succeeded.
-    """
-    from foldgen import metrics as fold_metrics
-    from foldgen.errors import FoldgenError
-
-    uv = None if _is_planar(surface.vertices) else surface.corner_uv
-    regularity = (float(np.median(expansion.vertex_regularity))
-                  if expansion is not None and getattr(expansion, "vertex_regularity", None)
-                  is not None else None)
-    error = None
-    if uv is not None and expansion is not None:
-        try:
-            direction = fold_metrics.uv_growth_direction(
-                surface.vertices, surface.faces, uv, expansion.vertex_direction,
-                expansion.vertex_anisotropy)
-        except (FoldgenError, ValueError) as exc:
-            log.warning("metrics: no growth axis in the UV chart: %s", exc)
-            direction = None
-    # A growth direction that has no meaning in the measuring plane (a circumferential one on a
-    # torus, whose mean is ~0) still leaves the direction-free measures: try without it.
-    for d in ((direction, None) if direction is not None else (None,)):
-        try:
-            if uv is None and not _is_planar(surface.vertices):
-                raise FoldgenError("curved surface without UVs")
-            out = fold_metrics.fold_metrics(surface.vertices, surface.faces, folded,
-                                            expected_direction=d,
-                                            requested_wavelength=wavelength,
-                                            requested_regularity=regularity,
-                                            edge_rest_length=edge_rest_length, uv=uv)
-            if error is not None:
-                out["metrics_error"] = error
-            return out
-        except (FoldgenError, ValueError) as exc:
-            # A spectrum that cannot be read (no fold band, a degenerate grid direction) is a
-            # measurement that failed, not a variant that failed.
-            log.warning("metrics: fold measurements%s skipped: %s",
-                        " along the growth direction" if d is not None else "", exc)
-            error = str(exc)
-    return {"area_gain": fold_metrics.area_gain(surface.vertices, folded, surface.faces),
-            "expected_area_gain": fold_metrics.expected_area_gain(surface.vertices,
-                                                                  surface.faces,
-                                                                  edge_rest_length),
-            "self_intersections": fold_metrics.self_intersections(folded, surface.faces),
-            "metrics_error": error}
-
-
-WORLD_KEYS = ("wavelength_world", "wavelength_world_error", "crest_spacing_world_p10",
-              "crest_spacing_world_p50", "crest_spacing_world_p90", "crest_count_world")
-
-
-def _measure_world(surface, folded, direction, wavelength) -> dict:
-    """World-frame λ beside the material-frame ``wavelength`` (foldgen.analysis_world).
-
-    Flat bases: the spectral peak along the growth direction of the heights placed at the
-    folded vertices' projections on the base plane (radial without a direction), and the
-    local crest spacing along it (p10/p50/p90, up-crossings of the mean height; None without
-    a direction). Curved bases: None, with ``wavelength_world_reason`` saying why.
-    """
-    from foldgen.errors import FoldgenError
-
-    out = dict.fromkeys(WORLD_KEYS)
-    out["crest_count_world"] = 0
-    if not _is_planar(surface.vertices):
-        out["wavelength_world_reason"] = ("curved base: the world frame is measured on flat "
-                                          "bases only (analysis_world.world_wavelength)")
-        return out
-    from foldgen import analysis_world
-
-    try:
-        w = analysis_world.world_wavelength(surface.vertices, surface.faces, folded, direction)
-    except (FoldgenError, ValueError) as exc:
-        log.warning("metrics: world-frame wavelength skipped: %s", exc)
-        out["wavelength_world_reason"] = str(exc)
-        return out
-    lam = w["wavelength"]
-    out.update(wavelength_world=lam,
-               wavelength_world_error=(lam / wavelength - 1.0 if lam is not None and wavelength
-                                       else None),
-               crest_spacing_world_p10=w["crest_p10"], crest_spacing_world_p50=w["crest_median"],
-               crest_spacing_world_p90=w["crest_p90"], crest_count_world=int(w["crest_count"]))
-    out["wavelength_world_reason"] = (None if lam is not None else
-                                      "no spectral peak in the world-frame heights")
-    return out
 
 
 def _load_solved(upstream: dict, memory: dict) -> dict:
@@ -350,7 +260,7 @@ def _lod_for_compare(upstream: dict, memory: dict):
     glb = bake_dir / "lod.glb"
     if not glb.is_file():
         return None
-    from foldgen.bake.fidelity import read_glb
+    from foldgen.io.glb_read import read_glb
 
     mesh = read_glb(glb)
     uv = mesh["TEXCOORD_0"].copy()
@@ -381,39 +291,3 @@ def _progress_bar(label):
         bar.set_postfix(residual=f"{residual:.2e}", refresh=False)
 
     return update
-
-
-def _vertex_mean(n, edges, values):
-    acc = np.bincount(edges.ravel(), weights=np.repeat(values, 2), minlength=n)
-    cnt = np.bincount(edges.ravel(), minlength=n)
-    return acc / np.maximum(cnt, 1)
-
-
-def _vertex_area_ratio(faces, positions, edges, edge_rest_length):
-    """Per-vertex current/rest one-ring area ratio (1 = unstrained area)."""
-    from foldgen.surface.topology import face_normals_and_areas, mesh_edges
-
-    _, face_edges = mesh_edges(faces)
-    l = edge_rest_length[face_edges]
-    s = 0.5 * l.sum(1)
-    rest = np.sqrt(np.clip(s * (s - l[:, 0]) * (s - l[:, 1]) * (s - l[:, 2]), 0, None))
-    cur = face_normals_and_areas(positions, faces)[1]
-    n = len(positions)
-    acc_c = np.zeros(n)
-    acc_r = np.zeros(n)
-    for k in range(3):
-        np.add.at(acc_c, faces[:, k], cur)
-        np.add.at(acc_r, faces[:, k], rest)
-    return acc_c / np.maximum(acc_r, 1e-300)
-
-
-def _mean_direction(vertex_direction, anisotropy):
-    """Dominant growth axis (sign-free, through the structure tensor), None if isotropic or if
-    the growth turns (annulus: a wavelength read along an arbitrary axis gave 0.34 m for 0.06)."""
-    from foldgen.metrics import dominant_axis
-
-    d = np.asarray(vertex_direction, float)
-    w = np.asarray(anisotropy, float) if anisotropy is not None else np.ones(len(d))
-    if not np.any(d) or w.max() <= 0.05:
-        return None
-    return dominant_axis(d, w)

@@ -1,0 +1,256 @@
+"""Per-variant measurement: what a variant's manifest reports about its folded surface.
+
+The solve stage (:mod:`foldgen.pipeline.produce`) calls these on the base surface, the folded
+positions and the expansion fields, and writes the dicts into ``manifest.json``'s ``metrics``:
+
+- :func:`measure_material`: the fold measures of :func:`foldgen.analysis.metrics.fold_metrics`
+  in the material frame (a curved base through its UVs, along the growth axis mapped into the
+  UV chart), falling back to the direction-free measures and then to area and intersections
+  when a spectrum cannot be read (``metrics_error`` says why);
+- :func:`measure_world`: the world-frame wavelength and crest spacing of a flat base
+  (:func:`foldgen.analysis.world.world_wavelength`), keys :data:`WORLD_KEYS`;
+- :func:`mean_direction`: the one growth axis the measures are read along (None when the growth
+  turns or is isotropic);
+- :func:`vertex_area_ratio` and :func:`vertex_mean`: the per-vertex attributes written into the
+  PLY files (area strain, mean edge growth).
+
+A measurement that cannot be made is recorded as such (None values and a reason), never raised:
+the variant's solve succeeded.
+"""
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+
+from foldgen.analysis.metrics import (area_gain, dominant_axis, expected_area_gain,
+                                      fold_metrics, self_intersections, uv_growth_direction)
+from foldgen.analysis.world import world_wavelength
+from foldgen.errors import FoldgenError
+from foldgen.surface.topology import face_normals_and_areas, mesh_edges
+
+__all__ = ["WORLD_KEYS", "is_planar", "measure_material", "measure_world", "mean_direction",
+           "vertex_area_ratio", "vertex_mean"]
+
+log = logging.getLogger("foldgen")
+
+#: The world-frame entries :func:`measure_world` always returns (with
+#: ``wavelength_world_reason``).
+WORLD_KEYS = ("wavelength_world", "wavelength_world_error", "crest_spacing_world_p10",
+              "crest_spacing_world_p50", "crest_spacing_world_p90", "crest_count_world")
+
+
+def is_planar(vertices, rtol=1e-6) -> bool:
+    """Whether points lie in one plane.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float array
+    rtol : float
+        Largest smallest-to-largest singular value ratio of the centred points still planar.
+
+    Returns
+    -------
+    bool
+    """
+    vertices = np.asarray(vertices)
+    centred = vertices - vertices.mean(axis=0)
+    sv = np.linalg.svd(centred, compute_uv=False)
+    return bool(sv[-1] <= rtol * max(sv[0], 1e-300))
+
+
+def measure_material(base_vertices, faces, folded_vertices, direction, wavelength,
+                     edge_rest_length, *, corner_uv=None, vertex_direction=None,
+                     vertex_anisotropy=None, vertex_regularity=None) -> dict:
+    """The manifest's fold metrics, in the material frame.
+
+    A flat base is measured in its own plane along ``direction``. A curved base is measured
+    through its UVs, along the growth axis mapped into the UV chart
+    (:func:`foldgen.analysis.metrics.uv_growth_direction`) when ``vertex_direction`` is given.
+    A growth direction with no meaning in the measuring plane (circumferential on a torus,
+    whose mean is ~0) still leaves the direction-free measures: they are tried next. When no
+    spectrum can be read either, only the area gains and the self-intersection count remain.
+
+    Parameters
+    ----------
+    base_vertices, folded_vertices : (n, 3) float arrays
+    faces : (m, 3) int array
+    direction : (3,) float array or None
+        Growth axis of a flat base (:func:`mean_direction`); ignored on a curved base with
+        ``vertex_direction``.
+    wavelength : float
+        The requested fold wavelength (``requested_wavelength``).
+    edge_rest_length : (E,) float array
+        Rest lengths in :func:`foldgen.surface.topology.mesh_edges` order.
+    corner_uv : (m, 3, 2) or (n, 2) float array, optional
+        UVs of the base, used when it is curved (a curved base without them is not measured).
+    vertex_direction : (n, 3) float array, optional
+        Growth direction per vertex (the expansion's).
+    vertex_anisotropy : (n,) float array, optional
+        Weight of each vertex's direction (1 unidirectional ... 0 isotropic).
+    vertex_regularity : (n,) float array, optional
+        Requested Λ per vertex; its median is ``requested_regularity``.
+
+    Returns
+    -------
+    dict
+        JSON-ready: the entries of :func:`foldgen.analysis.metrics.fold_metrics`, plus
+        ``metrics_error`` when the measure along ``direction`` failed; or, when no spectrum
+        could be read, only ``area_gain``, ``expected_area_gain``, ``self_intersections`` and
+        ``metrics_error``.
+    """
+    planar = is_planar(base_vertices)
+    uv = None if planar else corner_uv
+    regularity = (float(np.median(vertex_regularity)) if vertex_regularity is not None
+                  else None)
+    error = None
+    if uv is not None and vertex_direction is not None:
+        try:
+            direction = uv_growth_direction(base_vertices, faces, uv, vertex_direction,
+                                            vertex_anisotropy)
+        except (FoldgenError, ValueError) as exc:
+            log.warning("metrics: no growth axis in the UV chart: %s", exc)
+            direction = None
+    for d in ((direction, None) if direction is not None else (None,)):
+        try:
+            if uv is None and not planar:
+                raise FoldgenError("curved surface without UVs")
+            out = fold_metrics(base_vertices, faces, folded_vertices, expected_direction=d,
+                               requested_wavelength=wavelength,
+                               requested_regularity=regularity,
+                               edge_rest_length=edge_rest_length, uv=uv)
+            if error is not None:
+                out["metrics_error"] = error
+            return out
+        except (FoldgenError, ValueError) as exc:
+            # A spectrum that cannot be read (no fold band, a degenerate grid direction) is a
+            # measurement that failed, not a variant that failed.
+            log.warning("metrics: fold measurements%s skipped: %s",
+                        " along the growth direction" if d is not None else "", exc)
+            error = str(exc)
+    return {"area_gain": area_gain(base_vertices, folded_vertices, faces),
+            "expected_area_gain": expected_area_gain(base_vertices, faces, edge_rest_length),
+            "self_intersections": self_intersections(folded_vertices, faces),
+            "metrics_error": error}
+
+
+def measure_world(base_vertices, faces, folded_vertices, direction, wavelength) -> dict:
+    """World-frame λ beside the material-frame ``wavelength`` of :func:`measure_material`.
+
+    Flat bases: the spectral peak along the growth direction of the heights placed at the
+    folded vertices' projections on the base plane (radial without a direction), and the
+    local crest spacing along it (p10/p50/p90, up-crossings of the mean height; None without
+    a direction). Curved bases: None, with ``wavelength_world_reason`` saying why.
+
+    Parameters
+    ----------
+    base_vertices, folded_vertices : (n, 3) float arrays
+    faces : (m, 3) int array
+    direction : (3,) float array or None
+        Growth axis (:func:`mean_direction`).
+    wavelength : float
+        The requested wavelength, for ``wavelength_world_error``.
+
+    Returns
+    -------
+    dict
+        JSON-ready: every key of :data:`WORLD_KEYS` (None where not measured,
+        ``crest_count_world`` 0) and ``wavelength_world_reason`` (None when measured).
+    """
+    out = dict.fromkeys(WORLD_KEYS)
+    out["crest_count_world"] = 0
+    if not is_planar(base_vertices):
+        out["wavelength_world_reason"] = ("curved base: the world frame is measured on flat "
+                                          "bases only (analysis.world.world_wavelength)")
+        return out
+    try:
+        w = world_wavelength(base_vertices, faces, folded_vertices, direction)
+    except (FoldgenError, ValueError) as exc:
+        log.warning("metrics: world-frame wavelength skipped: %s", exc)
+        out["wavelength_world_reason"] = str(exc)
+        return out
+    lam = w["wavelength"]
+    out.update(wavelength_world=lam,
+               wavelength_world_error=(lam / wavelength - 1.0 if lam is not None and wavelength
+                                       else None),
+               crest_spacing_world_p10=w["crest_p10"], crest_spacing_world_p50=w["crest_median"],
+               crest_spacing_world_p90=w["crest_p90"], crest_count_world=int(w["crest_count"]))
+    out["wavelength_world_reason"] = (None if lam is not None else
+                                      "no spectral peak in the world-frame heights")
+    return out
+
+
+def mean_direction(vertex_direction, anisotropy):
+    """Dominant growth axis of a direction field, sign-free (through the structure tensor).
+
+    None when isotropic or when the growth turns (on an annulus, a wavelength read along an
+    arbitrary axis gave 0.34 m for 0.06 m).
+
+    Parameters
+    ----------
+    vertex_direction : (n, 3) float array
+        Growth direction per vertex (zero where isotropic).
+    anisotropy : (n,) float array or None
+        Weight of each direction (1 unidirectional ... 0 isotropic); None weighs all alike.
+
+    Returns
+    -------
+    (3,) float64 unit vector or None
+        None when every direction is zero, the largest weight is at most 0.05, or the field
+        has no dominant axis (:func:`foldgen.analysis.metrics.dominant_axis`).
+    """
+    d = np.asarray(vertex_direction, float)
+    w = np.asarray(anisotropy, float) if anisotropy is not None else np.ones(len(d))
+    if not np.any(d) or w.max() <= 0.05:
+        return None
+    return dominant_axis(d, w)
+
+
+def vertex_area_ratio(faces, positions, edge_rest_length):
+    """Per-vertex current / rest one-ring area ratio (1 = unstrained area).
+
+    Parameters
+    ----------
+    faces : (m, 3) int array
+    positions : (n, 3) float array
+        Current (folded) positions.
+    edge_rest_length : (E,) float array
+        Rest lengths in :func:`foldgen.surface.topology.mesh_edges` order; rest triangles
+        that violate the triangle inequality count as zero area (Heron).
+
+    Returns
+    -------
+    (n,) float64 array
+    """
+    _, face_edges = mesh_edges(faces)
+    l = edge_rest_length[face_edges]  # noqa: E741
+    s = 0.5 * l.sum(1)
+    rest = np.sqrt(np.clip(s * (s - l[:, 0]) * (s - l[:, 1]) * (s - l[:, 2]), 0, None))
+    cur = face_normals_and_areas(positions, faces)[1]
+    n = len(positions)
+    acc_c = np.zeros(n)
+    acc_r = np.zeros(n)
+    for k in range(3):
+        np.add.at(acc_c, faces[:, k], cur)
+        np.add.at(acc_r, faces[:, k], rest)
+    return acc_c / np.maximum(acc_r, 1e-300)
+
+
+def vertex_mean(n, edges, values):
+    """Mean of per-edge values over the edges at each vertex.
+
+    Parameters
+    ----------
+    n : int
+        Number of vertices.
+    edges : (E, 2) int array
+    values : (E,) float array
+
+    Returns
+    -------
+    (n,) float64 array
+        0 at vertices on no edge.
+    """
+    acc = np.bincount(edges.ravel(), weights=np.repeat(values, 2), minlength=n)
+    cnt = np.bincount(edges.ravel(), minlength=n)
+    return acc / np.maximum(cnt, 1)

@@ -1,0 +1,1 @@
+"""File formats: one reader and one writer of each (issue #14)."""
