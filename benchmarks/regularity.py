@@ -218,7 +218,7 @@ def run(wavelength, ratio, seed, extra=(), side_field="white"):
                                   "solver.allow_unconverged=true", *extra])
     data = recipe.data
     surface, _ = build_surface(data["surface"])
-    expansion = build_expansion(surface, data)
+    expansion = build_expansion(surface, recipe.model)
     if side_field != "white":
         import dataclasses
 

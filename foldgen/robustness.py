@@ -230,7 +230,7 @@ def run_case(case: Case, *, quick: bool = False, wall_s: float = DEFAULT_WALL_S,
         recipe = load_recipe(BASE_DIR / f"{case.recipe}.toml", over)
         data = recipe.data
         surface, _ = build_surface(data["surface"])
-        expansion = build_expansion(surface, data)
+        expansion = build_expansion(surface, recipe.model)
         remesh = data.get("remesh") or {}
         if remesh.get("enabled", True):
             from foldgen.pipeline.adapt import adapt_surface
@@ -238,7 +238,7 @@ def run_case(case: Case, *, quick: bool = False, wall_s: float = DEFAULT_WALL_S,
             refined, _ = adapt_surface(surface, expansion, remesh)
             if refined is not surface:
                 surface = refined
-                expansion = build_expansion(surface, data)
+                expansion = build_expansion(surface, recipe.model)
         r.vertices = int(surface.n_vertices)
         r.budget_s = budget_s(r.vertices)
         edges, _ = mesh_edges(surface.faces)
@@ -246,7 +246,7 @@ def run_case(case: Case, *, quick: bool = False, wall_s: float = DEFAULT_WALL_S,
                                   axis=1)
         rest = base_len * expansion.edge_growth
         constraints = build_constraints(surface, data)
-        colliders = build_colliders(data)
+        colliders = build_colliders(recipe.model)
         t_solve = time.perf_counter()
 
         def progress(stage, iteration, residual):

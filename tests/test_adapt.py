@@ -23,7 +23,7 @@ BAND_TARP = ROOT / "tests" / "data" / "recipes" / "band-tarp.toml"
 def _adapted(path, overrides=()):
     recipe = load_recipe(path, list(overrides))
     surface, _ = build_surface(recipe.data["surface"])
-    expansion = build_expansion(surface, recipe.data)
+    expansion = build_expansion(surface, recipe.model)
     refined, stats = adapt_surface(surface, expansion, dict(recipe.data["remesh"], strict=True))
     return surface, refined, stats
 
@@ -33,7 +33,7 @@ def _solve_on(surface, recipe, params=None):
     from foldgen.pipeline.stages import build_constraints
     from foldgen.solver.solve import solve
 
-    expansion = build_expansion(surface, recipe.data)
+    expansion = build_expansion(surface, recipe.model)
     e = surface.edges
     rest = np.linalg.norm(surface.vertices[e[:, 1]] - surface.vertices[e[:, 0]], axis=1)
     return solve(surface.vertices, surface.faces, rest * expansion.edge_growth,

@@ -274,7 +274,8 @@ def test_bake_rejects_bad_options(tmp_path, sheet):
     from foldgen.bake import bake
 
     v, f = sheet
-    with pytest.raises(RecipeError, match="bake.lod must be"):
+    # The rules are the recipe's own ([bake] in foldgen/settings/bake.py).
+    with pytest.raises(RecipeError, match=r"bake.lod: Input should be 'simplified' or 'base'"):
         bake(v, f, lod="coarse", out_dir=tmp_path)
     with pytest.raises(RecipeError, match="bake.formats"):
         bake(v, f, formats=("fbx",), out_dir=tmp_path)

@@ -8,7 +8,7 @@ child's CPU time (< 2 s; wall time is what the load of a shared machine makes it
 
 Part 2 walks every numeric key of the schema, samples boundary and out-of-range values, and
 asserts that `validate` (load_recipe) rejects exactly the recipes the run path would reject
-before solving: the stage-level checks (SolverParams, RemeshParams, bake._check_options, the
+before solving: the stage-level checks (SolverParams, RemeshParams, bake.bake_settings, the
 render scene / resolution / fov checks, build_colliders) and building the surface and the
 expansion on the small base surface.
 """
@@ -424,7 +424,7 @@ def _once(what, fn, section):
     key = (what, json.dumps(section, sort_keys=True))
     if key not in _BUILT:
         try:
-            _BUILT[key] = (fn(section if what == "surface" else {"collider": section}), None)
+            _BUILT[key] = (fn(section), None)
         except Exception as exc:  # noqa: BLE001
             _BUILT[key] = (None, exc)
     value, error = _BUILT[key]
@@ -435,7 +435,7 @@ def _once(what, fn, section):
 
 def _run_path(recipe):
     """What a run checks before it solves; the error, or None."""
-    from foldgen.bake.bake import _check_options
+    from foldgen.bake.bake import bake_settings
     from foldgen.pipeline.stages import (build_colliders, build_constraints, build_expansion,
                                          build_surface, solver_params)
     from foldgen.remesh.params import RemeshParams
@@ -446,10 +446,8 @@ def _run_path(recipe):
     try:
         solver_params(data)
         RemeshParams.from_settings(data["remesh"])
-        bake = data["bake"]
-        if bake["enabled"]:
-            _check_options(bake["lod"], bake["lod_faces"], bake["resolution"], bake["padding"],
-                           bake["max_distance"], bake["formats"])
+        if recipe.model.bake.enabled:
+            bake_settings(recipe.model.bake)
         render = data["render"]
         if render["enabled"]:
             scenes.template_defaults(scenes.resolve_scene(render["scene"]))
@@ -457,9 +455,10 @@ def _run_path(recipe):
             _check_resolution(render["resolution"], render["spp"])
             frame_camera(np.full(3, -1.0), np.full(3, 1.0), elevation=render["elevation"],
                          fov=render["fov"])
-        _once("collider", build_colliders, data["collider"])
+        if recipe.model.collider:
+            _once("collider", lambda _: build_colliders(recipe.model), data["collider"])
         surface, _ = _once("surface", build_surface, data["surface"])
-        build_expansion(surface, data)
+        build_expansion(surface, recipe.model)
         build_constraints(surface, data)
     except Exception as exc:  # noqa: BLE001 -- a crash is a refusal too, and the worst kind
         return exc

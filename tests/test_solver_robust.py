@@ -81,7 +81,7 @@ def _scrunchie_case(overrides):
                          ["bake.enabled=false", "render.enabled=false"] + list(overrides))
     data = recipe.data
     surface, _ = build_surface(data["surface"])
-    expansion = build_expansion(surface, data)
+    expansion = build_expansion(surface, recipe.model)
     edges, _ = mesh_edges(surface.faces)
     v = np.asarray(surface.vertices, np.float64)
     base = np.linalg.norm(v[edges[:, 1]] - v[edges[:, 0]], axis=1)
@@ -92,7 +92,7 @@ def _scrunchie_case(overrides):
                 vertex_side=expansion.vertex_side,
                 vertex_anisotropy=expansion.vertex_anisotropy, params=solver_params(data),
                 constraints=build_constraints(surface, data),
-                colliders=build_colliders(data), forces=forces_of(data),
+                colliders=build_colliders(recipe.model), forces=forces_of(data),
                 seed=int(data.get("seed", 0)))
 
 

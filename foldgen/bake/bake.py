@@ -11,28 +11,29 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from pydantic import ValidationError
 
 from foldgen.bake import cast as _cast
 from foldgen.bake import correspondence as _corr
 from foldgen.bake.exr import encode_png, write_exr, write_png
-from foldgen.bake.export import UP_AXES, axes_manifest, write_glb, write_mtl, write_obj, write_ply
+from foldgen.bake.export import axes_manifest, write_glb, write_mtl, write_obj, write_ply
 from foldgen.bake.lod import check_mesh, simplify
 from foldgen.bake.maps import Maps, auto_max_distance, bake_maps
 from foldgen.bake.raster import rasterise
 from foldgen.bake.tangents import vertex_tangents
 from foldgen.bake.uv import split_corner_uv, unwrap
 from foldgen.errors import MeshError, RecipeError
+from foldgen.settings.bake import BakeSettings
+from foldgen.settings.errors import problem_lines
+from foldgen.settings.render import MITSUBA_VARIANTS
 from foldgen.surface.topology import vertex_normals
 
-LOD_KINDS = ("simplified", "base")
-FORMATS = ("ply", "obj", "glb", "usd")
-NORMAL_MAP_CONVENTIONS = ("opengl", "directx")
 # The scalar displacement map's decode, for every file that states it: metres along the LOD's
 # unit normal = (value - midlevel) * scale. The EXR stores metres (midlevel 0, scale 1); the
 # 16-bit PNG stores 0.5 + metres / scale with scale = 2 * max_distance (never clipped).
 EXR_MIDLEVEL, EXR_SCALE = 0.0, 1.0
 PNG_MIDLEVEL = 0.5
-DEFAULT_VARIANTS = ("cuda_ad_rgb", "llvm_ad_rgb", "scalar_rgb")
+DEFAULT_VARIANTS = MITSUBA_VARIANTS     # re-export (the one list: foldgen/settings/render.py)
 
 
 @dataclass(eq=False)
@@ -131,30 +132,35 @@ class BakeResult:
         }
 
 
-def _check_options(lod, lod_faces, resolution, padding, max_distance, formats):
-    if lod not in LOD_KINDS:
-        raise RecipeError(f"bake.lod must be one of {LOD_KINDS}; got {lod!r}")
-    counts = [lod_faces] if np.isscalar(lod_faces) else list(lod_faces)
-    if not counts or any(not isinstance(c, (int, np.integer)) or isinstance(c, bool) or c < 4 for c in counts):
-        raise RecipeError(f"bake.lod_faces must be an integer >= 4 or a non-empty list of them; got {lod_faces!r}")
-    if not isinstance(resolution, (int, np.integer)) or not 16 <= resolution <= 16384:
-        raise RecipeError(f"bake.resolution must be an integer in [16, 16384]; got {resolution!r}")
-    if not isinstance(padding, (int, np.integer)) or not 0 <= padding <= 64:
-        raise RecipeError(f"bake.padding must be an integer number of texels in [0, 64]; got {padding!r}")
-    if not (max_distance == "auto" or (isinstance(max_distance, (int, float)) and max_distance > 0)):
-        raise RecipeError(f"bake.max_distance must be \"auto\" or a float > 0 (metres); got {max_distance!r}")
-    bad = [f for f in formats if f not in FORMATS]
-    if bad:
-        raise RecipeError(f"bake.formats entries must be among {FORMATS}; got {bad!r}")
-    return [int(c) for c in counts]
+def bake_settings(settings: BakeSettings | None = None, **options) -> BakeSettings:
+    """The bake's settings: ``settings`` (default: the recipe defaults) with ``options``
+    (``[bake]`` keys) replacing its values, checked by the one declaration of the ``[bake]``
+    table (foldgen/settings/bake.py)."""
+    values = {} if settings is None else settings.model_dump()
+    for key, value in options.items():
+        # The Python API may hand tuples and numpy scalars; the table is strict TOML types.
+        if isinstance(value, tuple):
+            value = list(value)
+        elif isinstance(value, np.generic):
+            value = value.item()
+        values[key] = value
+    try:
+        return BakeSettings(**values)
+    except ValidationError as exc:
+        raise RecipeError("; ".join(problem_lines(exc, "bake"))) from None
 
 
-def bake(folded_vertices, faces, *, base_vertices=None, base_faces=None, base_corner_uv=None,
-         lod="simplified", lod_faces=5000, resolution=2048, padding=8, max_distance="auto",
-         fixed_mask=None, out_dir, formats=("ply", "glb"), variants=DEFAULT_VARIANTS,
-         vertex_attributes=None, glb_normal_bits=8, obj_up_axis="y", normal_maps=("opengl",),
-         usd_folded=None):
+def bake(folded_vertices, faces, *, out_dir, settings: BakeSettings | None = None,
+         base_vertices=None, base_faces=None, base_corner_uv=None, fixed_mask=None,
+         variants=MITSUBA_VARIANTS, vertex_attributes=None, glb_normal_bits=8, usd_folded=None,
+         **options):
     """Bake a folded high-res surface onto a LOD and write the maps and meshes.
+
+    The ``[bake]`` keys (``lod``, ``lod_faces``, ``resolution``, ``padding``,
+    ``max_distance``, ``formats``, ``obj_up_axis``, ``normal_maps``) come in ``settings``
+    (a :class:`foldgen.settings.BakeSettings`, what the pipeline passes) or as keyword
+    ``options`` replacing its values; their defaults and rules are declared once, in
+    foldgen/settings/bake.py (docs/recipe-keys.md), and described below.
 
     Parameters
     ----------
@@ -210,12 +216,11 @@ def bake(folded_vertices, faces, *, base_vertices=None, base_faces=None, base_co
     """
     t_start = time.perf_counter()
     hi_v, hi_f = check_mesh(folded_vertices, faces, "folded surface")
-    counts = _check_options(lod, lod_faces, resolution, padding, max_distance, formats)
-    if obj_up_axis not in UP_AXES:
-        raise RecipeError(f"bake.obj_up_axis must be one of {UP_AXES}; got {obj_up_axis!r}")
-    bad = [c for c in normal_maps if c not in NORMAL_MAP_CONVENTIONS]
-    if bad:
-        raise RecipeError(f"bake.normal_maps entries must be among {NORMAL_MAP_CONVENTIONS}; got {bad!r}")
+    chosen = bake_settings(settings, **options)
+    lod, resolution, padding = chosen.lod, chosen.resolution, chosen.padding
+    max_distance, formats, obj_up_axis = chosen.max_distance, chosen.formats, chosen.obj_up_axis
+    normal_maps = chosen.normal_maps
+    counts = [chosen.lod_faces] if isinstance(chosen.lod_faces, int) else list(chosen.lod_faces)
     if "usd" in formats:
         from foldgen.bake.usd import require_usd
 

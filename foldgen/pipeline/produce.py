@@ -30,7 +30,7 @@ def solve_stage(variant, tmp: Path, upstream: dict, memory: dict, *, progress: b
     surface, report = timer.run("surface", build_surface, data["surface"])
     for line in report:
         log.info("surface: %s", line)
-    expansion = timer.run("expansion", build_expansion, surface, data)
+    expansion = timer.run("expansion", build_expansion, surface, recipe.model)
     remesh_stats = None
     remesh = data.get("remesh") or {}
     if remesh.get("enabled", True):
@@ -39,14 +39,14 @@ def solve_stage(variant, tmp: Path, upstream: dict, memory: dict, *, progress: b
         refined, remesh_stats = timer.run("remesh", adapt_surface, surface, expansion, remesh)
         if refined is not surface:
             surface = refined
-            expansion = timer.run("expansion", build_expansion, surface, data)
+            expansion = timer.run("expansion", build_expansion, surface, recipe.model)
     for line in getattr(expansion, "report", []):
         log.debug("expansion: %s", line)
     edges, _ = mesh_edges(surface.faces)
     base_length = np.linalg.norm(surface.vertices[edges[:, 1]] - surface.vertices[edges[:, 0]], axis=1)
     edge_rest_length = base_length * expansion.edge_growth
     constraints = timer.run("constraints", build_constraints, surface, data)
-    colliders = timer.run("colliders", build_colliders, data)
+    colliders = timer.run("colliders", build_colliders, recipe.model)
     log.info("%s/%s: solving %d vertices, %d faces", recipe.name, variant.id,
              surface.n_vertices, surface.n_faces)
     result = timer.run(

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 
 from foldgen.errors import FoldgenError
+from foldgen.settings import RecipeModel
 
 log = logging.getLogger("foldgen")
 
@@ -73,12 +74,11 @@ def build_surface(section: dict):
     return surface, report
 
 
-def build_expansion(surface, data: dict):
+def build_expansion(surface, model: RecipeModel):
     """Evaluate the recipe's expansion layers and fold fields on ``surface``."""
     from foldgen.expansion.build import evaluate_expansion
 
-    return evaluate_expansion(surface, list(data.get("expansion") or []), dict(data.get("folds") or {}),
-                              seed=int(data.get("seed", 0)))
+    return evaluate_expansion(surface, list(model.expansion), model.folds, seed=model.seed)
 
 
 def build_constraints(surface, data: dict):
@@ -103,9 +103,9 @@ def build_constraints(surface, data: dict):
     return Constraints(surface.vertices, specs, faces=surface.faces)
 
 
-def build_colliders(data: dict):
-    """ColliderSet from ``[[collider]]`` tables, or None when there is none."""
-    items = list(data.get("collider") or [])
+def build_colliders(model: RecipeModel):
+    """ColliderSet from the ``[[collider]]`` specs, or None when there is none."""
+    items = list(model.collider)
     if not items:
         return None
     from foldgen.solver.colliders import build_colliders as _build
