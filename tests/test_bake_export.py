@@ -101,15 +101,17 @@ def test_obj_is_y_up_by_default_and_z_up_on_request(tmp_path):
         write_obj(tmp_path / "x.obj", v, f, up="x")
 
 
-def test_ply_states_its_up_axis(sheet_bake):
+def test_ply_states_its_up_axis(sheet_bake, tmp_path):
     _, _, res, _ = sheet_bake
     head = Path(res.paths["folded_ply"]).read_bytes()[:400].decode("ascii", "replace")
     assert "comment up_axis Z" in head and "comment units metres" in head
-    from foldgen.surface.io import save_mesh  # noqa: F401  (the solver's PLY writer says it too)
-    import inspect
+    # the solver's rest.ply / folded.ply come from the same (the one) PLY writer
+    from foldgen.surface.io import save_mesh
+    from foldgen.surface.primitives import make_primitive
 
-    import foldgen.surface.io as io
-    assert "comment up_axis Z" in inspect.getsource(io._write_ply)
+    save_mesh(tmp_path / "s.ply", make_primitive("grid", 0.5))
+    head = (tmp_path / "s.ply").read_bytes()[:400].decode("ascii", "replace")
+    assert "comment up_axis Z" in head and "comment units metres" in head
 
 
 def test_mtl_names_the_normal_map_with_norm_not_map_bump(sheet_bake, tmp_path):

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from foldgen.errors import MeshError
+from foldgen.io.arrays import check_mesh  # noqa: F401  (re-export: moved in #14)
 from foldgen.surface.topology import face_normals_and_areas, mesh_edges, vertex_normals
 
 
@@ -50,25 +51,6 @@ class Lod:
     faces: np.ndarray
     frozen_count: int
     target_faces: int
-
-
-def check_mesh(vertices, faces, what="surface"):
-    """Validate and convert a triangle mesh; return ``(vertices float64, faces int32)``."""
-    v = np.asarray(vertices, dtype=np.float64)
-    f = np.asarray(faces)
-    if v.ndim != 2 or v.shape[1] != 3 or len(v) < 3:
-        raise MeshError(f"bake: {what} vertices must be an (n, 3) array with n >= 3; got shape {v.shape}")
-    if f.ndim != 2 or f.shape[1] != 3 or len(f) == 0:
-        raise MeshError(f"bake: {what} faces must be an (m, 3) array with m >= 1; got shape {f.shape}")
-    if not np.issubdtype(f.dtype, np.integer):
-        raise MeshError(f"bake: {what} faces must be integers; got dtype {f.dtype}")
-    if f.min() < 0 or f.max() >= len(v):
-        raise MeshError(
-            f"bake: {what} faces index vertices 0..{len(v) - 1}; got indices {f.min()}..{f.max()}"
-        )
-    if not np.all(np.isfinite(v)):
-        raise MeshError(f"bake: {what} vertices contain {int((~np.isfinite(v)).any(1).sum())} non-finite rows")
-    return v, f.astype(np.int32)
 
 
 def boundary_corners(vertices, faces, corner_angle=30.0):
