@@ -13,123 +13,27 @@ channels are used as they are. Grey images answer r = g = b = grey; images witho
 answer a = 1. ``luminance`` is the Rec. 709 weighting ``0.2126 r + 0.7152 g + 0.0722 b`` of the
 stored values (no gamma decoding: maps are data, not colour).
 
-Pillow reads 16-bit colour PNGs as 8-bit, so 16-bit PNGs are decoded here (zlib + the five PNG
-row filters, non-interlaced); everything else goes through Pillow or OpenEXR.
-
-Before anything is decoded the image's dimensions are read from its header
-(:func:`image_header`: the PNG IHDR chunk, the EXR ``dataWindow`` attribute) and an image of more
-than ``max_pixels`` texels is refused: a small, highly compressed file can describe an image
-whose decoded float64 texels need gigabytes. Messages name the file, never quote its bytes.
+Files are read by :func:`foldgen.io.images.read_image` (PNG at full 8- or 16-bit depth,
+interlaced or not; EXR), which reads the image's dimensions from its header first and refuses an
+image of more than ``max_pixels`` texels before decoding anything. It returns the file's rows
+top first; :func:`texture_from_array` turns them to row 0 at v = 0.
 """
 from __future__ import annotations
 
-import struct
-import warnings
-import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from foldgen.errors import FieldError
+from foldgen.io.images import (HARD_MAX_IMAGE_PIXELS, MAX_IMAGE_PIXELS,  # noqa: F401  (re-export: moved in #14)
+                               ImageHeader, check_image_size, image_header, read_image)
+from foldgen.io.messages import texture_where as _where  # noqa: F401  (re-export: moved in #14)
+from foldgen.io.png import read_png as _read_png  # noqa: F401  (re-export: moved in #14)
 
 CHANNELS = ("r", "g", "b", "a", "luminance")
 WRAPS = ("repeat", "clamp")
 _LUMA = np.array([0.2126, 0.7152, 0.0722])
-_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
-_EXR_MAGIC = b"\x76\x2f\x31\x01"
-# Default (and largest allowed) texel count of one image: the recipe's limits.max_image_pixels.
-MAX_IMAGE_PIXELS = 8192 * 8192
-HARD_MAX_IMAGE_PIXELS = 1 << 28
-# Bytes of EXR header read at most while looking for its dataWindow.
-_EXR_HEADER_BYTES = 1 << 20
-
-
-@dataclass(frozen=True)
-class ImageHeader:
-    """What an image file's header says: format ("png" or "exr"), width and height."""
-
-    format: str
-    width: int
-    height: int
-
-    @property
-    def pixels(self):
-        return self.width * self.height
-
-
-def _where(path, key):
-    return f"{key} = {str(path)!r}" if key else f"texture {path}"
-
-
-def image_header(path, *, key=None):
-    """Format and dimensions of a PNG or EXR file from its header only (nothing decoded).
-
-    Raises
-    ------
-    FieldError
-        Missing, unreadable, not a PNG / EXR, or a header without dimensions; the message
-        names ``key`` (a recipe key path) when given, and the file.
-    """
-    path = Path(path)
-    where = _where(path, key)
-    if not path.is_file():
-        raise FieldError(f"{where}: texture file not found: {path} (expected a PNG or EXR file)")
-    try:
-        with open(path, "rb") as fh:
-            head = fh.read(33)
-            if head[:8] == _PNG_SIGNATURE:
-                if len(head) < 33 or head[12:16] != b"IHDR":
-                    raise FieldError(f"{where}: PNG without an IHDR chunk (truncated or damaged "
-                                     "file)")
-                width, height = struct.unpack(">II", head[16:24])
-                fmt = "png"
-            elif head[:4] == _EXR_MAGIC:
-                fh.seek(0)
-                width, height = _exr_size(fh.read(_EXR_HEADER_BYTES), where)
-                fmt = "exr"
-            else:
-                raise FieldError(f"{where}: not a PNG or EXR file (its signature is neither); "
-                                 "expected a PNG or EXR image")
-    except OSError as exc:
-        raise FieldError(f"{where}: cannot read texture {path} ({exc.strerror or exc})") from exc
-    if width < 1 or height < 1:
-        raise FieldError(f"{where}: the header gives a {width} x {height} image; expected at "
-                         "least 1 x 1")
-    return ImageHeader(fmt, int(width), int(height))
-
-
-def _exr_size(blob, where):
-    """Width and height from an EXR header's dataWindow attribute (box2i)."""
-    pos = 8
-    while pos < len(blob):
-        end = blob.find(b"\0", pos)
-        if end < 0 or end == pos:
-            break
-        name = blob[pos:end]
-        tend = blob.find(b"\0", end + 1)
-        if tend < 0 or tend + 5 > len(blob):
-            break
-        (size,) = struct.unpack("<i", blob[tend + 1:tend + 5])
-        value = blob[tend + 5:tend + 5 + size]
-        if name == b"dataWindow" and size == 16 and len(value) == 16:
-            x0, y0, x1, y1 = struct.unpack("<iiii", value)
-            return x1 - x0 + 1, y1 - y0 + 1
-        if size < 0:
-            break
-        pos = tend + 5 + size
-    raise FieldError(f"{where}: EXR header without a readable dataWindow (truncated or damaged "
-                     "file)")
-
-
-def check_image_size(header, max_pixels, *, path, key=None, limit_key=None):
-    """Refuse an image whose header gives more than ``max_pixels`` texels (FieldError)."""
-    if header.pixels > max_pixels:
-        limit = (f"{limit_key} = {max_pixels:.12g}" if limit_key
-                 else f"the limit {max_pixels:.12g}")
-        raise FieldError(f"{_where(path, key)}: the image is {header.width} x {header.height} "
-                         f"= {header.pixels:.3g} pixels (from its header), over {limit}; "
-                         "expected a smaller image")
 
 
 @dataclass(frozen=True, eq=False)
@@ -222,179 +126,8 @@ def load_texture(path, *, max_pixels=HARD_MAX_IMAGE_PIXELS, key=None):
         Missing or unreadable file, too large an image, unsupported layout, or NaN / infinite
         texels (the message names the file and the number of bad texels).
     """
-    path = Path(path)
-    header = image_header(path, key=key)
-    check_image_size(header, min(max_pixels, HARD_MAX_IMAGE_PIXELS), path=path, key=key)
-    if header.format == "png":
-        values = _read_png(path, max_pixels=max_pixels, key=key)
-    else:
-        values = _read_exr(path)
-    return texture_from_array(values, path=str(path), top_row_first=True)
-
-
-def _read_png(path, *, max_pixels=MAX_IMAGE_PIXELS, key=None):
-    """(H, W, C) float64 in [0, 1], top row first."""
-    try:
-        with open(path, "rb") as fh:
-            blob = fh.read()
-        header = _png_header(blob)
-        if header["bit_depth"] == 16 and header["interlace"] == 0:
-            return _decode_png16(blob, header) / 65535.0
-        from PIL import Image
-
-        previous = Image.MAX_IMAGE_PIXELS
-        try:
-            # The header check above is the size limit; Pillow's own bomb guard then only
-            # trips on an image whose decoder disagrees with its header.
-            Image.MAX_IMAGE_PIXELS = max(int(max_pixels), 1)
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", Image.DecompressionBombWarning)
-                im = Image.open(path)
-        except Image.DecompressionBombError as exc:
-            raise FieldError(f"{_where(path, key)}: refused as a decompression bomb (an image "
-                             f"far larger than its file, over {max_pixels:g} pixels): "
-                             f"{exc}") from None
-        finally:
-            Image.MAX_IMAGE_PIXELS = previous
-        with im:
-            im.load()
-            if im.mode in ("I;16", "I;16B", "I;16L", "I"):
-                return np.asarray(im, dtype=np.float64)[..., None] / 65535.0
-            if im.mode == "P":
-                im = im.convert("RGBA" if "transparency" in im.info else "RGB")
-            elif im.mode == "1":
-                im = im.convert("L")
-            elif im.mode not in ("L", "LA", "RGB", "RGBA"):
-                raise FieldError(f"texture {path}: unsupported PNG mode {im.mode!r}")
-            arr = np.asarray(im, dtype=np.float64) / 255.0
-    except FieldError as exc:
-        if str(path) in str(exc):
-            raise
-        raise FieldError(f"cannot read texture {path}: {exc}") from exc
-    except (OSError, ValueError, zlib.error, struct.error) as exc:
-        raise FieldError(f"cannot read texture {path}: {exc}") from exc
-    return arr if arr.ndim == 3 else arr[..., None]
-
-
-def _png_header(blob):
-    if len(blob) < 33 or blob[12:16] != b"IHDR":
-        raise FieldError("PNG without an IHDR chunk")
-    width, height, bit_depth, colour, _, _, interlace = struct.unpack(">IIBBBBB", blob[16:29])
-    return {"width": width, "height": height, "bit_depth": bit_depth, "colour": colour,
-            "interlace": interlace}
-
-
-def _decode_png16(blob, header):
-    """Decode a non-interlaced 16-bit PNG to (H, W, C) uint16 (top row first)."""
-    samples = {0: 1, 2: 3, 4: 2, 6: 4}.get(header["colour"])
-    if samples is None:
-        raise FieldError(f"unsupported 16-bit PNG colour type {header['colour']}")
-    pos, idat = 8, []
-    while pos + 8 <= len(blob):
-        length, kind = struct.unpack(">I4s", blob[pos:pos + 8])
-        if kind == b"IDAT":
-            idat.append(blob[pos + 8:pos + 8 + length])
-        elif kind == b"IEND":
-            break
-        pos += 12 + length
-    width, height = header["width"], header["height"]
-    bpp = 2 * samples
-    stride = width * bpp
-    # Never inflate more than the header's image needs (a bomb stops here, not in memory).
-    inflate = zlib.decompressobj()
-    raw = np.frombuffer(inflate.decompress(b"".join(idat), height * (stride + 1)),
-                        dtype=np.uint8)
-    if raw.size < height * (stride + 1):
-        raise FieldError(f"truncated PNG data ({raw.size} bytes, expected {height * (stride + 1)})")
-    rows = _png_unfilter(raw[:height * (stride + 1)].reshape(height, stride + 1), bpp)
-    return rows.view(">u2").reshape(height, width, samples).astype(np.uint16)
-
-
-def _png_unfilter(filtered, bpp):
-    """Undo the per-row PNG filters; rows (H, 1 + stride) uint8 -> (H, stride) uint8."""
-    kinds = filtered[:, 0]
-    if np.any(kinds > 4):
-        raise FieldError(f"bad PNG filter type {int(kinds.max())}")
-    if np.all(kinds <= 2):
-        # None / Sub / Up are cumulative sums, vectorised without a compiled kernel.
-        out = np.empty((filtered.shape[0], filtered.shape[1] - 1), dtype=np.uint8)
-        prev = np.zeros(out.shape[1], dtype=np.uint8)
-        for r in range(out.shape[0]):
-            row = filtered[r, 1:]
-            if kinds[r] == 1:
-                row = np.cumsum(row.reshape(-1, bpp), axis=0, dtype=np.uint8).ravel()
-            elif kinds[r] == 2:
-                row = row + prev
-            out[r] = row
-            prev = out[r]
-        return out
-    return _unfilter_kernel()(np.ascontiguousarray(filtered), bpp)
-
-
-def _unfilter_rows(filtered, bpp):
-    """Plain-Python PNG unfilter (compiled by numba in :func:`_unfilter_kernel`)."""
-    h, w1 = filtered.shape
-    w = w1 - 1
-    out = np.zeros((h, w), dtype=np.uint8)
-    for r in range(h):
-        kind = filtered[r, 0]
-        for x in range(w):
-            a = np.int32(out[r, x - bpp]) if x >= bpp else np.int32(0)
-            b = np.int32(out[r - 1, x]) if r > 0 else np.int32(0)
-            c = np.int32(out[r - 1, x - bpp]) if (r > 0 and x >= bpp) else np.int32(0)
-            v = np.int32(filtered[r, x + 1])
-            if kind == 1:
-                v += a
-            elif kind == 2:
-                v += b
-            elif kind == 3:
-                v += (a + b) // 2
-            elif kind == 4:
-                p = a + b - c
-                pa, pb, pc = abs(p - a), abs(p - b), abs(p - c)
-                if pa <= pb and pa <= pc:
-                    v += a
-                elif pb <= pc:
-                    v += b
-                else:
-                    v += c
-            out[r, x] = np.uint8(v & 255)
-    return out
-
-
-_UNFILTER = None
-
-
-def _unfilter_kernel():
-    # numba is imported only when a 16-bit PNG uses the Average or Paeth filter.
-    global _UNFILTER
-    if _UNFILTER is None:
-        from numba import njit
-
-        _UNFILTER = njit(cache=True)(_unfilter_rows)
-    return _UNFILTER
-
-
-def _read_exr(path):
-    """(H, W, C) float64 as stored, top row first."""
-    try:
-        import OpenEXR
-
-        with OpenEXR.File(str(path), separate_channels=True) as exr:
-            channels = {name.split(".")[-1].upper(): np.asarray(ch.pixels, dtype=np.float64)
-                        for name, ch in exr.channels().items()}
-    except (OSError, RuntimeError, ValueError) as exc:
-        raise FieldError(f"cannot read texture {path}: {exc}") from exc
-    if {"R", "G", "B"} <= channels.keys():
-        order = ["R", "G", "B"] + (["A"] if "A" in channels else [])
-    elif "Y" in channels:
-        order = ["Y"] + (["A"] if "A" in channels else [])
-    elif len(channels) == 1:
-        order = list(channels)
-    else:
-        raise FieldError(f"texture {path}: EXR channels {sorted(channels)} are not R,G,B[,A] "
-                         "or Y[,A] or a single channel")
-    return np.stack([channels[c] for c in order], axis=-1)
+    values = read_image(path, max_pixels=max_pixels, key=key)
+    return texture_from_array(values, path=str(Path(path)), top_row_first=True)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -168,7 +168,7 @@ def test_displacement_png_decodes_to_the_exr_metres(sheet_bake):
     assert manifest["displacement"]["exr"] == {"midlevel": 0.0, "scale": 1.0, "units": "metres"}
     tex = load_texture(res.paths["displacement_png"])
     values = np.asarray(tex.data)[..., 0] if np.asarray(tex.data).ndim == 3 else np.asarray(tex.data)
-    exr = read_exr(res.paths["displacement_exr"])["Y"]
+    exr = read_exr(res.paths["displacement_exr"])["Y"][::-1]   # file order -> row 0 at v = 0
     decoded = (values - png["midlevel"]) * png["scale"]
     assert np.abs(exr).max() > 1e-3                     # the sheet's folds are centimetres deep
     np.testing.assert_allclose(decoded, exr, atol=png["scale"] / 65535)

@@ -199,7 +199,8 @@ def test_exr_round_trip_keeps_named_channels_and_orientation(tmp_path):
     write_exr(tmp_path / "d.exr", {"Y": y, "A": y * 0 + 1}, {"foldgen_units": "metres"})
     back = read_exr(tmp_path / "d.exr")
     assert set(back) == {"Y", "A"}
-    np.testing.assert_array_equal(back["Y"], y)
+    # The bake's arrays have row 0 at v = 0; the reader gives file order, top row first.
+    np.testing.assert_array_equal(back["Y"], y[::-1])
     # The project's texture reader sees row 0 at v = 0: texel (i=1, j=0) centre.
     tex = load_texture(tmp_path / "d.exr")
     assert sample_texture(tex, np.array([[1.5 / w, 0.5 / h]]), "r")[0] == y[0, 1]
