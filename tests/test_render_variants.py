@@ -52,7 +52,7 @@ def test_llvm_ad_rgb_loads_here():
 
 def test_cuda_fallback_logs_one_line_with_reason(caplog):
     _llvm_or_skip()
-    with caplog.at_level(logging.INFO, logger="foldgen.render"):
+    with caplog.at_level(logging.INFO, logger="foldgen.mitsuba"):
         chosen = choose_variant(("cuda_ad_rgb", "llvm_ad_rgb"))
     if chosen == "cuda_ad_rgb":
         pytest.skip("a CUDA device is present, so there is no fallback to observe")
@@ -82,7 +82,7 @@ def test_every_fallback_is_logged_and_choice_cached(monkeypatch, caplog):
         "cuda_ad_rgb": "jit_init_thread_state(): the CUDA backend hasn't been initialized",
         "llvm_ad_rgb": 'the LLVM shared library ("libLLVM.so") could not be found!',
     })
-    with caplog.at_level(logging.INFO, logger="foldgen.render"):
+    with caplog.at_level(logging.INFO, logger="foldgen.mitsuba"):
         assert choose_variant() == "scalar_rgb"
     lines = [r.getMessage() for r in caplog.records if "unavailable" in r.getMessage()]
     assert len(lines) == 2

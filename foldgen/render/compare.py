@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from foldgen.errors import MeshError, RenderError
-from foldgen.render.mesh import check_mesh_arrays
+from foldgen.io.arrays import check_mesh as check_mesh_arrays
 from foldgen.render.normalmap import load_normal_map, mikk_to_mitsuba
 from foldgen.render.preview import atomic_save_png, contact_sheet
 from foldgen.render.scenes import Asset, LookdevScene

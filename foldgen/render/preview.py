@@ -25,9 +25,10 @@ from pathlib import Path
 import numpy as np
 
 from foldgen.errors import MeshError, RenderError
+from foldgen.io.arrays import check_mesh as check_mesh_arrays
+from foldgen.mitsuba.mesh import VERTEX_COLOR_ATTRIBUTE, to_mitsuba_mesh
+from foldgen.mitsuba.variants import variant_scope
 from foldgen.render.colormap import DIVERGING_NAMES, colormap, linear_to_srgb, srgb_to_linear
-from foldgen.render.mesh import VERTEX_COLOR_ATTRIBUTE, check_mesh_arrays, to_mitsuba_mesh
-from foldgen.render.variants import variant_scope
 
 CLAY_COLOR = (0.72, 0.72, 0.70)  # sRGB; a warm light grey that keeps highlights off the clip
 

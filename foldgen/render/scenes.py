@@ -26,9 +26,10 @@ from pathlib import Path
 import numpy as np
 
 from foldgen.errors import MeshError, RenderError
-from foldgen.render.mesh import check_mesh_arrays, to_mitsuba_mesh
+from foldgen.io.arrays import check_mesh as check_mesh_arrays
+from foldgen.mitsuba.mesh import to_mitsuba_mesh
+from foldgen.mitsuba.variants import DEFAULT_PREFERENCES, choose_variant, use_variant, variant_scope
 from foldgen.render.preview import _sampler_for, composite_srgb, frame_camera
-from foldgen.render.variants import DEFAULT_PREFERENCES, choose_variant, use_variant, variant_scope
 
 SCENES = ("studio", "clay", "backlit")
 MATERIALS = ("clay", "cloth", "plastic")
@@ -227,7 +228,8 @@ class LookdevScene:
     elevation, fov : float
         Degrees; ``overrides["camera"]`` wins over them.
     variant : str, sequence of str or None
-        A variant name, or a preference list (default cuda_ad_rgb, llvm_ad_rgb, scalar_rgb).
+        A variant name, or a preference list (default
+        :data:`foldgen.settings.render.MITSUBA_VARIANTS`).
     overrides : dict, optional
         ``scene`` / ``lights``: template parameters; ``material``: material parameters;
         ``camera``: ``azimuth``, ``elevation``, ``fov``, ``distance`` (multiple of the framing
@@ -447,7 +449,7 @@ class LookdevScene:
 
 def _vector_variant():
     """A loadable vectorised variant for ray casting, or None."""
-    from foldgen.render.variants import available_variants
+    from foldgen.mitsuba.variants import available_variants
 
     for name in ("cuda_ad_rgb", "llvm_ad_rgb"):
         if name in available_variants():
