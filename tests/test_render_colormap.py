@@ -97,3 +97,22 @@ def test_diverging_is_neutral_at_centre_and_symmetric():
                                diverging_colormap([2.0, 1.0]))
     with pytest.raises(FieldError, match="diverging"):
         diverging_colormap([1.0], name="viridis")
+
+
+def test_tables_match_the_oklab_computation_that_made_them():
+    # The shipped tables are data; scripts/colormap_table.py is the OKLab computation (control
+    # points, gamut clipping, equal-step resampling) that wrote them.
+    import importlib.util
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parent.parent / "scripts" / "colormap_table.py"
+    spec = importlib.util.spec_from_file_location("colormap_table", script)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    built = module.build_all()
+    assert tuple(built) == COLORMAP_NAMES
+    for name, lut in built.items():
+        table = colormap_lut(name)
+        assert table.shape == lut.shape == ((257, 3) if name == "diverging" else (256, 3))
+        assert np.abs(table - lut).max() <= 1 / 255, name          # what the tables promise ...
+        assert np.abs(table - lut).max() <= 0.6e-8, name           # ... and what 8 decimals give
