@@ -12,7 +12,7 @@ import math
 import numpy as np
 from numba import njit
 
-from foldgen.remesh.transfer import min_angle_nb
+from foldgen.remesh.transfer import min_angle_nb, seam_vertices  # noqa: F401  (seam_vertices: re-export, moved in #14)
 
 
 @njit(cache=True)
@@ -226,20 +226,3 @@ def flip_apply(order, cand, diag, faces, fm, uv, edge_faces, edge_local, n_verti
         out[n_out] = j
         n_out += 1
     return out[:n_out].copy()
-
-
-@njit(cache=True)
-def seam_vertices(faces, uv, n, tol):
-    """(n,) bool: vertices whose corners carry UVs differing by more than ``tol``."""
-    first = np.full(n, -1, np.int64)
-    seam = np.zeros(n, np.bool_)
-    for f in range(faces.shape[0]):
-        for k in range(3):
-            v = faces[f, k]
-            s = first[v]
-            if s < 0:
-                first[v] = 3 * f + k
-            elif (abs(uv[s // 3, s % 3, 0] - uv[f, k, 0]) > tol
-                  or abs(uv[s // 3, s % 3, 1] - uv[f, k, 1]) > tol):
-                seam[v] = True
-    return seam

@@ -13,7 +13,10 @@ triangle is a flat triangle built from its three rest lengths (as in foldgen.sol
 On a mesh whose rest metric is its own (flat) 3D metric all three are exact.
 
 Every length formula here is plain arithmetic on arrays, so numba kernels reuse the ``*_nb``
-versions on scalars.
+versions on scalars. This module imports nothing of the remesher: :mod:`foldgen.remesh.geometry`
+and :mod:`foldgen.remesh.kernels` build on its triangle-angle kernels, and the UV-seam kernel
+lives here (it moved from ``geometry``, which re-exports it) so the two modules no longer import
+each other.
 """
 from __future__ import annotations
 
@@ -141,11 +144,26 @@ def edge_flags_differ(vertex_data, edges):
     return differ
 
 
+@njit(cache=True)
+def seam_vertices(faces, uv, n, tol):
+    """(n,) bool: vertices whose corners carry UVs differing by more than ``tol``."""
+    first = np.full(n, -1, np.int64)
+    seam = np.zeros(n, np.bool_)
+    for f in range(faces.shape[0]):
+        for k in range(3):
+            v = faces[f, k]
+            s = first[v]
+            if s < 0:
+                first[v] = 3 * f + k
+            elif (abs(uv[s // 3, s % 3, 0] - uv[f, k, 0]) > tol
+                  or abs(uv[s // 3, s % 3, 1] - uv[f, k, 1]) > tol):
+                seam[v] = True
+    return seam
+
+
 def vertex_seam_mask(faces, corner_uv, n, tol=1e-12):
     """(n,) bool: vertices whose corners carry different UVs (on a seam), all False without UVs."""
     if corner_uv is None or len(faces) == 0:
         return np.zeros(n, bool)
-    from foldgen.remesh.geometry import seam_vertices
-
     return seam_vertices(np.ascontiguousarray(faces), np.ascontiguousarray(corner_uv), int(n),
                          float(tol))
