@@ -1,13 +1,21 @@
-"""The review page: ``out/<recipe>/index.html``, one sortable row per variant.
+"""The review page: ``out/<recipe>/index.html``, what a supervisor decides a recipe's variants
+from.
 
-Each row shows a variant's parameters, a thumbnail, its turntable animation, its comparison
-sheet and its figures (wavelength asked and measured, area gain asked and reached, residual,
-the LOD's image difference, timings), read from the variant's ``manifest.json``. The page is one
-self-contained file: inline CSS and script, images by relative paths (``<variant-id>/renders/
-...``), so it works opened straight from the file system or copied with its folder. Clicking
-a column heading sorts by it (numbers numerically, missing values last). When the page has
-loaded, ``<body>`` carries ``data-images`` and ``data-broken-images`` counts (what the headless
-browser test reads).
+The page, top to bottom: a sticky filter bar (status: pass, flagged, failed; one list per
+variant parameter); an overview table, one sortable row per variant, with every judged figure
+coloured by its tolerance (sorting it also orders the cards); the A/B viewer (two images under
+one camera — high-res vs LOD, or one variant against another — with a wipe slider, side by side,
+and a live |A − B|); then one card per variant: status and flags with their tolerances, the
+turntable, the expansion-field and folded previews, the checks table
+(:data:`foldgen.render.review_checks.TOLERANCES`), the fold wavelength against the asked λ,
+the solver residual per stage, the LOD image differences beside the bare LOD and the noise
+floor, the time per stage, and the comparison panels with their figures.
+
+Everything is read from each variant's ``manifest.json`` (and ``batch.json`` for failed
+variants). The page is one self-contained file: inline CSS, SVG and script, images by relative
+paths (``<variant-id>/renders/...``), so it works opened straight from the file system or copied
+with its folder. Once loaded, ``<body>`` carries ``data-images``, ``data-broken-images``,
+``data-console-errors`` and ``data-ready`` (what the headless browser test reads).
 """
 from __future__ import annotations
 
@@ -16,60 +24,13 @@ import json
 import os
 import tempfile
 from pathlib import Path
-from urllib.parse import quote
 
 from foldgen.errors import RenderError
+from foldgen.render import review_cards as cards
+from foldgen.render.review_checks import TOLERANCES
+from foldgen.render.review_static import EARLY_SCRIPT, SCRIPT, STYLE
 
 MANIFEST = "manifest.json"
-THUMBNAILS = ("renders/turntable/frame_000.png", "renders/frame_000.png", "previews/folded.png")
-ANIMATIONS = ("renders/turntable/turntable.webp", "renders/turntable/turntable.gif",
-              "renders/turntable.webp", "renders/turntable.gif")
-COMPARISONS = ("renders/compare.png",)
-
-# (heading, how to get the value from a manifest, number format)
-COLUMNS = (
-    ("λ asked (m)", ("metrics", "requested_wavelength"), "{:.4g}"),
-    ("λ measured (m)", ("metrics", "wavelength"), "{:.4g}"),
-    ("λ error", ("metrics", "wavelength_error"), "{:.3g}"),
-    ("area gain asked", ("metrics", "expected_area_gain"), "{:.4g}"),
-    ("area gain", ("metrics", "area_gain"), "{:.4g}"),
-    ("residual", ("metrics", "residual"), "{:.3g}"),
-    ("self-intersections", ("metrics", "self_intersections"), "{:d}"),
-    ("LOD+NM diff", ("render", "compare", "difference", "lod_normal_map", "rms"), "{:.4f}"),
-    ("total s", ("timings", "total"), "{:.1f}"),
-)
-
-
-def _dig(data, keys):
-    for k in keys:
-        if not isinstance(data, dict) or k not in data:
-            return None
-        data = data[k]
-    return data
-
-
-def _number(value):
-    if isinstance(value, bool) or value is None:
-        return None
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        return None
-    return x if x == x else None  # NaN counts as missing
-
-
-def _rel(path: Path, root: Path) -> str:
-    return quote(os.path.relpath(path, root).replace(os.sep, "/"))
-
-
-def _find(folder: Path, files, candidates, suffixes=()):
-    for rel in candidates:
-        if (folder / rel).is_file():
-            return folder / rel
-    for rel in files:
-        if any(str(rel).endswith(s) for s in suffixes) and (folder / rel).is_file():
-            return folder / rel
-    return None
 
 
 def load_variant(recipe_folder: Path, entry) -> dict:
@@ -101,115 +62,85 @@ def load_variant(recipe_folder: Path, entry) -> dict:
     return data
 
 
-def _params_text(params) -> str:
-    if not params:
-        return "(base recipe)"
-    return "\n".join(f"{k} = {json.dumps(v) if not isinstance(v, str) else v}"
-                     for k, v in sorted(params.items()))
-
-
-def _timings_text(timings) -> str:
-    if not isinstance(timings, dict):
-        return ""
-    return ", ".join(f"{k} {float(v):.1f} s" for k, v in timings.items()
-                     if _number(v) is not None and k != "total")
-
-
-def _img(src, alt, cls):
-    return f'<a href="{src}"><img class="{cls}" src="{src}" alt="{html.escape(alt)}" loading="lazy"></a>'
-
-
-def _row(v, root: Path) -> str:
-    folder = v["folder"]
-    files = [str(f) for f in (v.get("files") or [])]
-    vid = html.escape(str(v.get("variant_id")))
-    thumb = _find(folder, files, THUMBNAILS, ("frame_000.png",))
-    anim = _find(folder, files, ANIMATIONS, ("turntable.webp", "turntable.gif"))
-    sheet = _find(folder, files, COMPARISONS, ("compare.png",))
-    cells = [f'<td data-sort="{vid}"><code>{vid}</code><br>'
-             f'<span class="small">{html.escape(str(v.get("mitsuba_variant") or "—"))}</span></td>',
-             f'<td data-sort="{html.escape(_params_text(v.get("variant_params")))}">'
-             f'<pre>{html.escape(_params_text(v.get("variant_params")))}</pre></td>']
-    for media, cls in ((thumb, "thumb"), (anim, "turntable"), (sheet, "sheet")):
-        if media is None:
-            cells.append('<td class="missing">—</td>')
-        else:
-            cells.append(f"<td>{_img(_rel(media, root), f'{vid} {cls}', cls)}</td>")
-    for _, keys, fmt in COLUMNS:
-        x = _number(_dig(v, keys))
-        if x is None:
-            cells.append('<td class="num missing" data-sort="">—</td>')
-        else:
-            text = fmt.format(int(x)) if fmt == "{:d}" else fmt.format(x)
-            cells.append(f'<td class="num" data-sort="{x!r}">{text}</td>')
-    cells.append(f'<td class="small">{html.escape(_timings_text(v.get("timings")))}</td>')
-    return "<tr>" + "".join(cells) + "</tr>"
-
-
-_STYLE = """
-body{font:14px system-ui,sans-serif;margin:1.5em;color:#222;background:#fafafa}
-table{border-collapse:collapse}th,td{border:1px solid #ccc;padding:4px 6px;vertical-align:top}
-th{background:#eee;cursor:pointer;user-select:none;position:sticky;top:0}
-th.asc::after{content:" ▲"}th.desc::after{content:" ▼"}
-td.num{text-align:right;font-variant-numeric:tabular-nums}td.missing{color:#999;text-align:center}
-img.thumb{width:160px}img.turntable{width:200px}img.sheet{width:420px}
-pre{margin:0;font-size:12px}.small{font-size:11px;color:#666}
-"""
-
-_SCRIPT = """
-(function(){
-  function key(td){var s=td.getAttribute('data-sort');if(s===null)s=td.textContent;
-    if(s==='')return null;var x=Number(s);return isNaN(x)?s.toLowerCase():x;}
-  document.querySelectorAll('th').forEach(function(th,col){
-    th.addEventListener('click',function(){
-      var body=th.closest('table').tBodies[0],rows=Array.prototype.slice.call(body.rows);
-      var asc=!th.classList.contains('asc');
-      th.parentNode.querySelectorAll('th').forEach(function(h){h.classList.remove('asc','desc');});
-      th.classList.add(asc?'asc':'desc');
-      rows.sort(function(a,b){var x=key(a.cells[col]),y=key(b.cells[col]);
-        if(x===null)return y===null?0:1;if(y===null)return -1;
-        if(x<y)return asc?-1:1;if(x>y)return asc?1:-1;return 0;});
-      rows.forEach(function(r){body.appendChild(r);});
-    });
-  });
-  window.addEventListener('load',function(){
-    var imgs=Array.prototype.slice.call(document.images);
-    var broken=imgs.filter(function(i){return !(i.complete&&i.naturalWidth>0);});
-    document.body.setAttribute('data-images',String(imgs.length));
-    document.body.setAttribute('data-broken-images',String(broken.length));
-    document.body.setAttribute('data-broken-list',broken.map(function(i){return i.getAttribute('src');}).join(' '));
-  });
-})();
-"""
-
-
-def _failed_section(root: Path) -> list:
-    """Variants that failed in the last batches (from ``batch.json``), with error and log."""
-    import json
-
+def _batch_entries(root: Path) -> dict:
+    """``batch.json``'s entries by variant id ({} without one)."""
     path = root / "batch.json"
     if not path.is_file():
+        return {}
+    try:
+        entries = json.loads(path.read_text()).get("variants", [])
+    except (OSError, json.JSONDecodeError, AttributeError):
+        return {}
+    return {str(e["variant_id"]): e for e in entries if isinstance(e, dict) and e.get("variant_id")}
+
+
+def _with_batch(rows: list, batch: dict, root: Path) -> list:
+    """Mark variants whose last batch run failed; add failed ones that have no folder."""
+    seen = set()
+    for v in rows:
+        vid = str(v.get("variant_id"))
+        seen.add(vid)
+        b = batch.get(vid)
+        if b:
+            v["batch_status"] = b.get("status")
+            if b.get("status") == "failed":
+                v["batch_error"], v["batch_log"] = b.get("error"), b.get("log")
+    for vid, b in sorted(batch.items()):
+        if vid not in seen and b.get("status") == "failed":
+            rows.append({"variant_id": vid, "folder": root / vid, "batch_status": "failed",
+                         "batch_error": b.get("error"), "batch_log": b.get("log"),
+                         "variant_params": b.get("params") or {}})
+    return rows
+
+
+def _ab_section(sources: list) -> list:
+    if not sources:
         return []
-    failed = [e for e in json.loads(path.read_text()).get("variants", [])
-              if e.get("status") == "failed"]
-    if not failed:
-        return []
-    items = []
-    for e in failed:
-        log = e.get("log") or ""
-        try:
-            log = Path(log).relative_to(root).as_posix()
-        except ValueError:
-            pass
-        params = ", ".join(f"{k}={v}" for k, v in (e.get("params") or {}).items())
-        items.append(f"<li><code>{html.escape(e['variant_id'])}</code> {html.escape(params)}: "
-                     f"{html.escape(str(e.get('error')))} (<a href=\"{html.escape(log)}\">log</a>)</li>")
-    return [f"<h2>Failed variants ({len(failed)})</h2>", "<ul>", *items, "</ul>"]
+    px_attr = ' data-px="1"'
+    opts = "".join(f'<option value="{src}"{px_attr if px else ""}>{cards.e(label)}</option>'
+                   for src, label, px in sources)
+    first_a = sources[0][0]
+    # default: the first variant's high-res against its LOD + normal map (same camera)
+    b_index = next((i for i, (_, label, _) in enumerate(sources)
+                    if label.endswith("LOD + normal map")), min(1, len(sources) - 1))
+    b_opts = opts.replace(f'<option value="{sources[b_index][0]}"',
+                          f'<option selected value="{sources[b_index][0]}"', 1)
+    a_default = next((s for s, label, _ in sources if label.endswith("folded high-res")), first_a)
+    a_opts = opts.replace(f'<option value="{a_default}"', f'<option selected value="{a_default}"', 1)
+    b_src = sources[b_index][0]
+    return [
+        '<dialog id="ab"><div class="abhead"><b>A/B: two images under the same camera, wipe and '
+        'side by side</b><button type="button" id="ab-close">close (Esc)</button></div>'
+        '<div class="abctl">',
+        f'<label>A <select id="ab-a">{a_opts}</select></label>',
+        f'<label>B <select id="ab-b">{b_opts}</select></label>',
+        '<button type="button" id="ab-swap">swap</button>',
+        '<label>wipe <input type="range" id="ab-wipe" min="0" max="100" value="50"></label>',
+        '<label><input type="checkbox" id="ab-diff"> show |A − B|</label>',
+        '<span class="small">drag on the left image to move the wipe (A left of the line); the '
+        "panels of one variant share camera, lights and seed, the same panel of two variants "
+        "the render settings</span></div>",
+        '<div class="abrow"><div class="abview" id="ab-view" data-wipe="50">',
+        f'<img class="b" src="{b_src}" alt="B">',
+        f'<div class="abtop" id="ab-top"><img class="a" src="{a_default}" alt="A"></div>',
+        '<div class="abline"></div><span class="ablabel a"></span><span class="ablabel b"></span>'
+        "</div>",
+        f'<figure><img class="a" src="{a_default}" alt="A"><figcaption class="abcap a">A'
+        "</figcaption></figure>",
+        f'<figure><img class="b" src="{b_src}" alt="B"><figcaption class="abcap b">B'
+        "</figcaption></figure></div></dialog>"]
+
+
+def _tolerance_note() -> str:
+    parts = [f"{t.label} {t.shown} ({t.source})" for t in TOLERANCES.values()]
+    return ("Tolerances: " + "; ".join(parts) + ". “not measured” is neither a pass nor a flag. "
+            "Image differences: RMS of sRGB differences from the high-res render at a distance; "
+            + cards.differences_legend() + ".")
 
 
 def write_review_page(recipe_folder, variants=None, *, title=None) -> Path:
     """Write ``recipe_folder/index.html`` for the given variants (default: every sub-folder
-    holding a manifest.json).
+    holding a manifest.json, plus the failed variants ``batch.json`` lists).
 
     Parameters
     ----------
@@ -217,8 +148,8 @@ def write_review_page(recipe_folder, variants=None, *, title=None) -> Path:
         ``out/<recipe>``.
     variants : list of dict, optional
         Each with ``variant_id`` (or ``folder``); the variant's ``manifest.json`` (keys
-        ``variant_id``, ``variant_params``, ``metrics``, ``timings``, ``files``,
-        ``mitsuba_variant``, optional ``render``) supplies the rest.
+        ``variant_id``, ``variant_params``, ``metrics``, ``solver``, ``bake``, ``render``,
+        ``timings``, ``stages_reused``, ``files``, ``mitsuba_variant``) supplies the rest.
     title : str, optional
         Default the folder's name.
 
@@ -232,22 +163,34 @@ def write_review_page(recipe_folder, variants=None, *, title=None) -> Path:
         raise RenderError(f"review page: recipe folder not found: {root}")
     if variants is None:
         variants = [{"folder": p.parent} for p in sorted(root.glob(f"*/{MANIFEST}"))]
-    rows = [load_variant(root, e) for e in variants]
+    rows = _with_batch([load_variant(root, e) for e in variants], _batch_entries(root), root)
+    made = [cards.card(v, root) for v in rows]
+    counts = {s: sum(m[3] in (s, f"{s}-only") for m in made)
+              for s in ("pass", "partial", "flagged", "failed")}
+    failed = [m[0] for m in made if m[3] == "failed-only"]
+    sources = [s for m in made for s in m[2]]
     name = title or root.name
-    head = ["variant", "parameters", "thumbnail", "turntable", "comparison",
-            *[c[0] for c in COLUMNS], "timings"]
+    summary = ", ".join(f"{n} {s}" for s, n in counts.items() if n) or "no variants"
     parts = [
         "<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
-        f"<title>{html.escape(name)} — foldgen review</title>", f"<style>{_STYLE}</style>",
-        "</head><body>", f"<h1>{html.escape(name)}</h1>",
-        f'<p class="small">{len(rows)} variant{"s" if len(rows) != 1 else ""}; click a heading '
-        "to sort. Comparison sheets: base | folded high-res | LOD + normal map | LOD displaced. "
-        "LOD+NM diff: RMS sRGB difference from the high-res render at a distance.</p>",
-        '<table id="variants"><thead><tr>' + "".join(f"<th>{html.escape(h)}</th>" for h in head)
-        + "</tr></thead><tbody>",
-        *[_row(v, root) for v in rows],
-        "</tbody></table>", *_failed_section(root), f"<script>{_SCRIPT}</script>",
-        "</body></html>",
+        '<meta name="viewport" content="width=device-width, initial-scale=1">',
+        f"<script>{EARLY_SCRIPT}</script>",
+        f"<title>{html.escape(name)} — foldgen review</title>", f"<style>{STYLE}</style>",
+        "</head><body>", f"<h1>{html.escape(name)} <span class=\"small\">{len(rows)} "
+        f"variant{'s' if len(rows) != 1 else ''}: {html.escape(summary)}</span></h1>",
+        f'<p class="small">{html.escape(_tolerance_note())}</p>',
+        cards.filter_bar(rows),
+        '<table class="overview"><thead><tr>'
+        + "".join(f"<th>{html.escape(h)}</th>" for h in cards.OVERVIEW)
+        + "</tr></thead><tbody>", *[m[1] for m in made], "</tbody></table>",
+        '<p class="small">Click a heading to sort (the cards follow); a red cell is outside its '
+        "tolerance (hover for it). The A/B viewer (button above, or a card's A/B buttons) "
+        "compares two images under one camera with a wipe.</p>",
+        *_ab_section(sources),
+        *([f'<section id="failed"><h2>Failed variants ({len(failed)})</h2><ul>', *failed,
+           "</ul></section>"] if failed else []),
+        '<div id="cards">', *[m[0] for m in made if m[3] != "failed-only"], "</div>",
+        f"<script>{SCRIPT}</script>", "</body></html>",
     ]
     out = root / "index.html"
     fd, tmp = tempfile.mkstemp(prefix=".index.", suffix=".html.tmp", dir=root)
