@@ -31,6 +31,7 @@ allowed exception; tests/test_layers.py runs :func:`check` in-process, so ``make
 the floors.
 
     .venv/bin/python scripts/import_graph.py              # the tables and the findings
+    .venv/bin/python scripts/import_graph.py --packages   # the package graph alone
     .venv/bin/python scripts/import_graph.py --dot > graph.dot   # Graphviz, packages by floor
     .venv/bin/python scripts/import_graph.py --edges foldgen.io  # edges out of these modules
     .venv/bin/python scripts/import_graph.py --modules foldgen.remesh.geometry  # only these
@@ -332,6 +333,18 @@ def _edge_line(e, floors=FLOORS):
             f"{e.imported} ({b}, floor {floor_of(b, floors)}){tag}")
 
 
+def format_packages(report, floors=FLOORS):
+    """The package graph, one line per importer, lowest floor first: ``[floor] package ->
+    imported (number of module edges), ...`` (docs/architecture.md shows it)."""
+    by_importer = defaultdict(list)
+    for (a, b), es in sorted(report.package_edges.items()):
+        by_importer[a].append(f"{b} ({len(es)})")
+    order = sorted(by_importer, key=lambda p: (floor_of(p, floors) or 0, p))
+    width = max((len(p) for p in order), default=0)
+    return [f"[{floor_of(a, floors)}] {a:<{width}} -> {', '.join(by_importer[a])}"
+            for a in order]
+
+
 def format_report(report, floors=FLOORS, watch=None):
     """The readable tables: floors, package graph, cycles, upward edges, exceptions."""
     lines = []
@@ -342,13 +355,7 @@ def format_report(report, floors=FLOORS, watch=None):
     for level, names in enumerate(floors):
         lines.append(f"  {level}  {', '.join(names)}")
     lines.append("\npackage graph: importer -> imported (module edges)")
-    by_importer = defaultdict(list)
-    for (a, b), es in sorted(report.package_edges.items()):
-        by_importer[a].append(f"{b} ({len(es)})")
-    order = sorted(by_importer, key=lambda p: (floor_of(p, floors) or 0, p))
-    width = max((len(p) for p in order), default=0)
-    for a in order:
-        lines.append(f"  [{floor_of(a, floors)}] {a:<{width}} -> {', '.join(by_importer[a])}")
+    lines.extend("  " + line for line in format_packages(report, floors))
     cycles = [c for c in report.module_cycles if watch is None or watch & set(c)]
     lines.append(f"\nmodule cycles: {len(cycles)}")
     for cycle in cycles:
@@ -396,6 +403,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--dot", nargs="?", const="-", metavar="FILE",
                     help="write the package graph as Graphviz text (to FILE, '-' = stdout)")
+    ap.add_argument("--packages", action="store_true",
+                    help="print only the package graph (the block in docs/architecture.md)")
     ap.add_argument("--edges", nargs="*", metavar="PREFIX",
                     help="also print the edges out of modules starting with these prefixes")
     ap.add_argument("--modules", nargs="*", metavar="MODULE",
@@ -415,7 +424,9 @@ def main(argv=None):
             sys.stdout.write(text)
         else:
             Path(args.dot).write_text(text)
-    if args.dot != "-":
+    if args.packages:
+        print("\n".join(format_packages(report)))
+    elif args.dot != "-":
         for e in report.edges:
             if args.edges and any(e.importer == p or e.importer.startswith(p + ".")
                                   for p in args.edges):

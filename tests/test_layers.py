@@ -119,9 +119,34 @@ def _bound_names(path):
     return out
 
 
-def _missing(name, modules):
+def _definitions(modules):
+    """Names defined at module level or in a class body anywhere in foldgen (and the checker),
+    module names, and each class's members."""
+    names, members = set(), {}
+    for path in list(modules.values()) + [SCRIPT]:
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ClassDef):
+                inner = set()
+                for item in node.body:
+                    if isinstance(item, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+                        inner.add(item.name)
+                    elif isinstance(item, ast.AnnAssign) and isinstance(item.target, ast.Name):
+                        inner.add(item.target.id)
+                    elif isinstance(item, ast.Assign):
+                        inner.update(t.id for t in item.targets if isinstance(t, ast.Name))
+                members.setdefault(node.name, set()).update(inner)
+                names.update(inner)
+        names |= _bound_names(path)
+    leaves = {m.rsplit(".", 1)[-1] for m in modules}  # `glb_read` in a list of io's modules
+    return names | set(members) | leaves, members
+
+
+_IDENTIFIER = re.compile(r"[A-Z]\w*[a-z]\w*|[A-Z][A-Z0-9_]+|[a-z]\w*_\w*")
+
+
+def _missing(name, modules, definitions):
     """Why a backticked name does not exist, or None."""
-    name = name.rstrip(".,;:")
+    name = re.sub(r"\(\w*\)$", "", name.rstrip(".,;:"))
     if name.startswith(_TOP) or name in _ROOT_FILES:
         path = re.sub(r":\d+$", "", name.split("::")[0])
         return None if (ROOT / path).exists() else f"{name}: no such file or folder"
@@ -135,12 +160,32 @@ def _missing(name, modules):
         if len(rest) == 1 and rest[0] in _bound_names(modules[module]):
             return None
         return f"{name}: {module} has no {'.'.join(rest)}"
+    names, members = definitions
+    if re.fullmatch(r"[A-Z]\w*\.\w+", name):
+        cls, member = name.split(".")
+        return None if member in members.get(cls, ()) else f"{name}: no class {cls} with {member}"
+    if _IDENTIFIER.fullmatch(name) and name not in names:
+        return f"{name}: defined nowhere in foldgen"
     return None
+
+
+def test_architecture_doc_shows_the_package_graph(report):
+    text = (ROOT / "docs" / "architecture.md").read_text()
+    shown = re.search(r"```text\n(\[\d\].*?)```", text, flags=re.S).group(1)
+
+    # Arrows and floors must be the code's; the counts of module edges behind them may drift.
+    def arrows(lines):
+        return [re.sub(r" \(\d+\)", "", " ".join(line.split())) for line in lines if line]
+
+    assert arrows(shown.splitlines()) == arrows(graph.format_packages(report)), (
+        "the package graph in docs/architecture.md is not the code's: paste the output of "
+        "`.venv/bin/python scripts/import_graph.py --packages` into it")
 
 
 def test_architecture_doc_names_exist():
     modules = graph.module_files(ROOT)
+    definitions = _definitions(modules)
     names = _doc_names()
     assert any(n.startswith("foldgen/") for n in names)
-    problems = [p for p in (_missing(n, modules) for n in names) if p]
+    problems = [p for p in (_missing(n, modules, definitions) for n in names) if p]
     assert not problems, "docs/architecture.md names what does not exist:\n" + "\n".join(problems)
