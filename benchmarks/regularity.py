@@ -216,9 +216,9 @@ def run(wavelength, ratio, seed, extra=(), side_field="white"):
                                   f"surface.edge_length={wavelength / 8:g}",
                                   f"seed={seed}", "remesh.enabled=false",
                                   "solver.allow_unconverged=true", *extra])
-    data = recipe.data
-    surface, _ = build_surface(data["surface"])
-    expansion = build_expansion(surface, recipe.model)
+    model = recipe.model
+    surface, _ = build_surface(model.surface)
+    expansion = build_expansion(surface, model)
     if side_field != "white":
         import dataclasses
 
@@ -235,8 +235,8 @@ def run(wavelength, ratio, seed, extra=(), side_field="white"):
                 vertex_wavelength=expansion.vertex_wavelength,
                 vertex_regularity=expansion.vertex_regularity,
                 vertex_side=expansion.vertex_side, vertex_anisotropy=expansion.vertex_anisotropy,
-                params=solver_params(data), constraints=build_constraints(surface, data),
-                colliders=None, forces=forces_of(data), seed=int(data.get("seed", 0)))
+                params=solver_params(model), constraints=build_constraints(surface, model),
+                colliders=None, forces=forces_of(model), seed=model.seed)
     seconds = time.perf_counter() - t0
     folded = res.vertex_position
     direction = mean_direction(expansion.vertex_direction, expansion.vertex_anisotropy)
@@ -352,7 +352,7 @@ def gain_tables(wavelength, ratios, strength=D.BAND_STRENGTH, edges_per_lambda=8
     # amplitude over the central half of the sheet (pins and free edges away)
     recipe = load_recipe(RECIPE, [f"folds.wavelength={wavelength}", "remesh.enabled=false",
                                   f"surface.edge_length={h}"])
-    surface, _ = build_surface(recipe.data["surface"])
+    surface, _ = build_surface(recipe.model.surface)
     v, f = surface.vertices, surface.faces
     n = len(v)
     direction = np.tile([1.0, 0.0, 0.0], (n, 1))

@@ -214,11 +214,10 @@ def run_case(case: Case, *, quick: bool = False, wall_s: float = DEFAULT_WALL_S,
     ``max_iterations`` FIRE iterations per stage (default: the recipe's); return its figures."""
     from foldgen.analysis.variant import mean_direction, measure_material
     from foldgen.errors import FoldgenError
-    from foldgen.pipeline.stages import (build_colliders, build_constraints, build_expansion,
-                                         build_surface, forces_of, solver_params)
+    from foldgen.pipeline.contracts import SolveInput
+    from foldgen.pipeline.stages import prepare_solve
     from foldgen.recipe import load_recipe
     from foldgen.solver.solve import solve
-    from foldgen.surface.topology import mesh_edges
 
     r = CaseResult(case.id)
     over = case.all_overrides(quick) + ["solver.allow_unconverged=true"]
@@ -228,25 +227,11 @@ def run_case(case: Case, *, quick: bool = False, wall_s: float = DEFAULT_WALL_S,
     state = {"calls": 0, "residual": None, "stage": None, "last_it": 0, "iters": 0}
     try:
         recipe = load_recipe(BASE_DIR / f"{case.recipe}.toml", over)
-        data = recipe.data
-        surface, _ = build_surface(data["surface"])
-        expansion = build_expansion(surface, recipe.model)
-        remesh = data.get("remesh") or {}
-        if remesh.get("enabled", True):
-            from foldgen.pipeline.adapt import adapt_surface
-
-            refined, _ = adapt_surface(surface, expansion, remesh)
-            if refined is not surface:
-                surface = refined
-                expansion = build_expansion(surface, recipe.model)
+        prep = prepare_solve(SolveInput.of(recipe.model))
+        surface, expansion = prep.surface, prep.expansion
         r.vertices = int(surface.n_vertices)
         r.budget_s = budget_s(r.vertices)
-        edges, _ = mesh_edges(surface.faces)
-        base_len = np.linalg.norm(surface.vertices[edges[:, 1]] - surface.vertices[edges[:, 0]],
-                                  axis=1)
-        rest = base_len * expansion.edge_growth
-        constraints = build_constraints(surface, data)
-        colliders = build_colliders(recipe.model)
+        rest = prep.edge_rest_length
         t_solve = time.perf_counter()
 
         def progress(stage, iteration, residual):
@@ -257,14 +242,8 @@ def run_case(case: Case, *, quick: bool = False, wall_s: float = DEFAULT_WALL_S,
             if time.perf_counter() - t_solve > wall_s:
                 raise _WallTime()
 
-        res = solve(surface.vertices, surface.faces, rest,
-                    vertex_direction=expansion.vertex_direction,
-                    vertex_wavelength=expansion.vertex_wavelength,
-                    vertex_regularity=expansion.vertex_regularity,
-                    vertex_side=expansion.vertex_side,
-                    vertex_anisotropy=expansion.vertex_anisotropy,
-                    params=solver_params(data), constraints=constraints, colliders=colliders,
-                    forces=forces_of(data), seed=int(data.get("seed", 0)), progress=progress)
+        res = solve(surface.vertices, surface.faces, rest, progress=progress,
+                    **prep.solve_kwargs())
         r.solve_seconds = time.perf_counter() - t_solve
         r.seconds = time.perf_counter() - t0
         r.iterations = int(res.iterations)

@@ -22,9 +22,10 @@ BAND_TARP = ROOT / "tests" / "data" / "recipes" / "band-tarp.toml"
 
 def _adapted(path, overrides=()):
     recipe = load_recipe(path, list(overrides))
-    surface, _ = build_surface(recipe.data["surface"])
+    surface, _ = build_surface(recipe.model.surface)
     expansion = build_expansion(surface, recipe.model)
-    refined, stats = adapt_surface(surface, expansion, dict(recipe.data["remesh"], strict=True))
+    refined, stats = adapt_surface(surface, expansion,
+                                   recipe.model.remesh.model_copy(update={"strict": True}))
     return surface, refined, stats
 
 
@@ -41,7 +42,7 @@ def _solve_on(surface, recipe, params=None):
                  vertex_wavelength=expansion.vertex_wavelength,
                  vertex_regularity=expansion.vertex_regularity,
                  vertex_side=expansion.vertex_side, vertex_anisotropy=expansion.vertex_anisotropy,
-                 constraints=build_constraints(surface, recipe.data), params=params)
+                 constraints=build_constraints(surface, recipe.model.constraint), params=params)
 
 
 def _min_angle_fraction(surface, degrees=20.0):
@@ -154,7 +155,7 @@ def test_subdividing_an_equilibrium_and_solving_again_keeps_its_shape(monkeypatc
     # the looser one it uses when it only prepares a start.
     monkeypatch.setattr(module, "COARSE_TOLERANCE_FACTOR", 1.0)
     recipe = load_recipe(ROOT / "recipes" / "tarp.toml", ["surface.edge_length=0.00625"])
-    surface, _ = build_surface(recipe.data["surface"])
+    surface, _ = build_surface(recipe.model.surface)
     result = _solve_on(surface, recipe, SolverParams(multilevel=1))
     levels = sorted({h["vertices"] for h in result.history})
     assert levels == [6561, surface.n_vertices], "the solve should go coarse, then fine"

@@ -444,8 +444,8 @@ def _run_path(recipe):
 
     data = recipe.data
     try:
-        solver_params(data)
-        RemeshParams.from_settings(data["remesh"])
+        solver_params(recipe.model)
+        RemeshParams.from_settings(recipe.model.remesh)
         if recipe.model.bake.enabled:
             bake_settings(recipe.model.bake)
         render = data["render"]
@@ -457,9 +457,10 @@ def _run_path(recipe):
                          fov=render["fov"])
         if recipe.model.collider:
             _once("collider", lambda _: build_colliders(recipe.model), data["collider"])
-        surface, _ = _once("surface", build_surface, data["surface"])
+        surface, _ = _once("surface", lambda _: build_surface(recipe.model.surface),
+                           data["surface"])
         build_expansion(surface, recipe.model)
-        build_constraints(surface, data)
+        build_constraints(surface, recipe.model.constraint)
     except Exception as exc:  # noqa: BLE001 -- a crash is a refusal too, and the worst kind
         return exc
     return None

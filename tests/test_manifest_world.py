@@ -83,12 +83,13 @@ def _entry(**extra):
                  "repaired_triangles": 0}, **extra)
 
 
-def test_solver_method_prefers_the_result_then_the_recipe_then_fire():
-    data = {"solver": {"method": "explicit"}}
-    assert produce.solver_method(SimpleNamespace(method="lbfgs"), data) == "lbfgs"
-    assert produce.solver_method(SimpleNamespace(), data) == "explicit"
-    assert produce.solver_method(SimpleNamespace(method=None), {}) == "fire"
-    assert produce.solver_method(SimpleNamespace(), {"solver": None}) == "fire"
+def test_solver_method_prefers_the_result_then_the_settings():
+    from foldgen.settings import SolverSettings
+
+    settings = SolverSettings(method="explicit")
+    assert produce.solver_method(SimpleNamespace(method="lbfgs"), settings) == "lbfgs"
+    assert produce.solver_method(SimpleNamespace(), settings) == "explicit"
+    assert produce.solver_method(SimpleNamespace(method=None), SolverSettings()) == "fire"
 
 
 def test_solver_history_is_compact_json_and_keeps_a_method_when_present():

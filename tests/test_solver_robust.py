@@ -72,28 +72,15 @@ def test_a_relaxation_out_of_budget_hands_over_its_last_state():
 
 
 def _scrunchie_case(overrides):
-    from foldgen.pipeline.stages import (build_colliders, build_constraints, build_expansion,
-                                         build_surface, forces_of, solver_params)
+    from foldgen.pipeline.contracts import SolveInput
+    from foldgen.pipeline.stages import prepare_solve
     from foldgen.recipe import load_recipe
-    from foldgen.surface.topology import mesh_edges
 
     recipe = load_recipe(RECIPES / "scrunchie.toml",
                          ["bake.enabled=false", "render.enabled=false"] + list(overrides))
-    data = recipe.data
-    surface, _ = build_surface(data["surface"])
-    expansion = build_expansion(surface, recipe.model)
-    edges, _ = mesh_edges(surface.faces)
-    v = np.asarray(surface.vertices, np.float64)
-    base = np.linalg.norm(v[edges[:, 1]] - v[edges[:, 0]], axis=1)
-    return dict(vertices=v, faces=surface.faces, edge_rest_length=base * expansion.edge_growth,
-                vertex_direction=expansion.vertex_direction,
-                vertex_wavelength=expansion.vertex_wavelength,
-                vertex_regularity=expansion.vertex_regularity,
-                vertex_side=expansion.vertex_side,
-                vertex_anisotropy=expansion.vertex_anisotropy, params=solver_params(data),
-                constraints=build_constraints(surface, data),
-                colliders=build_colliders(recipe.model), forces=forces_of(data),
-                seed=int(data.get("seed", 0)))
+    prep = prepare_solve(SolveInput.of(recipe.model))
+    return dict(vertices=np.asarray(prep.surface.vertices, np.float64), faces=prep.surface.faces,
+                edge_rest_length=prep.edge_rest_length, **prep.solve_kwargs())
 
 
 def _solve_perturbed(case, eps, rng_seed):

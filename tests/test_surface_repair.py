@@ -199,9 +199,10 @@ def test_validate_refuses_a_non_bool_repair_nonmanifold_naming_the_key(tmp_path,
 
 def test_the_surface_stage_reports_the_repair(tmp_path):
     from foldgen.pipeline.stages import build_surface
+    from foldgen.settings import SurfaceSettings
 
-    surface, report = build_surface({"file": str(DATA / "nonmanifold_edge.obj"), "edge_length": 10.0,
-                                     "repair_nonmanifold": True})
+    surface, report = build_surface(SurfaceSettings(file=str(DATA / "nonmanifold_edge.obj"),
+                                                    edge_length=10.0, repair_nonmanifold=True))
     assert any(line.startswith("dropped 1 face beyond") for line in report)
     assert len(nonmanifold_edges(surface.faces)) == 0
 

@@ -153,7 +153,7 @@ def bake_settings(settings: BakeSettings | None = None, **options) -> BakeSettin
 def bake(folded_vertices, faces, *, out_dir, settings: BakeSettings | None = None,
          base_vertices=None, base_faces=None, base_corner_uv=None, fixed_mask=None,
          variants=MITSUBA_VARIANTS, vertex_attributes=None, glb_normal_bits=8, usd_folded=None,
-         **options):
+         skip_formats=(), **options):
     """Bake a folded high-res surface onto a LOD and write the maps and meshes.
 
     The ``[bake]`` keys (``lod``, ``lod_faces``, ``resolution``, ``padding``,
@@ -209,6 +209,9 @@ def bake(folded_vertices, faces, *, out_dir, settings: BakeSettings | None = Non
         with green flipped (Unreal, 3ds Max, DirectX engines).
     usd_folded : bool, optional
         Whether lod.usda also holds the folded high-res surface (default: yes).
+    skip_formats : sequence of str
+        Formats of ``settings`` not to write here (the pipeline's solve stage writes
+        folded.ply itself).
 
     Returns
     -------
@@ -218,7 +221,8 @@ def bake(folded_vertices, faces, *, out_dir, settings: BakeSettings | None = Non
     hi_v, hi_f = check_mesh(folded_vertices, faces, "folded surface")
     chosen = bake_settings(settings, **options)
     lod, resolution, padding = chosen.lod, chosen.resolution, chosen.padding
-    max_distance, formats, obj_up_axis = chosen.max_distance, chosen.formats, chosen.obj_up_axis
+    max_distance, obj_up_axis = chosen.max_distance, chosen.obj_up_axis
+    formats = [f for f in chosen.formats if f not in skip_formats]
     normal_maps = chosen.normal_maps
     counts = [chosen.lod_faces] if isinstance(chosen.lod_faces, int) else list(chosen.lod_faces)
     if "usd" in formats:

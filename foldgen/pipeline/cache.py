@@ -1,7 +1,8 @@
 """Content-addressed stage outputs, so a stage whose inputs did not change is never redone.
 
-Each stage's key is a hash of the recipe sections it reads (input files by content) and of the
-key of the stage before it. Its outputs live in ``<out>/<recipe>/.stages/<stage>/<key>/``,
+Each stage's key is a hash of exactly what the stage receives (its input type in
+:mod:`foldgen.pipeline.contracts`, input files by content) and of the key of the stage before
+it. Its outputs live in ``<out>/<recipe>/.stages/<stage>/<key>/``,
 written through a staged folder under the stage key's lock (:mod:`foldgen.pipeline.locks`); a
 variant folder is then assembled from copies of them. Changing a render key therefore changes
 the variant id and the render key, but not the solve key: the new variant re-renders and
@@ -24,28 +25,9 @@ from pathlib import Path
 
 import foldgen
 from foldgen.errors import FoldgenError
+from foldgen.pipeline.contracts import STAGE_ORDER  # noqa: F401  (re-export)
 
-# Recipe sections each stage reads (top-level keys of the resolved recipe).
-STAGE_SECTIONS = {
-    "solve": ("seed", "surface", "expansion", "folds", "constraint", "forces", "collider",
-              "solver", "remesh"),
-    "bake": ("bake",),
-    "render": ("render",),
-}
-STAGE_ORDER = ("solve", "bake", "render")
 DONE = "stage.json"
-
-
-def stage_keys(content: dict) -> dict:
-    """Key of every stage for one resolved recipe (``content``: files replaced by hashes)."""
-    keys, upstream = {}, foldgen.__version__
-    for stage in STAGE_ORDER:
-        part = {k: content.get(k) for k in STAGE_SECTIONS[stage]}
-        blob = json.dumps({"upstream": upstream, "stage": stage, "data": part},
-                          sort_keys=True, separators=(",", ":"), default=str)
-        upstream = hashlib.sha256(blob.encode()).hexdigest()[:16]
-        keys[stage] = upstream
-    return keys
 
 
 def stage_dir(recipe_root: Path, stage: str, key: str) -> Path:

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import foldgen
-from foldgen.pipeline import cache, locks, outputs
+from foldgen.pipeline import cache, contracts, locks, outputs
 from foldgen.pipeline.produce import STAGE_FUNCTIONS
 
 log = logging.getLogger("foldgen")
@@ -90,8 +90,6 @@ def variant_folder(variant, out_root: Path) -> Path:
 
 def run_variant(variant, out_root: Path, *, force: bool = False, progress: bool = True):
     """Run one variant end to end; skip it when its finished folder already exists."""
-    from foldgen.recipe.variants import content_data
-
     recipe = variant.recipe
     folder = variant_folder(variant, out_root)
     _remove_dead_temporaries(folder.parent)
@@ -102,12 +100,16 @@ def run_variant(variant, out_root: Path, *, force: bool = False, progress: bool 
                              manifest.get("metrics", {}))
     start = time.perf_counter()
     recipe_root = folder.parent
-    keys = cache.stage_keys(content_data(recipe))
-    records, ran, reused, memory, held = {}, [], [], {}, []
+    # Each stage's key is the hash of exactly what it receives (contracts.stage_keys).
+    inputs = contracts.stage_inputs(recipe.model)
+    keys = contracts.stage_keys(inputs, recipe.files)
+    upstream = contracts.Outputs({s: cache.stage_dir(recipe_root, s, keys[s])
+                                  for s in cache.STAGE_ORDER})
+    records, ran, reused, held = {}, [], [], []
     try:
         for stage in cache.STAGE_ORDER:
-            record, did_run = _ensure_stage(stage, variant, recipe_root, keys, memory, progress,
-                                            force, held)
+            record, did_run = _ensure_stage(stage, variant, recipe_root, keys, inputs, upstream,
+                                            progress, force, held)
             (ran if did_run else reused).append(stage)
             records[stage] = record
         with locks.FolderLock(locks.variant_lock_path(recipe_root, variant.id),
@@ -174,7 +176,7 @@ def _prune_empty(folder: Path) -> None:
             log.debug("clean-up after the failure: %s left: %s", path, exc)
 
 
-def _ensure_stage(stage, variant, recipe_root, keys, memory, progress, force, held):
+def _ensure_stage(stage, variant, recipe_root, keys, inputs, upstream, progress, force, held):
     """A finished, verified stage folder, re-used or written now; its lock is left held shared
     (appended to ``held``) until the variant is assembled. Returns ``(record, ran)``."""
     key = keys[stage]
@@ -195,7 +197,7 @@ def _ensure_stage(stage, variant, recipe_root, keys, memory, progress, force, he
             if problem:
                 log.warning("%s/%s: cached %s stage %s fails verification (%s); re-running it",
                             variant.recipe.name, variant.id, stage, key, problem)
-            record = _run_stage(stage, variant, recipe_root, keys, memory, progress)
+            record = _run_stage(stage, variant, recipe_root, keys, inputs, upstream, progress)
         lock.downgrade()
     except BaseException:
         lock.release(remove=True)
@@ -204,13 +206,16 @@ def _ensure_stage(stage, variant, recipe_root, keys, memory, progress, force, he
     return record, ran
 
 
-def _run_stage(stage, variant, recipe_root, keys, memory, progress) -> dict:
-    """Run one stage into its content-addressed folder (its lock held); returns its record."""
+def _run_stage(stage, variant, recipe_root, keys, inputs, upstream, progress) -> dict:
+    """Run one stage into its content-addressed folder (its lock held); returns its record.
+
+    The stage sees only its input and the upstream outputs, loaded from their stage folders
+    (``upstream``), never this process's memory of them."""
     final = cache.stage_dir(recipe_root, stage, keys[stage])
-    upstream = {s: cache.stage_dir(recipe_root, s, keys[s]) for s in cache.STAGE_ORDER}
     with outputs.staged_folder(final, replace=True, locked=True) as tmp:
         start = time.perf_counter()
-        record = STAGE_FUNCTIONS[stage](variant, tmp, upstream, memory, progress=progress)
+        record = STAGE_FUNCTIONS[stage](inputs[stage], tmp, upstream, progress=progress,
+                                        label=f"{variant.recipe.name}/{variant.id}")
         record["seconds"] = round(time.perf_counter() - start, 4)
         record["key"] = keys[stage]
         record["files"] = cache.seal(tmp)

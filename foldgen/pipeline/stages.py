@@ -1,18 +1,21 @@
-"""Turn validated recipe sections into the plain arguments of each stage's core.
+"""Turn a stage's settings (foldgen.settings models) into the arguments of its cores.
 
-Stage cores (surface, expansion, solver) never see the recipe: this module is the one place that
-knows both the recipe's key names and the cores' signatures.
+Stage cores (surface, expansion, remesh, solver) never see the recipe: they take the settings
+models or plain arrays, and this module is the one place that knows both. :func:`prepare_solve`
+is everything the solve stage does before the solver runs, shared by the pipeline, the
+robustness matrix and the benchmarks.
 """
 from __future__ import annotations
 
 import logging
 import time
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from foldgen.errors import FoldgenError
-from foldgen.settings import RecipeModel
+from foldgen.pipeline.contracts import SolveInput
+from foldgen.settings import ForceSettings, RecipeModel, SurfaceSettings
 
 log = logging.getLogger("foldgen")
 
@@ -42,8 +45,8 @@ class StageTimer:
             self.seconds[name] = round(self.seconds.get(name, 0.0) + time.perf_counter() - start, 4)
 
 
-def build_surface(section: dict):
-    """The base surface of a recipe's ``[surface]`` table, checked.
+def build_surface(settings: SurfaceSettings):
+    """The base surface of the ``[surface]`` settings, checked.
 
     Returns
     -------
@@ -55,56 +58,61 @@ def build_surface(section: dict):
     from foldgen.surface.io import load_mesh
     from foldgen.surface.primitives import make_primitive
 
-    if section.get("file"):
+    if settings.file:
         from foldgen.surface.refine import refine_to_edge_length
 
-        surface, report = load_mesh(section["file"], scale=section.get("scale", 1.0),
-                                    repair=section.get("repair", True),
-                                    repair_nonmanifold=section.get("repair_nonmanifold", False))
-        surface, levels = refine_to_edge_length(surface, section["edge_length"])
+        surface, report = load_mesh(settings.file, scale=settings.scale, repair=settings.repair,
+                                    repair_nonmanifold=settings.repair_nonmanifold)
+        surface, levels = refine_to_edge_length(surface, settings.edge_length)
         if levels:
             report = list(report) + [
-                f"subdivided {levels}x (1-to-4) to reach edge_length {section['edge_length']} m: "
+                f"subdivided {levels}x (1-to-4) to reach edge_length {settings.edge_length} m: "
                 f"{surface.n_vertices} vertices, {surface.n_faces} faces"]
         return surface, report
-    kind = section["primitive"]
-    params = {k: section[k] for k in _PRIMITIVE_PARAMS[kind] if section.get(k) is not None}
-    surface = make_primitive(kind, section["edge_length"], **params)
+    kind = settings.primitive
+    params = {k: getattr(settings, k) for k in _PRIMITIVE_PARAMS[kind]}
+    surface = make_primitive(kind, settings.edge_length, **params)
     surface, report = check_surface(surface, repair=False, source=f"primitive {kind}")
     return surface, report
 
 
-def build_expansion(surface, model: RecipeModel):
-    """Evaluate the recipe's expansion layers and fold fields on ``surface``."""
+def build_expansion(surface, model: RecipeModel | SolveInput):
+    """Evaluate the expansion layers and fold fields of ``model`` on ``surface``."""
     from foldgen.expansion.build import evaluate_expansion
 
     return evaluate_expansion(surface, list(model.expansion), model.folds, seed=model.seed)
 
 
-def build_constraints(surface, data: dict):
-    """Solver constraints from ``[[constraint]]`` tables (selections resolved), or None."""
+def build_constraints(surface, constraints):
+    """Solver constraints from the ``[[constraint]]`` specs (selections resolved), or None.
+
+    ``constraints`` is a sequence of :class:`foldgen.settings.Constraint`, or a recipe model
+    (its ``constraint`` list is used).
+    """
     from foldgen.solver.constraints import Constraints, ConstraintSpec
     from foldgen.surface.selections import select_vertices
 
+    items = getattr(constraints, "constraint", constraints) or ()
     specs = []
-    for index, item in enumerate(data.get("constraint") or []):
-        mask = select_vertices(surface, item["select"])
+    for index, item in enumerate(items):
+        selection = item.select.model_dump(mode="json", by_alias=True, exclude_none=True)
+        mask = select_vertices(surface, selection)
         if not mask.any():
             raise FoldgenError(
-                f"constraint[{index}] ({item.get('name') or item['type']}): its selection "
-                f"{item['select']!r} picks no vertex of the surface; expected at least one")
+                f"constraint[{index}] ({item.name or item.type}): its selection "
+                f"{selection!r} picks no vertex of the surface; expected at least one")
         specs.append(ConstraintSpec(
-            type=item["type"], vertex_mask=mask,
-            axis=None if item.get("axis") is None else np.asarray(item["axis"], float),
-            normal=None if item.get("normal") is None else np.asarray(item["normal"], float),
-            name=item.get("name") or f"constraint[{index}]"))
+            type=item.type, vertex_mask=mask,
+            axis=None if item.axis is None else np.asarray(item.axis, float),
+            normal=None if item.normal is None else np.asarray(item.normal, float),
+            name=item.name or f"constraint[{index}]"))
     if not specs:
         return None
     return Constraints(surface.vertices, specs, faces=surface.faces)
 
 
-def build_colliders(model: RecipeModel):
-    """ColliderSet from the ``[[collider]]`` specs, or None when there is none."""
+def build_colliders(model):
+    """ColliderSet from the ``[[collider]]`` specs of ``model``, or None when there is none."""
     items = list(model.collider)
     if not items:
         return None
@@ -113,24 +121,73 @@ def build_colliders(model: RecipeModel):
     return _build(items)
 
 
-def solver_params(data: dict):
-    """SolverParams from ``[solver]`` and ``[folds]`` (side bias lives with the folds)."""
-    from foldgen.solver.solve import SolverParams
+def solver_params(model):
+    """SolverParams: the ``[solver]`` settings plus ``folds.side_bias``."""
+    from foldgen.settings.solver import SolverParams
 
-    section = dict(data.get("solver") or {})
-    known = {f.name for f in fields(SolverParams)}
-    kwargs = {k: v for k, v in section.items() if k in known}
-    folds = data.get("folds") or {}
-    if "side_bias" in known and folds.get("side_bias") is not None:
-        kwargs["side_bias"] = folds["side_bias"]
-    return SolverParams(**kwargs)
+    return SolverParams.from_settings(model.solver, side_bias=model.folds.side_bias)
 
 
-def forces_of(data: dict) -> dict:
-    """The ``[forces]`` table as arrays."""
-    section = data.get("forces") or {}
-    return {
-        "gravity": np.asarray(section.get("gravity", (0.0, 0.0, 0.0)), float),
-        "density": float(section.get("density", 0.2)),
-        "load": np.asarray(section.get("load", (0.0, 0.0, 0.0)), float),
-    }
+def forces_of(model) -> dict:
+    """The ``[forces]`` settings as arrays."""
+    forces: ForceSettings = model.forces
+    return {"gravity": np.asarray(forces.gravity, float), "density": float(forces.density),
+            "load": np.asarray(forces.load, float)}
+
+
+@dataclass(eq=False)
+class PreparedSolve:
+    """Everything the solver is called with, built from a stage input."""
+
+    surface: object
+    report: list
+    expansion: object
+    remesh_stats: dict | None
+    edges: np.ndarray
+    edge_rest_length: np.ndarray
+    constraints: object
+    colliders: object
+    params: object
+    forces: dict
+    seed: int
+
+    def solve_kwargs(self) -> dict:
+        """Keyword arguments of :func:`foldgen.solver.solve.solve` after the three arrays."""
+        e = self.expansion
+        return dict(vertex_direction=e.vertex_direction, vertex_wavelength=e.vertex_wavelength,
+                    vertex_regularity=e.vertex_regularity, vertex_side=e.vertex_side,
+                    vertex_anisotropy=e.vertex_anisotropy, params=self.params,
+                    constraints=self.constraints, colliders=self.colliders, forces=self.forces,
+                    seed=self.seed)
+
+
+def prepare_solve(inp: SolveInput | RecipeModel, timer: StageTimer | None = None,
+                  **remesh_extra) -> PreparedSolve:
+    """Surface, expansion, remesh, constraints, colliders and solver settings of ``inp``.
+
+    ``remesh_extra`` replaces ``[remesh]`` settings (e.g. ``strict=True`` in tests).
+    """
+    from foldgen.surface.topology import mesh_edges
+
+    timer = timer or StageTimer()
+    surface, report = timer.run("surface", build_surface, inp.surface)
+    expansion = timer.run("expansion", build_expansion, surface, inp)
+    remesh_stats = None
+    remesh = inp.remesh.model_copy(update=remesh_extra) if remesh_extra else inp.remesh
+    if remesh.enabled:
+        from foldgen.pipeline.adapt import adapt_surface
+
+        refined, remesh_stats = timer.run("remesh", adapt_surface, surface, expansion, remesh)
+        if refined is not surface:
+            surface = refined
+            expansion = timer.run("expansion", build_expansion, surface, inp)
+    edges, _ = mesh_edges(surface.faces)
+    base_length = np.linalg.norm(surface.vertices[edges[:, 1]] - surface.vertices[edges[:, 0]],
+                                 axis=1)
+    constraints = timer.run("constraints", build_constraints, surface, inp.constraint)
+    colliders = timer.run("colliders", build_colliders, inp)
+    return PreparedSolve(surface=surface, report=list(report), expansion=expansion,
+                         remesh_stats=remesh_stats, edges=edges,
+                         edge_rest_length=base_length * expansion.edge_growth,
+                         constraints=constraints, colliders=colliders,
+                         params=solver_params(inp), forces=forces_of(inp), seed=int(inp.seed))

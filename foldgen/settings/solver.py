@@ -5,6 +5,7 @@ from typing import Literal
 
 from pydantic import Field
 
+from foldgen.settings.expansion import FoldSettings
 from foldgen.settings.table import Table
 from foldgen.settings.types import auto_or, auto_or_bool
 
@@ -55,3 +56,23 @@ class SolverSettings(Table):
                                                              "relative to μ")
 
 
+
+
+class SolverParams(SolverSettings):
+    """What the solver core receives: the ``[solver]`` table plus ``folds.side_bias`` (the
+    preferred-side bias lives with the folds in the recipe, the solver applies it).
+
+    Python callers may build it directly (``SolverParams(tolerance=1e-4)``); the rules are the
+    recipe's, so a bad value raises pydantic's ``ValidationError`` naming the key.
+    """
+
+    # The one declaration of side_bias (default, bounds, text) is the [folds] table's.
+    side_bias: float = FoldSettings.model_fields["side_bias"]
+
+    @classmethod
+    def from_settings(cls, settings: SolverSettings | dict | None = None, **extra) -> SolverParams:
+        """From the validated ``[solver]`` table (or a dict of its keys) plus ``extra``
+        (``side_bias``, or keys replacing the table's)."""
+        if isinstance(settings, SolverSettings):
+            settings = settings.model_dump()
+        return cls(**{**(settings or {}), **extra})

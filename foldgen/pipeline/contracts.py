@@ -1,0 +1,235 @@
+"""Typed contracts between the pipeline's stages: what each stage receives and what it hands on.
+
+Each stage has an input type (its settings, taken from the recipe's settings models by field
+name) and reads nothing else of the recipe, so its cache key is computed from exactly what it
+receives (:func:`stage_keys`: the input's canonical JSON, input files by content, chained to the
+upstream stage's key), not from a hand-kept list of recipe sections.
+
+Outputs are read back from the stage's folder by ``load`` whether the stage ran in this process
+or was re-used from the cache (:class:`Outputs` memoises the load), so a bake from a cached solve
+and a bake in the same process see the same arrays, bit for bit; the pins travel with the solve
+(``pins.npz``).
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import foldgen
+from foldgen.settings import (BakeSettings, Constraint, ExpansionLayer, FoldSettings,
+                              ForceSettings, RecipeModel, RemeshSettings, RenderSettings,
+                              SolverSettings, SurfaceSettings)
+from foldgen.settings.colliders import Collider
+
+STAGE_ORDER = ("solve", "bake", "render")
+
+
+class _Input:
+    """Shared by the input types: built from a recipe by field name, hashed by content."""
+
+    @classmethod
+    def of(cls, model: RecipeModel):
+        """The stage's input from a validated recipe: each field is the recipe key of its name
+        (the render's Mitsuba ``variants`` preference list for the bake's ray caster)."""
+        values = {}
+        for f in fields(cls):
+            if f.name == "variants":
+                values[f.name] = tuple(model.render.variants)
+            else:
+                value = getattr(model, f.name)
+                values[f.name] = tuple(value) if isinstance(value, list) else value
+        return cls(**values)
+
+    def key_data(self, files: dict[str, Path] | None = None,
+                 digest=None) -> dict[str, Any]:
+        """JSON-ready content of the input; values at the key paths of ``files`` (recipe key
+        path -> absolute path) are replaced by ``"sha256:<digest>"`` of the file."""
+        data = {}
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, tuple):
+                data[f.name] = [_dump(v) for v in value]
+            else:
+                data[f.name] = _dump(value)
+        if files:
+            from foldgen.recipe.keypaths import set_key
+            from foldgen.recipe.walk import parse_path
+
+            for where, path in sorted(files.items()):
+                parts = parse_path(where)
+                if parts and parts[0] in data:
+                    data = set_key(data, parts, "sha256:" + digest(path))
+        return data
+
+
+def _dump(value: Any) -> Any:
+    return value.model_dump(mode="json", by_alias=True, exclude_none=True) \
+        if hasattr(value, "model_dump") else value
+
+
+@dataclass(frozen=True)
+class SolveInput(_Input):
+    """What the solve stage receives: surface, growth, constraints, loads, solver settings."""
+
+    seed: int
+    surface: SurfaceSettings
+    expansion: tuple[ExpansionLayer, ...]
+    folds: FoldSettings
+    constraint: tuple[Constraint, ...]
+    forces: ForceSettings
+    collider: tuple[Collider, ...]
+    solver: SolverSettings
+    remesh: RemeshSettings
+
+
+@dataclass(frozen=True)
+class BakeInput(_Input):
+    """What the bake stage receives besides the solve's output."""
+
+    bake: BakeSettings
+    variants: tuple[str, ...]          # render.variants: Mitsuba back ends of the ray caster
+
+
+@dataclass(frozen=True)
+class RenderInput(_Input):
+    """What the render stage receives besides the solve's and the bake's outputs."""
+
+    render: RenderSettings
+
+
+INPUT_TYPES = {"solve": SolveInput, "bake": BakeInput, "render": RenderInput}
+
+
+def stage_inputs(model: RecipeModel) -> dict[str, _Input]:
+    """Every stage's input for one validated recipe."""
+    return {stage: INPUT_TYPES[stage].of(model) for stage in STAGE_ORDER}
+
+
+def stage_keys(inputs: dict[str, _Input], files: dict[str, Path] | None = None) -> dict:
+    """Key of every stage: sha256 of its input's content chained to the upstream key (the
+    first stage's upstream is the foldgen version), first 16 hex digits."""
+    from foldgen.recipe.variants import file_digest
+
+    keys, upstream = {}, foldgen.__version__
+    for stage in STAGE_ORDER:
+        blob = json.dumps({"upstream": upstream, "stage": stage,
+                           "data": inputs[stage].key_data(files, file_digest)},
+                          sort_keys=True, separators=(",", ":"), default=str)
+        upstream = hashlib.sha256(blob.encode()).hexdigest()[:16]
+        keys[stage] = upstream
+    return keys
+
+
+@dataclass(frozen=True, eq=False)
+class SolveOutput:
+    """What the solve hands on: the rest surface and the folded positions, with the pins.
+
+    Attributes
+    ----------
+    surface : foldgen.surface.mesh.Surface
+        The solved (possibly refined) rest surface, with its vertex attributes.
+    folded : (n, 3) float64
+        Equilibrium positions.
+    vertex_factor : (n,) float or None
+        Largest growth factor per vertex (previews).
+    height : (n,) float or None
+        Fold height along the rest normal.
+    fixed : (n,) bool or None
+        Pinned vertices (the bake's simplifier keeps them).
+    """
+
+    surface: Any
+    folded: np.ndarray
+    vertex_factor: np.ndarray | None
+    height: np.ndarray | None
+    fixed: np.ndarray | None
+
+    REST, FOLDED, PINS = "rest.ply", "folded.ply", "pins.npz"
+
+    def save(self, folder: Path, *, rest_attributes: dict | None = None,
+             folded_attributes: dict | None = None) -> None:
+        """Write rest.ply, folded.ply (positions in float64) and pins.npz into ``folder``."""
+        from foldgen.surface.io import save_mesh
+
+        folder = Path(folder)
+        save_mesh(folder / self.REST, self.surface, vertex_attributes=rest_attributes)
+        save_mesh(folder / self.FOLDED, self.surface.with_vertices(self.folded),
+                  vertex_attributes=folded_attributes)
+        fixed = np.zeros(0, bool) if self.fixed is None else np.asarray(self.fixed, bool)
+        np.savez_compressed(folder / self.PINS, fixed=fixed, has_pins=self.fixed is not None)
+
+    @classmethod
+    def load(cls, folder: Path) -> SolveOutput:
+        """Read a solve folder written by :meth:`save`."""
+        from foldgen.surface.io import load_mesh
+
+        folder = Path(folder)
+        rest, _ = load_mesh(folder / cls.REST, repair=False)
+        folded, _ = load_mesh(folder / cls.FOLDED, repair=False)
+        fixed = None
+        if (folder / cls.PINS).is_file():
+            with np.load(folder / cls.PINS) as pins:
+                fixed = pins["fixed"] if bool(pins["has_pins"]) else None
+        return cls(surface=rest, folded=folded.vertices,
+                   vertex_factor=rest.vertex_attributes.get("expansion_factor"),
+                   height=folded.vertex_attributes.get("height"), fixed=fixed)
+
+
+@dataclass(frozen=True, eq=False)
+class BakeOutput:
+    """What the bake hands on to the render's comparison sheet: the LOD as written to lod.glb
+    (split at UV seams, float32 as stored) and its maps. The bake core writes the folder
+    itself (maps are streamed to disk); this reads it back."""
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    uv: np.ndarray
+    tangents: np.ndarray
+    normals: np.ndarray | None
+    normal_map_path: Path
+    displacement_map_path: Path
+
+    @classmethod
+    def load(cls, folder: Path) -> BakeOutput | None:
+        """The LOD of a bake folder; None where the bake wrote no lod.glb (disabled)."""
+        from foldgen.io.glb_read import read_glb
+
+        folder = Path(folder)
+        if not (folder / "lod.glb").is_file():
+            return None
+        mesh = read_glb(folder / "lod.glb")
+        uv = mesh["TEXCOORD_0"].copy()
+        uv[:, 1] = 1.0 - uv[:, 1]      # glTF stores v from the top; the maps use OpenGL's
+        return cls(vertices=mesh["POSITION"], faces=mesh["indices"], uv=uv,
+                   tangents=mesh["TANGENT"], normals=mesh.get("NORMAL"),
+                   normal_map_path=folder / "maps" / "normal.exr",
+                   displacement_map_path=folder / "maps" / "displacement.exr")
+
+    def as_compare_lod(self) -> dict:
+        """The dict :func:`foldgen.render.compare.render_comparison` takes."""
+        return {"vertices": self.vertices, "faces": self.faces, "uv": self.uv,
+                "tangents": self.tangents, "normals": self.normals,
+                "normal_map_path": self.normal_map_path,
+                "displacement_map_path": self.displacement_map_path}
+
+
+OUTPUT_TYPES = {"solve": SolveOutput, "bake": BakeOutput}
+
+
+class Outputs:
+    """Upstream outputs of one variant, each loaded once from its stage folder: the same
+    ``load`` serves a stage that ran in this process and one re-used from the cache."""
+
+    def __init__(self, folders: dict[str, Path]):
+        self.folders = dict(folders)
+        self._loaded: dict[str, Any] = {}
+
+    def __getitem__(self, stage: str):
+        if stage not in self._loaded:
+            self._loaded[stage] = OUTPUT_TYPES[stage].load(self.folders[stage])
+        return self._loaded[stage]
