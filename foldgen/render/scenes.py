@@ -449,10 +449,12 @@ class LookdevScene:
 
 def _vector_variant():
     """A loadable vectorised variant for ray casting, or None."""
+    from foldgen.mitsuba.cast import VECTOR_PREFIXES
     from foldgen.mitsuba.variants import available_variants
+    from foldgen.settings.render import MITSUBA_VARIANTS
 
-    for name in ("cuda_ad_rgb", "llvm_ad_rgb"):
-        if name in available_variants():
+    for name in MITSUBA_VARIANTS:
+        if name.startswith(VECTOR_PREFIXES) and name in available_variants():
             try:
                 with variant_scope(name):
                     return name
