@@ -39,6 +39,10 @@ MAX_DEPTH = 32
 MAX_NAME_LENGTH = 100
 
 
+# Top-level keys that do not determine a variant's output (not in its id, not in any stage key).
+NOT_HASHED = ("variants", "name", "description", "limits")
+
+
 @dataclass(frozen=True)
 class Recipe:
     """A validated recipe.
@@ -365,9 +369,7 @@ def _identity_keys() -> tuple[str, ...]:
     # The keys a variant's id leaves out (name, description, ...): varying one of them would
     # give variants with one id, i.e. one job, one folder and one label for several sweep
     # points.
-    from foldgen.recipe.variants import _NOT_HASHED
-
-    return tuple(k for k in _NOT_HASHED if k != "variants")
+    return tuple(k for k in NOT_HASHED if k != "variants")
 
 
 def _is_identity_key(key: str) -> bool:

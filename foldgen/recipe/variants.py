@@ -16,12 +16,12 @@ from typing import Any
 
 from foldgen.recipe.errors import raise_problems
 from foldgen.recipe.keypaths import set_key, variant_axes
+from foldgen.recipe.load import NOT_HASHED as _NOT_HASHED
 from foldgen.recipe.load import Recipe, combinations, reload_with
 from foldgen.recipe.walk import parse_path
 
 ID_LENGTH = 10
 # Keys that do not change what a variant produces.
-_NOT_HASHED = ("variants", "name", "description", "limits")
 
 
 @dataclass(frozen=True)

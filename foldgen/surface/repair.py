@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from foldgen.errors import MeshError
-from foldgen.surface.checks import _corner_graph_components, _first, _plural, nonmanifold_vertices
+from foldgen.surface.manifold import _corner_graph_components, _first, _plural, nonmanifold_vertices
 from foldgen.surface.topology import mesh_edges
 
 __all__ = ["SPLIT_STEP", "NonmanifoldRepair", "repair_nonmanifold", "repair_surface_arrays"]
