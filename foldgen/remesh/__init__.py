@@ -1,7 +1,10 @@
-"""Adaptive remeshing during the fold solve (paper §4.2, §4.6): arrays in, arrays out.
+"""Adaptive remeshing (paper §4.2, §4.6): arrays in, arrays out.
 
-See docs/remesh.md for the state, the operations, the sizing field and how the solver calls
-:func:`remesh_pass` between relaxation rounds.
+The pipeline runs :func:`remesh_pass` once, before the solve
+(:func:`foldgen.pipeline.adapt.adapt_surface`), to refine the base surface where folds will
+form; nothing remeshes between solver stages. See docs/remesh.md for the state, the
+operations, the sizing field, strict mode and what remeshing during the
+solve would take.
 """
 from foldgen.remesh.invariants import assert_invariants, check_invariants
 from foldgen.remesh.ops import (collapse_edges, face_quality, flip_edges, split_edges)

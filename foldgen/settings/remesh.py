@@ -12,7 +12,8 @@ from foldgen.settings.types import number_at, problem
 class RemeshSettings(Table):
     """`[remesh]`: adaptive refinement while folds form."""
 
-    enabled: bool = Field(True, description="remesh between stages")
+    enabled: bool = Field(True, description="refine the base mesh once, before the solve, "
+                                             "where folds will form")
     edges_per_wavelength: int = Field(8, ge=2, description="target edges per fold wavelength")
     split_ratio: float = Field(1.5, gt=1, description="split edges longer than this × target "
                                "(above √2 so a checkerboard grid at the target keeps its "
