@@ -32,6 +32,7 @@ the floors.
 
     .venv/bin/python scripts/import_graph.py              # the tables and the findings
     .venv/bin/python scripts/import_graph.py --packages   # the package graph alone
+    .venv/bin/python scripts/import_graph.py --write-doc  # ... into docs/architecture.md
     .venv/bin/python scripts/import_graph.py --dot > graph.dot   # Graphviz, packages by floor
     .venv/bin/python scripts/import_graph.py --edges foldgen.io  # edges out of these modules
     .venv/bin/python scripts/import_graph.py --modules foldgen.remesh.geometry  # only these
@@ -40,6 +41,7 @@ from __future__ import annotations
 
 import argparse
 import ast
+import re
 import sys
 from collections import defaultdict
 from dataclasses import dataclass, field
@@ -98,7 +100,8 @@ class Edge:
 class Report:
     """What :func:`check` found; every list is sorted."""
 
-    modules: dict
+    modules: dict  # module name -> source file
+    trees: dict  # module name -> ast tree
     edges: list
     package_edges: dict = field(default_factory=dict)  # (pkg, pkg) -> [Edge]
     module_cycles: list = field(default_factory=list)  # [[module, ...]]
@@ -295,7 +298,7 @@ def check(root=ROOT, floors=FLOORS, exceptions=None):
     modules = module_files(root)
     trees = parse_modules(modules)
     edges = import_edges(modules, trees, root)
-    report = Report(modules=modules, edges=edges)
+    report = Report(modules=modules, trees=trees, edges=edges)
     pairs = {(e.importer, e.imported) for e in edges}
     report.module_cycles = [c for c in strongly_connected(modules, pairs) if len(c) > 1]
     report.module_cycles.sort()
@@ -343,6 +346,21 @@ def format_packages(report, floors=FLOORS):
     width = max((len(p) for p in order), default=0)
     return [f"[{floor_of(a, floors)}] {a:<{width}} -> {', '.join(by_importer[a])}"
             for a in order]
+
+
+DOC = ROOT / "docs" / "architecture.md"
+# The package graph in the doc: the first ```text block whose first line is a floor.
+DOC_BLOCK = re.compile(r"(```text\n)(\[\d\].*?)(```)", flags=re.S)
+
+
+def write_doc(report, path=DOC):
+    """Replace the package graph block of docs/architecture.md with the code's."""
+    text = path.read_text()
+    if not DOC_BLOCK.search(text):
+        raise SystemExit(f"{path}: no ```text block starting with '[<floor>]' to replace; "
+                         f"expected the package graph block")
+    block = "\n".join(format_packages(report)) + "\n"
+    path.write_text(DOC_BLOCK.sub(lambda m: m.group(1) + block + m.group(3), text, count=1))
 
 
 def format_report(report, floors=FLOORS, watch=None):
@@ -405,6 +423,8 @@ def main(argv=None):
                     help="write the package graph as Graphviz text (to FILE, '-' = stdout)")
     ap.add_argument("--packages", action="store_true",
                     help="print only the package graph (the block in docs/architecture.md)")
+    ap.add_argument("--write-doc", action="store_true",
+                    help="write the package graph into docs/architecture.md")
     ap.add_argument("--edges", nargs="*", metavar="PREFIX",
                     help="also print the edges out of modules starting with these prefixes")
     ap.add_argument("--modules", nargs="*", metavar="MODULE",
@@ -424,6 +444,8 @@ def main(argv=None):
             sys.stdout.write(text)
         else:
             Path(args.dot).write_text(text)
+    if args.write_doc:
+        write_doc(report)
     if args.packages:
         print("\n".join(format_packages(report)))
     elif args.dot != "-":

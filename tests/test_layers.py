@@ -90,23 +90,19 @@ def test_edges_from_source(tmp_path):
     assert [reason for _, reason in allowed.allowed] == ["test"]
 
 
-# Backticked names in docs/architecture.md that must exist: repository paths and modules.
+# Backticked names in docs/architecture.md that must exist: repository files and folders, and
+# the bare identifiers (`SolveInput`, `prepare_solve`, `BakeOutput.load`) a newcomer will grep
+# for. Dotted foldgen names are imported by tests/test_docs.py, for every doc.
 _TOP = ("foldgen/", "docs/", "tests/", "scripts/", "recipes/", "benchmarks/", "scenes/")
 _ROOT_FILES = ("Makefile", "README.md", "pyproject.toml")
 
 
 def _doc_names():
-    text = (ROOT / "docs" / "architecture.md").read_text()
-    names = set(re.findall(r"`([^`\s]+)`", text))
-    for block in re.findall(r"```(?:text)?\n(.*?)```", text, flags=re.S):
-        # The layout block lists `foldgen/` folders and files one per line, without backticks.
-        names.update(m for m in re.findall(r"^\s*(\S+)", block, flags=re.M) if m.endswith(
-            (".py", "/")) and not m.startswith(("-", "[", "(")))
-    return sorted(names)
+    text = re.sub(r"```.*?```", "", graph.DOC.read_text(), flags=re.S)  # code blocks aside
+    return sorted(set(re.findall(r"`([^`\s]+)`", text)))
 
 
-def _bound_names(path):
-    tree = ast.parse(path.read_text())
+def _bound_names(tree):
     out = set()
     for node in tree.body:
         if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
@@ -119,12 +115,12 @@ def _bound_names(path):
     return out
 
 
-def _definitions(modules):
+def _definitions(report):
     """Names defined at module level or in a class body anywhere in foldgen (and the checker),
     module names, and each class's members."""
     names, members = set(), {}
-    for path in list(modules.values()) + [SCRIPT]:
-        for node in ast.walk(ast.parse(path.read_text())):
+    for tree in list(report.trees.values()) + [ast.parse(SCRIPT.read_text())]:
+        for node, _ in graph._statements(tree.body):
             if isinstance(node, ast.ClassDef):
                 inner = set()
                 for item in node.body:
@@ -136,30 +132,22 @@ def _definitions(modules):
                         inner.update(t.id for t in item.targets if isinstance(t, ast.Name))
                 members.setdefault(node.name, set()).update(inner)
                 names.update(inner)
-        names |= _bound_names(path)
-    leaves = {m.rsplit(".", 1)[-1] for m in modules}  # `glb_read` in a list of io's modules
+        names |= _bound_names(tree)
+    leaves = {m.rsplit(".", 1)[-1] for m in report.modules}  # `glb_read` in a list of io's modules
     return names | set(members) | leaves, members
 
 
 _IDENTIFIER = re.compile(r"[A-Z]\w*[a-z]\w*|[A-Z][A-Z0-9_]+|[a-z]\w*_\w*")
 
 
-def _missing(name, modules, definitions):
+def _missing(name, definitions):
     """Why a backticked name does not exist, or None."""
     name = re.sub(r"\(\w*\)$", "", name.rstrip(".,;:"))
     if name.startswith(_TOP) or name in _ROOT_FILES:
         path = re.sub(r":\d+$", "", name.split("::")[0])
         return None if (ROOT / path).exists() else f"{name}: no such file or folder"
     if re.fullmatch(r"foldgen(\.\w+)+", name):
-        parts = name.split(".")
-        while ".".join(parts) not in modules:
-            parts.pop()
-        module, rest = ".".join(parts), name.split(".")[len(parts):]
-        if not rest:
-            return None
-        if len(rest) == 1 and rest[0] in _bound_names(modules[module]):
-            return None
-        return f"{name}: {module} has no {'.'.join(rest)}"
+        return None  # tests/test_docs.py imports these, in every doc
     names, members = definitions
     if re.fullmatch(r"[A-Z]\w*\.\w+", name):
         cls, member = name.split(".")
@@ -170,22 +158,20 @@ def _missing(name, modules, definitions):
 
 
 def test_architecture_doc_shows_the_package_graph(report):
-    text = (ROOT / "docs" / "architecture.md").read_text()
-    shown = re.search(r"```text\n(\[\d\].*?)```", text, flags=re.S).group(1)
+    shown = graph.DOC_BLOCK.search(graph.DOC.read_text()).group(2)
 
     # Arrows and floors must be the code's; the counts of module edges behind them may drift.
     def arrows(lines):
         return [re.sub(r" \(\d+\)", "", " ".join(line.split())) for line in lines if line]
 
     assert arrows(shown.splitlines()) == arrows(graph.format_packages(report)), (
-        "the package graph in docs/architecture.md is not the code's: paste the output of "
-        "`.venv/bin/python scripts/import_graph.py --packages` into it")
+        "the package graph in docs/architecture.md is not the code's: "
+        "`.venv/bin/python scripts/import_graph.py --write-doc` rewrites it")
 
 
-def test_architecture_doc_names_exist():
-    modules = graph.module_files(ROOT)
-    definitions = _definitions(modules)
+def test_architecture_doc_names_exist(report):
+    definitions = _definitions(report)
     names = _doc_names()
     assert any(n.startswith("foldgen/") for n in names)
-    problems = [p for p in (_missing(n, modules, definitions) for n in names) if p]
+    problems = [p for p in (_missing(n, definitions) for n in names) if p]
     assert not problems, "docs/architecture.md names what does not exist:\n" + "\n".join(problems)
