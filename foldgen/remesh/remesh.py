@@ -10,11 +10,12 @@ rest length and the current 3D length, so the mesh is fine enough in both.
 """
 from __future__ import annotations
 
+import os
 import time
 
 import numpy as np
 
-from foldgen.errors import MeshError
+from foldgen.errors import FoldgenError, MeshError
 from foldgen.remesh import geometry
 from foldgen.remesh.invariants import assert_invariants
 from foldgen.remesh.ops import (face_quality, flip_edges, split_edges, vertex_normals_of,
@@ -26,6 +27,26 @@ from foldgen.remesh.state import RemeshState
 _SIZE, _GROWTH = "__remesh_size", "__remesh_growth"
 # Longest-edge propagation steps per split round.
 LEPP_STEPS = 8
+# Strict mode for every pass of a process (tests/conftest.py sets it for the test suite).
+STRICT_ENV = "FOLDGEN_STRICT"
+_ENV_TRUE, _ENV_FALSE = ("1", "true", "yes", "on"), ("", "0", "false", "no", "off")
+
+
+def strict_from_env() -> bool:
+    """Whether ``FOLDGEN_STRICT`` turns strict mode on for every :func:`remesh_pass`.
+
+    Read here only. ``1``/``true``/``yes``/``on`` (any case): on; unset, empty,
+    ``0``/``false``/``no``/``off``: the caller's ``strict`` and ``params.strict`` decide.
+    """
+    raw = os.environ.get(STRICT_ENV, "")
+    value = raw.strip().lower()
+    if value in _ENV_TRUE:
+        return True
+    if value in _ENV_FALSE:
+        return False
+    raise FoldgenError(f"environment variable {STRICT_ENV}={raw!r} is not a switch; expected "
+                       f"one of {', '.join(_ENV_TRUE)} (on) or {', '.join(_ENV_FALSE[1:])} "
+                       f"or unset (off)")
 
 
 def edge_measure(state):
@@ -125,7 +146,8 @@ def remesh_pass(state, sizing, params=None, *, strict=None, vertex_growth=None):
     params : RemeshParams, optional
     strict : bool, optional
         Check the invariants (foldgen.remesh.invariants) after every batched operation;
-        default ``params.strict``.
+        default ``params.strict``. ``FOLDGEN_STRICT=1`` in the environment turns it on
+        whatever this says (:func:`strict_from_env`).
     vertex_growth : (n,) float, optional
         Growth factor per vertex: edges along which ln(growth) changes by more than
         ``params.growth_step`` are split, and collapses are held back where it changes.
@@ -141,7 +163,7 @@ def remesh_pass(state, sizing, params=None, *, strict=None, vertex_growth=None):
     """
     t0 = time.perf_counter()
     p = params if params is not None else RemeshParams()
-    strict = p.strict if strict is None else bool(strict)
+    strict = (p.strict if strict is None else bool(strict)) or strict_from_env()
     n = state.n_vertices
     size = np.asarray(sizing, np.float64)
     if size.shape != (n,) or not (np.isfinite(size).all() and (size > 0).all()):
