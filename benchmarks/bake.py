@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -17,7 +18,10 @@ from pathlib import Path
 import foldgen  # noqa: F401  (sets up drjit's libLLVM)
 from foldgen.bake import bake
 from foldgen.bake.fidelity import displacement_fidelity, normal_fidelity
-from foldgen.bake.synthetic import folded_sheet
+
+# The synthetic surfaces are test data (tests/helpers/), importable from the repository root.
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from tests.helpers.synthetic import folded_sheet  # noqa: E402
 
 PARTS = ("scene", "simplify", "unwrap", "tangents", "rasterise", "distance", "cast", "encode", "pad", "write")
 

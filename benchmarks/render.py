@@ -26,10 +26,13 @@ from pathlib import Path
 import numpy as np
 
 import foldgen  # noqa: F401  (LLVM set-up before drjit)
-from foldgen.bake.synthetic import folded_torus
 from foldgen.errors import RenderError
 from foldgen.render.turntable import render_turntable
 from foldgen.render.variants import DEFAULT_PREFERENCES, available_variants, use_variant
+
+# The synthetic surfaces are test data (tests/helpers/), importable from the repository root.
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from tests.helpers.synthetic import folded_torus  # noqa: E402
 
 
 def asset(faces):

@@ -20,7 +20,7 @@ from foldgen.bake.bake import agree_with_winding, winding_disagreements
 from foldgen.bake.exr import encode_png, read_exr
 from foldgen.bake.export import from_y_up, to_y_up, write_mtl, write_obj
 from foldgen.bake.fidelity import displacement_fidelity, read_glb
-from foldgen.bake.synthetic import folded_sheet
+from tests.helpers.synthetic import folded_sheet
 from foldgen.errors import RecipeError
 from foldgen.surface.topology import vertex_normals
 

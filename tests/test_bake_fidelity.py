@@ -10,7 +10,7 @@ import pytest
 import foldgen  # noqa: F401
 from foldgen.bake import bake
 from foldgen.bake.fidelity import displacement_fidelity, normal_fidelity
-from foldgen.bake.synthetic import folded_sheet, folded_torus
+from tests.helpers.synthetic import folded_sheet, folded_torus
 
 
 @pytest.fixture(scope="module")

@@ -10,7 +10,7 @@ from foldgen.bake.export import write_glb, write_obj, write_ply
 from foldgen.bake.fidelity import read_glb
 from foldgen.bake.lod import _closest_on_segments, boundary_corners, simplify
 from foldgen.bake.raster import dilate, rasterise
-from foldgen.bake.synthetic import folded_sheet
+from tests.helpers.synthetic import folded_sheet
 from foldgen.bake.tangents import decode_normals, encode_in_frames, pixel_frames, vertex_tangents
 from foldgen.bake.uv import split_corner_uv, unwrap
 from foldgen.errors import MeshError, RecipeError

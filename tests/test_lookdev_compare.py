@@ -1,4 +1,4 @@
-"""Comparison sheet and the normal map's effect, on the hand-made LOD of test_lookdev_normalmap."""
+"""Comparison sheet and the normal map's effect, on the hand-made LOD of tests/helpers/lod_sheet.py."""
 from __future__ import annotations
 
 import numpy as np
@@ -11,7 +11,7 @@ from foldgen.render.compare import (barycentric_grid, displaced_lod, image_diffe
 from foldgen.render.mesh import to_mitsuba_mesh
 from foldgen.render.normalmap import mikk_to_mitsuba
 from foldgen.render.scenes import normal_map_texture
-from test_lookdev_normalmap import folded_highres, height, synthetic_lod
+from tests.helpers.lod_sheet import folded_highres, height, synthetic_lod, uv_to_xy as _uv_to_xy
 
 
 def _direct_top_view(mesh, direction):
@@ -107,8 +107,6 @@ def test_displaced_lod_moves_vertices_by_the_map_and_welds_seams():
     assert len(np.unique(np.round(v, 9), axis=0)) == len(v)
     assert len(v) == (4 * 3 + 1) ** 2
     # The analytic height, read back through the chart UVs.
-    from test_lookdev_normalmap import _uv_to_xy
-
     def disp(uv):
         mirrored = uv[:, 0] > 0.5
         x, y = _uv_to_xy(uv, mirrored)

@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from foldgen.bake.synthetic import folded_torus
+from tests.helpers.synthetic import folded_torus
 from foldgen.errors import RenderError
 from foldgen.render.scenes import (MATERIALS, SCENES, Asset, LookdevScene, resolve_scene,
                                    scenes_dir, template_defaults)

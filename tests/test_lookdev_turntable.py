@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from foldgen.bake.synthetic import _grid_faces, folded_torus
+from tests.helpers.synthetic import folded_torus, grid_faces as _grid_faces
 from foldgen.render.scenes import Asset, LookdevScene
 from foldgen.render.turntable import orbit_azimuths, render_turntable, rotate_z
 

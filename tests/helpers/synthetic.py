@@ -1,14 +1,15 @@
-"""Synthetic folded surfaces for the bake's tests and benchmark (no solver needed).
+"""Synthetic folded surfaces for the bake's and the look-dev tests and benchmarks (no solver).
 
 Both have analytic folds of a given wavelength and amplitude, so the bake can be checked before
-(and independently of) the solver's output.
+(and independently of) the solver's output. Test data, not part of foldgen: benchmarks/bake.py
+and benchmarks/render.py import it from here too (moved from foldgen/bake/synthetic.py, #14).
 """
 from __future__ import annotations
 
 import numpy as np
 
 
-def _grid_faces(rows, cols, wrap_cols=False, wrap_rows=False):
+def grid_faces(rows, cols, wrap_cols=False, wrap_rows=False):
     """Two triangles per cell of a rows x cols vertex grid (counter-clockwise seen from +z)."""
     r = np.arange(rows if wrap_rows else rows - 1)
     c = np.arange(cols if wrap_cols else cols - 1)
@@ -39,7 +40,7 @@ def folded_sheet(n=160, size=1.0, wavelength=0.05, amplitude=0.01):
     base = np.stack([x.ravel(), y.ravel(), np.zeros(n * n)], 1)
     folded = base.copy()
     folded[:, 2] = z.ravel()
-    faces = _grid_faces(n, n)
+    faces = grid_faces(n, n)
     uv = base[:, :2] / size + 0.5
     return folded, base, faces, uv[faces]
 
@@ -60,4 +61,4 @@ def folded_torus(n_major=400, n_minor=64, major_radius=0.5, minor_radius=0.15, w
     ring = major_radius + r * np.cos(P)
     v = np.stack([ring * np.cos(T), ring * np.sin(T), r * np.sin(P)], -1).reshape(-1, 3)
     # Reversed so that normals point out of the tube.
-    return v, np.ascontiguousarray(_grid_faces(n_major, n_minor, wrap_cols=True, wrap_rows=True)[:, ::-1])
+    return v, np.ascontiguousarray(grid_faces(n_major, n_minor, wrap_cols=True, wrap_rows=True)[:, ::-1])
