@@ -37,10 +37,11 @@ OLD_HOMES = {
         "closest": ("project_onto_base",)},
 }
 
-# What a module of foldgen/analysis may import from foldgen (fidelity decodes the bake's maps
-# with the bake's own ray caster and tangent frames; nothing else reaches a stage package).
+# What a module of foldgen/analysis may import from foldgen (fidelity casts rays with Mitsuba
+# and decodes the bake's maps in the bake's own tangent frames; nothing else reaches a stage
+# package).
 ALLOWED = ("foldgen.analysis", "foldgen.surface", "foldgen.errors")
-ALLOWED_EXTRA = {"fidelity.py": ("foldgen.bake.cast", "foldgen.bake.tangents",
+ALLOWED_EXTRA = {"fidelity.py": ("foldgen.mitsuba", "foldgen.bake.tangents",
                                  "foldgen.io.glb_read", "foldgen.textures")}
 
 
@@ -105,8 +106,9 @@ def test_analysis_imports_only_downward(path):
             f"{path.name} imports {module}")
 
 
-def test_glb_reader_imports_no_foldgen_module():
-    assert list(_foldgen_imports(ROOT / "foldgen" / "io" / "glb_read.py")) == []
+def test_glb_reader_imports_only_file_format_modules():
+    for module in _foldgen_imports(ROOT / "foldgen" / "io" / "glb_read.py"):
+        assert module.startswith("foldgen.io."), module
 
 
 def _packages_loaded_by(statement):

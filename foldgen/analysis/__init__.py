@@ -17,14 +17,14 @@ Modules, in the order a measure is built:
 - :mod:`~foldgen.analysis.variant`: what a variant's manifest reports (:func:`measure_material`,
   :func:`measure_world`, ...), called by the pipeline's solve stage;
 - :mod:`~foldgen.analysis.fidelity`: how well a bake's LOD and maps reproduce the high-res
-  surface. Not imported here: it casts rays with Mitsuba (``foldgen.bake.cast``); import it as
-  ``foldgen.analysis.fidelity``.
+  surface. Not imported here: it casts rays with Mitsuba (``foldgen.mitsuba.cast``); import it
+  as ``foldgen.analysis.fidelity``.
 
 Imports go one way: this package reads ``foldgen.surface`` and ``foldgen.errors`` (and, in
-``fidelity`` only, the bake's ray caster and tangent frames); no stage package imports it back
-except to measure. The old module names (``foldgen.metrics``, ``foldgen.analysis_world``,
-``foldgen.analysis_coherence``, ``foldgen._heightfield``, ``foldgen._intersect``,
-``foldgen.bake.fidelity``) re-export these.
+``fidelity`` only, the Mitsuba ray caster, the GLB reader, texture sampling and the bake's
+tangent frames); the pipeline imports it to measure, never the other way round. The old
+module names (``foldgen.metrics``, ``foldgen.analysis_world``, ``foldgen.analysis_coherence``,
+``foldgen._heightfield``, ``foldgen._intersect``, ``foldgen.bake.fidelity``) re-export these.
 
 The names below are loaded on first use (``foldgen.analysis.fold_metrics`` imports only what it
 needs), so importing the package, or one module of it, stays as light as that module.

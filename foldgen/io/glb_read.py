@@ -1,7 +1,7 @@
 """Reading back the binary glTF (GLB) files the bake writes: one mesh primitive and its normal map.
 
-The writer is the bake's (``foldgen.bake.export``): glTF is +Y up, foldgen is +Z up, and
-:func:`read_glb` turns the arrays back unless asked not to.
+The writer is :mod:`foldgen.io.gltf`: glTF is +Y up, foldgen is +Z up (:mod:`foldgen.io.axes`),
+and :func:`read_glb` turns the arrays back unless asked not to.
 """
 from __future__ import annotations
 
@@ -11,20 +11,9 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["read_glb", "from_y_up"]
+from foldgen.io.axes import from_y_up
 
-
-def from_y_up(a):
-    """glTF's +Y-up (x, y, z) back to foldgen's +Z-up frame, (x, -z, y); on (..., 3) and (..., 4).
-
-    The inverse of the writer's ``to_y_up`` (``foldgen.bake.export``, which has the same
-    function under the same name).
-    """
-    a = np.asarray(a, dtype=np.float64)
-    out = a.copy()
-    out[..., 1] = -a[..., 2]
-    out[..., 2] = a[..., 1]
-    return out
+__all__ = ["read_glb"]
 
 
 def read_glb(path, *, z_up=True):
