@@ -70,7 +70,8 @@ def test_minimise_respects_the_step_cap():
 def _small_stage(settle_bending=True, proximal=0.0):
     """A compressed, slightly folded 15×15 sheet pinned left/right, one stage, its energy."""
     from foldgen.solver.energy import StageEnergy
-    from foldgen.solver.solve import Solver, SolverParams, _StageProblem
+    from foldgen.solver.problem import StageProblem, stage_force_model
+    from foldgen.solver.solve import Solver, SolverParams
     from foldgen.solver.constraints import Constraints, ConstraintSpec
     from foldgen.surface.primitives import make_primitive
     from foldgen.surface.topology import mesh_edges
@@ -87,7 +88,8 @@ def _small_stage(settle_bending=True, proximal=0.0):
                     vertex_wavelength=0.1, vertex_regularity=0.1, vertex_side=0.0,
                     params=SolverParams(self_contact=False), constraints=cons, seed=3)
     level = solver.levels[-1]
-    problem = _StageProblem(level, solver._model(level, level.rest))
+    problem = StageProblem(level, stage_force_model(solver.params, level, level.rest,
+                                                    solver.loads))
     rng = np.random.default_rng(1)
     x = v + 0.004 * rng.standard_normal(v.shape) * (~pins)[:, None]
     x[:, 2] += 0.01 * np.sin(2 * np.pi * v[:, 0] / 0.1) * (~pins)

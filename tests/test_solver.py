@@ -184,11 +184,11 @@ def test_filter_wavelength_of_a_coarse_level_matches_the_fine_pass_band():
 def test_multilevel_solve_starts_the_fine_mesh_from_the_coarse_equilibrium(monkeypatch):
     import importlib
 
-    solve_module = importlib.import_module("foldgen.solver.solve")
+    level_module = importlib.import_module("foldgen.solver.level")
 
     v, f, rest, d, cons, pins = _small_tarp()
     single = _solve(v, f, rest, d, cons, seed=3, multilevel=0)
-    monkeypatch.setattr(solve_module, "MIN_COARSE_VERTICES", 100)
+    monkeypatch.setattr(level_module, "MIN_COARSE_VERTICES", 100)
     solver = Solver(v, f, rest, vertex_direction=d, vertex_wavelength=0.1,
                     vertex_regularity=0.1, vertex_side=0.0, constraints=cons, seed=3)
     coarse, fine = solver.levels

@@ -39,7 +39,7 @@ class StageEnergy:
 
     Parameters
     ----------
-    problem : solve._StageProblem
+    problem : problem.StageProblem
         The stage (model, level, constraints, colliders, contact layers, settle bending).
     lagged : bool
         Whether the stage has a non-conservative part to freeze (fold phase, settle rounds).
@@ -51,7 +51,7 @@ class StageEnergy:
     def __init__(self, problem, x, *, lagged, proximal):
         self.problem = problem
         self.model = problem.model
-        self.level = problem.solver
+        self.level = problem.level
         self.lagged = bool(lagged)
         self.fixed = ~problem.free
         self.force_scale = problem.force_scale

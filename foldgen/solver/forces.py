@@ -2,16 +2,21 @@
 
 Per vertex i, with current vertex area A_i, unit normal N_i, rest area A0_i and ν_i = λ_i/2π:
 
-    F_i = P_i(F_membrane)                                   tangent projection (paper §4.3)
+    F_i = F_membrane,i                                      −∂W/∂x_i, unprojected (below)
         + A_i [ −c_κ k_κ μ (κ_i − κ0_i − κ*_i)                curvature restoring (4.4)
                 + (k_p S(κ*_i) + k_pi,i) (μ/ν_i) C_a,i ] N_i   fold pressure (4.5, 4.6)
         + ρ A0_i g + A_i q                                   gravity, load per unit area
 
+Departure from §4.3: the paper projects the membrane force into the tangent plane,
+P_i(F_membrane); here it is the full −∂W/∂x unless ``ForceModel(tangent_projection=True)``
+asks for the paper's form. Measured on the 6.5k-vertex tarp, the projected model never
+settled (docs/solver.md, "Departures from the paper", 2).
+
 Departure from (4.4): the curvature force restores only the part of κ − κ0 that the fold
 filter rejects (κ* is the band-passed κ − κ0). With the paper's full κ − κ0 the same force
 has to be weak, or the folds keep a compression C_a ≈ (k_κ/k_p) ν κ and miss their area;
-weak, it leaves mesh-scale normal modes with no restoring force at all (the membrane force is
-tangent-projected), and the early pressure, at C_a ≈ 1/3, crumples the sheet. Restoring the
+weak, it leaves mesh-scale normal modes nearly free, and the early pressure, at C_a ≈ 1/3,
+crumples the sheet (docs/solver.md, "Departures from the paper", 1). Restoring the
 rejected part can be stiff — it smooths everything but the fold band — and lets the pressure
 take up all the slack: at equilibrium C_a → 0 and the fold shape is band-limited at λ.
 

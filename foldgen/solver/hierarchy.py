@@ -18,11 +18,13 @@ solve removes in few iterations.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numba import njit
 
+from foldgen.solver.constraints import Constraints
+from foldgen.solver.rest import vertex_adjacency
 from foldgen.surface.topology import mesh_edges, vertex_normals
 
 # A fine vertex is the midpoint of two neighbours a, b when it lies within this fraction of
@@ -54,16 +56,16 @@ class Coarsening:
     edge_midpoint: np.ndarray
     edge_halves: np.ndarray
 
-    def restrict(self, values):
+    def restrict(self, values: np.ndarray) -> np.ndarray:
         """Per-vertex values (n, ...) of the fine mesh at the coarse vertices (n_c, ...)."""
         return np.asarray(values)[self.coarse_vertex]
 
-    def restrict_length(self, fine_edge_length):
+    def restrict_length(self, fine_edge_length: np.ndarray) -> np.ndarray:
         """Coarse edge lengths (E_c,): the sum of the two fine halves."""
         fine_edge_length = np.asarray(fine_edge_length, dtype=np.float64)
         return fine_edge_length[self.edge_halves[:, 0]] + fine_edge_length[self.edge_halves[:, 1]]
 
-    def prolong(self, coarse_values, n_fine):
+    def prolong(self, coarse_values: np.ndarray, n_fine: int) -> np.ndarray:
         """Fine per-vertex values (n_fine, ...): coarse vertices copied, midpoints averaged."""
         coarse_values = np.asarray(coarse_values, dtype=np.float64)
         out = np.empty((n_fine,) + coarse_values.shape[1:])
@@ -137,7 +139,7 @@ def _colour(n, indptr, indices, pair_ptr, pairs, seed, parity):
     return True
 
 
-def unsubdivide(faces, n_vertices, vertices):
+def unsubdivide(faces: np.ndarray, n_vertices: int, vertices: np.ndarray) -> Coarsening | None:
     """The coarse level of a subdivided mesh (module docstring), or None.
 
     Parameters
@@ -151,8 +153,6 @@ def unsubdivide(faces, n_vertices, vertices):
     -------
     Coarsening or None
     """
-    from foldgen.solver.rest import vertex_adjacency
-
     faces = np.asarray(faces, dtype=np.int64)
     x = np.ascontiguousarray(vertices, dtype=np.float64)
     m = len(faces)
@@ -256,13 +256,28 @@ class _RestrictedConstraints:
             self.coarsening.coarse_vertex]
 
 
-def coarse_constraints(constraints, coarsening, n_fine, coarse_vertices, coarse_faces):
+def coarse_constraints(constraints, coarsening: Coarsening, n_fine: int,
+                       coarse_vertices: np.ndarray, coarse_faces: np.ndarray):
+    """The constraints of a fine mesh on its coarse level.
+
+    Parameters
+    ----------
+    constraints : Constraints, or object with ``project_velocity``, ``apply``, ``fixed_mask``
+        Of the fine mesh; None for none.
+    coarsening : Coarsening
+    n_fine : int
+    coarse_vertices : (n_c,3) float64
+    coarse_faces : (m_c,3) int32
+
+    Returns
+    -------
+    Constraints, _RestrictedConstraints or None
+        A :class:`Constraints` is rebuilt on the coarse mesh from its specs, their vertex
+        masks restricted to the coarse vertices; any other object is applied through
+        prolongation (:class:`_RestrictedConstraints`).
+    """
     if constraints is None:
         return None
-    from dataclasses import replace
-
-    from foldgen.solver.constraints import Constraints
-
     if type(constraints) is Constraints:
         cv = coarsening.coarse_vertex
         specs = [replace(s, vertex_mask=np.asarray(s.vertex_mask, bool)[cv])
@@ -271,7 +286,8 @@ def coarse_constraints(constraints, coarsening, n_fine, coarse_vertices, coarse_
     return _RestrictedConstraints(constraints, coarsening, n_fine)
 
 
-def filter_wavelength(wavelength, h_fine, h_coarse):
+def filter_wavelength(wavelength: np.ndarray | float, h_fine: float,
+                      h_coarse: float) -> np.ndarray:
     """λ for the fold filter of a coarse level, so that its pass band falls where the fine
     level's does. The discrete Laplacian of spacing h sees a wave of wavenumber k as
     (2/h)·sin(kh/2): the fine filter passes k_f with sin(k_f h_f/2) = h_f/2ν; the coarse one

@@ -188,7 +188,7 @@ def relax_stage(problem, x, *, method, lagged, proximal, stall_window=None, **kw
         out = relax(problem, x, method=method, stall_window=stall_window, **kw)
         out.method = method
         return out
-    level = problem.solver
+    level = problem.level
     kw.pop("filter_every", None)
     # The FIRE step limiter of after_step measures from the last force evaluation, which
     # minimise does not make: its own step cap (below) does that job.

@@ -79,7 +79,7 @@ class StallTracker:
 
 
 class RelaxProblem:
-    """What the equilibrium search needs from a stage (built by solve.Solver).
+    """What the equilibrium search needs from a stage (problem.StageProblem).
 
     Subclasses or instances provide ``force(x, refresh) -> (n,3)`` (constraint-projected total
     force; ``refresh`` asks for a fresh fold filter), ``after_step(x, v) -> x`` (colliders,
@@ -101,7 +101,7 @@ def relax(problem, x0, *, tolerance, max_iterations, allow_unconverged=False, me
     ``stall_window``: stop early (not converged, ``stalled`` set) when the residual has not
     fallen below STALL_FACTOR × its best value for that many iterations — the fold pressure
     has no equilibrium where a compressed strip cannot fold, and the settle phase takes over
-    (solve.py). A stalled relaxation hands over the state of its lowest residual, not its last
+    (schedule.py). A stalled relaxation hands over the state of its lowest residual, not its last
     one (``best_iteration``): after a stall the search wanders without an equilibrium and its
     last state is an arbitrary moment of that wander (reduced scrunchie, stage 3: 1.27 handed
     over where 0.016 had been reached; docs/solver.md "Convergence robustness"). A search

@@ -1,0 +1,203 @@
+"""One stage on one level as the equilibrium search sees it (relax.RelaxProblem).
+
+:class:`StageProblem` joins a stage's force model to its level: the total force (model,
+settle bending, foundation, contact layers, the collider reaction, the constraints), the
+per-vertex masses that precondition FIRE, and what happens after each step (step cap,
+colliders, constraints). relax.py (FIRE) and lbfgs.py / energy.py (L-BFGS) drive it; the
+schedule (schedule.py) builds one per stage. See docs/solver.md, "Equilibrium".
+"""
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from foldgen.solver.forces import ForceModel, Loads
+from foldgen.solver.level import Level
+from foldgen.solver.rest import RestModel
+from foldgen.solver.settle import SettleBending
+
+
+def stage_force_model(params: Any, level: Level, rest: RestModel, loads: Loads) -> ForceModel:
+    """The force model of one stage.
+
+    Parameters
+    ----------
+    params : SolverParams
+    level : Level
+        Gives the per-vertex wavelength (n,) and side bias (n,).
+    rest : RestModel
+        The level's rest model at this stage's rest lengths.
+    loads : Loads
+
+    Returns
+    -------
+    ForceModel
+    """
+    p = params
+    return ForceModel(rest, stretch_stiffness=p.stretch_stiffness,
+                      incompressibility=p.incompressibility,
+                      curvature_stiffness=p.curvature_stiffness, pressure=p.pressure,
+                      vertex_wavelength=level.wavelength, vertex_bias=level.bias,
+                      loads=loads, backend=p.backend)
+
+
+def rest_inverse_mass(model: ForceModel) -> np.ndarray:
+    """1 / diagonal stiffness at rest, per vertex (n,): (λ + 2μ + c_κ/2) Σ a0 |∇φ_i|².
+
+    Σ a0 |∇φ_i|² is the diagonal of the cotangent Laplacian, so the last term is the normal
+    stiffness of the curvature force; both bound the stable step (design.md trap 2).
+    """
+    rest = model.rest
+    g2 = np.einsum("mja,mja->mj", rest.tri_shape_gradient, rest.tri_shape_gradient)
+    w = (model.lam + 2 * model.mu + 0.5 * model.curv_coef) * rest.tri_rest_area[:, None] * g2
+    n = len(rest.base_vertices)
+    diag = np.zeros(n)
+    for k in range(3):
+        diag += np.bincount(rest.faces[:, k], weights=w[:, k], minlength=n)
+    return 1.0 / np.maximum(diag, 1e-300)
+
+
+class StageProblem:
+    """The relax.RelaxProblem of one stage on one level.
+
+    Parameters
+    ----------
+    level : Level
+        The mesh and what acts on it; its ``kstar`` and ``filter_seconds`` are updated.
+    model : ForceModel
+        The stage's forces (stage_force_model).
+
+    Attributes
+    ----------
+    inv_mass : (n,) float64
+        FIRE's per-vertex inverse masses, updated at each filter refresh.
+    force_scale : float
+        μ h̄, the unit of the residual (relax.py).
+    drive : (n,) float64 or None
+        Fold drive S(κ*) of the last refresh; None asks for a recomputation.
+    contact : ((k,) int, (k,3) float64) or None
+        Vertices held by a collider and their contact normals.
+    bending : SettleBending or None
+        The settle phase's bending (settle.py), None in the fold phase.
+    """
+
+    def __init__(self, level: Level, model: ForceModel):
+        self.level = level
+        self.model = model
+        self.free = level.free
+        self.inv_mass = rest_inverse_mass(model)
+        self._membrane_diag = 1.0 / self.inv_mass
+        self.force_scale = model.mu * model.rest.mean_rest_edge_length
+        self._out = np.empty((len(self.free), 3))
+        self.drive: np.ndarray | None = None
+        self.contact: tuple[np.ndarray, np.ndarray] | None = None
+        self.bending: SettleBending | None = None
+        # positions of the last force evaluation (step limit)
+        self._x_prev: np.ndarray | None = None
+
+    def make_bending(self, x: np.ndarray, geom: Any, beta: float) -> SettleBending:
+        """The settle bending frozen at ``x`` (n,3) and its geometry, k_b = β μ ν²."""
+        m = self.model
+        return SettleBending(x, m.rest.faces, geom.area, geom.normal,
+                             m.rest.vertex_kappa0 + self.level.kstar,
+                             beta * m.mu * m.vertex_nu ** 2)
+
+    def force(self, x: np.ndarray, refresh: bool) -> np.ndarray:
+        """Total force (n,3) at ``x`` (n,3), projected by the constraints and with the push
+        into held collider contacts removed; ``refresh`` recomputes the fold filter."""
+        s = self.level
+        self._x_prev = x.copy()
+        geom = self.model.geometry(x)
+        if refresh or s.kstar is None:
+            t = time.perf_counter()
+            s.kstar = s.filter.apply(geom.kappa - self.model.rest.vertex_kappa0)
+            self.drive = self.model.fold_drive(s.kstar, geom.compression)
+            s.filter_seconds += time.perf_counter() - t
+            self._update_mass(geom)
+        if self.drive is None:
+            self.drive = self.model.fold_drive(s.kstar, geom.compression)
+        f = self.model.total(geom, s.kstar, self.drive, out=self._out)
+        if self.bending is not None:
+            f += self.bending.force(x)
+        if s.foundation is not None:
+            f += s.foundation.force(x)
+        rebuilt = False
+        for layer in (s.self_contact, s.cushion):
+            if layer is not None:
+                layer.force(x, out=f)
+                rebuilt |= layer.rebuilt
+                layer.rebuilt = False
+        if rebuilt and geom.weight_sum is not None:
+            # New contacts stiffen their vertices now, not at the next filter refresh.
+            self._update_mass(geom)
+        if self.contact is not None:
+            # The collider's reaction balances the push into it: that part is not a residual.
+            idx, normal = self.contact
+            fn = np.einsum("nc,nc->n", f[idx], normal)
+            f[idx] -= np.minimum(fn, 0.0)[:, None] * normal
+        if s.constraints is not None:
+            f = s.constraints.project_velocity(f)
+        return f
+
+    def _update_mass(self, geom):
+        """Per-vertex masses from the current state (paper §4.6: per-vertex rates): distorted
+        triangles stiffen the curvature force (larger cotangents) and stretched ones the
+        membrane; with rest masses only, fold defects crumpled locally (design.md trap 2)."""
+        if geom.weight_sum is None:
+            return
+        s = self.level
+        stretch = np.maximum(1.0, 1.5 * (1.0 - geom.compression) - 0.5)
+        diag = self._membrane_diag * stretch + 0.5 * self.model.curv_coef * geom.weight_sum
+        if self.bending is not None:
+            diag += self.bending.diag
+        if s.foundation is not None:
+            diag += s.foundation.diag
+        for layer in (s.self_contact, s.cushion):
+            if layer is not None:
+                diag += layer.diag
+        np.divide(1.0, np.maximum(diag, self._membrane_diag), out=self.inv_mass)
+
+    def after_step(self, x: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Positions (n,3) after the step cap, the colliders and the constraints; edits the
+        velocities ``v`` (n,3) in place to match (friction, stopped inward motion)."""
+        s = self.level
+        if self._x_prev is not None:
+            # No vertex moves more than half its mean edge length in one step, nor (with
+            # self-contact) half its contact thickness, so it cannot tunnel through the layer.
+            # The first cap is a trust region: FIRE's velocity mixing is global, and on a
+            # remeshed Suzanne one vertex whose triangles were 50× smaller than the mean gained
+            # 20 edge lengths in three steps and the solve diverged (residual 7e5, stage 1).
+            d = x - self._x_prev
+            step = np.sqrt(np.einsum("nc,nc->n", d, d))
+            cap = s.step_cap
+            over = step > cap
+            if over.any():
+                shrink = cap[over] / step[over]
+                x[over] = self._x_prev[over] + d[over] * shrink[:, None]
+                v[over] *= shrink[:, None]
+        if s.colliders is not None:
+            x, contact, normal = s.colliders.resolve(x)
+            contact = np.array(contact, dtype=bool)
+            normal = np.array(normal, dtype=np.float64)
+            if self.contact is not None:
+                # A vertex resting exactly at the margin is not "inside" any more, but it is
+                # still held: keep it in contact until it moves away, or its inward force
+                # counts as a residual and it chatters between in and out.
+                idx, n_old = self.contact
+                held = (np.einsum("nc,nc->n", v[idx], n_old) <= 0.0) & ~contact[idx]
+                contact[idx[held]] = True
+                normal[idx[held]] = n_old[held]
+            idx = np.flatnonzero(contact)
+            self.contact = (idx, normal[idx]) if len(idx) else None
+            if len(idx):
+                if hasattr(s.colliders, "apply_friction"):
+                    v[:] = s.colliders.apply_friction(v, contact, normal)
+                else:   # any object with resolve(): stop the inward motion only
+                    vn = np.einsum("nc,nc->n", v[idx], normal[idx])
+                    v[idx] -= np.minimum(vn, 0.0)[:, None] * normal[idx]
+        if s.constraints is not None:
+            x = s.constraints.apply(x)
+            v[:] = s.constraints.project_velocity(v)
+        return np.ascontiguousarray(x, dtype=np.float64)

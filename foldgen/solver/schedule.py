@@ -1,0 +1,208 @@
+"""The order of a solve's relaxations: stages, the settle phase, coarse-to-fine levels.
+
+Per level, coarsest first: the coarsest level solves every stage from the base surface; each
+finer one starts from the coarser equilibrium, subdivided, and solves the last stage only.
+Per stage: rest lengths ×ratio → force model → relaxation (fold phase) → plasticity. After the
+last stage on the fine level, the settle phase anneals the fold pressure to zero and relaxes
+the conservative forces alone. See docs/solver.md ("Coarse-to-fine", departure 5, "Staging").
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from foldgen.solver.forces import Loads
+from foldgen.solver.lbfgs import relax_stage
+from foldgen.solver.level import Level
+from foldgen.solver.problem import StageProblem, stage_force_model
+from foldgen.solver.relax import RelaxOutcome
+from foldgen.solver.rest import RestModel
+from foldgen.solver.staging import apply_plasticity, edge_lengths, stage_ratio
+
+# Intermediate stages only prepare the next one: they stop at this multiple of the tolerance.
+INTERMEDIATE_TOLERANCE_FACTOR = 10.0
+# A coarse level only gives the next one its start: its last stage stops at this multiple of
+# the tolerance (measured on the 50k tarp: 3 → 12,769:2,407 + 50,625:569 iterations, 13.6 s;
+# 1 → 12,769:4,113 + 50,625:336, 16.1 s; 10 stopped the coarse mesh before it had folded and
+# left the fine one 787 iterations on the 10k tarp instead of 281).
+COARSE_TOLERANCE_FACTOR = 3.0
+# The fold phase of a stage hands over to the settle phase when its residual has not fallen by
+# 30 % for this many iterations (relax.STALL_FACTOR).
+SETTLE_STALL_WINDOW = 1000
+
+Progress = Callable[[int, int, float], None]
+
+
+@dataclass
+class SolveResult:
+    """What a solve hands back (docs/solver.md, "API"); ``history`` has one dict per
+    relaxation (stage, level, phase, iterations, residual, convergence, timing, curve)."""
+
+    vertex_position: np.ndarray      # (n,3)
+    edge_rest_length: np.ndarray     # (E,) after plasticity
+    iterations: int                  # all stages
+    residual: float                  # final, relative (see relax.py)
+    stages: int
+    timings: dict = field(default_factory=dict)
+    history: list = field(default_factory=list)
+    converged: bool = True
+    method: str = "fire"             # solver.method of the run (fold phases are always FIRE)
+    self_contact: dict = field(default_factory=dict)   # Solver.self_contact_decision
+
+
+def run_schedule(levels: Sequence[Level], params: Any, *, n_stages: int, loads: Loads,
+                 progress: Progress | None = None) -> SolveResult:
+    """Relax every stage of every level (module docstring).
+
+    Parameters
+    ----------
+    levels : sequence of Level
+        Coarsest first; the last is the fine mesh.
+    params : SolverParams
+    n_stages : int
+        Stages of the growth (staging.stage_count on the fine mesh).
+    loads : Loads
+    progress : callable(stage, iteration, residual) or None
+
+    Returns
+    -------
+    SolveResult
+        ``vertex_position`` (n,3) and ``edge_rest_length`` (E,) of the fine mesh, with
+        ``timings`` ``{"relax", "filter"}`` in seconds (Solver.run adds the rest).
+    """
+    p = params
+    t0 = time.perf_counter()
+    total_it, history = 0, []
+    x = levels[0].vertices.copy()
+    rest_length = levels[0].base_length.copy()
+    for depth, level in enumerate(levels):
+        ratio = stage_ratio(level.base_length, level.target_length, n_stages)
+        if depth == 0:
+            first = 1
+        else:
+            # one stage short of the target: the stage loop multiplies before it relaxes
+            first = n_stages
+            rest_length = level.target_length / ratio
+            assert level.coarsening is not None      # set on every level but the coarsest
+            x = level.coarsening.prolong(x, len(level.vertices))
+        if level.constraints is not None:
+            x = np.ascontiguousarray(level.constraints.apply(x), dtype=np.float64)
+        level.kstar = None
+        fine = depth == len(levels) - 1
+        settle = fine and p.settle
+        # history counts levels from the fine mesh: 0 is the fine one
+        index = len(levels) - 1 - depth
+        for stage in range(first, n_stages + 1):
+            rest_length = rest_length * ratio
+            rest = level.rest.with_rest_lengths(rest_length)
+            problem = StageProblem(level, stage_force_model(p, level, rest, loads))
+            last = stage == n_stages
+            tol = p.tolerance if last else p.tolerance * INTERMEDIATE_TOLERANCE_FACTOR
+            if last and not fine:
+                tol = p.tolerance * COARSE_TOLERANCE_FACTOR
+            # A coarse level only prepares a start: if it does not settle within a quarter
+            # of the budget the finer level goes on from where it stopped. With the settle
+            # phase, a fold phase that stalls (no equilibrium under the pressure, see
+            # docs/solver.md) hands over too: only the settled state must converge.
+            outcome = relax_stage(problem, x, lagged=True, proximal=p.settle_bending,
+                                  tolerance=tol,
+                                  max_iterations=(max(1, p.max_iterations // 4) if not fine
+                                                  else p.max_iterations),
+                                  allow_unconverged=p.allow_unconverged or not fine or settle,
+                                  method=p.method, stage=stage, progress=progress,
+                                  stall_window=SETTLE_STALL_WINDOW if settle else None)
+            x = outcome.positions
+            total_it += outcome.iterations
+            history.append(_record(outcome, stage=stage, index=index, level=level, rest=rest,
+                                   phase="fold", scale=1.0, method=p.method))
+            if last and settle:
+                x, rounds = settle_stage(problem, x, p, stage=stage, progress=progress)
+                total_it += sum(o.iterations for o, _ in rounds)
+                history += [_record(o, stage=stage, index=index, level=level, rest=rest,
+                                    phase="settle", scale=scale, method=p.method)
+                            for o, scale in rounds]
+            if p.plasticity > 0:
+                rest_length = apply_plasticity(rest_length, edge_lengths(x, level.rest.edges),
+                                               p.plasticity)
+    timings = {"relax": time.perf_counter() - t0,
+               "filter": sum(level.filter_seconds for level in levels)}
+    final = history[-1]
+    if p.settle:
+        converged = final["converged"]
+    else:
+        # the coarse levels only prepare starts: their stages need not converge
+        converged = all(h["converged"] for h in history if h["level"] == 0)
+    return SolveResult(x, rest_length, total_it, final["residual"], n_stages, timings,
+                       history, converged, method=p.method)
+
+
+def settle_stage(problem: StageProblem, x: np.ndarray, params: Any, *, stage: int,
+                 progress: Progress | None = None
+                 ) -> tuple[np.ndarray, list[tuple[RelaxOutcome, float]]]:
+    """Settle phase of the last stage (docs/solver.md, departure 5).
+
+    The fold pressure and the side bias are annealed to zero, k_p, k_pi ← k_p, k_pi ·
+    settle_decay per round, then the conservative forces alone (membrane, curvature restoring,
+    loads, contacts) are relaxed to the tolerance. The pressure only initiates the folds (side
+    and wavelength); a buckled sheet is an equilibrium of the conservative forces, and where
+    compression cannot be relieved by folding (next to pins, along constrained rims) the
+    pressure, which never vanishes while C_a > 0, has no equilibrium at all.
+
+    Parameters
+    ----------
+    problem : StageProblem
+        The last stage's problem after its fold phase; gets the settle bending, and its
+        drive scale ends at 0.
+    x : (n,3) float64
+        The fold phase's positions.
+    params : SolverParams
+    stage : int
+    progress : callable(stage, iteration, residual) or None
+
+    Returns
+    -------
+    positions : (n,3) float64
+    rounds : list of (RelaxOutcome, float)
+        Each relaxation with its pressure scale: the annealing rounds, then the final one at 0.
+    """
+    p = params
+    rounds = []
+    scale = 1.0
+    problem.force(x, True)               # fresh κ* and geometry at the settle start
+    problem.bending = problem.make_bending(x, problem.model.geometry(x), p.settle_bending)
+    for _ in range(p.settle_rounds):
+        scale *= p.settle_decay
+        problem.model.set_drive_scale(scale, scale)
+        problem.drive = None
+        outcome = relax_stage(problem, x, lagged=True, proximal=0.0,
+                              tolerance=p.tolerance * INTERMEDIATE_TOLERANCE_FACTOR,
+                              max_iterations=max(1, p.max_iterations // (4 * p.settle_rounds)),
+                              allow_unconverged=True, method=p.method, stage=stage,
+                              progress=progress, stall_window=SETTLE_STALL_WINDOW)
+        x = outcome.positions
+        rounds.append((outcome, scale))
+    problem.model.set_drive_scale(0.0, 0.0)
+    problem.drive = None
+    outcome = relax_stage(problem, x, lagged=False, proximal=0.0, tolerance=p.tolerance,
+                          max_iterations=p.max_iterations,
+                          allow_unconverged=p.allow_unconverged, method=p.method, stage=stage,
+                          progress=progress)
+    rounds.append((outcome, 0.0))
+    return outcome.positions, rounds
+
+
+def _record(outcome: RelaxOutcome, *, stage: int, index: int, level: Level, rest: RestModel,
+            phase: str, scale: float, method: str) -> dict:
+    """One ``SolveResult.history`` entry (docs/solver.md, "API")."""
+    return {"stage": stage, "level": index,
+            "vertices": len(level.vertices), "phase": phase, "pressure_scale": scale,
+            "iterations": outcome.iterations, "residual": outcome.residual,
+            "converged": outcome.converged, "stalled": outcome.stalled,
+            "best_iteration": outcome.best_iteration,
+            "method": getattr(outcome, "method", method),
+            "evaluations": getattr(outcome, "evaluations", outcome.iterations),
+            "seconds": outcome.seconds, "curve": outcome.history,
+            "repaired_triangles": rest.n_repaired}
