@@ -16,12 +16,12 @@ from foldgen.remesh.transfer import min_angle_nb, seam_vertices  # noqa: F401  (
 
 
 @njit(cache=True)
-def dist3(p, q):
+def dist3(p: np.ndarray, q: np.ndarray) -> float:
     return math.sqrt((p[0] - q[0]) ** 2 + (p[1] - q[1]) ** 2 + (p[2] - q[2]) ** 2)
 
 
 @njit(cache=True)
-def cross3(p0, p1, p2):
+def cross3(p0: np.ndarray, p1: np.ndarray, p2: np.ndarray) -> tuple[float, float, float]:
     """(p1 − p0) × (p2 − p0) as a tuple (no allocation inside kernels)."""
     ux, uy, uz = p1[0] - p0[0], p1[1] - p0[1], p1[2] - p0[2]
     vx, vy, vz = p2[0] - p0[0], p2[1] - p0[1], p2[2] - p0[2]
@@ -29,17 +29,18 @@ def cross3(p0, p1, p2):
 
 
 @njit(cache=True)
-def dot3(u, v):
+def dot3(u: np.ndarray | tuple[float, float, float], v: np.ndarray | tuple[float, float, float]
+         ) -> float:
     return u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
 
 
 @njit(cache=True)
-def quality3(x, a, b, c):
+def quality3(x: np.ndarray, a: int, b: int, c: int) -> float:
     return min_angle_nb(dist3(x[a], x[b]), dist3(x[b], x[c]), dist3(x[c], x[a]))
 
 
 @njit(cache=True)
-def face_quality(x, faces, rest):
+def face_quality(x: np.ndarray, faces: np.ndarray, rest: np.ndarray) -> np.ndarray:
     """(m,) smallest angle of each face, the lesser of the rest (m,3) and the 3D one."""
     m = faces.shape[0]
     q = np.empty(m)
@@ -50,7 +51,7 @@ def face_quality(x, faces, rest):
 
 
 @njit(cache=True)
-def vertex_normals(x, faces):
+def vertex_normals(x: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """(n,3) area-weighted unit vertex normals."""
     n = x.shape[0]
     acc = np.zeros((n, 3))
@@ -69,7 +70,7 @@ def vertex_normals(x, faces):
 
 
 @njit(cache=True)
-def edge_turn(normals, edges):
+def edge_turn(normals: np.ndarray, edges: np.ndarray) -> np.ndarray:
     """(E,) angle between the vertex normals of each edge's ends."""
     out = np.empty(edges.shape[0])
     for e in range(edges.shape[0]):
@@ -80,7 +81,7 @@ def edge_turn(normals, edges):
 
 
 @njit(cache=True)
-def vertex_max(edges, value, n):
+def vertex_max(edges: np.ndarray, value: np.ndarray, n: int) -> np.ndarray:
     """(n,) largest ``value`` (E,) over the edges at each vertex (0 where none)."""
     out = np.zeros(n)
     for e in range(edges.shape[0]):
@@ -92,7 +93,7 @@ def vertex_max(edges, value, n):
 
 
 @njit(cache=True)
-def edge_measure(x, edges, rest):
+def edge_measure(x: np.ndarray, edges: np.ndarray, rest: np.ndarray) -> np.ndarray:
     """(E,) larger of rest and 3D length."""
     out = np.empty(edges.shape[0])
     for e in range(edges.shape[0]):
@@ -123,8 +124,10 @@ def _flat_pair(l_ab, l_bc, l_ca, l_ad, l_db):
 
 
 @njit(cache=True)
-def flip_evaluate(cand, faces, fm, uv, has_uv, x, edge_faces, edge_local, vf_indptr, vf_faces,
-                  cos_normal, convex_margin):
+def flip_evaluate(cand: np.ndarray, faces: np.ndarray, fm: np.ndarray, uv: np.ndarray,
+                  has_uv: bool, x: np.ndarray, edge_faces: np.ndarray, edge_local: np.ndarray,
+                  vf_indptr: np.ndarray, vf_faces: np.ndarray, cos_normal: float,
+                  convex_margin: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Gain (k,) and validity (k,) of flipping each candidate interior edge, new diagonals (K,k).
 
     The checks match ops.flip_candidates (the numpy reference used in tests).
@@ -187,7 +190,9 @@ def flip_evaluate(cand, faces, fm, uv, has_uv, x, edge_faces, edge_local, vf_ind
 
 
 @njit(cache=True)
-def flip_apply(order, cand, diag, faces, fm, uv, edge_faces, edge_local, n_vertices):
+def flip_apply(order: np.ndarray, cand: np.ndarray, diag: np.ndarray, faces: np.ndarray,
+               fm: np.ndarray, uv: np.ndarray, edge_faces: np.ndarray, edge_local: np.ndarray,
+               n_vertices: int) -> np.ndarray:
     """Flip the candidates ``cand[order]`` whose faces are still free; edits arrays in place.
 
     Returns the accepted candidate indices (into ``cand``).

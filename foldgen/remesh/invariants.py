@@ -13,7 +13,7 @@ import numpy as np
 
 from foldgen.errors import MeshError
 from foldgen.remesh.ops import face_normals
-from foldgen.remesh.state import corner_angles
+from foldgen.remesh.state import RemeshState, corner_angles
 from foldgen.surface.checks import nonmanifold_vertices
 from foldgen.surface.topology import boundary_loops
 
@@ -29,7 +29,7 @@ MIN_RELATIVE_AREA = 1e-12
 FOLD_OVER_COS = -0.5   # normals more than 120° apart
 
 
-def folded_edge_count(state):
+def folded_edge_count(state: RemeshState) -> int:
     """Interior edges whose two face normals are more than 120° apart (fold-overs)."""
     topo = state.topology
     interior = topo.edge_count == 2
@@ -38,13 +38,13 @@ def folded_edge_count(state):
     return int(np.sum(np.einsum("ij,ij->i", normals[f0], normals[f1]) < FOLD_OVER_COS))
 
 
-def euler_and_loops(state):
+def euler_and_loops(state: RemeshState) -> tuple[int, int]:
     """(V − E + F over referenced vertices, number of boundary loops)."""
     used = np.unique(state.faces).size
     return used - len(state.topology.edges) + state.n_faces, len(boundary_loops(state.faces))
 
 
-def check_invariants(state, reference=None):
+def check_invariants(state: RemeshState, reference: RemeshState | None = None) -> list[str]:
     """Violated invariants of ``state`` (and of the step from ``reference``), as sentences.
 
     Parameters
@@ -114,7 +114,8 @@ def check_invariants(state, reference=None):
     return out
 
 
-def assert_invariants(state, reference=None, *, where="remesh"):
+def assert_invariants(state: RemeshState, reference: RemeshState | None = None, *,
+                      where: str = "remesh") -> None:
     """Raise MeshError naming every violated invariant (see :func:`check_invariants`)."""
     problems = check_invariants(state, reference)
     if problems:

@@ -19,7 +19,8 @@ MAX_FAN = 64
 
 
 @njit(cache=True)
-def straight_boundary(x, edges, edge_count, max_turn):
+def straight_boundary(x: np.ndarray, edges: np.ndarray, edge_count: np.ndarray,
+                      max_turn: float) -> np.ndarray:
     """(n,) bool: boundary vertices with two boundary edges turning by at most ``max_turn``."""
     n = x.shape[0]
     nb = np.full((n, 2), -1, np.int64)
@@ -110,9 +111,13 @@ def _fan(x_v, y_v, e, faces, fm, face_edges, edge_faces, nbr, theta, lxw, nface)
 
 
 @njit(cache=True)
-def collapse(order, faces, fm, uv, x, edges, face_edges, edge_faces, edge_count, vf_indptr,
-             vf_faces, vboundary, movable, calm, straight, refuse, size, max_len_factor,
-             min_angle, cos_normal, boundary_turn, improve_only):
+def collapse(order: np.ndarray, faces: np.ndarray, fm: np.ndarray, uv: np.ndarray,
+             x: np.ndarray, edges: np.ndarray, face_edges: np.ndarray, edge_faces: np.ndarray,
+             edge_count: np.ndarray, vf_indptr: np.ndarray, vf_faces: np.ndarray,
+             vboundary: np.ndarray, movable: np.ndarray, calm: np.ndarray,
+             straight: np.ndarray, refuse: np.ndarray, size: np.ndarray, max_len_factor: float,
+             min_angle: float, cos_normal: float, boundary_turn: float, improve_only: bool
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Greedy batched collapses; edits ``faces``, ``fm`` (K,m,3) and ``uv`` in place.
 
     Returns (edge (s,), keep (s,), drop (s,), t (s,), face_alive (m,)); the merged vertex keeps the id

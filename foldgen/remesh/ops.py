@@ -7,12 +7,15 @@ state with the canonical ids (in the input state) of the edges it operated on.
 """
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
+import numpy.typing as npt
 from numba import njit
 
 from foldgen.remesh import geometry, kernels
 from foldgen.remesh.params import RemeshParams
-from foldgen.remesh.state import corner_angles, face_lengths_3d, replace_state
+from foldgen.remesh.state import RemeshState, corner_angles, face_lengths_3d, replace_state
 from foldgen.remesh.transfer import (edge_flags_differ, flip_diagonal, interpolate_vertex_data,
                                      stewart_length, vertex_seam_mask)
 
@@ -23,7 +26,7 @@ FLIP_MIN_GAIN = 1e-4
 FLIP_CONVEX_MARGIN = 1e-3
 
 
-def face_normals(vertex_position, faces):
+def face_normals(vertex_position: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Unit face normals (m, 3) and twice the areas (m,)."""
     p = vertex_position[faces]
     cross = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
@@ -31,7 +34,7 @@ def face_normals(vertex_position, faces):
     return cross / np.maximum(area2, 1e-300)[:, None], area2
 
 
-def face_quality(state, face_metric=None):
+def face_quality(state: RemeshState, face_metric: np.ndarray | None = None) -> np.ndarray:
     """Smallest angle (radians) of each face: the lesser of the rest metric's and the 3D one.
 
     Returns (m,) float64.
@@ -40,7 +43,7 @@ def face_quality(state, face_metric=None):
     return geometry.face_quality(state.vertex_position, state.faces, np.ascontiguousarray(fm))
 
 
-def face_quality_reference(state):
+def face_quality_reference(state: RemeshState) -> np.ndarray:
     """Plain numpy version of :func:`face_quality` (tests check one against the other)."""
     fm = state.face_metric()[0]
     rest = corner_angles(fm).min(axis=1)
@@ -48,7 +51,7 @@ def face_quality_reference(state):
     return np.minimum(rest, real)
 
 
-def vertex_normals_of(state):
+def vertex_normals_of(state: RemeshState) -> np.ndarray:
     """Area-weighted unit vertex normals of the current positions, (n, 3)."""
     return geometry.vertex_normals(state.vertex_position, state.faces)
 
@@ -76,7 +79,8 @@ def _ordered(edge_ids, priority):
     return edge_ids[np.argsort(-np.asarray(priority, np.float64), kind="stable")]
 
 
-def split_edges(state, edge_ids, priority=None):
+def split_edges(state: RemeshState, edge_ids: npt.ArrayLike, priority: npt.ArrayLike | None = None
+                ) -> tuple[RemeshState, np.ndarray]:
     """Split edges at their midpoints (rest and 3D); the new edges take rest-triangle medians.
 
     Parameters
@@ -124,7 +128,8 @@ def split_edges(state, edge_ids, priority=None):
         add_fm.append(np.stack([half, l12, med], axis=-1))
         add_parent.append(f)
         if uv is not None:
-            u0, u1, u2 = state.corner_uv[f, k], state.corner_uv[f, k1], state.corner_uv[f, k2]
+            corner_uv = cast(np.ndarray, state.corner_uv)     # not None when uv is not
+            u0, u1, u2 = corner_uv[f, k], corner_uv[f, k1], corner_uv[f, k2]
             um = 0.5 * (u0 + u1)
             uv[f] = np.stack([u0, um, u2], axis=1)
             add_uv.append(np.stack([um, u1, u2], axis=1))
@@ -156,7 +161,9 @@ def _edge_exists(edges, n, p, q):
     return keys[pos] == query
 
 
-def flip_candidates(state, edge_ids=None, *, normal_angle=20.0, face_metric=None):
+def flip_candidates(state: RemeshState, edge_ids: npt.ArrayLike | None = None, *,
+                    normal_angle: float = 20.0, face_metric: np.ndarray | None = None
+                    ) -> dict[str, np.ndarray]:
     """Evaluate flipping interior edges with numpy; returns a dict of per-candidate arrays.
 
     The readable reference of ``geometry.flip_evaluate`` (what :func:`flip_edges` runs).
@@ -214,7 +221,9 @@ def flip_candidates(state, edge_ids=None, *, normal_angle=20.0, face_metric=None
                 d=d, diag=diag, l_ad=l_ad, l_db=l_db, l_bc=l_bc, l_ca=l_ca)
 
 
-def flip_edges(state, edge_ids=None, *, require_gain=True, normal_angle=20.0):
+def flip_edges(state: RemeshState, edge_ids: npt.ArrayLike | None = None, *,
+               require_gain: bool = True, normal_angle: float = 20.0
+               ) -> tuple[RemeshState, np.ndarray]:
     """Flip interior edges whose flip raises the smallest angle of their two faces.
 
     The new diagonal's rest length joins the far corners of the two rest triangles laid flat.
@@ -242,7 +251,7 @@ def flip_edges(state, edge_ids=None, *, require_gain=True, normal_angle=20.0):
             else np.asarray(edge_ids, np.int64).ravel())
     fm = np.ascontiguousarray(state.face_metric())
     has_uv = state.corner_uv is not None
-    uv = state.corner_uv.copy() if has_uv else np.zeros((state.n_faces, 3, 2))
+    uv = cast(np.ndarray, state.corner_uv).copy() if has_uv else np.zeros((state.n_faces, 3, 2))
     gain, valid, diag = geometry.flip_evaluate(
         cand, state.faces, fm, uv, has_uv, state.vertex_position, topo.edge_faces,
         topo.edge_local, topo.vf_indptr, topo.vf_faces, float(np.cos(np.radians(normal_angle))),
@@ -262,8 +271,11 @@ def flip_edges(state, edge_ids=None, *, require_gain=True, normal_angle=20.0):
                          face_data=state.face_data), cand[acc]
 
 
-def collapse_edges(state, edge_ids, priority=None, *, vertex_size=None, params=None,
-                   vertex_growth=None, improve_only=False):
+def collapse_edges(state: RemeshState, edge_ids: npt.ArrayLike,
+                   priority: npt.ArrayLike | None = None, *,
+                   vertex_size: np.ndarray | None = None, params: RemeshParams | None = None,
+                   vertex_growth: np.ndarray | None = None, improve_only: bool = False
+                   ) -> tuple[RemeshState, np.ndarray]:
     """Collapse edges, each to its midpoint (or onto the end that must stay).
 
     An end stays put where it is locked, on the boundary (for an interior edge) or on a UV

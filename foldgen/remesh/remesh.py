@@ -12,8 +12,10 @@ from __future__ import annotations
 
 import os
 import time
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from foldgen.errors import FoldgenError, MeshError
 from foldgen.remesh import geometry
@@ -49,13 +51,13 @@ def strict_from_env() -> bool:
                        f"or unset (off)")
 
 
-def edge_measure(state):
+def edge_measure(state: RemeshState) -> np.ndarray:
     """Larger of the rest and the current 3D length of each canonical edge, (E,)."""
     return geometry.edge_measure(state.vertex_position, state.topology.edges,
                                  state.edge_rest_length)
 
 
-def edge_size(state, vertex_size):
+def edge_size(state: RemeshState, vertex_size: np.ndarray) -> np.ndarray:
     """Sizing at each canonical edge: the mean of its ends' h, (E,)."""
     e = state.topology.edges
     return 0.5 * (vertex_size[e[:, 0]] + vertex_size[e[:, 1]])
@@ -133,7 +135,9 @@ def _longest_edge_paths(topo, L, ids, steps=LEPP_STEPS):
     return np.unique(ids)
 
 
-def remesh_pass(state, sizing, params=None, *, strict=None, vertex_growth=None):
+def remesh_pass(state: RemeshState, sizing: npt.ArrayLike, params: RemeshParams | None = None, *,
+                strict: bool | None = None, vertex_growth: npt.ArrayLike | None = None
+                ) -> tuple[RemeshState, dict[str, Any]]:
     """One full remeshing pass.
 
     Parameters
@@ -179,8 +183,9 @@ def remesh_pass(state, sizing, params=None, *, strict=None, vertex_growth=None):
     size = grade_sizing(size, state.vertex_position, state.faces, GRADING,
                         edge_measure(state))
     min_length = p.min_length if p.min_length is not None else 0.25 * float(size.min())
-    stats = dict(splits=0, collapses=0, flips=0, sliver_collapses=0, sliver_splits=0,
-                 rounds=0, vertices_in=n, faces_in=state.n_faces)
+    stats: dict[str, Any] = dict(splits=0, collapses=0, flips=0, sliver_collapses=0,
+                                 sliver_splits=0, rounds=0, vertices_in=n,
+                                 faces_in=state.n_faces)
     s = _with_carried(state, size, growth)
 
     def step(op_name, new, done):

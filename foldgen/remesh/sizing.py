@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import numpy.typing as npt
 from numba import njit
 
 from foldgen.errors import FieldError
@@ -48,7 +49,9 @@ def _grade(h, edges, length, slope, max_sweeps):
     return h
 
 
-def grade_sizing(vertex_size, vertex_position, faces, grading=GRADING, edge_length=None):
+def grade_sizing(vertex_size: npt.ArrayLike, vertex_position: npt.ArrayLike, faces: np.ndarray,
+                 grading: float = GRADING, edge_length: npt.ArrayLike | None = None
+                 ) -> np.ndarray:
     """Lower h where it rises faster than ``grading`` per metre along edges, (n,).
 
     ``edge_length`` (E,) in canonical order replaces the 3D edge lengths as distances.
@@ -62,7 +65,8 @@ def grade_sizing(vertex_size, vertex_position, faces, grading=GRADING, edge_leng
                   np.asarray(edge_length, np.float64), float(grading), 100)
 
 
-def vertex_growth_from_edges(edges, edge_growth, n_vertices):
+def vertex_growth_from_edges(edges: np.ndarray, edge_growth: np.ndarray, n_vertices: int
+                             ) -> np.ndarray:
     """Largest growth factor of the edges at each vertex, (n,) (1 for isolated vertices)."""
     g = np.ones(n_vertices)
     np.maximum.at(g, edges[:, 0], edge_growth)
@@ -78,10 +82,13 @@ def _vertex_rate(edges, diff, length, n):
     return rate
 
 
-def sizing_field(vertex_position, faces, *, vertex_wavelength=None, vertex_growth=None,
-                 edges_per_wavelength=8, growth_step=0.1, normal_angle=20.0,
-                 max_length=None, min_length=None, fold_threshold=FOLD_THRESHOLD,
-                 grading=GRADING, edge_rest_length=None):
+def sizing_field(vertex_position: npt.ArrayLike, faces: np.ndarray, *,
+                 vertex_wavelength: npt.ArrayLike | float | None = None,
+                 vertex_growth: npt.ArrayLike | None = None, edges_per_wavelength: int = 8,
+                 growth_step: float = 0.1, normal_angle: float = 20.0,
+                 max_length: float | None = None, min_length: float | None = None,
+                 fold_threshold: float = FOLD_THRESHOLD, grading: float = GRADING,
+                 edge_rest_length: npt.ArrayLike | None = None) -> np.ndarray:
     """Target edge length per vertex.
 
     Parameters

@@ -13,15 +13,19 @@ pass of many small rounds affordable.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import cast
 
 import numpy as np
+import numpy.typing as npt
 from numba import njit
 
 from foldgen.errors import MeshError
 
 
 @njit(cache=True)
-def _build_topology(faces, n):
+def _build_topology(faces: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                         np.ndarray, np.ndarray, np.ndarray,
+                                                         np.ndarray]:
     m = faces.shape[0]
     count = np.zeros(n + 1, np.int64)
     for f in range(m):
@@ -118,7 +122,7 @@ class Topology:
     vertex_boundary: np.ndarray
 
 
-def build_topology(faces, n_vertices):
+def build_topology(faces: npt.ArrayLike, n_vertices: int) -> Topology:
     """One-shot :class:`Topology` of ``faces`` (m,3) over ``n_vertices`` vertices."""
     faces = np.ascontiguousarray(faces, dtype=np.int32)
     parts = _build_topology(faces, int(n_vertices))
@@ -173,7 +177,8 @@ class RemeshState:
     edge_metric: dict = field(default_factory=dict)
     vertex_data: dict = field(default_factory=dict)
     vertex_axial: tuple = ()
-    vertex_locked: np.ndarray | None = None
+    # None: nothing locked; __post_init__ makes it (n,) bool, so a built state always has one
+    vertex_locked: np.ndarray = None  # type: ignore[assignment]
     corner_uv: np.ndarray | None = None
     face_data: dict = field(default_factory=dict)
     _topology: Topology | None = field(default=None, repr=False)
@@ -230,17 +235,17 @@ class RemeshState:
 
     @property
     def topology(self) -> Topology:
-        return self._topology
+        return cast(Topology, self._topology)     # built in __post_init__
 
     @property
-    def n_vertices(self):
+    def n_vertices(self) -> int:
         return len(self.vertex_position)
 
     @property
-    def n_faces(self):
+    def n_faces(self) -> int:
         return len(self.faces)
 
-    def face_metric(self):
+    def face_metric(self) -> np.ndarray:
         """(K, m, 3) per-face-side lengths: rest first, then ``edge_metric`` in key order."""
         fe = self.topology.face_edges
         out = np.empty((1 + len(self.edge_metric), len(self.faces), 3))
@@ -250,8 +255,10 @@ class RemeshState:
         return out
 
 
-def replace_state(state, *, vertex_position, faces, face_metric, vertex_data, vertex_locked,
-                  corner_uv, face_data):
+def replace_state(state: RemeshState, *, vertex_position: np.ndarray, faces: npt.ArrayLike,
+                  face_metric: np.ndarray, vertex_data: dict[str, np.ndarray],
+                  vertex_locked: np.ndarray, corner_uv: np.ndarray | None,
+                  face_data: dict[str, np.ndarray]) -> RemeshState:
     """New state from per-face-side lengths (K, m, 3): each edge takes the mean of its sides."""
     faces = np.ascontiguousarray(faces, dtype=np.int32)
     topo = build_topology(faces, len(vertex_position))
@@ -268,7 +275,7 @@ def replace_state(state, *, vertex_position, faces, face_metric, vertex_data, ve
     return new
 
 
-def corner_angles(face_length):
+def corner_angles(face_length: np.ndarray) -> np.ndarray:
     """Interior angles (m, 3) from side lengths (m, 3) (column k joins corners k, k+1).
 
     Angle k sits at corner k, opposite side (k+1) % 3. Lengths breaking the triangle
@@ -283,7 +290,7 @@ def corner_angles(face_length):
     return np.arccos(np.clip(np.nan_to_num(c, nan=1.0), -1.0, 1.0))
 
 
-def face_lengths_3d(vertex_position, faces):
+def face_lengths_3d(vertex_position: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """(m, 3) current side lengths, column k joining corners k and k+1."""
     p = vertex_position[faces]
     return np.linalg.norm(p[:, [1, 2, 0]] - p, axis=2)

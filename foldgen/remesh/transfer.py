@@ -23,25 +23,29 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import numpy.typing as npt
 from numba import njit
 
 # Squared lengths below this fraction of the squared scale are clamped (degenerate layouts).
 _TINY = 1e-24
 
 
-def stewart_length(l_aw, l_bw, l_ab, t):
+def stewart_length(l_aw: np.ndarray | float, l_bw: np.ndarray | float, l_ab: np.ndarray | float,
+                   t: np.ndarray | float) -> np.ndarray | float:
     """Distance from P = (1−t)·a + t·b to w in the flat triangle (a, b, w), arrays or scalars."""
     d2 = (1.0 - t) * l_aw * l_aw + t * l_bw * l_bw - t * (1.0 - t) * l_ab * l_ab
     return np.sqrt(np.maximum(d2, _TINY * l_ab * l_ab))
 
 
-def unfold_length(s, l_xw, theta):
+def unfold_length(s: np.ndarray | float, l_xw: np.ndarray | float, theta: np.ndarray | float
+                  ) -> np.ndarray | float:
     """|P w| for P at distance ``s`` from x and w at ``l_xw``, the angle at x being ``theta``."""
     d2 = s * s + l_xw * l_xw - 2.0 * s * l_xw * np.cos(np.minimum(theta, np.pi))
     return np.sqrt(np.maximum(d2, _TINY * (s * s + l_xw * l_xw)))
 
 
-def flip_diagonal(l_ab, l_bc, l_ca, l_ad, l_db):
+def flip_diagonal(l_ab: np.ndarray, l_bc: np.ndarray, l_ca: np.ndarray, l_ad: np.ndarray,
+                  l_db: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """New diagonal of the rest triangles (a, b, c) and (b, a, d) laid flat along a–b.
 
     Returns
@@ -69,21 +73,21 @@ stewart_length_nb = njit(cache=True)(stewart_length)
 
 
 @njit(cache=True)
-def unfold_length_nb(s, l_xw, theta):
+def unfold_length_nb(s: float, l_xw: float, theta: float) -> float:
     th = min(theta, math.pi)
     d2 = s * s + l_xw * l_xw - 2.0 * s * l_xw * math.cos(th)
     return math.sqrt(max(d2, _TINY * (s * s + l_xw * l_xw)))
 
 
 @njit(cache=True)
-def corner_angle_nb(l_adj1, l_adj2, l_opp):
+def corner_angle_nb(l_adj1: float, l_adj2: float, l_opp: float) -> float:
     """Angle between the sides l_adj1 and l_adj2 of a triangle whose third side is l_opp."""
     c = (l_adj1 * l_adj1 + l_adj2 * l_adj2 - l_opp * l_opp) / (2.0 * l_adj1 * l_adj2)
     return math.acos(min(1.0, max(-1.0, c)))
 
 
 @njit(cache=True)
-def min_angle_nb(l0, l1, l2):
+def min_angle_nb(l0: float, l1: float, l2: float) -> float:
     """Smallest angle of the triangle with sides l0, l1, l2 (0 if degenerate)."""
     if not (l0 < l1 + l2 and l1 < l2 + l0 and l2 < l0 + l1):
         return 0.0
@@ -98,7 +102,9 @@ def _interp_axial(v0, v1, t):
     return np.where(norm > 0, out / np.where(norm > 0, norm, 1.0), v0)
 
 
-def interpolate_vertex_data(vertex_data, axial, i0, i1, t):
+def interpolate_vertex_data(vertex_data: dict[str, np.ndarray], axial: tuple[str, ...],
+                            i0: np.ndarray, i1: np.ndarray, t: npt.ArrayLike
+                            ) -> dict[str, np.ndarray]:
     """Values at P = (1−t)·i0 + t·i1 for every carried vertex array.
 
     Parameters
@@ -131,7 +137,7 @@ def interpolate_vertex_data(vertex_data, axial, i0, i1, t):
     return out
 
 
-def edge_flags_differ(vertex_data, edges):
+def edge_flags_differ(vertex_data: dict[str, np.ndarray], edges: np.ndarray) -> np.ndarray:
     """(E,) bool: edges whose ends differ in some boolean vertex array (group, pin, contact).
 
     A collapse across such an edge would move a group's outline, so it is refused.
@@ -145,7 +151,7 @@ def edge_flags_differ(vertex_data, edges):
 
 
 @njit(cache=True)
-def seam_vertices(faces, uv, n, tol):
+def seam_vertices(faces: np.ndarray, uv: np.ndarray, n: int, tol: float) -> np.ndarray:
     """(n,) bool: vertices whose corners carry UVs differing by more than ``tol``."""
     first = np.full(n, -1, np.int64)
     seam = np.zeros(n, np.bool_)
@@ -161,7 +167,8 @@ def seam_vertices(faces, uv, n, tol):
     return seam
 
 
-def vertex_seam_mask(faces, corner_uv, n, tol=1e-12):
+def vertex_seam_mask(faces: np.ndarray, corner_uv: np.ndarray | None, n: int, tol: float = 1e-12
+                     ) -> np.ndarray:
     """(n,) bool: vertices whose corners carry different UVs (on a seam), all False without UVs."""
     if corner_uv is None or len(faces) == 0:
         return np.zeros(n, bool)
