@@ -34,6 +34,7 @@ import re
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -224,7 +225,8 @@ def run_case(case: Case, *, quick: bool = False, wall_s: float = DEFAULT_WALL_S,
     if max_iterations is not None:
         over.append(f"solver.max_iterations={int(max_iterations)}")
     t0 = time.perf_counter()
-    state = {"calls": 0, "residual": None, "stage": None, "last_it": 0, "iters": 0}
+    state: dict[str, Any] = {"calls": 0, "residual": None, "stage": None, "last_it": 0,
+                             "iters": 0}
     try:
         recipe = load_recipe(BASE_DIR / f"{case.recipe}.toml", over)
         prep = prepare_solve(SolveInput.of(recipe.model))
@@ -270,7 +272,7 @@ def run_case(case: Case, *, quick: bool = False, wall_s: float = DEFAULT_WALL_S,
         if m.get("metrics_error"):
             r.message = "metrics: " + str(m["metrics_error"])[:80]
         if measure_world:
-            _measure_world(r, surface, folded, direction, lam, constraints)
+            _measure_world(r, surface, folded, direction, lam, prep.constraints)
     except _WallTime:
         r.seconds = time.perf_counter() - t0
         r.status = "stalled"

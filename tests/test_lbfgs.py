@@ -2,7 +2,6 @@
 (solver/lbfgs.py). Pyramid: a tiny exact quadratic, finite differences of the frozen energy
 (with a guard against all-zero forces), the frozen force equal to the stage's total force at
 the refresh point, the collider cushion's energy, and a small tarp solved both ways."""
-from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -158,7 +157,7 @@ def tarp_both_ways():
     case = _tarp_case()
     out = {}
     for method in ("fire", "lbfgs"):
-        params = replace(case.pop("params", SolverParams()), method=method)
+        params = SolverParams.from_settings(case.pop("params", SolverParams()), method=method)
         out[method] = solve(**case, params=params)
         case["params"] = params
     return out, case

@@ -1,6 +1,7 @@
 """Fold solver: parameters, staging, budgets, failures, constraints and colliders (fast)."""
 import numpy as np
 import pytest
+from pydantic import ValidationError
 
 from foldgen.errors import MeshError, SolverError
 from foldgen.solver import SolverParams, Solver, solve
@@ -23,19 +24,20 @@ def _solve(v, f, rest, d, cons, seed=0, **params):
 
 
 def test_params_are_validated():
-    with pytest.raises(SolverError, match="stretch_stiffness"):
+    # The rules are the [solver] table's own (foldgen/settings/solver.py), declared once.
+    with pytest.raises(ValidationError, match="stretch_stiffness"):
         SolverParams(stretch_stiffness=0.0)
-    with pytest.raises(SolverError, match="plasticity"):
+    with pytest.raises(ValidationError, match="plasticity"):
         SolverParams(plasticity=1.5)
-    with pytest.raises(SolverError, match="method"):
+    with pytest.raises(ValidationError, match="method"):
         SolverParams(method="newton")
-    with pytest.raises(SolverError, match="stages"):
+    with pytest.raises(ValidationError, match="stages"):
         SolverParams(stages=0)
-    with pytest.raises(SolverError, match="foundation"):
+    with pytest.raises(ValidationError, match="foundation"):
         SolverParams(foundation=-0.1)
-    with pytest.raises(SolverError, match="contact_thickness"):
+    with pytest.raises(ValidationError, match="contact_thickness"):
         SolverParams(contact_thickness=0.0)
-    with pytest.raises(SolverError, match="self_contact"):
+    with pytest.raises(ValidationError, match="self_contact"):
         SolverParams(self_contact="yes")
 
 
@@ -207,5 +209,5 @@ def test_multilevel_solve_starts_the_fine_mesh_from_the_coarse_equilibrium(monke
     again = Solver(v, f, rest, vertex_direction=d, vertex_wavelength=0.1,
                    vertex_regularity=0.1, vertex_side=0.0, constraints=cons, seed=3).run()
     np.testing.assert_array_equal(res.vertex_position, again.vertex_position)
-    with pytest.raises(SolverError, match="multilevel"):
+    with pytest.raises(ValidationError, match="multilevel"):
         SolverParams(multilevel=-1)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import logging
 import time
+from typing import TYPE_CHECKING
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -16,6 +17,13 @@ import numpy as np
 from foldgen.errors import FoldgenError
 from foldgen.pipeline.contracts import SolveInput
 from foldgen.settings import ForceSettings, RecipeModel, SurfaceSettings
+
+if TYPE_CHECKING:
+    from foldgen.expansion.build import ExpansionResult
+    from foldgen.settings.solver import SolverParams
+    from foldgen.solver.colliders import ColliderSet
+    from foldgen.solver.constraints import Constraints
+    from foldgen.surface.mesh import Surface
 
 log = logging.getLogger("foldgen")
 
@@ -69,7 +77,7 @@ def build_surface(settings: SurfaceSettings):
                 f"subdivided {levels}x (1-to-4) to reach edge_length {settings.edge_length} m: "
                 f"{surface.n_vertices} vertices, {surface.n_faces} faces"]
         return surface, report
-    kind = settings.primitive
+    kind = str(settings.primitive)      # the table refuses neither-file-nor-primitive
     params = {k: getattr(settings, k) for k in _PRIMITIVE_PARAMS[kind]}
     surface = make_primitive(kind, settings.edge_length, **params)
     surface, report = check_surface(surface, repair=False, source=f"primitive {kind}")
@@ -139,15 +147,15 @@ def forces_of(model) -> dict:
 class PreparedSolve:
     """Everything the solver is called with, built from a stage input."""
 
-    surface: object
-    report: list
-    expansion: object
+    surface: Surface
+    report: list[str]
+    expansion: ExpansionResult
     remesh_stats: dict | None
-    edges: np.ndarray
-    edge_rest_length: np.ndarray
-    constraints: object
-    colliders: object
-    params: object
+    edges: np.ndarray                 # (E, 2) int32, canonical (mesh_edges)
+    edge_rest_length: np.ndarray      # (E,) float64, base length x growth
+    constraints: Constraints | None
+    colliders: ColliderSet | None
+    params: SolverParams
     forces: dict
     seed: int
 
