@@ -12,6 +12,8 @@ class FoldgenError(Exception):
     """A failure caused by the user's input; the CLI prints it and exits with status 2."""
 
     exit_status = 2
+    # Set on the copy with_context makes, so an error gets the recipe and variant prefix once.
+    _foldgen_context = False
 
 
 class RecipeError(FoldgenError):

@@ -91,7 +91,7 @@ class BakeResult:
     variant: str
     timings: dict
     others: list = field(default_factory=list)
-    split_normals: np.ndarray = None
+    split_normals: np.ndarray | None = None
     winding_fixed_corners: int = 0
     winding_turned_normals: int = 0
     settings: dict = field(default_factory=dict)
@@ -262,7 +262,8 @@ def bake(folded_vertices, faces, *, out_dir, settings: BakeSettings | None = Non
             raise RecipeError("bake.lod = \"base\" needs the base surface (base_vertices); none was given")
         bf = hi_f if base_faces is None else base_faces
         base_v, base_f = check_mesh(base_vertices, bf, "base surface")
-        jobs = [("", None, (base_v, base_f))]
+        jobs: list[tuple[str, int | None, tuple[np.ndarray, np.ndarray] | None]] = [
+            ("", None, (base_v, base_f))]
     else:
         jobs = [("" if k == 0 else f"lod_{c}", c, None) for k, c in enumerate(counts)]
 

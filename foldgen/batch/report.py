@@ -70,7 +70,7 @@ def summary_table(records: list[dict]) -> str:
     for rec in failed:
         lines.append(f"FAILED {rec['recipe']}/{rec['variant_id']}: {rec.get('error')} "
                      + (f"(log: {rec.get('log')})" if rec.get("log") else ""))
-    counts = {}
+    counts: dict[str, int] = {}
     for rec in records:
         counts[rec["status"]] = counts.get(rec["status"], 0) + 1
     lines.append(", ".join(f"{n} {s}" for s, n in sorted(counts.items())))

@@ -138,8 +138,8 @@ def _decode_text(data: bytes, path, kind: str, report: list) -> str:
 def _stl_source(path, data: bytes, report: list):
     """A file object trimesh's STL reader can take: binary as is, ASCII decoded here."""
     if len(data) >= 84:
-        count = int.from_bytes(data[80:84], "little")
-        if 84 + 50 * count == len(data):
+        n_triangles = int.from_bytes(data[80:84], "little")
+        if 84 + 50 * n_triangles == len(data):
             return io.BytesIO(data)
     text = _decode_text(data, path, "STL", report) if data else ""
     if not re.search(r"^\s*solid\b", text, flags=re.IGNORECASE) or "endsolid" not in text.lower():

@@ -6,6 +6,7 @@ import html
 import json
 import os
 from pathlib import Path
+from typing import Any
 from urllib.parse import quote
 
 from foldgen.render import review_svg as svg
@@ -39,7 +40,7 @@ def media(v: dict, root: Path) -> dict:
     """Relative paths (from the page) of the images the variant has on disk."""
     folder = Path(v["folder"])
     files = [str(f) for f in (v.get("files") or [])]
-    render = v.get("render") if isinstance(v.get("render"), dict) else {}
+    render: Any = v.get("render") if isinstance(v.get("render"), dict) else {}
 
     def first(candidates, suffixes=()):
         for c in candidates:
@@ -122,7 +123,7 @@ def _checks_table(cks: list) -> str:
 
 
 def _facts(v: dict) -> str:
-    m = v.get("metrics") or {}
+    m: Any = v.get("metrics") or {}      # the manifest's JSON
     s = v.get("solver") or {}
     bits = []
     for label, x, spec in (("λ asked", m.get("requested_wavelength"), ".4g"),

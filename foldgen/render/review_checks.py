@@ -208,7 +208,7 @@ def stage_timings(manifest: dict) -> dict:
     """
     t = manifest.get("timings") or {}
     reused = set(manifest.get("stages_reused") or [])
-    steps = {s: [] for s in STAGES}
+    steps: dict[str, list[tuple[str, float]]] = {s: [] for s in STAGES}
     for k, v in t.items():
         x = number(v)
         if x is None or k == "total" or k.endswith("_total"):

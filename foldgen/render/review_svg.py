@@ -49,7 +49,7 @@ def wavelength_svg(manifest: dict, spectrum=None) -> str:
     if not asked:
         return _note("no λ asked: nothing to compare")
     tol = TOLERANCES["wavelength"].limit
-    marks = [("measured", got, None)]
+    marks: list[tuple[str, float | None, str | None]] = [("measured", got, None)]
     for key, name in (("wavelength_radial", "radial"), ("wavelength_world", "world frame")):
         x = number(m.get(key))
         if x is not None and (got is None or abs(x - got) > 1e-9):

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import Any
 
 import numpy as np
 
@@ -208,7 +209,7 @@ class Surface:
 
     def replace(self, **changes) -> "Surface":
         """A copy with some fields replaced (validated like a new surface)."""
-        fields = dict(
+        fields: dict[str, Any] = dict(
             vertices=self.vertices,
             faces=self.faces,
             corner_uv=self.corner_uv,
