@@ -41,8 +41,7 @@ OLD_HOMES = {
 # and decodes the bake's maps in the bake's own tangent frames; nothing else reaches a stage
 # package).
 ALLOWED = ("foldgen.analysis", "foldgen.surface", "foldgen.errors")
-ALLOWED_EXTRA = {"fidelity.py": ("foldgen.mitsuba", "foldgen.bake.tangents",
-                                 "foldgen.io.glb_read", "foldgen.textures")}
+ALLOWED_EXTRA = {"fidelity.py": ("foldgen.mitsuba", "foldgen.io.glb_read", "foldgen.textures")}
 
 
 @pytest.mark.parametrize("old", sorted(OLD_HOMES))

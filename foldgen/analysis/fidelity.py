@@ -25,7 +25,7 @@ import numpy as np
 from foldgen.analysis.closest import closest_point_distances
 # The one bake module is the tangent-frame decode the maps were written in: a fidelity figure
 # has to decode the maps exactly as the bake encoded them.
-from foldgen.bake.tangents import decode_normals, pixel_frames
+from foldgen.surface.tangents import decode_normals, pixel_frames
 from foldgen.io.glb_read import read_glb
 from foldgen.mitsuba.cast import RayCaster
 from foldgen.surface.topology import vertex_normals

@@ -20,7 +20,7 @@ from foldgen.bake.export import axes_manifest, write_glb, write_mtl, write_obj, 
 from foldgen.bake.lod import check_mesh, simplify
 from foldgen.bake.maps import Maps, auto_max_distance, bake_maps
 from foldgen.bake.raster import rasterise
-from foldgen.bake.tangents import vertex_tangents
+from foldgen.surface.tangents import vertex_tangents
 from foldgen.bake.uv import split_corner_uv, unwrap
 from foldgen.errors import MeshError, RecipeError
 from foldgen.settings.bake import BakeSettings

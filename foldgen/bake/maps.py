@@ -2,7 +2,7 @@
 
 For every texel the rasteriser assigned (covered, or in the band next to a chart) we evaluate the
 LOD at the texel centre: position ``p``, normal and tangent interpolants ``vN`` and ``vT`` and
-``vB = w cross(vN, vT)`` (see :mod:`foldgen.bake.tangents`). The ray ``p + s n`` with ``n = vN /
+``vB = w cross(vN, vT)`` (see :mod:`foldgen.surface.tangents`). The ray ``p + s n`` with ``n = vN /
 |vN|`` is cast both ways up to ``max_distance``; the nearer hit ``h`` wins. The maps are then
 
 * **displacement** ``s`` (metres, signed, positive along ``n``): ``p + s n`` is the hit;

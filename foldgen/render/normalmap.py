@@ -1,6 +1,6 @@
 """Re-expressing a MikkTSpace tangent-space normal map in the frame Mitsuba's ``normalmap`` uses.
 
-The bake writes normals the glTF way (:mod:`foldgen.bake.tangents`): a texel ``(x, y, z)`` means
+The bake writes normals the glTF way (:mod:`foldgen.surface.tangents`): a texel ``(x, y, z)`` means
 the world normal ``normalize(x vT + y vB + z vN)`` with ``vN``, ``vT`` the interpolated vertex
 normal and tangent and ``vB = w cross(vN, vT)``, ``w = -1`` on mirrored UV charts.
 
@@ -131,7 +131,7 @@ def mikk_to_mitsuba(normal_map, vertices, faces, uv, normals, tangents, *, band=
         row 0 at v = 0. Texels outside every chart and its padding are (0, 0, 1).
     """
     from foldgen.bake.raster import dilate, rasterise
-    from foldgen.bake.tangents import decode_normals, pixel_frames
+    from foldgen.surface.tangents import decode_normals, pixel_frames
 
     nm = np.asarray(normal_map, dtype=np.float64)
     if nm.ndim != 3 or nm.shape[2] != 3:
