@@ -111,7 +111,8 @@ def _signed_volumes(vertices, faces, face_component, n_components):
 _NONMANIFOLD_HINT = "set surface.repair_nonmanifold = true to split/drop them"
 
 
-def check_surface(surface: Surface, *, repair=True, repair_nonmanifold=False, source="<surface>"):
+def check_surface(surface: Surface, *, repair: bool = True, repair_nonmanifold: bool = False,
+                  source: str = "<surface>") -> tuple[Surface, list[str]]:
     """Validate a surface, repairing what can be repaired.
 
     Parameters

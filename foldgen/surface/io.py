@@ -82,7 +82,8 @@ def _weld_exact(loaded, report):
     )
 
 
-def load_mesh(path, *, scale=1.0, repair=True, repair_nonmanifold=False):
+def load_mesh(path: str | Path, *, scale: float = 1.0, repair: bool = True,
+              repair_nonmanifold: bool = False) -> tuple[Surface, list[str]]:
     """Read a mesh file into a checked :class:`Surface`.
 
     Parameters
@@ -108,7 +109,7 @@ def load_mesh(path, *, scale=1.0, repair=True, repair_nonmanifold=False):
     check_mesh_path(path)
     if not (isinstance(scale, (int, float)) and np.isfinite(scale) and scale > 0):
         raise MeshError(f"{path}: scale must be a number > 0, got {scale!r}")
-    report = []
+    report: list[str] = []
     loaded = read_mesh(path, report)
     if loaded.split is not None:
         loaded = _weld_exact(loaded, report)
@@ -158,7 +159,8 @@ def _save_glb(path, surface, columns):
               name=surface.name or "mesh", generator="foldgen", material_name="surface")
 
 
-def save_mesh(path, surface: Surface, vertex_attributes=None):
+def save_mesh(path: str | Path, surface: Surface,
+              vertex_attributes: dict[str, np.ndarray] | None = None) -> None:
     """Write ``surface`` as PLY, OBJ or GLB (by the file suffix).
 
     Parameters

@@ -6,6 +6,7 @@ both so neither imports the other.
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
@@ -48,14 +49,14 @@ def _corner_graph_components(faces, face_edges):
     return labels, (f, g, same)
 
 
-def nonmanifold_edges(faces):
+def nonmanifold_edges(faces: npt.ArrayLike) -> np.ndarray:
     """Canonical edges with more than two faces, shape (k, 2) int32."""
     edges, face_edges = mesh_edges(faces)
     counts = np.bincount(face_edges.ravel(), minlength=len(edges))
     return edges[counts > 2]
 
 
-def nonmanifold_vertices(faces, face_edges=None):
+def nonmanifold_vertices(faces: npt.ArrayLike, face_edges: np.ndarray | None = None) -> np.ndarray:
     """Vertices whose faces form more than one fan (bow-ties), sorted (k,) int64.
 
     Meaningful once no edge has more than two faces. ``face_edges`` (from :func:`mesh_edges`)

@@ -16,6 +16,7 @@ from functools import cached_property
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from foldgen.errors import MeshError
 from foldgen.surface.topology import face_normals_and_areas, mesh_edges
@@ -39,7 +40,8 @@ def _as_float_array(value, shape_tail, what, name):
     return array
 
 
-def vertex_uv_from_corners(faces, corner_uv, n_vertices):
+def vertex_uv_from_corners(faces: np.ndarray, corner_uv: np.ndarray, n_vertices: int
+                           ) -> np.ndarray:
     """One corner's UV per vertex (the first corner met in face order).
 
     Parameters
@@ -185,7 +187,7 @@ class Surface:
         """Total area of the triangles, in square metres."""
         return float(self.face_areas().sum())
 
-    def with_vertices(self, new_vertices) -> "Surface":
+    def with_vertices(self, new_vertices: npt.ArrayLike) -> "Surface":
         """The same surface (faces, UVs, groups, attributes, name) at new positions.
 
         Parameters
@@ -207,7 +209,7 @@ class Surface:
             self.name,
         )
 
-    def replace(self, **changes) -> "Surface":
+    def replace(self, **changes: Any) -> "Surface":
         """A copy with some fields replaced (validated like a new surface)."""
         fields: dict[str, Any] = dict(
             vertices=self.vertices,

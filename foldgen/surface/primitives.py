@@ -37,6 +37,8 @@ Corners at a pole take the mean u of the triangle's two other corners.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -244,7 +246,7 @@ def _checkerboard_cells(index, n_cols, n_rows, parity=0):
     return np.concatenate([first, second])
 
 
-def grid(edge_length=0.02, size=(1.0, 1.0)):
+def grid(edge_length: float = 0.02, size: tuple[float, float] = (1.0, 1.0)) -> Surface:
     """Rectangle in z = 0 centred at the origin, normals +z.
 
     ``round(w / edge_length)`` × ``round(h / edge_length)`` cells (at least 1), checkerboard
@@ -262,6 +264,8 @@ def grid(edge_length=0.02, size=(1.0, 1.0)):
     index = np.arange((nx + 1) * (ny + 1)).reshape(nx + 1, ny + 1)
     faces = _checkerboard_cells(index, nx, ny)
     vertex_uv = np.column_stack([ss.ravel(), tt.ravel()])
+    ii: np.ndarray
+    jj: np.ndarray
     ii, jj = np.meshgrid(np.arange(nx + 1), np.arange(ny + 1), indexing="ij")
     ii, jj = ii.ravel(), jj.ravel()
     groups = {"left": ii == 0, "right": ii == nx, "bottom": jj == 0, "top": jj == ny}
@@ -269,7 +273,7 @@ def grid(edge_length=0.02, size=(1.0, 1.0)):
     return Surface(vertices, faces, vertex_uv[faces], vertex_uv, groups, {}, "grid")
 
 
-def disk(edge_length=0.02, radius=0.5):
+def disk(edge_length: float = 0.02, radius: float = 0.5) -> Surface:
     """Disk of ``radius`` in z = 0 centred at the origin, normals +z; group ``rim``.
 
     ``round(r / edge_length)`` rings (at least 1) around a centre vertex, ring k with
@@ -288,7 +292,7 @@ def disk(edge_length=0.02, radius=0.5):
     return Surface(vertices, faces, _planar_uv(vertices, faces, radius), None, {"rim": rim}, {}, "disk")
 
 
-def annulus(edge_length=0.02, radius=0.5, inner_radius=0.25):
+def annulus(edge_length: float = 0.02, radius: float = 0.5, inner_radius: float = 0.25) -> Surface:
     """Ring between ``inner_radius`` and ``radius`` in z = 0, normals +z; groups ``inner outer``."""
     edge_length = _positive("edge_length", edge_length, "annulus")
     radius = _positive("radius", radius, "annulus")
@@ -320,7 +324,8 @@ def _cap_radii(radius, edge_length):
     return radius * np.arange(k - 1, 0, -1) / k
 
 
-def cylinder(edge_length=0.02, radius=0.5, height=1.0, capped=False):
+def cylinder(edge_length: float = 0.02, radius: float = 0.5, height: float = 1.0,
+             capped: bool = False) -> Surface:
     """Tube of ``radius`` along z from −height/2 to height/2, normals outward.
 
     Open: ``nz = round(h / edge_length)`` ring intervals (at least 1) of ``nθ`` segments
@@ -384,7 +389,7 @@ def _meridian(builder, profile_points, edge_length, length):
     return rings
 
 
-def sphere(edge_length=0.02, radius=0.5):
+def sphere(edge_length: float = 0.02, radius: float = 0.5) -> Surface:
     """Sphere of ``radius`` centred at the origin, normals outward.
 
     Latitude rings every ``π r / K`` of arc (K = round(π r / edge_length), at least 2), ring k with
@@ -406,7 +411,7 @@ def sphere(edge_length=0.02, radius=0.5):
     return Surface(vertices, faces, corner_uv, None, {}, {}, "sphere")
 
 
-def capsule(edge_length=0.02, radius=0.5, height=1.0):
+def capsule(edge_length: float = 0.02, radius: float = 0.5, height: float = 1.0) -> Surface:
     """Cylinder of ``radius`` and straight length ``height`` along z closed by hemispheres.
 
     Groups ``bottom_cap top_cap``: the hemispheres' vertices, junction rings included.
@@ -440,7 +445,8 @@ def capsule(edge_length=0.02, radius=0.5, height=1.0):
     return Surface(vertices, faces, corner_uv, None, {"bottom_cap": bottom, "top_cap": top}, {}, "capsule")
 
 
-def torus(edge_length=0.02, major_radius=0.5, minor_radius=0.15):
+def torus(edge_length: float = 0.02, major_radius: float = 0.5, minor_radius: float = 0.15
+          ) -> Surface:
     """Torus about z: centre circle of ``major_radius``, tube of ``minor_radius``, normals outward.
 
     ``K = round(2π r / edge_length)`` tube rings (even, at least 4), ring k at tube angle
@@ -476,7 +482,8 @@ def torus(edge_length=0.02, major_radius=0.5, minor_radius=0.15):
 
 # ----------------------------------------------------------------------------- box
 
-def box(edge_length=0.02, box_size=(1.0, 1.0, 1.0)):
+def box(edge_length: float = 0.02, box_size: tuple[float, float, float] = (1.0, 1.0, 1.0)
+        ) -> Surface:
     """Axis-aligned box centred at the origin, normals outward.
 
     ``n_a = round(size_a / edge_length)`` cells per axis, checkerboard faces sharing their edge
@@ -531,7 +538,7 @@ def box(edge_length=0.02, box_size=(1.0, 1.0, 1.0)):
 
 # ----------------------------------------------------------------------------- dispatch
 
-PRIMITIVES = {
+PRIMITIVES: dict[str, tuple[Callable[..., Surface], tuple[str, ...]]] = {
     "grid": (grid, ("size",)),
     "disk": (disk, ("radius",)),
     "annulus": (annulus, ("radius", "inner_radius")),
@@ -543,7 +550,7 @@ PRIMITIVES = {
 }
 
 
-def make_primitive(kind, edge_length=0.02, **params):
+def make_primitive(kind: str, edge_length: float = 0.02, **params: Any) -> Surface:
     """Build primitive ``kind`` (a key of :data:`PRIMITIVES`) with its size parameters.
 
     Parameters not given take the recipe defaults (docs/recipe-keys.md, ``[surface]``).

@@ -7,12 +7,17 @@ longest edge is at most the requested length.
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from foldgen.surface.topology import mesh_edges
 
+if TYPE_CHECKING:
+    from foldgen.surface.mesh import Surface
 
-def subdivide_midpoint(surface):
+
+def subdivide_midpoint(surface: Surface) -> Surface:
     """One 1-to-4 midpoint subdivision, carrying corner UVs, groups and attributes.
 
     Parameters
@@ -61,7 +66,8 @@ def subdivide_midpoint(surface):
                    vertex_groups=groups, vertex_attributes=attrs, name=surface.name)
 
 
-def refine_to_edge_length(surface, edge_length, *, max_levels=8):
+def refine_to_edge_length(surface: Surface, edge_length: float, *, max_levels: int = 8
+                          ) -> tuple[Surface, int]:
     """Subdivide until the longest edge is ≤ ``edge_length``; returns (surface, levels)."""
     levels = 0
     while levels < max_levels:

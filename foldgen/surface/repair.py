@@ -21,6 +21,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from foldgen.errors import MeshError
 from foldgen.surface.manifold import _corner_graph_components, _first, _plural, nonmanifold_vertices
@@ -130,7 +131,8 @@ def _split_bowties(vertices, faces, face_edges, bowties):
     return np.vstack([vertices, copies]), flat.reshape(-1, 3), source
 
 
-def repair_surface_arrays(vertices, faces, *, vertex_ids=None):
+def repair_surface_arrays(vertices: np.ndarray, faces: np.ndarray, *,
+                          vertex_ids: npt.ArrayLike | None = None) -> NonmanifoldRepair:
     """:func:`repair_nonmanifold` with the face and vertex maps (for corner UVs, groups and
     attributes); ``vertex_ids`` (n,) names the vertices in the report (default: their index)."""
     vertices = np.array(vertices, dtype=np.float64, copy=True)
@@ -193,7 +195,8 @@ def repair_surface_arrays(vertices, faces, *, vertex_ids=None):
                              source[keep_vertex], report)
 
 
-def repair_nonmanifold(vertices, faces):
+def repair_nonmanifold(vertices: np.ndarray, faces: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray, list[str]]:
     """Drop the faces beyond a consistently oriented pair on each edge and split bow-ties.
 
     Parameters

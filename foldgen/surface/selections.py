@@ -107,7 +107,8 @@ def _image(surface, spec, where, base_dir):
     return value > float(threshold)
 
 
-def select_vertices(surface: Surface, spec, *, where="select", base_dir=None):
+def select_vertices(surface: Surface, spec: Mapping, *, where: str = "select",
+                    base_dir: str | Path | None = None) -> np.ndarray:
     """Vertices selected by a selection spec.
 
     Parameters

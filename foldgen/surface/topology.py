@@ -6,9 +6,10 @@ Every stage (expansion, solver, metrics, remesh) indexes per-edge arrays by the 
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 
-def mesh_edges(faces):
+def mesh_edges(faces: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """Unique undirected edges of a triangle mesh and each face's edges.
 
     Parameters
@@ -36,28 +37,29 @@ def mesh_edges(faces):
     return edges.astype(np.int32), inverse.reshape(-1, 3).astype(np.int32)
 
 
-def edge_face_counts(faces, n_edges=None):
+def edge_face_counts(faces: npt.ArrayLike, n_edges: int | None = None) -> np.ndarray:
     """Number of faces on each canonical edge, shape (E,) int64."""
     _, face_edges = mesh_edges(faces)
     n = int(face_edges.max()) + 1 if n_edges is None else n_edges
     return np.bincount(face_edges.ravel(), minlength=n)
 
 
-def boundary_edges(faces):
+def boundary_edges(faces: npt.ArrayLike) -> np.ndarray:
     """Canonical edges with exactly one incident face, shape (B, 2) int32."""
     edges, face_edges = mesh_edges(faces)
     counts = np.bincount(face_edges.ravel(), minlength=len(edges))
     return edges[counts == 1]
 
 
-def boundary_vertex_mask(faces, n_vertices):
+def boundary_vertex_mask(faces: npt.ArrayLike, n_vertices: int) -> np.ndarray:
     """(n,) bool: True for vertices on a boundary edge."""
     mask = np.zeros(n_vertices, dtype=bool)
     mask[boundary_edges(faces).ravel()] = True
     return mask
 
 
-def face_normals_and_areas(vertices, faces):
+def face_normals_and_areas(vertices: npt.ArrayLike, faces: npt.ArrayLike
+                           ) -> tuple[np.ndarray, np.ndarray]:
     """Unit face normals (m, 3) and face areas (m,) of a triangle mesh."""
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
@@ -69,7 +71,7 @@ def face_normals_and_areas(vertices, faces):
     return normals, 0.5 * double_area
 
 
-def vertex_normals(vertices, faces):
+def vertex_normals(vertices: npt.ArrayLike, faces: npt.ArrayLike) -> np.ndarray:
     """Area-weighted unit vertex normals, shape (n, 3) float64 (zero for isolated vertices)."""
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
@@ -84,13 +86,13 @@ def vertex_normals(vertices, faces):
     return out
 
 
-def euler_characteristic(n_vertices, faces):
+def euler_characteristic(n_vertices: int, faces: np.ndarray) -> int:
     """V - E + F of the mesh (counting only referenced vertices is the caller's choice)."""
     edges, _ = mesh_edges(faces)
     return int(n_vertices) - len(edges) + len(faces)
 
 
-def boundary_loops(faces):
+def boundary_loops(faces: npt.ArrayLike) -> list[np.ndarray]:
     """Ordered boundary loops of a triangle mesh.
 
     Each loop follows the faces' own direction along their boundary sides (the surface on the
@@ -114,7 +116,7 @@ def boundary_loops(faces):
     on_boundary = counts[face_edges] == 1
     start = faces[on_boundary]
     end = np.roll(faces, -1, axis=1)[on_boundary]
-    following = {}
+    following: dict[int, list[int]] = {}
     for a, b in zip(start.tolist(), end.tolist()):
         following.setdefault(a, []).append(b)
     loops = []
@@ -132,7 +134,7 @@ def boundary_loops(faces):
     return loops
 
 
-def unique_rows(rows):
+def unique_rows(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Group equal rows of a 2-D array (a fast stand-in for ``np.unique(rows, axis=0)``).
 
     Parameters
@@ -160,7 +162,8 @@ def unique_rows(rows):
     return order[starts].astype(np.int64), inverse
 
 
-def face_components(faces, face_edges=None):
+def face_components(faces: npt.ArrayLike, face_edges: np.ndarray | None = None
+                    ) -> tuple[int, np.ndarray]:
     """Connected components of faces sharing an edge.
 
     ``face_edges`` (from :func:`mesh_edges`) may be passed to save recomputing it.
