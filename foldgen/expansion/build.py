@@ -10,9 +10,13 @@ along edges, so edges leaving a selected region get half the growth at their far
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
 from pydantic import BaseModel, ValidationError
 
 from foldgen.errors import FieldError
@@ -24,6 +28,9 @@ from foldgen.settings.errors import problem_lines
 from foldgen.settings.expansion import ExpansionLayer, FoldSettings
 from foldgen.expansion.integrate import integrate_edge_growth, sample_edges
 from foldgen.surface.topology import vertex_normals as _vertex_normals
+
+if TYPE_CHECKING:
+    from foldgen.surface.mesh import Surface
 
 SIDES = {"out": 1, "in": -1, "random": 0}
 SELECTION_KEYS = ("group", "groups", "boundary", "box", "sphere", "halfspace", "image")
@@ -199,7 +206,9 @@ def _apply_layer(layer, i, surface, seed, base_dir, at_edges, at_vertices, edge_
     return edge_F, vertex_F
 
 
-def evaluate_expansion(surface, layers, folds, *, seed, normals=None, base_dir=None):
+def evaluate_expansion(surface: Surface, layers: Sequence[Any], folds: Any, *, seed: int,
+                       normals: npt.ArrayLike | None = None,
+                       base_dir: str | Path | None = None) -> ExpansionResult:
     """Evaluate expansion layers and fold parameters on a surface.
 
     Parameters

@@ -14,16 +14,22 @@ is the world axis least aligned with the normal, projected (also counted).
 """
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from foldgen.errors import FieldError
 
+if TYPE_CHECKING:
+    from foldgen.expansion.fields import Field, StrokeField
+
 DIRECTION_KEYS = ("uv_angle", "vector", "around", "along", "radial", "map", "follow_stroke")
 
 
-def face_uv_jacobians(vertices, faces, corner_uv):
+def face_uv_jacobians(vertices: np.ndarray, faces: np.ndarray, corner_uv: np.ndarray | None
+                      ) -> tuple[np.ndarray, np.ndarray]:
     """Per-face ``dp/du`` and ``dp/dv`` from corner UVs.
 
     Parameters
@@ -53,7 +59,8 @@ def face_uv_jacobians(vertices, faces, corner_uv):
     return dpdu, dpdv
 
 
-def vertex_uv_jacobians(vertices, faces, corner_uv):
+def vertex_uv_jacobians(vertices: np.ndarray, faces: np.ndarray, corner_uv: np.ndarray | None
+                        ) -> tuple[np.ndarray, np.ndarray]:
     """Area-weighted mean of the face Jacobians around each vertex, (n, 3) twice."""
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
@@ -80,13 +87,14 @@ def _normalise(vec, threshold):
     return out, bad
 
 
-def world_fallback_tangent(n):
+def world_fallback_tangent(n: np.ndarray) -> np.ndarray:
     """The world axis least aligned with each normal, projected to the tangent plane, unit."""
     axis = np.eye(3)[np.argmin(np.abs(n), axis=1)]
     return _normalise(_project(axis, n), 0.0)[0]
 
 
-def orthonormal_uv_frame(dpdu, dpdv, normals):
+def orthonormal_uv_frame(dpdu: np.ndarray, dpdv: np.ndarray, normals: np.ndarray
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """UV frame ``(t_u, t_v)`` orthonormal in the tangent plane of ``normals``.
 
     Returns
@@ -114,7 +122,8 @@ class Direction:
 
     kind = "direction"
 
-    def evaluate(self, positions, normals, uv, dpdu, dpdv):
+    def evaluate(self, positions: np.ndarray, normals: np.ndarray, uv: np.ndarray | None,
+                 dpdu: np.ndarray, dpdv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Unit tangent directions at k points.
 
         Parameters
@@ -152,7 +161,7 @@ class Direction:
 class UVAngleDirection(Direction):
     kind = "uv_angle"
 
-    def __init__(self, angle_deg):
+    def __init__(self, angle_deg: float) -> None:
         self.angle = np.deg2rad(float(angle_deg))
 
     def _raw(self, p, n, uv, t_u, t_v, dpdu, dpdv):
@@ -165,7 +174,7 @@ class VectorDirection(Direction):
     kind = "vector"
     uses_uv_frame = False
 
-    def __init__(self, vector, kind="vector"):
+    def __init__(self, vector: Sequence[float], kind: str = "vector") -> None:
         self.vector = _vec3(vector, kind)
         self.kind = kind
 
@@ -181,7 +190,7 @@ class AroundDirection(Direction):
     kind = "around"
     uses_uv_frame = False
 
-    def __init__(self, axis, center):
+    def __init__(self, axis: Sequence[float], center: Sequence[float]) -> None:
         self.axis = _unit_axis(axis, "around")
         self.center = _vec3(center, "center")
 
@@ -198,7 +207,7 @@ class RadialDirection(Direction):
     kind = "radial"
     uses_uv_frame = False
 
-    def __init__(self, axis, center):
+    def __init__(self, axis: Sequence[float], center: Sequence[float]) -> None:
         self.axis = _unit_axis(axis, "radial")
         self.center = _vec3(center, "center")
 
@@ -214,7 +223,7 @@ class MapDirection(Direction):
 
     kind = "map"
 
-    def __init__(self, path, base_dir=None):
+    def __init__(self, path: str | Path, base_dir: str | Path | None = None) -> None:
         from foldgen.textures import load_texture
 
         path = Path(path)
@@ -238,7 +247,7 @@ class StrokeDirection(Direction):
 
     kind = "follow_stroke"
 
-    def __init__(self, stroke_field):
+    def __init__(self, stroke_field: StrokeField) -> None:
         self.field = stroke_field
         self.uses_uv_frame = stroke_field.space == "uv"
 
@@ -270,7 +279,8 @@ def _unit_axis(value, key):
     return vec / norm
 
 
-def make_direction(spec, *, magnitude=None, base_dir=None):
+def make_direction(spec: Mapping[str, Any] | None, *, magnitude: Field | None = None,
+                   base_dir: str | Path | None = None) -> Direction:
     """Build a direction from a layer's ``direction`` table.
 
     Parameters

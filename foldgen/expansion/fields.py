@@ -14,9 +14,12 @@ share one noise), and ``seed_offset`` decorrelates two of them.
 """
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from pydantic import BaseModel, TypeAdapter, ValidationError
 
@@ -44,12 +47,13 @@ class Field:
 
     kind = "field"
 
-    def __init__(self, spec):
+    def __init__(self, spec: dict[str, Any]) -> None:
         self.scale_by = float(spec["scale_by"])
         self.add = float(spec["add"])
-        self.notes = []  # report lines (e.g. fewer spots placed than asked)
+        self.notes: list[str] = []  # report lines (e.g. fewer spots placed than asked)
 
-    def evaluate(self, positions, uv, footprint=None):
+    def evaluate(self, positions: np.ndarray, uv: np.ndarray | None,
+                 footprint: np.ndarray | None = None) -> np.ndarray:
         """Field values at k points.
 
         Parameters
@@ -81,7 +85,7 @@ class Field:
 class UniformField(Field):
     kind = "uniform"
 
-    def __init__(self, spec):
+    def __init__(self, spec: dict[str, Any]) -> None:
         super().__init__(spec)
         self.value = float(spec["value"])
 
@@ -92,7 +96,7 @@ class UniformField(Field):
 class GradientField(Field):
     kind = "gradient"
 
-    def __init__(self, spec):
+    def __init__(self, spec: dict[str, Any]) -> None:
         super().__init__(spec)
         self.start = _point(spec, "start")
         self.end = _point(spec, "end", len(self.start))
@@ -113,7 +117,7 @@ class GradientField(Field):
 class BandsField(Field):
     kind = "bands"
 
-    def __init__(self, spec):
+    def __init__(self, spec: dict[str, Any]) -> None:
         super().__init__(spec)
         axis = spec["axis"]
         if isinstance(axis, str):
@@ -156,7 +160,7 @@ class SpotsField(Field):
 
     kind = "spots"
 
-    def __init__(self, spec, seed, surface):
+    def __init__(self, spec: dict[str, Any], seed: int, surface: Any) -> None:
         super().__init__(spec)
         self.count = int(spec["count"] if spec["count"] is not None else 0)
         if self.count <= 0:
@@ -210,7 +214,7 @@ class NoiseField(Field):
 
     kind = "noise"
 
-    def __init__(self, spec, seed):
+    def __init__(self, spec: dict[str, Any], seed: int) -> None:
         super().__init__(spec)
         self.scale = _positive(spec, "scale", "noise")
         self.octaves = int(spec["octaves"])
@@ -254,7 +258,7 @@ class NoiseField(Field):
             out += weight * dot
         return out
 
-    def fbm(self, coords):
+    def fbm(self, coords: npt.ArrayLike) -> np.ndarray:
         """Raw fBm (k,): zero mean, standard deviation about 0.2 for any octave count."""
         x = np.asarray(coords, dtype=np.float64) / self.scale
         total, norm, amp = np.zeros(len(x)), 0.0, 1.0
@@ -273,7 +277,7 @@ class NoiseField(Field):
 class RadialField(Field):
     kind = "radial"
 
-    def __init__(self, spec):
+    def __init__(self, spec: dict[str, Any]) -> None:
         super().__init__(spec)
         self.center = _point(spec, "center")
         self.space = _space_of(spec, self.center, "radial")
@@ -290,7 +294,7 @@ class RadialField(Field):
 class ImageField(Field):
     kind = "image"
 
-    def __init__(self, spec, base_dir):
+    def __init__(self, spec: dict[str, Any], base_dir: str | Path | None) -> None:
         from foldgen.textures import CHANNELS, WRAPS, load_texture
 
         super().__init__(spec)
@@ -320,7 +324,7 @@ class ImageField(Field):
 class StrokeField(Field):
     kind = "stroke"
 
-    def __init__(self, spec):
+    def __init__(self, spec: dict[str, Any]) -> None:
         super().__init__(spec)
         pts = np.asarray(spec["points"] if spec["points"] is not None else [], dtype=np.float64)
         if pts.ndim != 2 or pts.shape[1] not in (2, 3) or len(pts) == 0:
@@ -335,7 +339,7 @@ class StrokeField(Field):
     def _values(self, positions, uv, footprint):
         return self.stroke.value(self._coords(self.space, positions, uv))
 
-    def tangent(self, positions, uv):
+    def tangent(self, positions: np.ndarray, uv: np.ndarray | None) -> np.ndarray:
         """Unit travel direction of the nearest part of the path, (k, 2) UV or (k, 3) world."""
         return self.stroke.tangent(self._coords(self.space, positions, uv))
 
@@ -415,7 +419,7 @@ def _place(draw, count, min_distance, periodic):
     return accepted
 
 
-def normalise_spec(spec):
+def normalise_spec(spec: BaseModel | Mapping[str, Any] | float) -> dict[str, Any]:
     """A field table as a dict with every key of its type, defaults filled.
 
     The keys, defaults and rules are those of :mod:`foldgen.settings.fields` (the recipe's own
@@ -436,7 +440,8 @@ def normalise_spec(spec):
     return model.model_dump(by_alias=True)
 
 
-def make_field(spec, *, seed, surface=None, base_dir=None):
+def make_field(spec: BaseModel | Mapping[str, Any] | float, *, seed: int, surface: Any = None,
+               base_dir: str | Path | None = None) -> Field:
     """Build a field from a recipe table or a float.
 
     Parameters

@@ -12,11 +12,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from foldgen.surface.topology import face_normals_and_areas, mesh_edges
 
 
-def gauss_legendre_01(k):
+def gauss_legendre_01(k: int) -> tuple[np.ndarray, np.ndarray]:
     """Nodes (k,) and weights (k,) of k-point Gauss–Legendre quadrature on [0, 1] (Σw = 1)."""
     if k < 1:
         raise ValueError(f"need at least one sample per edge, got {k}")
@@ -61,10 +62,10 @@ class EdgeSamples:
     edge_vector: np.ndarray
 
     @property
-    def n_samples(self):
+    def n_samples(self) -> int:
         return len(self.t)
 
-    def interpolate_vertex_values(self, values):
+    def interpolate_vertex_values(self, values: npt.ArrayLike) -> np.ndarray:
         """Linear interpolation of per-vertex values (n,) to the samples, (E*K,)."""
         values = np.asarray(values, dtype=np.float64)
         t = self.t[None, :]
@@ -72,7 +73,9 @@ class EdgeSamples:
         return out.ravel()
 
 
-def sample_edges(vertices, faces, corner_uv, vertex_normals, face_dpdu, face_dpdv, samples):
+def sample_edges(vertices: np.ndarray, faces: np.ndarray, corner_uv: np.ndarray | None,
+                 vertex_normals: np.ndarray, face_dpdu: np.ndarray, face_dpdv: np.ndarray,
+                 samples: int) -> EdgeSamples:
     """Build :class:`EdgeSamples` for a mesh.
 
     Parameters
@@ -120,7 +123,7 @@ def sample_edges(vertices, faces, corner_uv, vertex_normals, face_dpdu, face_dpd
         footprint=footprint, edge_vector=v[b] - v[a])
 
 
-def integrate_edge_growth(samples, operators):
+def integrate_edge_growth(samples: EdgeSamples, operators: np.ndarray) -> np.ndarray:
     """Growth factor of every edge: ``Σ_j w_j |F_j ê_j|``.
 
     Parameters

@@ -11,6 +11,7 @@ the corner's whole outer wedge.
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 from foldgen.errors import FieldError
 
@@ -19,7 +20,7 @@ _GAUSS = 4.5  # exp(-4.5 t^2): sigma = radius / 3, rescaled to reach exactly 0 a
 _CHUNK = 4_000_000
 
 
-def falloff_profile(t, kind):
+def falloff_profile(t: np.ndarray, kind: str) -> np.ndarray:
     """Radial profile: 1 at ``t = 0`` falling to 0 at ``t >= 1``.
 
     ``linear``: ``1 - t``; ``smooth``: ``1 - smoothstep(t)`` (zero slope at both ends);
@@ -36,7 +37,8 @@ def falloff_profile(t, kind):
     raise FieldError(f"falloff must be one of {', '.join(FALLOFFS)}, got {kind!r}")
 
 
-def nearest_on_polyline(points, coords):
+def nearest_on_polyline(points: np.ndarray, coords: np.ndarray
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Distance from each coordinate to a polyline, and where the nearest point lies.
 
     Parameters
@@ -102,7 +104,8 @@ class Stroke:
     falloff : {"linear", "smooth", "gaussian"}
     """
 
-    def __init__(self, points, radius, strength=1.0, falloff="smooth"):
+    def __init__(self, points: npt.ArrayLike, radius: float, strength: float = 1.0,
+                 falloff: str = "smooth") -> None:
         self.points = _dedupe(points)
         self.dim = self.points.shape[1]
         if not np.isfinite(radius) or radius <= 0:
@@ -133,12 +136,12 @@ class Stroke:
                              f"{coords.shape}")
         return coords
 
-    def value(self, coords):
+    def value(self, coords: np.ndarray) -> np.ndarray:
         """``strength * falloff(distance / radius)`` at (k, d) coordinates, shape (k,)."""
         distance, _, _ = nearest_on_polyline(self.points, self._coords(coords))
         return self.strength * falloff_profile(distance / self.radius, self.falloff)
 
-    def tangent(self, coords):
+    def tangent(self, coords: np.ndarray) -> np.ndarray:
         """Unit travel direction of the path nearest to each coordinate, (k, d).
 
         Zero rows for a single-point stroke (it has no direction).

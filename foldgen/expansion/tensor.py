@@ -14,7 +14,10 @@ All functions are vectorised over a leading axis of k points.
 """
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 import numpy as np
+import numpy.typing as npt
 
 
 def _unit(v):
@@ -28,11 +31,12 @@ def _outer(a, b):
     return a[..., :, None] * b[..., None, :]
 
 
-def _broadcast_scalar(s, k):
+def _broadcast_scalar(s: float | np.ndarray, k: int) -> np.ndarray:
     return np.broadcast_to(np.asarray(s, dtype=np.float64), (k,))
 
 
-def principal_operator(s1, d1, s2, d2):
+def principal_operator(s1: float | np.ndarray, d1: np.ndarray, s2: float | np.ndarray,
+                       d2: np.ndarray) -> np.ndarray:
     """``I + (s1 - 1) d1 d1ᵀ + (s2 - 1) d2 d2ᵀ``.
 
     Parameters
@@ -55,7 +59,7 @@ def principal_operator(s1, d1, s2, d2):
     return out
 
 
-def unidirectional_operator(s, d):
+def unidirectional_operator(s: float | np.ndarray, d: np.ndarray) -> np.ndarray:
     """Stretch by ``s`` along the unit tangent ``d``, 1 across: ``I + (s - 1) d dᵀ`` (k, 3, 3)."""
     d = _unit(d)
     out = (_broadcast_scalar(s, len(d)) - 1.0)[:, None, None] * _outer(d, d)
@@ -63,7 +67,7 @@ def unidirectional_operator(s, d):
     return out
 
 
-def isotropic_operator(s, n):
+def isotropic_operator(s: float | np.ndarray, n: np.ndarray) -> np.ndarray:
     """Stretch every tangent vector by ``s``: ``I + (s - 1)(I - n nᵀ)``, n the unit normal."""
     n = _unit(n)
     k = len(n)
@@ -71,21 +75,22 @@ def isotropic_operator(s, n):
     return np.eye(3) + (_broadcast_scalar(s, k) - 1.0)[:, None, None] * tangent_projector
 
 
-def rotate_about(d, n, angle_deg):
+def rotate_about(d: np.ndarray, n: np.ndarray, angle_deg: float | np.ndarray) -> np.ndarray:
     """Rotate tangent vectors ``d`` (k, 3) about unit normals ``n`` by ``angle_deg`` (right hand)."""
     d, n = _unit(d), _unit(n)
     a = np.deg2rad(np.broadcast_to(np.asarray(angle_deg, dtype=np.float64), (len(d),)))[:, None]
     return d * np.cos(a) + np.cross(n, d) * np.sin(a)
 
 
-def ellipse_operator(s1, s2, d, angle_deg, n):
+def ellipse_operator(s1: float | np.ndarray, s2: float | np.ndarray, d: np.ndarray,
+                     angle_deg: float | np.ndarray, n: np.ndarray) -> np.ndarray:
     """Stretch by ``s1`` along ``d`` rotated by ``angle_deg`` about ``n``, by ``s2`` across it."""
     d1 = rotate_about(d, n, angle_deg)
     d2 = np.cross(_unit(n), d1)
     return principal_operator(s1, d1, s2, d2)
 
 
-def compose(operators):
+def compose(operators: Iterable[np.ndarray]) -> np.ndarray:
     """``F_k ··· F_1`` of operators given in the order they apply (first layer first)."""
     operators = list(operators)
     if not operators:
@@ -96,18 +101,18 @@ def compose(operators):
     return out
 
 
-def stretch_tensor(F):
+def stretch_tensor(F: npt.ArrayLike) -> np.ndarray:
     """``τ = FᵀF`` (k, 3, 3): ``eᵀ τ e`` is the squared growth of unit direction e."""
     F = np.asarray(F, dtype=np.float64)
     return np.matmul(np.swapaxes(F, -1, -2), F)
 
 
-def edge_factor(F, e):
+def edge_factor(F: np.ndarray, e: np.ndarray) -> np.ndarray:
     """Growth ``|F ê|`` of directions ``e`` (k, 3) (normalised here) under operators (k, 3, 3)."""
     return np.linalg.norm(np.einsum("kij,kj->ki", F, _unit(e)), axis=-1)
 
 
-def tangent_basis(n):
+def tangent_basis(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Two unit tangents (k, 3) each, orthonormal to the unit normals ``n`` (any rotation)."""
     n = _unit(n)
     helper = np.where(np.abs(n[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
@@ -115,7 +120,8 @@ def tangent_basis(n):
     return t1, np.cross(n, t1)
 
 
-def principal_stretches(F, n, fallback=None):
+def principal_stretches(F: np.ndarray, n: np.ndarray, fallback: np.ndarray | None = None
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Principal stretches of ``τ = FᵀF`` in the tangent plane.
 
     Parameters

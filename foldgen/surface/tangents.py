@@ -29,7 +29,8 @@ from __future__ import annotations
 import numpy as np
 
 
-def vertex_tangents(positions, normals, uv, faces):
+def vertex_tangents(positions: np.ndarray, normals: np.ndarray, uv: np.ndarray, faces: np.ndarray
+                    ) -> np.ndarray:
     """MikkTSpace-style tangents for a split mesh.
 
     Parameters
@@ -92,7 +93,8 @@ def vertex_tangents(positions, normals, uv, faces):
     return out
 
 
-def pixel_frames(normals, tangents, faces, face, bary):
+def pixel_frames(normals: np.ndarray, tangents: np.ndarray, faces: np.ndarray, face: np.ndarray,
+                 bary: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """MikkTSpace per-pixel basis at points given by face and barycentrics.
 
     Parameters
@@ -117,7 +119,8 @@ def pixel_frames(normals, tangents, faces, face, bary):
     return vT, vB, vN
 
 
-def encode_in_frames(vectors, vT, vB, vN):
+def encode_in_frames(vectors: np.ndarray, vT: np.ndarray, vB: np.ndarray, vN: np.ndarray
+                     ) -> np.ndarray:
     """Coefficients (x, y, z) with ``x vT + y vB + z vN = vectors`` (exact 3x3 solve per point)."""
     # Rows of the inverse of [vT vB vN] are the cross products of column pairs over the
     # determinant (Cramer): three times faster than a batched np.linalg.solve.
@@ -131,7 +134,8 @@ def encode_in_frames(vectors, vT, vB, vN):
     return out / det
 
 
-def decode_normals(coeff, vT, vB, vN):
+def decode_normals(coeff: np.ndarray, vT: np.ndarray, vB: np.ndarray, vN: np.ndarray
+                   ) -> np.ndarray:
     """``normalize(x vT + y vB + z vN)``: how a MikkTSpace / glTF renderer reads a normal map."""
     out = coeff[:, 0:1] * vT + coeff[:, 1:2] * vB + coeff[:, 2:3] * vN
     return out / np.maximum(np.linalg.norm(out, axis=1, keepdims=True), 1e-300)
