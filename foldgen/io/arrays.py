@@ -9,6 +9,7 @@ all validate through it; it imports nothing of foldgen but the errors, so every 
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 from foldgen.errors import MeshError
 
@@ -19,7 +20,8 @@ def _prefix(what):
     return f"{what}: " if what else ""
 
 
-def check_vertex_array(name, values, n, width, *, what=None):
+def check_vertex_array(name: str, values: npt.ArrayLike, n: int, width: int, *,
+                       what: str | None = None) -> np.ndarray:
     """One row of ``width`` finite floats per vertex, as a float64 array.
 
     Parameters
@@ -53,7 +55,8 @@ def check_vertex_array(name, values, n, width, *, what=None):
     return a
 
 
-def check_mesh(vertices, faces, what=None):
+def check_mesh(vertices: npt.ArrayLike, faces: npt.ArrayLike, what: str | None = None
+               ) -> tuple[np.ndarray, np.ndarray]:
     """Validate a triangle mesh and return it in the project's dtypes.
 
     Parameters

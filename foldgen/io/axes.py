@@ -16,13 +16,14 @@ folded.ply, lod.glb, lod.obj and lod.usda on top of each other:
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 __all__ = ["UP_AXES", "axes_manifest", "from_y_up", "to_y_up"]
 
 UP_AXES = ("y", "z")
 
 
-def to_y_up(a):
+def to_y_up(a: npt.ArrayLike) -> np.ndarray:
     """foldgen's +Z-up (x, y, z) as +Y-up (x, z, -y).
 
     Parameters
@@ -42,7 +43,7 @@ def to_y_up(a):
     return out
 
 
-def from_y_up(a):
+def from_y_up(a: npt.ArrayLike) -> np.ndarray:
     """Inverse of :func:`to_y_up`: +Y-up (x, y, z) back to foldgen's (x, -z, y); same shapes."""
     a = np.asarray(a, dtype=np.float64)
     out = a.copy()
@@ -51,7 +52,7 @@ def from_y_up(a):
     return out
 
 
-def axes_manifest(obj_up="y"):
+def axes_manifest(obj_up: str = "y") -> dict[str, str]:
     """What the manifest says about axes and units, per file kind (a dict of str)."""
     return {
         "units": "metres",

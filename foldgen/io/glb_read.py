@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 import struct
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -16,7 +17,7 @@ from foldgen.io.axes import from_y_up
 __all__ = ["read_glb"]
 
 
-def read_glb(path, *, z_up=True):
+def read_glb(path: str | Path, *, z_up: bool = True) -> dict[str, Any]:
     """Mesh arrays of a one-primitive GLB file.
 
     Parameters

@@ -45,11 +45,11 @@ class ImageHeader:
     height: int
 
     @property
-    def pixels(self):
+    def pixels(self) -> int:
         return self.width * self.height
 
 
-def image_header(path, *, key=None):
+def image_header(path: str | Path, *, key: str | None = None) -> ImageHeader:
     """Format and dimensions of a PNG or EXR file from its header only (nothing decoded).
 
     Raises
@@ -109,7 +109,8 @@ def _exr_size(blob, where):
                      "file)")
 
 
-def check_image_size(header, max_pixels, *, path, key=None, limit_key=None):
+def check_image_size(header: ImageHeader, max_pixels: int, *, path: str | Path,
+                     key: str | None = None, limit_key: str | None = None) -> None:
     """Refuse an image whose header gives more than ``max_pixels`` texels (FieldError)."""
     if header.pixels > max_pixels:
         limit = (f"{limit_key} = {max_pixels:.12g}" if limit_key
@@ -119,7 +120,7 @@ def check_image_size(header, max_pixels, *, path, key=None, limit_key=None):
                          f"{limit}; expected a smaller image")
 
 
-def read_exr(path):
+def read_exr(path: str | Path) -> dict[str, np.ndarray]:
     """An EXR file's channels as stored, **top row first**.
 
     Parameters
@@ -138,7 +139,8 @@ def read_exr(path):
         return {name: np.asarray(channel.pixels) for name, channel in exr.channels().items()}
 
 
-def write_exr(path, channels, attributes=None, half=False):
+def write_exr(path: str | Path, channels: dict[str, np.ndarray],
+              attributes: dict[str, str] | None = None, half: bool = False) -> None:
     """Write named float channels to an OpenEXR file (ZIP compression, scanlines).
 
     Parameters
@@ -184,7 +186,8 @@ def _exr_values(path):
     return np.stack([channels[c] for c in order], axis=-1)
 
 
-def read_image(path, *, max_pixels=HARD_MAX_IMAGE_PIXELS, key=None):
+def read_image(path: str | Path, *, max_pixels: int = HARD_MAX_IMAGE_PIXELS,
+               key: str | None = None) -> np.ndarray:
     """Read a PNG or EXR image after checking its header's size.
 
     Parameters

@@ -21,9 +21,11 @@ from __future__ import annotations
 import io
 import json
 import re
+from collections.abc import Collection
 from pathlib import Path
 
 import numpy as np
+import numpy.typing as npt
 
 from foldgen.errors import MeshError
 from foldgen.io.messages import parser_reason
@@ -60,7 +62,10 @@ class RawMesh:
         Why the reader's vertices are copies to weld (UV seams, a triangle soup), or None.
     """
 
-    def __init__(self, vertices, faces, corner_uv=None, attributes=None, groups=None, split=None):
+    def __init__(self, vertices: npt.ArrayLike, faces: npt.ArrayLike,
+                 corner_uv: np.ndarray | None = None,
+                 attributes: dict[str, np.ndarray] | None = None,
+                 groups: dict[str, np.ndarray] | None = None, split: str | None = None) -> None:
         self.vertices = np.asarray(vertices, dtype=np.float64)
         self.faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
         self.corner_uv = corner_uv
@@ -69,7 +74,8 @@ class RawMesh:
         self.split = split
 
 
-def gather_columns(table, reserved=frozenset()):
+def gather_columns(table: dict[str, np.ndarray], reserved: Collection[str] = frozenset()
+                   ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     """Split per-vertex columns into float attributes, 0/1 groups and ``name_0..k`` stacks.
 
     Parameters
@@ -85,12 +91,12 @@ def gather_columns(table, reserved=frozenset()):
     """
     attributes, groups = {}, {}
     names = [name for name in table if name not in reserved]
-    stacked = {}
+    stacked: dict[str, dict[int, str]] = {}
     for name in names:
         match = re.fullmatch(r"(.+)_(\d+)", name)
         if match and not name.startswith("group_"):
             stacked.setdefault(match.group(1), {})[int(match.group(2))] = name
-    consumed = set()
+    consumed: set[str] = set()
     for base, parts in stacked.items():
         if sorted(parts) == list(range(len(parts))) and len(parts) > 1 and base not in table:
             attributes[base] = np.column_stack([np.asarray(table[parts[k]], np.float64)
@@ -266,7 +272,7 @@ def _read_with_trimesh(path, suffix, report):
     return RawMesh(vertices, faces, corner_uv, attributes, groups, split=split)
 
 
-def check_mesh_path(path) -> str:
+def check_mesh_path(path: str | Path) -> str:
     """The lower-case suffix of a readable mesh file; MeshError for another format or no file."""
     path = Path(path)
     suffix = path.suffix.lower()
@@ -278,7 +284,7 @@ def check_mesh_path(path) -> str:
     return suffix
 
 
-def read_mesh(path, report=None) -> RawMesh:
+def read_mesh(path: str | Path, report: list[str] | None = None) -> RawMesh:
     """Read a mesh file's arrays (no welding, no checks).
 
     Parameters

@@ -7,6 +7,7 @@ chunk names), so their messages are kept only when they cannot carry the file's 
 from __future__ import annotations
 
 import re
+from pathlib import Path
 
 __all__ = ["parser_reason", "texture_where"]
 
@@ -32,6 +33,6 @@ def parser_reason(exc: Exception) -> str:
     return type(exc).__name__
 
 
-def texture_where(path, key=None) -> str:
+def texture_where(path: str | Path, key: str | None = None) -> str:
     """How a message names an image: ``key = 'path'`` (a recipe key path) or ``texture path``."""
     return f"{key} = {str(path)!r}" if key else f"texture {path}"

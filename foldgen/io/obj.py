@@ -8,6 +8,7 @@ per-vertex attributes or groups. Axes: :mod:`foldgen.io.axes`.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -23,8 +24,11 @@ def _rows(values, digits):
     return [fmt.format(*row) for row in np.asarray(values, dtype=np.float64).tolist()]
 
 
-def write_obj(path, vertices, faces, *, uv=None, normals=None, uv_faces=None, mtl_name=None,
-              material=None, up="y", digits=9, comments=None):
+def write_obj(path: str | Path, vertices: np.ndarray, faces: np.ndarray, *,
+              uv: np.ndarray | None = None, normals: np.ndarray | None = None,
+              uv_faces: np.ndarray | None = None, mtl_name: str | None = None,
+              material: str | None = None, up: str = "y", digits: int = 9,
+              comments: list[str] | None = None) -> Path:
     """Wavefront OBJ; optional per-vertex normals, UVs (own index list) and an MTL reference.
 
     Parameters
@@ -84,7 +88,9 @@ def write_obj(path, vertices, faces, *, uv=None, normals=None, uv_faces=None, mt
     return Path(path)
 
 
-def write_mtl(path, material, normal_map, displacement_map=None, displacement_scale=None):
+def write_mtl(path: str | Path, material: str, normal_map: str,
+              displacement_map: str | None = None, displacement_scale: float | None = None
+              ) -> Path:
     """An MTL with one material: ``norm`` = the tangent-space normal map; ``disp`` = height.
 
     What the common readers do with an MTL's texture statements (read in their sources):
@@ -118,7 +124,7 @@ def write_mtl(path, material, normal_map, displacement_map=None, displacement_sc
              "# tangent-space normal map, MikkTSpace, +Y up (OpenGL), linear (not sRGB)",
              f"norm {normal_map}"]
     if displacement_map is not None:
-        s = float(displacement_scale)
+        s = float(cast(float, displacement_scale))     # given with displacement_map
         lines += [f"# height map: metres = (value - 0.5) * {s:.9g} along the normal (midlevel "
                   f"0.5, scale {s:.9g})",
                   f"disp -mm {-0.5 * s:.9g} {s:.9g} {displacement_map}"]

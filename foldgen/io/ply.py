@@ -13,9 +13,11 @@ mesh file I/O) but takes the raw element table, so vertices are never split or r
 from __future__ import annotations
 
 import re
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
+import numpy.typing as npt
 
 from foldgen.errors import MeshError
 
@@ -29,7 +31,8 @@ _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 _PLY_TYPE = {"<f8": "double", "<f4": "float", "u1": "uchar"}
 
 
-def attribute_columns(vertex_attributes, n, who):
+def attribute_columns(vertex_attributes: Mapping[str, npt.ArrayLike] | None, n: int, who: str
+                      ) -> dict[str, np.ndarray]:
     """Float columns ``name`` or ``name_0 .. name_{k-1}`` of (n,) / (n, k) vertex attributes.
 
     Parameters
@@ -66,8 +69,10 @@ def attribute_columns(vertex_attributes, n, who):
     return columns
 
 
-def write_ply(path, vertices, faces, vertex_attributes=None, *, vertex_uv=None, corner_uv=None,
-              vertex_groups=None):
+def write_ply(path: str | Path, vertices: np.ndarray, faces: np.ndarray,
+              vertex_attributes: Mapping[str, npt.ArrayLike] | None = None, *,
+              vertex_uv: np.ndarray | None = None, corner_uv: np.ndarray | None = None,
+              vertex_groups: Mapping[str, np.ndarray] | None = None) -> Path:
     """Write a binary little-endian PLY file.
 
     Parameters
@@ -137,7 +142,8 @@ def write_ply(path, vertices, faces, vertex_attributes=None, *, vertex_uv=None, 
     return Path(path)
 
 
-def read_ply(path):
+def read_ply(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray | None,
+                                        dict[str, np.ndarray]]:
     """Read a PLY file's triangles without splitting or reordering vertices.
 
     Parameters

@@ -48,7 +48,7 @@ def _chunk(kind, payload):
     return struct.pack(">I", len(payload)) + kind + payload + struct.pack(">I", zlib.crc32(kind + payload) & 0xFFFFFFFF)
 
 
-def encode_png(values, bits=16, level=1, linear=True):
+def encode_png(values: np.ndarray, bits: int = 16, level: int = 1, linear: bool = True) -> bytes:
     """PNG bytes of an image of values in [0, 1].
 
     Parameters
@@ -94,13 +94,14 @@ def encode_png(values, bits=16, level=1, linear=True):
             + _chunk(b"IDAT", zlib.compress(rows.tobytes(), level)) + _chunk(b"IEND", b""))
 
 
-def write_png(path, values, bits=16, level=1, linear=True):
+def write_png(path: str | Path, values: np.ndarray, bits: int = 16, level: int = 1,
+              linear: bool = True) -> Path:
     """Write :func:`encode_png` bytes (``values`` top row first) to ``path``; return the path."""
     Path(path).write_bytes(encode_png(values, bits=bits, level=level, linear=linear))
     return Path(path)
 
 
-def png_header(blob):
+def png_header(blob: bytes) -> dict[str, int]:
     """The IHDR fields of PNG bytes: width, height, bit_depth, colour (type), interlace."""
     if len(blob) < 33 or blob[12:16] != b"IHDR":
         raise FieldError("PNG without an IHDR chunk")
@@ -157,7 +158,7 @@ def _read_pillow(path, max_pixels, key):
     return arr if arr.ndim == 3 else arr[..., None]
 
 
-def read_png(path, *, max_pixels, key=None):
+def read_png(path: str | Path, *, max_pixels: int, key: str | None = None) -> np.ndarray:
     """Decode a PNG file to values in [0, 1].
 
     Parameters
