@@ -5,6 +5,9 @@ finer one starts from the coarser equilibrium, subdivided, and solves the last s
 Per stage: rest lengths ×ratio → force model → relaxation (fold phase) → plasticity. After the
 last stage on the fine level, the settle phase anneals the fold pressure to zero and relaxes
 the conservative forces alone. See docs/solver.md ("Coarse-to-fine", departure 5, "Staging").
+
+A warm start (``initial``: the equilibrium of a similar problem) solves the last stage on the
+fine level only, from the given positions (docs/solver.md, "Warm start").
 """
 from __future__ import annotations
 
@@ -32,6 +35,11 @@ COARSE_TOLERANCE_FACTOR = 3.0
 # The fold phase of a stage hands over to the settle phase when its residual has not fallen by
 # 30 % for this many iterations (relax.STALL_FACTOR).
 SETTLE_STALL_WINDOW = 1000
+# A warm start's fold phase only moves folds that exist to the new λ / amplitude; with the
+# settle phase after it (which must converge to the tolerance) it stops at this multiple, like
+# an intermediate stage. Measured on the tarp (6,561 vertices) from the λ = 0.1 equilibrium:
+# λ 0.11 took 450 fold iterations to 1 × tolerance, 256 to 10 ×, same λ within 0.4 %.
+WARM_FOLD_TOLERANCE_FACTOR = INTERMEDIATE_TOLERANCE_FACTOR
 
 Progress = Callable[[int, int, float], None]
 
@@ -51,10 +59,14 @@ class SolveResult:
     converged: bool = True
     method: str = "fire"             # solver.method of the run (fold phases are always FIRE)
     self_contact: dict = field(default_factory=dict)   # Solver.self_contact_decision
+    # keep_stages: the base, then each stage's equilibrium, (n,3) on the fine mesh
+    stage_positions: list | None = None
+    warm_start: bool = False         # started from given positions (last stage, fine level)
 
 
 def run_schedule(levels: Sequence[Level], params: Any, *, n_stages: int, loads: Loads,
-                 progress: Progress | None = None) -> SolveResult:
+                 progress: Progress | None = None, initial: np.ndarray | None = None,
+                 keep_stages: bool = False) -> SolveResult:
     """Relax every stage of every level (module docstring).
 
     Parameters
@@ -66,6 +78,12 @@ def run_schedule(levels: Sequence[Level], params: Any, *, n_stages: int, loads: 
         Stages of the growth (staging.stage_count on the fine mesh).
     loads : Loads
     progress : callable(stage, iteration, residual) or None
+    initial : (n,3) float64, optional
+        Warm start: positions of the fine mesh to start from; only the last stage is solved,
+        on the fine level (the coarse levels and the partial expansions are skipped).
+    keep_stages : bool
+        Hand out ``stage_positions``: the base, then every stage's equilibrium, each (n,3) on
+        the fine mesh (coarse levels' prolonged).
 
     Returns
     -------
@@ -75,12 +93,19 @@ def run_schedule(levels: Sequence[Level], params: Any, *, n_stages: int, loads: 
     """
     p = params
     t0 = time.perf_counter()
-    total_it, history = 0, []
+    total_it, history, kept = 0, [], {}
+    warm = initial is not None
+    if warm:
+        levels = list(levels)[-1:]
     x = levels[0].vertices.copy()
     rest_length = levels[0].base_length.copy()
     for depth, level in enumerate(levels):
         ratio = stage_ratio(level.base_length, level.target_length, n_stages)
-        if depth == 0:
+        if warm:
+            first = n_stages
+            rest_length = level.target_length / ratio
+            x = np.array(initial, dtype=np.float64, copy=True)
+        elif depth == 0:
             first = 1
         else:
             # one stage short of the target: the stage loop multiplies before it relaxes
@@ -103,6 +128,8 @@ def run_schedule(levels: Sequence[Level], params: Any, *, n_stages: int, loads: 
             tol = p.tolerance if last else p.tolerance * INTERMEDIATE_TOLERANCE_FACTOR
             if last and not fine:
                 tol = p.tolerance * COARSE_TOLERANCE_FACTOR
+            if warm and settle:
+                tol = p.tolerance * WARM_FOLD_TOLERANCE_FACTOR
             # A coarse level only prepares a start: if it does not settle within a quarter
             # of the budget the finer level goes on from where it stopped. With the settle
             # phase, a fold phase that stalls (no equilibrium under the pressure, see
@@ -127,6 +154,8 @@ def run_schedule(levels: Sequence[Level], params: Any, *, n_stages: int, loads: 
             if p.plasticity > 0:
                 rest_length = apply_plasticity(rest_length, edge_lengths(x, level.rest.edges),
                                                p.plasticity)
+            if keep_stages:
+                kept[stage] = (depth, x.copy())      # a finer level's replaces a coarser one's
     timings = {"relax": time.perf_counter() - t0,
                "filter": sum(level.filter_seconds for level in levels)}
     final = history[-1]
@@ -136,7 +165,24 @@ def run_schedule(levels: Sequence[Level], params: Any, *, n_stages: int, loads: 
         # the coarse levels only prepare starts: their stages need not converge
         converged = all(h["converged"] for h in history if h["level"] == 0)
     return SolveResult(x, rest_length, total_it, final["residual"], n_stages, timings,
-                       history, converged, method=p.method)
+                       history, converged, method=p.method,
+                       stage_positions=(_fine_stages(levels, kept, initial) if keep_stages
+                                        else None),
+                       warm_start=warm)
+
+
+def _fine_stages(levels: Sequence[Level], kept: dict, initial: np.ndarray | None) -> list:
+    """The start and each kept stage's positions (``kept``: stage -> (level depth, (n_d,3))),
+    prolonged level by level to the fine mesh."""
+    fine = levels[-1]
+    start = fine.vertices if initial is None else np.asarray(initial, np.float64)
+    out = [np.array(start, dtype=np.float64, copy=True)]
+    for stage in sorted(kept):
+        depth, x = kept[stage]
+        for finer in levels[depth + 1:]:
+            x = finer.coarsening.prolong(x, len(finer.vertices))
+        out.append(x)
+    return out
 
 
 def settle_stage(problem: StageProblem, x: np.ndarray, params: Any, *, stage: int,

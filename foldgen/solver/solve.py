@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from foldgen.errors import SolverError
 from foldgen.solver._threads import single_threaded_blas
 from foldgen.solver.contact_policy import decide_self_contact
 # Handed to the levels from here, looked up when a Solver is built: benchmarks/regularity.py
@@ -94,12 +95,28 @@ class Solver:
             cushion_stiffness=contact.stiffness if p.collider_cushion else None,
             filter_type=BandPassFilter)
 
-    def run(self, progress: Progress | None = None) -> SolveResult:
+    def run(self, progress: Progress | None = None, *,
+            initial_position: np.ndarray | None = None,
+            keep_stages: bool = False) -> SolveResult:
         """Solve every stage (on the coarsest level; the finer ones start from the coarser
-        equilibrium, subdivided, and solve the last stage only); returns a SolveResult."""
+        equilibrium, subdivided, and solve the last stage only); returns a SolveResult.
+
+        ``initial_position`` (n,3): a warm start, the last stage alone on the fine mesh from
+        these positions (docs/solver.md, "Warm start"). ``keep_stages``: the result's
+        ``stage_positions`` holds the start and every stage's equilibrium."""
+        initial = None
+        if initial_position is not None:
+            initial = np.asarray(initial_position, dtype=np.float64)
+            n = len(self.vertices)
+            if initial.shape != (n, 3) or not np.isfinite(initial).all():
+                raise SolverError(f"initial_position must be ({n}, 3) finite positions, one "
+                                  f"per vertex of the surface; got shape {initial.shape}"
+                                  + ("" if initial.shape != (n, 3) else " with non-finite "
+                                     "values"))
         with single_threaded_blas():
             out = run_schedule(self.levels, self.params, n_stages=self.n_stages,
-                               loads=self.loads, progress=progress)
+                               loads=self.loads, progress=progress, initial=initial,
+                               keep_stages=keep_stages)
         out.timings = {"setup": self.setup_seconds, **out.timings}
         out.timings["total"] = out.timings["setup"] + out.timings["relax"]
         out.self_contact = dict(self.self_contact_decision)
@@ -111,7 +128,9 @@ def solve(vertices: np.ndarray, faces: np.ndarray, edge_rest_length: np.ndarray,
           vertex_regularity: np.ndarray | float, vertex_side: np.ndarray | float,
           params: SolverParams | None = None, constraints: Any = None, colliders: Any = None,
           forces: Any = None, seed: int = 0, progress: Progress | None = None,
-          vertex_anisotropy: np.ndarray | None = None) -> SolveResult:
+          vertex_anisotropy: np.ndarray | None = None,
+          initial_position: np.ndarray | None = None,
+          keep_stages: bool = False) -> SolveResult:
     """Fold a surface to the equilibrium of its grown rest lengths.
 
     Parameters
@@ -136,6 +155,12 @@ def solve(vertices: np.ndarray, faces: np.ndarray, edge_rest_length: np.ndarray,
     progress : callable(stage, iteration, residual) or None
     vertex_anisotropy : (n,) float64 or None
         1 unidirectional … 0 isotropic growth (default 1 where a direction is given).
+    initial_position : (n,3) float64 or None
+        Warm start: the equilibrium of a similar problem on this mesh (a cached solve with
+        another λ, factor or texture); the partial-expansion stages and the coarse levels are
+        skipped and the last stage starts from it. None: from ``vertices``.
+    keep_stages : bool
+        Fill ``SolveResult.stage_positions`` (the start, then each stage's equilibrium).
 
     Returns
     -------
@@ -145,4 +170,5 @@ def solve(vertices: np.ndarray, faces: np.ndarray, edge_rest_length: np.ndarray,
                   vertex_wavelength=vertex_wavelength, vertex_regularity=vertex_regularity,
                   vertex_side=vertex_side, params=params, constraints=constraints,
                   colliders=colliders, forces=forces, seed=seed,
-                  vertex_anisotropy=vertex_anisotropy).run(progress)
+                  vertex_anisotropy=vertex_anisotropy).run(
+                      progress, initial_position=initial_position, keep_stages=keep_stages)
