@@ -14,7 +14,10 @@
   (value - 0.5) * S, the PNG's midlevel 0.5 and scale S.
 
 Stage metadata: ``upAxis = "Z"``, ``metersPerUnit = 1``: foldgen's own axes and units, stored as
-computed. :func:`write_variants_usd` writes a batch's ``variants.usda``: one prim with a
+computed. :func:`write_growth_usd` writes ``growth.usda`` (``bake.growth_animation``): the
+high-res surface with its ``points`` (and ``extent``) time-sampled at the growth stages'
+equilibria, which USD interpolates linearly in between (docs/lookdev.md, "Growth animation").
+:func:`write_variants_usd` writes a batch's ``variants.usda``: one prim with a
 VariantSet ``variant`` whose every variant references that variant's ``lod.usda``.
 """
 from __future__ import annotations
@@ -126,6 +129,67 @@ def write_usd(path, result, root, *, folded=None):
     mat_prim.SetCustomDataByKey("foldgen:displacement_scale", scale)
     mat_prim.SetCustomDataByKey("foldgen:normal_map", "tangent space, MikkTSpace, OpenGL (+Y up)")
     UsdShade.MaterialBindingAPI.Apply(lod.GetPrim()).Bind(material)
+    stage.GetRootLayer().Save()
+    return path
+
+
+def write_growth_usd(path, faces, frames, times, *, names=None, fps=24.0):
+    """The growth of a surface as a USD stage: ``/foldgen/growth``, a Mesh with time samples.
+
+    Parameters
+    ----------
+    path : str or Path
+        ``.usda`` (text) or ``.usdc``.
+    faces : (m, 3) int
+    frames : sequence of (n, 3) float
+        Positions of the same vertices, in time order (the base, then each stage's equilibrium).
+    times : (len(frames),) float
+        Seconds, increasing; sample k is at time code ``times[k] * fps``.
+    names : sequence of str, optional
+        One per frame, kept as the prim's ``customData["foldgen:growth_frames"]``.
+    fps : float
+        ``timeCodesPerSecond`` (and ``framesPerSecond``) of the stage.
+
+    Returns
+    -------
+    Path
+    """
+    require_usd()
+    from pxr import Usd, UsdGeom, Vt
+
+    frames = [np.asarray(f, dtype=np.float32) for f in frames]
+    t = np.asarray(times, dtype=np.float64)
+    n = len(frames[0]) if frames else 0
+    if not frames or any(f.shape != (n, 3) for f in frames):
+        raise RecipeError(f"write_growth_usd {path}: frames must be one or more (n, 3) position "
+                          f"sets of the same vertices; got shapes {[f.shape for f in frames]}")
+    if t.shape != (len(frames),) or not np.all(np.diff(t) > 0):
+        raise RecipeError(f"write_growth_usd {path}: times must be {len(frames)} increasing "
+                          f"seconds, one per frame; got {t.tolist()}")
+    path = Path(path)
+    stage = Usd.Stage.CreateNew(str(path))
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z)
+    UsdGeom.SetStageMetersPerUnit(stage, 1.0)
+    stage.SetTimeCodesPerSecond(float(fps))
+    stage.SetFramesPerSecond(float(fps))
+    codes = [float(c) for c in t * fps]
+    stage.SetStartTimeCode(codes[0])
+    stage.SetEndTimeCode(codes[-1])
+    top = UsdGeom.Xform.Define(stage, "/foldgen")
+    stage.SetDefaultPrim(top.GetPrim())
+    stage.SetMetadata("comment", "written by foldgen: the growth stages' equilibria as time "
+                                 "samples; metres, +Z up")
+    mesh = _mesh(stage, "/foldgen/growth", frames[-1], faces)
+    points, extent = mesh.GetPointsAttr(), mesh.GetExtentAttr()
+    # The default (untimed) values are the final shape, for tools that ignore time samples.
+    for code, pts in zip(codes, frames):
+        points.Set(Vt.Vec3fArray.FromNumpy(pts), Usd.TimeCode(code))
+        extent.Set([tuple(map(float, pts.min(axis=0))), tuple(map(float, pts.max(axis=0)))],
+                   Usd.TimeCode(code))
+    if names is not None:
+        # customData holds a VtArray, not a Python list
+        mesh.GetPrim().SetCustomDataByKey("foldgen:growth_frames",
+                                          Vt.StringArray([str(x) for x in names]))
     stage.GetRootLayer().Save()
     return path
 

@@ -16,6 +16,14 @@ as they are (what :func:`foldgen.surface.io.save_mesh` has always written, read 
 so every texel lands where it was baked. The tangent frame does not change with that flip:
 glTF's "+Y up" normal maps have green along ``w cross(N, T)``, which points toward the image's
 top, as baked.
+
+**Morph targets** (the growth animation, docs/lookdev.md "Growth animation"): ``morph_targets``
+are whole position sets of the same vertices; each is stored as its displacement from
+POSITION (the specification's morph targets are deltas), with NORMAL deltas when normals are
+given, names in ``mesh.extras.targetNames`` (the convention Blender and three.js read), and an
+animation whose LINEAR sampler takes the weights from target k to target k + 1 between
+``morph_times[k]`` and ``morph_times[k + 1]``: the shape passes through every target exactly
+at its time and is the linear blend of two neighbours in between.
 """
 from __future__ import annotations
 
@@ -77,9 +85,45 @@ def _vertex_arrays(path, positions, normals, tangents, uv, attributes, y_up):
     return out
 
 
+def _morph_arrays(path, positions, normals, targets, target_normals, y_up):
+    """Per target the POSITION (and NORMAL) deltas from the base, float32 (k, 3), in file axes."""
+    turn = to_y_up if y_up else (lambda a: np.asarray(a, dtype=np.float64))
+    base = turn(positions)
+    k = len(base)
+    if target_normals is not None and normals is None:
+        raise FoldgenError(f"write_glb {path}: morph_normals need the base normals; got none")
+    if target_normals is not None and len(target_normals) != len(targets):
+        raise FoldgenError(f"write_glb {path}: {len(target_normals)} morph_normals for "
+                           f"{len(targets)} morph_targets; expected one per target")
+    out = []
+    for index, target in enumerate(targets):
+        pos = np.asarray(target, dtype=np.float64)
+        if pos.shape != (k, 3):
+            raise FoldgenError(f"write_glb {path}: morph target {index} has shape {pos.shape}; "
+                               f"expected ({k}, 3), one position per vertex")
+        delta = {"POSITION": (turn(pos) - base).astype("<f4")}
+        if target_normals is not None:
+            nrm = np.asarray(target_normals[index], dtype=np.float64)
+            _check_unit(path, f"normals of morph target {index}", nrm)
+            delta["NORMAL"] = (turn(nrm) - turn(normals)).astype("<f4")
+        out.append(delta)
+    return out
+
+
+def _check_times(path, times, count):
+    t = np.asarray(times, dtype=np.float64)
+    if t.shape != (count + 1,) or not np.all(np.isfinite(t)) or not np.all(np.diff(t) > 0) \
+            or t[0] < 0:
+        raise FoldgenError(f"write_glb {path}: morph_times must be {count + 1} increasing "
+                           f"seconds >= 0 (the base at the first, then one per target); got "
+                           f"{t.tolist()}")
+    return t
+
+
 def write_glb(path, positions, faces, *, normals=None, tangents=None, uv=None, normal_png=None,
               attributes=None, y_up=True, name="lod", generator="foldgen bake",
-              material_name="folded", extras=None, material_extras=None):
+              material_name="folded", extras=None, material_extras=None,
+              morph_targets=None, morph_normals=None, morph_names=None, morph_times=None):
     """Write a glTF 2.0 binary with one mesh (and one material).
 
     Parameters
@@ -105,12 +149,23 @@ def write_glb(path, positions, faces, *, normals=None, tangents=None, uv=None, n
     extras, material_extras : dict, optional
         JSON written as the asset's and the material's ``extras`` (glTF has no displacement
         field: the scalar map's midlevel and scale go there).
+    morph_targets : sequence of (k, 3) float, optional
+        Positions of the same vertices, one set per morph target (stored as deltas).
+    morph_normals : sequence of (k, 3) float, optional
+        Unit normals per target (stored as deltas from ``normals``, which they need).
+    morph_names : sequence of str, optional
+        ``mesh.extras.targetNames``.
+    morph_times : (T + 1,) float, optional
+        Seconds, increasing: the base shape at ``morph_times[0]``, target k at
+        ``morph_times[k + 1]``; writes one animation ("growth") of the weights, linear in
+        between. None: targets without an animation.
 
     Returns
     -------
     Path
     """
     attrs = _vertex_arrays(path, positions, normals, tangents, uv, attributes, y_up)
+    targets = _morph_arrays(path, positions, normals, morph_targets or (), morph_normals, y_up)
     index = np.asarray(faces, dtype="<u4").ravel()
     blob = bytearray()
     views, accessors = [], []
@@ -137,6 +192,34 @@ def write_glb(path, positions, faces, *, normals=None, tangents=None, uv=None, n
     accessors.append({"bufferView": add_view(index.tobytes(), _ELEMENT_ARRAY_BUFFER),
                       "componentType": _UNSIGNED_INT, "count": len(index), "type": "SCALAR"})
     index_accessor = len(accessors) - 1
+    target_index = []
+    for delta in targets:
+        entry = {}
+        for key, arr in delta.items():
+            # morph POSITION accessors need their bounds too (specification, 3.7.2.2)
+            acc = {"bufferView": add_view(arr.tobytes(), _ARRAY_BUFFER), "componentType": _FLOAT,
+                   "count": len(arr), "type": "VEC3"}
+            if key == "POSITION":
+                acc["min"] = arr.min(axis=0).tolist()
+                acc["max"] = arr.max(axis=0).tolist()
+            accessors.append(acc)
+            entry[key] = len(accessors) - 1
+        target_index.append(entry)
+    animation = None
+    if targets and morph_times is not None:
+        times = _check_times(path, morph_times, len(targets)).astype("<f4")
+        # keyframe 0 is the base (all weights 0), keyframe k + 1 has target k at weight 1
+        weights = np.zeros((len(times), len(targets)), "<f4")
+        weights[np.arange(1, len(times)), np.arange(len(targets))] = 1.0
+        accessors.append({"bufferView": add_view(times.tobytes()), "componentType": _FLOAT,
+                          "count": len(times), "type": "SCALAR",
+                          "min": [float(times[0])], "max": [float(times[-1])]})
+        accessors.append({"bufferView": add_view(weights.tobytes()), "componentType": _FLOAT,
+                          "count": weights.size, "type": "SCALAR"})
+        animation = {"name": "growth",
+                     "samplers": [{"input": len(accessors) - 2, "output": len(accessors) - 1,
+                                   "interpolation": "LINEAR"}],
+                     "channels": [{"sampler": 0, "target": {"node": 0, "path": "weights"}}]}
     image_view = None if normal_png is None else add_view(bytes(normal_png))
     while len(blob) % 4:
         blob.append(0)
@@ -159,6 +242,18 @@ def write_glb(path, positions, faces, *, normals=None, tangents=None, uv=None, n
                                                    "material": 0, "mode": 4}]}],
         "materials": [material],
     }
+    if targets:
+        mesh = gltf["meshes"][0]
+        mesh["primitives"][0]["targets"] = target_index
+        mesh["weights"] = [0.0] * len(targets)
+        if morph_names is not None:
+            names = [str(n) for n in morph_names]
+            if len(names) != len(targets):
+                raise FoldgenError(f"write_glb {path}: {len(names)} morph_names for "
+                                   f"{len(targets)} morph_targets; expected one per target")
+            mesh["extras"] = {"targetNames": names}
+    if animation is not None:
+        gltf["animations"] = [animation]
     if normal_png is not None:
         gltf["textures"] = [{"sampler": 0, "source": 0}]
         gltf["samplers"] = [{"magFilter": 9729, "minFilter": 9987, "wrapS": 33071, "wrapT": 33071}]

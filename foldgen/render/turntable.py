@@ -5,6 +5,12 @@ camera to azimuth ``a_k = a_0 - k 360 / N`` and turns the scene's light rig with
 shows the asset turned by ``+k 360 / N`` degrees about the vertical axis (counter-clockwise seen
 from above) under unchanged lighting, as on a physical turntable. Every frame uses the same
 sampler seed, so the noise pattern stays put on screen instead of boiling.
+
+:func:`render_growth_turntable` shows the folds forming: frame k is the growth sequence (the
+base, then each solver stage's equilibrium) blended linearly at ``k / (N - 1)`` of the way
+through it, seen from the turntable's azimuth k. Positions change every frame, so the scene is
+built per frame, with one framing and ground height (the bounds of the whole sequence) so the
+camera and the shadow stay put while the sheet grows (docs/lookdev.md, "Growth animation").
 """
 from __future__ import annotations
 
@@ -100,8 +106,6 @@ def render_turntable(vertices, faces, out_dir, *, frames=8, resolution=(512, 512
         pixels whose centre ray hits the asset, per frame), ``scene``, ``material``,
         ``resolution``, ``spp``, ``elevation``, ``fov``.
     """
-    from tqdm import tqdm
-
     start = time.perf_counter()
     count = int(frames)
     if count < 1:
@@ -116,24 +120,17 @@ def render_turntable(vertices, faces, out_dir, *, frames=8, resolution=(512, 512
     load_seconds = time.perf_counter() - start
     az0 = lookdev.azimuth if start_azimuth is None else float(start_azimuth)
     azimuths = orbit_azimuths(count, az0)
-    paths, seconds, coverage = [], [], []
-    bar = tqdm(total=count, desc=f"turntable ({lookdev.variant})", unit="frame",
-               disable=not progress, leave=False, file=sys.stderr)
-    try:
-        for k, az in enumerate(azimuths):
-            # The mask before the render: the first mask builds a second scene, and new shapes
-            # change the render kernel, which frame 1 would then compile again (0.25 s).
-            coverage.append(float(lookdev.asset_mask(az).mean()))
-            t = time.perf_counter()
-            pixels = lookdev.render_srgb(az, seed=seed)
-            paths.append(str(atomic_save_png(pixels, out / f"frame_{k:03d}.png")))
-            seconds.append(time.perf_counter() - t)
-            bar.update(1)
-    finally:
-        bar.close()
-    anim = None
-    if animation is not None:
-        anim = str(write_animation(paths, out / f"turntable.{animation}"))
+    coverage = []
+
+    def mask(k):
+        # The mask before the render: the first mask builds a second scene, and new shapes
+        # change the render kernel, which frame 1 would then compile again (0.25 s).
+        coverage.append(float(lookdev.asset_mask(azimuths[k]).mean()))
+
+    paths, seconds, anim = _render_frames(
+        count, lambda k: lookdev.render_srgb(azimuths[k], seed=seed), out, "frame",
+        animation and f"turntable.{animation}", desc=f"turntable ({lookdev.variant})",
+        progress=progress, before=mask)
     total = time.perf_counter() - start
     log.info("turntable: %d frames %dx%d at %d spp with %s in %.1f s", count, lookdev.width,
              lookdev.height, lookdev.spp, lookdev.variant, total)
@@ -144,6 +141,110 @@ def render_turntable(vertices, faces, out_dir, *, frames=8, resolution=(512, 512
         "resolution": [lookdev.width, lookdev.height], "spp": lookdev.spp,
         "elevation": lookdev.elevation, "fov": lookdev.fov,
     }
+
+
+def growth_frame(frames, s):
+    """Positions ``s`` in [0, 1] of the way through the sequence ``frames`` (each (n, 3)),
+    linear between neighbours, the same time per step. Returns (n, 3) float64."""
+    seq = [np.asarray(f, dtype=np.float64) for f in frames]
+    if len(seq) == 1:
+        return seq[0].copy()
+    x = min(max(float(s), 0.0), 1.0) * (len(seq) - 1)
+    k = min(int(np.floor(x)), len(seq) - 2)
+    w = x - k
+    return (1.0 - w) * seq[k] + w * seq[k + 1]
+
+
+def render_growth_turntable(frames_in, faces, out_dir, *, frames=16, resolution=(384, 384),
+                            spp=16, elevation=25.0, fov=35.0, scene="studio", material="cloth",
+                            variant=None, overrides=None, start_azimuth=None, turns=1.0,
+                            animation="webp", seed=0, progress=True):
+    """A turntable during which the surface grows through ``frames_in``.
+
+    Parameters
+    ----------
+    frames_in : sequence of (n, 3) float
+        The growth sequence of one mesh, in time order (at least one).
+    faces : (m, 3) int
+    out_dir : str or Path
+        Receives ``growth_000.png`` ... and ``growth.webp`` (or ``.gif``); created.
+    frames : int
+        Rendered frames: frame k shows ``growth_frame(frames_in, k / (frames - 1))``.
+    turns : float
+        Turns of the turntable over the animation (0: a fixed camera).
+    resolution, spp, elevation, fov, scene, material, variant, overrides, start_azimuth,
+    animation, seed, progress
+        As :func:`render_turntable`.
+
+    Returns
+    -------
+    dict
+        ``frames`` (list of str), ``animation``, ``variant``, ``seconds``, ``frame_seconds``,
+        ``azimuths``, ``growth`` (the fraction of the sequence per frame), ``keyframes``,
+        ``resolution``, ``spp``.
+    """
+    start = time.perf_counter()
+    count = int(frames)
+    seq = [np.asarray(f, dtype=np.float64) for f in frames_in]
+    if count < 1 or not seq:
+        raise RenderError(f"a growth turntable needs frames >= 1 and a growth sequence; got "
+                          f"frames={frames!r} and {len(seq)} position sets")
+    if any(f.shape != seq[0].shape for f in seq):
+        raise RenderError(f"the growth sequence's position sets differ in shape "
+                          f"({sorted({f.shape for f in seq})}); expected one mesh's vertices")
+    if animation not in (None, *ANIMATION_FORMATS):
+        raise RenderError(f"animation must be one of {ANIMATION_FORMATS} or None; got {animation!r}")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    lo = np.min([f.min(axis=0) for f in seq], axis=0)
+    hi = np.max([f.max(axis=0) for f in seq], axis=0)
+    growth = [k / (count - 1) if count > 1 else 1.0 for k in range(count)]
+    azimuths, used = [], []
+
+    def render(k):
+        lookdev = LookdevScene([Asset(growth_frame(seq, growth[k]), faces)], scene=scene,
+                               material=material, resolution=resolution, spp=spp,
+                               elevation=elevation, fov=fov, variant=variant,
+                               overrides=overrides, frame_bounds=(lo, hi), ground_z=float(lo[2]))
+        az0 = lookdev.azimuth if start_azimuth is None else float(start_azimuth)
+        azimuths.append(az0 - 360.0 * float(turns) * k / count)
+        used.append(lookdev.variant)
+        return lookdev.render_srgb(azimuths[-1], seed=seed)
+
+    paths, seconds, anim = _render_frames(count, render, out, "growth",
+                                          animation and f"growth.{animation}",
+                                          desc="growth turntable", progress=progress)
+    name = used[-1] if used else None
+    total = time.perf_counter() - start
+    log.info("growth turntable: %d frames over %d keyframes with %s in %.1f s", count,
+             len(seq), name, total)
+    return {"frames": paths, "animation": anim, "variant": name, "seconds": total,
+            "frame_seconds": seconds, "azimuths": azimuths, "growth": growth,
+            "keyframes": len(seq), "resolution": [int(r) for r in resolution], "spp": int(spp)}
+
+
+def _render_frames(count, render, out, stem, animation, *, desc, progress, before=None):
+    """Frames ``render(k)`` ((h, w, 3) uint8) saved as ``<stem>_<k>.png`` in ``out``, timed
+    (``before(k)`` runs first, untimed), then the animation file named ``animation`` (None:
+    none). Returns ``(paths, seconds, animation path or None)``."""
+    from tqdm import tqdm
+
+    paths, seconds = [], []
+    bar = tqdm(total=count, desc=desc, unit="frame", disable=not progress, leave=False,
+               file=sys.stderr)
+    try:
+        for k in range(count):
+            if before is not None:
+                before(k)
+            t = time.perf_counter()
+            pixels = render(k)
+            paths.append(str(atomic_save_png(pixels, out / f"{stem}_{k:03d}.png")))
+            seconds.append(time.perf_counter() - t)
+            bar.update(1)
+    finally:
+        bar.close()
+    anim = str(write_animation(paths, out / animation)) if animation else None
+    return paths, seconds, anim
 
 
 def rotate_z(vertices, degrees, centre=None):

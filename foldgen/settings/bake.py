@@ -29,6 +29,10 @@ class BakeSettings(Table):
     normal_maps: Annotated[list[Literal["opengl", "directx"]], Field(min_length=1)] = Field(
         ["opengl"], description="normal-map PNG conventions (OpenGL is always written; directx "
                                 "adds maps/normal_directx.png, green flipped)")
+    growth_animation: bool = Field(False, description="write the growth of the high-res "
+                                   "surface, the base then each solver stage's equilibrium: "
+                                   "growth.glb (morph targets and a linear animation) and, with "
+                                   "\"usd\" in formats, growth.usda (time samples)")
 
     @classmethod
     def table_problems(cls, data):

@@ -35,5 +35,8 @@ class RenderSettings(Table):
     fov: float = Field(35.0, ge=1, le=179, description="camera field of view, degrees")
     material: Literal["clay", "cloth", "plastic"] = Field("cloth", description="surface look")
     compare: bool = Field(True, description="render the before/after comparison sheet")
+    growth_frames: int = Field(0, ge=0, le=3600, description="frames of a turntable that shows "
+                               "the folds forming through the solver's stages "
+                               "(renders/growth/growth.webp; 0: none)")
 
 
