@@ -13,6 +13,7 @@ the centroids): approximate where a large triangle's centroid is far from its ne
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 from scipy.spatial import cKDTree
 
 from foldgen.surface.topology import face_normals_and_areas
@@ -20,7 +21,8 @@ from foldgen.surface.topology import face_normals_and_areas
 __all__ = ["closest_points_on_triangles", "closest_point_distances", "project_onto_base"]
 
 
-def closest_points_on_triangles(p, a, b, c):
+def closest_points_on_triangles(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray
+                                ) -> np.ndarray:
     """Closest point of each triangle (a, b, c) to each point p.
 
     Parameters
@@ -70,7 +72,8 @@ def closest_points_on_triangles(p, a, b, c):
     return out
 
 
-def closest_point_distances(points, vertices, faces, candidates=16):
+def closest_point_distances(points: npt.ArrayLike, vertices: npt.ArrayLike, faces: npt.ArrayLike,
+                            candidates: int = 16) -> np.ndarray:
     """Distance from each point to a triangle mesh.
 
     Parameters
@@ -97,7 +100,8 @@ def closest_point_distances(points, vertices, faces, candidates=16):
     return np.linalg.norm(out - q, axis=2).min(axis=1)
 
 
-def project_onto_base(base_vertices, faces, points, *, candidates=12):
+def project_onto_base(base_vertices: npt.ArrayLike, faces: npt.ArrayLike, points: npt.ArrayLike,
+                      *, candidates: int = 12) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Closest points on the base triangles (among the ``candidates`` nearest centroids).
 
     Parameters

@@ -45,9 +45,11 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+import numpy.typing as npt
 from scipy import fft as sfft
 from scipy import ndimage
 
+from foldgen.analysis.heightfield import HeightField
 from foldgen.analysis.spectrum import FoldSpectrum, _detrend
 
 __all__ = ["RidgeCoherence", "ridge_coherence", "coherence_metrics", "INV_E", "MIN_OVERLAP"]
@@ -76,8 +78,9 @@ class RidgeCoherence:
         return float(self.correlation[-1]) if len(self.correlation) else math.nan
 
 
-def ridge_coherence(field, direction=None, *, wavelength=None, spectrum=None,
-                    min_overlap=MIN_OVERLAP) -> RidgeCoherence:
+def ridge_coherence(field: HeightField, direction: float | npt.ArrayLike | None = None, *,
+                    wavelength: float | None = None, spectrum: FoldSpectrum | None = None,
+                    min_overlap: float = MIN_OVERLAP) -> RidgeCoherence:
     """Coherence length of the fold ridges of a height field (module docstring).
 
     Parameters
@@ -124,7 +127,7 @@ def ridge_coherence(field, direction=None, *, wavelength=None, spectrum=None,
     return RidgeCoherence(length, False, window, method, lam, t, s, c)
 
 
-def coherence_metrics(result: RidgeCoherence, requested_regularity=None) -> dict:
+def coherence_metrics(result: RidgeCoherence, requested_regularity: float | None = None) -> dict:
     """The manifest's ``ridge_coherence_*`` entries (JSON-ready; unmeasurable values None)."""
     def num(x):
         return None if x is None or not np.isfinite(x) else float(x)

@@ -18,9 +18,12 @@
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from foldgen.analysis.closest import closest_point_distances
 # The one bake module is the tangent-frame decode the maps were written in: a fidelity figure
@@ -34,7 +37,7 @@ from foldgen.textures import load_texture, sample_texture
 __all__ = ["displacement_fidelity", "normal_fidelity", "surface_fidelity", "barycentric_grid"]
 
 
-def barycentric_grid(level):
+def barycentric_grid(level: int) -> tuple[np.ndarray, np.ndarray]:
     """Points and triangles of a regular subdivision of the unit triangle into ``level``² parts.
 
     Returns
@@ -42,7 +45,7 @@ def barycentric_grid(level):
     bary : (q, 3) float64, tris : (level², 3) int64
     """
     idx = {}
-    pts = []
+    pts: list[tuple[float, float, float]] = []
     for i in range(level + 1):
         for j in range(level + 1 - i):
             idx[i, j] = len(pts)
@@ -60,7 +63,9 @@ def _sample(texture, uv, channels):
     return np.stack([sample_texture(texture, uv, c, wrap="clamp") for c in channels], axis=1)
 
 
-def displacement_fidelity(result, hi_vertices, hi_faces, *, level=6, kind="scalar", variants=None):
+def displacement_fidelity(result: Any, hi_vertices: npt.ArrayLike, hi_faces: npt.ArrayLike, *,
+                          level: int = 6, kind: str = "scalar",
+                          variants: Sequence[str] | None = None) -> dict[str, Any]:
     """How well the LOD displaced by its map reproduces the high-res surface.
 
     Parameters
@@ -96,7 +101,9 @@ def displacement_fidelity(result, hi_vertices, hi_faces, *, level=6, kind="scala
             "miss_to_hi": float(1 - to_hi.hit.mean()), "miss_from_hi": float(1 - from_hi.hit.mean())}
 
 
-def normal_fidelity(result, hi_vertices, hi_faces, *, samples=200_000, seed=0, source="exr", variants=None):
+def normal_fidelity(result: Any, hi_vertices: npt.ArrayLike, hi_faces: npt.ArrayLike, *,
+                    samples: int = 200_000, seed: int = 0, source: str = "exr",
+                    variants: Sequence[str] | None = None) -> dict[str, Any]:
     """Angular error of the normal map decoded in the GLB's own tangent frames.
 
     Parameters
@@ -167,7 +174,9 @@ def normal_fidelity(result, hi_vertices, hi_faces, *, samples=200_000, seed=0, s
             "frame_gap_p95_deg": float(np.percentile(gap, 95)), "miss": float(1 - ok.mean())}
 
 
-def surface_fidelity(result, hi_vertices, hi_faces, *, kind="scalar", level=4, samples=60_000, seed=0):
+def surface_fidelity(result: Any, hi_vertices: npt.ArrayLike, hi_faces: npt.ArrayLike, *,
+                     kind: str = "scalar", level: int = 4, samples: int = 60_000, seed: int = 0
+                     ) -> dict[str, Any]:
     """Symmetric closest-point distances between the displaced LOD and the high-res surface.
 
     The LOD's triangles are split into ``level``² each and displaced by the map (as in

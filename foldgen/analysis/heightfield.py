@@ -14,6 +14,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from foldgen.errors import MeshError
 from foldgen.surface.topology import face_normals_and_areas, vertex_normals
@@ -65,11 +66,11 @@ class HeightField:
     vertex_coord: np.ndarray | None
 
     @property
-    def shape(self):
+    def shape(self) -> tuple[int, ...]:
         return self.height.shape
 
     @property
-    def extent(self):
+    def extent(self) -> tuple[float, float, float, float]:
         """(x_min, x_max, y_min, y_max) of the pixel centres, in grid coordinates."""
         ny, nx = self.height.shape
         x0, y0 = self.origin
@@ -77,8 +78,10 @@ class HeightField:
                 float(y0), float(y0 + (ny - 1) * self.spacing))
 
 
-def height_field(base_vertices, faces, folded_vertices, *, base_normals=None, resolution=None,
-                 uv=None, frame="base"):
+def height_field(base_vertices: npt.ArrayLike, faces: npt.ArrayLike,
+                 folded_vertices: npt.ArrayLike, *, base_normals: npt.ArrayLike | None = None,
+                 resolution: int | None = None, uv: npt.ArrayLike | None = None,
+                 frame: str = "base") -> HeightField:
     """Resample the heights of a folded surface over its base on a regular grid.
 
     Parameters
@@ -171,7 +174,8 @@ def _scaled_uv(uv, base, f):
     return corner, tangent_map, scale
 
 
-def uv_chart_maps(uv, base, f):
+def uv_chart_maps(uv: np.ndarray, base: np.ndarray, f: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The UV chart of a curved base, face by face.
 
     Returns

@@ -14,6 +14,7 @@ coplanar triangles meeting along an edge) count as separate, within a relative t
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 __all__ = ["intersecting_pairs", "self_intersections"]
 
@@ -23,7 +24,7 @@ _PAIR_CHUNK = 2_000_000     # candidate pairs generated at once
 _NARROW_CHUNK = 100_000     # pairs through the separating-axis test at once
 
 
-def intersecting_pairs(vertices, faces):
+def intersecting_pairs(vertices: npt.ArrayLike, faces: npt.ArrayLike) -> np.ndarray:
     """Pairs of non-adjacent triangles whose interiors intersect.
 
     Parameters
@@ -79,7 +80,7 @@ def intersecting_pairs(vertices, faces):
     return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
 
 
-def self_intersections(vertices, faces):
+def self_intersections(vertices: npt.ArrayLike, faces: npt.ArrayLike) -> int:
     """Number of intersecting pairs of non-adjacent triangles (sharing no vertex).
 
     Parameters

@@ -30,8 +30,10 @@ direction field, and :func:`fold_metrics`, the manifest's summary (with the ridg
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from foldgen.analysis.coherence import coherence_metrics, ridge_coherence
 from foldgen.analysis.heightfield import (FLAT_AREA_RATIO, MAX_GRID_PIXELS,  # noqa: F401
@@ -50,8 +52,10 @@ __all__ = [
 ]
 
 
-def dominant_wavelength(base_vertices, faces, folded_vertices, direction=None, *,
-                        max_wavelength=None, **kw):
+def dominant_wavelength(base_vertices: npt.ArrayLike, faces: npt.ArrayLike,
+                        folded_vertices: npt.ArrayLike,
+                        direction: float | npt.ArrayLike | None = None, *,
+                        max_wavelength: float | None = None, **kw: Any) -> float:
     """Dominant fold wavelength in world units.
 
     Parameters
@@ -78,7 +82,8 @@ def dominant_wavelength(base_vertices, faces, folded_vertices, direction=None, *
     return spectrum.dominant_wavelength(direction)
 
 
-def ridge_direction(base_vertices, faces, folded_vertices, **kw):
+def ridge_direction(base_vertices: npt.ArrayLike, faces: npt.ArrayLike,
+                    folded_vertices: npt.ArrayLike, **kw: Any) -> float:
     """Angle of the fold ridges (lines of constant height), degrees in [0, 180) from the grid's
     x axis (world x for a base in z = const); ``nan`` when flat. ``**kw`` as :func:`height_field`.
     """
@@ -86,7 +91,8 @@ def ridge_direction(base_vertices, faces, folded_vertices, **kw):
     return FoldSpectrum(field).ridge_direction()[0]
 
 
-def regularity(base_vertices, faces, folded_vertices, **kw):
+def regularity(base_vertices: npt.ArrayLike, faces: npt.ArrayLike, folded_vertices: npt.ArrayLike,
+               **kw: Any) -> float:
     """Ridge coherence length along the ridge direction divided by the dominant wavelength.
 
     Measured on random-phase wave sums: about 0.27 for isotropic blobs, about 0.225 / σ for
@@ -97,13 +103,14 @@ def regularity(base_vertices, faces, folded_vertices, **kw):
     return FoldSpectrum(height_field(base_vertices, faces, folded_vertices, **kw)).regularity()
 
 
-def angle_difference(a, b):
+def angle_difference(a: float | np.ndarray, b: float | np.ndarray) -> float | np.ndarray:
     """Smallest difference of two undirected angles (degrees, modulo 180), in [0, 90]."""
     d = np.abs((np.asarray(a, dtype=np.float64) - b + 90.0) % 180.0 - 90.0)
     return float(d) if d.ndim == 0 else d
 
 
-def area_gain(base_vertices, folded_vertices, faces):
+def area_gain(base_vertices: npt.ArrayLike, folded_vertices: npt.ArrayLike, faces: npt.ArrayLike
+              ) -> float:
     """Folded area / base area (float).
 
     Note the argument order ``(base, folded, faces)``: unlike every other function here, which
@@ -126,7 +133,8 @@ def area_gain(base_vertices, folded_vertices, faces):
     return float(folded_area / face_normals_and_areas(base, f)[1].sum())
 
 
-def expected_area_gain(base_vertices, faces, edge_rest_length):
+def expected_area_gain(base_vertices: npt.ArrayLike, faces: npt.ArrayLike,
+                       edge_rest_length: npt.ArrayLike) -> float:
     """Area of the rest triangles (Heron, from rest lengths) / base area.
 
     Parameters
@@ -152,7 +160,8 @@ def expected_area_gain(base_vertices, faces, edge_rest_length):
     return float(tri_rest_area.sum() / face_normals_and_areas(base, f)[1].sum())
 
 
-def residual(force, free_mask, stiffness, edge_length):
+def residual(force: np.ndarray, free_mask: np.ndarray, stiffness: float, edge_length: float
+             ) -> float:
     """Relative force residual: max over free vertices of |force| / (stiffness · edge_length).
 
     With forces from a spring-like membrane of stiffness k (force per unit length of
@@ -192,7 +201,8 @@ def residual(force, free_mask, stiffness, edge_length):
 MIN_DIRECTION_COHERENCE = 0.5
 
 
-def dominant_axis(vectors, weights=None, min_coherence=MIN_DIRECTION_COHERENCE):
+def dominant_axis(vectors: np.ndarray, weights: np.ndarray | None = None,
+                  min_coherence: float = MIN_DIRECTION_COHERENCE) -> np.ndarray | None:
     """Sign-free dominant axis of ``vectors`` (k, d) through their structure tensor.
 
     Returns the unit (d,) top eigenvector of Σ w v vᵀ, or None when there are no non-zero
@@ -208,8 +218,10 @@ def dominant_axis(vectors, weights=None, min_coherence=MIN_DIRECTION_COHERENCE):
     return vecs[:, -1]
 
 
-def uv_growth_direction(base_vertices, faces, uv, vertex_direction, vertex_weight=None,
-                        min_coherence=MIN_DIRECTION_COHERENCE):
+def uv_growth_direction(base_vertices: npt.ArrayLike, faces: npt.ArrayLike, uv: np.ndarray,
+                        vertex_direction: npt.ArrayLike,
+                        vertex_weight: npt.ArrayLike | None = None,
+                        min_coherence: float = MIN_DIRECTION_COHERENCE) -> np.ndarray | None:
     """The growth axis of a curved base in its height-field grid (scaled UV) coordinates.
 
     A 3D mean of the growth directions means nothing on a curved base (around a torus it is
@@ -246,9 +258,12 @@ def uv_growth_direction(base_vertices, faces, uv, vertex_direction, vertex_weigh
                          area[ok][keep] * np.linalg.norm(face_d[keep], axis=1), min_coherence)
 
 
-def fold_metrics(base_vertices, faces, folded_vertices, *, expected_direction=None,
-                 requested_wavelength=None, edge_rest_length=None, count_intersections=True,
-                 requested_regularity=None, **kw):
+def fold_metrics(base_vertices: npt.ArrayLike, faces: npt.ArrayLike,
+                 folded_vertices: npt.ArrayLike, *,
+                 expected_direction: float | npt.ArrayLike | None = None,
+                 requested_wavelength: float | None = None,
+                 edge_rest_length: npt.ArrayLike | None = None, count_intersections: bool = True,
+                 requested_regularity: float | None = None, **kw: Any) -> dict[str, Any]:
     """JSON-ready summary of the fold measures for manifests.
 
     Parameters

@@ -19,12 +19,17 @@ The one-shot functions over meshes, and the accuracy measured on synthetic sinus
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 from scipy import fft as sfft
 from scipy import ndimage
 
 from foldgen.errors import MeshError
+
+if TYPE_CHECKING:
+    from foldgen.analysis.heightfield import HeightField
 
 __all__ = ["FoldSpectrum"]
 
@@ -48,7 +53,8 @@ class FoldSpectrum:
     of the power is the linear (not circular) autocorrelation.
     """
 
-    def __init__(self, field, *, detrend_degree=3, max_wavelength=None):
+    def __init__(self, field: HeightField, *, detrend_degree: int = 3,
+                 max_wavelength: float | None = None) -> None:
         if not field.valid.any():
             raise MeshError("height field: no pixel is covered by the base; expected a base "
                             "with non-zero area")
@@ -77,20 +83,20 @@ class FoldSpectrum:
         self.half_weight[0, 0] = 1.0
         if n % 2 == 0:
             self.half_weight[0, -1] = 1.0
-        self._radial = None
-        self._ridge = None
+        self._radial: float | None = None
+        self._ridge: tuple[float, float] | None = None
 
     # -- 1D spectra and peaks
-    def radial_spectrum(self):
+    def radial_spectrum(self) -> tuple[np.ndarray, np.ndarray]:
         """Radial spectrum: bin frequencies (b,) and ring-mean power times sqrt(k) (b,)."""
         return self._tent_spectrum(self.k, strip=False)
 
-    def profile_spectrum(self, direction):
+    def profile_spectrum(self, direction: float | npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """Mean power spectrum of profiles along ``direction``: frequencies (b,), power (b,)."""
         d = self.grid_direction(direction)
         return self._tent_spectrum(np.abs(self.kx * d[0] + self.ky * d[1]), strip=True)
 
-    def dominant_wavelength(self, direction=None):
+    def dominant_wavelength(self, direction: float | npt.ArrayLike | None = None) -> float:
         """Wavelength (world units) of the spectral peak; ``nan`` if flat or no peak."""
         if self.flat:
             return math.nan
@@ -154,7 +160,7 @@ class FoldSpectrum:
         band[(self.k == 0) | (self.k > self.k_nyquist)] = 0.0
         return band
 
-    def ridge_direction(self):
+    def ridge_direction(self) -> tuple[float, float]:
         """(ridge angle in degrees in [0, 180) from the grid's x axis, anisotropy in [0, 1]).
 
         The anisotropy is the structure tensor's (e1 - e2) / (e1 + e2): 1 for straight parallel
@@ -176,7 +182,7 @@ class FoldSpectrum:
             self._ridge = ((wave + 90.0) % 180.0, float(aniso))
         return self._ridge
 
-    def coherence_length(self):
+    def coherence_length(self) -> tuple[float, bool]:
         """(distance along the ridges over which the heights stay correlated, saturated).
 
         From the spread of the band's spectral energy along the ridge direction t: q is the
@@ -202,12 +208,12 @@ class FoldSpectrum:
         q = q_window if saturated else math.sqrt(excess)
         return math.sqrt(2.0) / (2.0 * math.pi * q), bool(saturated)
 
-    def regularity(self):
+    def regularity(self) -> float:
         """Coherence length along the ridges divided by the dominant wavelength."""
         lam = self.dominant_wavelength()
         return self.coherence_length()[0] / lam if np.isfinite(lam) else math.nan
 
-    def grid_direction(self, direction):
+    def grid_direction(self, direction: float | npt.ArrayLike) -> np.ndarray:
         """Unit 2D grid direction from an angle (degrees), a 2D grid vector or a 3D vector."""
         d = np.asarray(direction, dtype=np.float64)
         if d.ndim == 0:

@@ -22,6 +22,7 @@ from __future__ import annotations
 import logging
 
 import numpy as np
+import numpy.typing as npt
 
 from foldgen.analysis.metrics import (area_gain, dominant_axis, expected_area_gain,
                                       fold_metrics, self_intersections, uv_growth_direction)
@@ -40,7 +41,7 @@ WORLD_KEYS = ("wavelength_world", "wavelength_world_error", "crest_spacing_world
               "crest_spacing_world_p50", "crest_spacing_world_p90", "crest_count_world")
 
 
-def is_planar(vertices, rtol=1e-6) -> bool:
+def is_planar(vertices: npt.ArrayLike, rtol: float = 1e-6) -> bool:
     """Whether points lie in one plane.
 
     Parameters
@@ -59,9 +60,12 @@ def is_planar(vertices, rtol=1e-6) -> bool:
     return bool(sv[-1] <= rtol * max(sv[0], 1e-300))
 
 
-def measure_material(base_vertices, faces, folded_vertices, direction, wavelength,
-                     edge_rest_length, *, corner_uv=None, vertex_direction=None,
-                     vertex_anisotropy=None, vertex_regularity=None) -> dict:
+def measure_material(base_vertices: np.ndarray, faces: np.ndarray, folded_vertices: np.ndarray,
+                     direction: np.ndarray | None, wavelength: float,
+                     edge_rest_length: np.ndarray, *, corner_uv: np.ndarray | None = None,
+                     vertex_direction: np.ndarray | None = None,
+                     vertex_anisotropy: np.ndarray | None = None,
+                     vertex_regularity: np.ndarray | None = None) -> dict:
     """The manifest's fold metrics, in the material frame.
 
     A flat base is measured in its own plane along ``direction``. A curved base is measured
@@ -134,7 +138,8 @@ def measure_material(base_vertices, faces, folded_vertices, direction, wavelengt
             "metrics_error": error}
 
 
-def measure_world(base_vertices, faces, folded_vertices, direction, wavelength) -> dict:
+def measure_world(base_vertices: np.ndarray, faces: np.ndarray, folded_vertices: np.ndarray,
+                  direction: np.ndarray | None, wavelength: float) -> dict:
     """World-frame λ beside the material-frame ``wavelength`` of :func:`measure_material`.
 
     Flat bases: the spectral peak along the growth direction of the heights placed at the
@@ -180,7 +185,8 @@ def measure_world(base_vertices, faces, folded_vertices, direction, wavelength) 
     return out
 
 
-def mean_direction(vertex_direction, anisotropy):
+def mean_direction(vertex_direction: np.ndarray, anisotropy: np.ndarray | None
+                   ) -> np.ndarray | None:
     """Dominant growth axis of a direction field, sign-free (through the structure tensor).
 
     None when isotropic or when the growth turns (on an annulus, a wavelength read along an
@@ -206,7 +212,8 @@ def mean_direction(vertex_direction, anisotropy):
     return dominant_axis(d, w)
 
 
-def vertex_area_ratio(faces, positions, edge_rest_length):
+def vertex_area_ratio(faces: np.ndarray, positions: np.ndarray, edge_rest_length: np.ndarray
+                      ) -> np.ndarray:
     """Per-vertex current / rest one-ring area ratio (1 = unstrained area).
 
     Parameters
@@ -236,7 +243,7 @@ def vertex_area_ratio(faces, positions, edge_rest_length):
     return acc_c / np.maximum(acc_r, 1e-300)
 
 
-def vertex_mean(n, edges, values):
+def vertex_mean(n: int, edges: np.ndarray, values: np.ndarray) -> np.ndarray:
     """Mean of per-edge values over the edges at each vertex.
 
     Parameters

@@ -26,11 +26,13 @@ are in :mod:`foldgen.analysis.closest`.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 from scipy import ndimage, sparse
 
-from foldgen.analysis.heightfield import height_field
+from foldgen.analysis.heightfield import HeightField, height_field
 from foldgen.analysis.spectrum import FoldSpectrum
 from foldgen.surface.topology import face_normals_and_areas, vertex_normals
 
@@ -38,7 +40,9 @@ __all__ = ["world_wavelength", "crest_spacing", "wavenumber_wavelength",
            "smoothed_world_positions"]
 
 
-def world_wavelength(base_vertices, faces, folded_vertices, direction=None):
+def world_wavelength(base_vertices: npt.ArrayLike, faces: npt.ArrayLike,
+                     folded_vertices: npt.ArrayLike, direction: npt.ArrayLike | None = None
+                     ) -> dict[str, Any]:
     """World-frame fold measures of a folded surface over a flat base.
 
     Returns a dict: ``wavelength`` (spectral peak along ``direction``, radial without it),
@@ -62,7 +66,8 @@ def world_wavelength(base_vertices, faces, folded_vertices, direction=None):
     return out
 
 
-def crest_spacing(field, direction, *, line_spacing=None, smooth_px=1.0):
+def crest_spacing(field: HeightField, direction: npt.ArrayLike, *,
+                  line_spacing: float | None = None, smooth_px: float = 1.0) -> np.ndarray:
     """Local wavelengths along profiles of ``field`` parallel to ``direction`` (grid 2-vector).
 
     Profiles are sampled every pixel along lines ``line_spacing`` apart (default 4 pixels);
@@ -133,7 +138,8 @@ def _cotan_laplacian(x, f):
     return lap, lumped
 
 
-def smoothed_world_positions(base_vertices, faces, folded_vertices, wavelength):
+def smoothed_world_positions(base_vertices: np.ndarray, faces: np.ndarray,
+                             folded_vertices: np.ndarray, wavelength: float) -> np.ndarray:
     """Base positions carried by the folded sheet's in-plane motion at scales above λ.
 
     The displacement of every vertex from its base position, low-passed by one implicit heat
@@ -156,8 +162,10 @@ def smoothed_world_positions(base_vertices, faces, folded_vertices, wavelength):
     return base + us
 
 
-def wavenumber_wavelength(base_vertices, faces, folded_vertices, *, frame="base",
-                          wavelength=None, region=None, free_mask=None):
+def wavenumber_wavelength(base_vertices: npt.ArrayLike, faces: npt.ArrayLike,
+                          folded_vertices: npt.ArrayLike, *, frame: str = "base",
+                          wavelength: float | None = None, region: np.ndarray | None = None,
+                          free_mask: np.ndarray | None = None) -> float | None:
     """UV-free mean fold wavelength 2π · sqrt(∫|∇h|² / ∫(Δh)²) over the folded region.
 
     ``h`` is the displacement along the base normal. For one sinusoid of wavelength λ this is
