@@ -1,4 +1,4 @@
-"""The ``foldgen`` command: run, batch, validate, demo, keys.
+"""The ``foldgen`` command: run, watch, batch, validate, demo, keys.
 
 Every user error (a foldgen.errors.FoldgenError) is printed as one message and ends the process
 with exit status 2; nothing is written in that case because every stage writes into a temporary
@@ -43,6 +43,20 @@ def _parser() -> argparse.ArgumentParser:
     p_run = sub.add_parser("run", help="run a recipe (every variant)")
     p_run.add_argument("recipe", type=Path)
     _add_run_options(p_run)
+
+    p_watch = sub.add_parser("watch", help="re-run a recipe on every save of it or of a file "
+                             "it reads (quick preview first, review page refreshes itself)")
+    p_watch.add_argument("recipe", type=Path)
+    p_watch.add_argument("-o", "--out", default="out", help="output root (default: out)")
+    p_watch.add_argument("--set", dest="overrides", action="append", default=[],
+                         metavar="KEY=VALUE", help="override a recipe key (repeatable)")
+    p_watch.add_argument("--cold", action="store_true",
+                         help="solve every change from the base surface (default: warm start "
+                              "from the nearest cached equilibrium, docs/lookdev.md)")
+    p_watch.add_argument("--no-preview", action="store_true",
+                         help="skip the quick preview before the full stages")
+    p_watch.add_argument("--poll", type=float, default=0.5, metavar="SECONDS",
+                         help="how often the files are checked (default 0.5)")
 
     p_demo = sub.add_parser("demo", help=f"run recipes/{DEMO_RECIPE}")
     _add_run_options(p_demo)
@@ -152,6 +166,18 @@ def _cmd_run(recipe_path: Path, args) -> int:
     return 0
 
 
+def _cmd_watch(args) -> int:
+    from foldgen.pipeline.watch import watch
+
+    if not args.poll > 0:
+        raise FoldgenError(f"--poll must be a positive number of seconds, got {args.poll}")
+    out = Path(args.out)
+    _check_out(out)
+    log.info("watching %s (Ctrl-C to stop)", args.recipe)
+    return watch(args.recipe, out, args.overrides, warm_start=not args.cold,
+                 preview=not args.no_preview, poll_seconds=args.poll, progress=not args.quiet)
+
+
 def _cmd_batch(args) -> int:
     from tqdm import tqdm
 
@@ -205,6 +231,8 @@ def main(argv=None) -> int:
                     else maintenance.cmd_clean)(args)
         if args.command == "batch":
             return _cmd_batch(args)
+        if args.command == "watch":
+            return _cmd_watch(args)
         if args.command == "demo":
             return _cmd_run(_recipes_dir() / DEMO_RECIPE, args)
         return _cmd_run(args.recipe, args)

@@ -40,6 +40,8 @@ class _Input:
         for f in fields(cls):
             if f.name == "variants":
                 values[f.name] = tuple(model.render.variants)
+            elif f.name == "growth":
+                values[f.name] = wants_growth(model)
             else:
                 value = getattr(model, f.name)
                 values[f.name] = tuple(value) if isinstance(value, list) else value
@@ -52,6 +54,8 @@ class _Input:
         data = {}
         for f in fields(self):
             value = getattr(self, f.name)
+            if f.name == "growth" and not value:
+                continue          # absent unless asked: the solve's files are the same then
             if isinstance(value, tuple):
                 data[f.name] = [_dump(v) for v in value]
             else:
@@ -72,9 +76,17 @@ def _dump(value: Any) -> Any:
         if hasattr(value, "model_dump") else value
 
 
+def wants_growth(model: RecipeModel) -> bool:
+    """Whether a later stage shows the growth (``bake.growth_animation``,
+    ``render.growth_frames``), so the solve must keep every stage's equilibrium."""
+    return bool((model.bake.enabled and model.bake.growth_animation)
+                or (model.render.enabled and model.render.growth_frames > 0))
+
+
 @dataclass(frozen=True)
 class SolveInput(_Input):
-    """What the solve stage receives: surface, growth, constraints, loads, solver settings."""
+    """What the solve stage receives: surface, growth, constraints, loads, solver settings,
+    and ``growth`` (keep the stages' equilibria: :func:`wants_growth`)."""
 
     seed: int
     surface: SurfaceSettings
@@ -85,6 +97,7 @@ class SolveInput(_Input):
     collider: tuple[Collider, ...]
     solver: SolverSettings
     remesh: RemeshSettings
+    growth: bool = False
 
 
 @dataclass(frozen=True)
@@ -110,9 +123,13 @@ def stage_inputs(model: RecipeModel) -> dict[str, _Input]:
     return {stage: INPUT_TYPES[stage].of(model) for stage in STAGE_ORDER}
 
 
-def stage_keys(inputs: dict[str, _Input], files: dict[str, Path] | None = None) -> dict:
+def stage_keys(inputs: dict[str, _Input], files: dict[str, Path] | None = None, *,
+               solve_key: str | None = None) -> dict:
     """Key of every stage: sha256 of its input's content chained to the upstream key (the
-    first stage's upstream is the foldgen version), first 16 hex digits."""
+    first stage's upstream is the foldgen version), first 16 hex digits.
+
+    ``solve_key`` replaces the solve's own key (a warm-started solve's,
+    :func:`foldgen.pipeline.warm.warm_key`), and the bake and render keys chain to it."""
     from foldgen.recipe.variants import file_digest
 
     keys, upstream = {}, foldgen.__version__
@@ -121,8 +138,17 @@ def stage_keys(inputs: dict[str, _Input], files: dict[str, Path] | None = None) 
                            "data": inputs[stage].key_data(files, file_digest)},
                           sort_keys=True, separators=(",", ":"), default=str)
         upstream = hashlib.sha256(blob.encode()).hexdigest()[:16]
+        if stage == "solve" and solve_key is not None:
+            upstream = solve_key
         keys[stage] = upstream
     return keys
+
+
+def solve_key_data(inp: SolveInput, files: dict[str, Path] | None = None) -> dict:
+    """The solve input's key data, files by content (what :func:`stage_keys` hashes)."""
+    from foldgen.recipe.variants import file_digest
+
+    return inp.key_data(files, file_digest)
 
 
 @dataclass(frozen=True, eq=False)
@@ -141,6 +167,8 @@ class SolveOutput:
         Fold height along the rest normal.
     fixed : (n,) bool or None
         Pinned vertices (the bake's simplifier keeps them).
+    growth : (k, n, 3) float32 or None
+        The base, then each stage's equilibrium (``growth.npz``, when the input asked for it).
     """
 
     surface: Any
@@ -148,8 +176,9 @@ class SolveOutput:
     vertex_factor: np.ndarray | None
     height: np.ndarray | None
     fixed: np.ndarray | None
+    growth: np.ndarray | None = None
 
-    REST, FOLDED, PINS = "rest.ply", "folded.ply", "pins.npz"
+    REST, FOLDED, PINS, GROWTH = "rest.ply", "folded.ply", "pins.npz", "growth.npz"
 
     def save(self, folder: Path, *, rest_attributes: dict | None = None,
              folded_attributes: dict | None = None) -> None:
@@ -163,9 +192,15 @@ class SolveOutput:
         fixed = np.zeros(0, bool) if self.fixed is None else np.asarray(self.fixed, bool)
         np.savez_compressed(folder / self.PINS, fixed=fixed, has_pins=self.fixed is not None)
 
+    def save_growth(self, folder: Path, frames) -> None:
+        """Write ``growth.npz``: ``frames`` (k of (n, 3)) as float32, enough for animation
+        (the GLB and USD store float32)."""
+        np.savez_compressed(Path(folder) / self.GROWTH,
+                            positions=np.asarray(np.stack(frames), dtype=np.float32))
+
     @classmethod
     def load(cls, folder: Path) -> SolveOutput:
-        """Read a solve folder written by :meth:`save`."""
+        """Read a solve folder written by :meth:`save` (and :meth:`save_growth`)."""
         from foldgen.surface.io import load_mesh
 
         folder = Path(folder)
@@ -175,9 +210,13 @@ class SolveOutput:
         if (folder / cls.PINS).is_file():
             with np.load(folder / cls.PINS) as pins:
                 fixed = pins["fixed"] if bool(pins["has_pins"]) else None
+        growth = None
+        if (folder / cls.GROWTH).is_file():
+            with np.load(folder / cls.GROWTH) as data:
+                growth = data["positions"]
         return cls(surface=rest, folded=folded.vertices,
                    vertex_factor=rest.vertex_attributes.get("expansion_factor"),
-                   height=folded.vertex_attributes.get("height"), fixed=fixed)
+                   height=folded.vertex_attributes.get("height"), fixed=fixed, growth=growth)
 
 
 @dataclass(frozen=True, eq=False)

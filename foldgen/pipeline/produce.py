@@ -20,8 +20,12 @@ log = logging.getLogger("foldgen")
 
 
 def solve_stage(inp: SolveInput, tmp: Path, upstream: Outputs, *, progress: bool,
-                label: str = "") -> dict:
-    """Surface → expansion → equilibrium; writes rest.ply, folded.ply, pins.npz, expansion.npz."""
+                label: str = "", warm=None) -> dict:
+    """Surface → expansion → equilibrium; writes rest.ply, folded.ply, pins.npz, expansion.npz
+    (and growth.npz when ``inp.growth``: the base and every stage's equilibrium).
+
+    ``warm``: ``(source key, SolveOutput)`` of a cached equilibrium to start from
+    (:mod:`foldgen.pipeline.warm`); its folded positions are carried onto this rest mesh."""
     from foldgen.analysis.variant import (mean_direction, measure_material, measure_world,
                                           vertex_area_ratio, vertex_mean)
     from foldgen.solver.solve import solve
@@ -35,8 +39,18 @@ def solve_stage(inp: SolveInput, tmp: Path, upstream: Outputs, *, progress: bool
     for line in getattr(expansion, "report", []):
         log.debug("expansion: %s", line)
     log.info("%s: solving %d vertices, %d faces", label, surface.n_vertices, surface.n_faces)
+    initial, warm_record = None, None
+    if warm is not None:
+        from foldgen.pipeline.warm import transfer_positions
+
+        source_key, source = warm
+        initial, info = timer.run("warm_transfer", transfer_positions, source.surface,
+                                  source.folded, surface)
+        warm_record = {"from": source_key, **info}
+        log.info("%s: warm start from solve %s (%s)", label, source_key, info["transfer"])
     result = timer.run("solve", solve, surface.vertices, surface.faces, prep.edge_rest_length,
                        progress=_progress_bar(label) if progress else None,
+                       initial_position=initial, keep_stages=inp.growth,
                        **prep.solve_kwargs())
     folded = result.vertex_position
 
@@ -65,7 +79,10 @@ def solve_stage(inp: SolveInput, tmp: Path, upstream: Outputs, *, progress: bool
               folded_attributes=dict(attrs, height=height, area_strain=strain))
     np.savez_compressed(tmp / "expansion.npz", edges=edges, edge_growth=expansion.edge_growth,
                         edge_rest_length=result.edge_rest_length)
+    if inp.growth:
+        out.save_growth(tmp, result.stage_positions)
     return {
+        "warm_start": warm_record,
         "surface": {"vertices": surface.n_vertices, "faces": surface.n_faces,
                     "report": prep.report},
         "remesh": prep.remesh_stats,
@@ -126,9 +143,48 @@ def bake_stage(inp: BakeInput, tmp: Path, upstream: Outputs, *, progress: bool,
     result = bake(solved.folded, surface.faces, base_vertices=surface.vertices,
                   base_corner_uv=surface.corner_uv, fixed_mask=solved.fixed, out_dir=tmp,
                   settings=inp.bake, skip_formats=("ply",), variants=inp.variants)
-    return {"bake": result.manifest(tmp),
-            "timings": {f"bake_{k}": round(float(v), 4) for k, v in result.timings.items()},
-            "mitsuba_variant": result.variant}
+    record = {"bake": result.manifest(tmp),
+              "timings": {f"bake_{k}": round(float(v), 4) for k, v in result.timings.items()},
+              "mitsuba_variant": result.variant}
+    if inp.bake.growth_animation:
+        timer = StageTimer()
+        record["bake"]["growth"] = timer.run("bake_growth", write_growth, tmp, solved,
+                                             inp.bake.formats)
+        record["timings"].update(timer.seconds)
+    return record
+
+
+#: Seconds from one growth keyframe (the base, then each solver stage) to the next.
+GROWTH_STEP_SECONDS = 1.0
+
+
+def write_growth(folder: Path, solved: SolveOutput, formats) -> dict | None:
+    """The growth of the high-res surface as ``growth.glb`` (morph targets, animation
+    "growth") and, with "usd" in ``formats``, ``growth.usda`` (time samples): one keyframe per
+    entry of ``solved.growth``, :data:`GROWTH_STEP_SECONDS` apart. Returns the record (files,
+    keyframes, seconds), None where the solve kept no stages."""
+    from foldgen.io.gltf import write_glb
+    from foldgen.surface.topology import vertex_normals
+
+    if solved.growth is None:
+        log.warning("bake.growth_animation: the solve kept no stage equilibria; no growth files")
+        return None
+    faces = solved.surface.faces
+    frames = [np.asarray(f, np.float64) for f in solved.growth]
+    times = [GROWTH_STEP_SECONDS * k for k in range(len(frames))]
+    names = ["base"] + [f"stage_{k}" for k in range(1, len(frames))]
+    normals = [vertex_normals(f, faces) for f in frames]
+    write_glb(folder / "growth.glb", frames[0], faces, normals=normals[0], name="growth",
+              generator="foldgen bake (growth)", morph_targets=frames[1:],
+              morph_normals=normals[1:], morph_names=names[1:], morph_times=times,
+              extras={"foldgen": {"growth_keyframes": names, "seconds": times}})
+    files = ["growth.glb"]
+    if "usd" in formats:
+        from foldgen.bake.usd import write_growth_usd
+
+        write_growth_usd(folder / "growth.usda", faces, frames, times, names=names)
+        files.append("growth.usda")
+    return {"files": files, "keyframes": names, "seconds": times}
 
 
 def render_stage(inp: RenderInput, tmp: Path, upstream: Outputs, *, progress: bool,
@@ -164,6 +220,17 @@ def render_stage(inp: RenderInput, tmp: Path, upstream: Outputs, *, progress: bo
                          tmp / "renders" / "turntable", frames=settings.turntable_frames,
                          progress=progress, **look)
         info["turntable"] = _relative(turn, tmp)
+    if settings.growth_frames > 0:
+        if solved.growth is None:
+            log.warning("render.growth_frames: the solve kept no stage equilibria; no growth "
+                        "turntable")
+        else:
+            from foldgen.render.turntable import render_growth_turntable
+
+            grow = timer.run("growth_turntable", render_growth_turntable, solved.growth,
+                             surface.faces, tmp / "renders" / "growth",
+                             frames=settings.growth_frames, progress=progress, **look)
+            info["growth"] = _relative(grow, tmp)
     lod = upstream["bake"]
     if settings.compare and lod is not None:
         from foldgen.render.compare import render_comparison

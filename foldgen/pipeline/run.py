@@ -57,14 +57,16 @@ class VariantResult:
         return "  ".join(bits)
 
 
-def run_recipe(recipe, out_root: Path, *, force: bool = False, progress: bool = True):
+def run_recipe(recipe, out_root: Path, *, force: bool = False, progress: bool = True,
+               warm_start: bool = False):
     """Run every variant of ``recipe`` (a foldgen.recipe.Recipe) in turn; return their results.
 
     The recipe's review page (``<out>/<recipe>/index.html``) is rewritten at the end.
     """
     from foldgen.recipe import expand_variants
 
-    results = [run_variant(v, Path(out_root), force=force, progress=progress)
+    results = [run_variant(v, Path(out_root), force=force, progress=progress,
+                           warm_start=warm_start)
                for v in expand_variants(recipe)]
     write_review(Path(out_root) / recipe.name)
     return results
@@ -88,36 +90,78 @@ def variant_folder(variant, out_root: Path) -> Path:
     return Path(out_root) / variant.recipe.name / variant.id
 
 
-def run_variant(variant, out_root: Path, *, force: bool = False, progress: bool = True):
-    """Run one variant end to end; skip it when its finished folder already exists."""
+@dataclass
+class _Plan:
+    """A variant's stage inputs and keys, and how its solve is made (pipeline/warm.py)."""
+
+    inputs: dict
+    keys: dict
+    digests: dict
+    cold_key: str
+    solve: object = None          # warm.SolvePlan when warm starts were asked for
+
+
+def _plan(variant, recipe_root: Path, warm_start: bool) -> _Plan:
+    from foldgen.pipeline import warm
+
+    recipe = variant.recipe
+    # Each stage's key is the hash of exactly what it receives (contracts.stage_keys).
+    inputs = contracts.stage_inputs(recipe.model)
+    keys = contracts.stage_keys(inputs, recipe.files)
+    digests = warm.match_digests(contracts.solve_key_data(inputs["solve"], recipe.files))
+    plan = _Plan(inputs, keys, digests, keys["solve"])
+    if warm_start:
+        plan.solve = warm.plan_solve(recipe_root, inputs["solve"], keys["solve"], digests)
+        log.info("%s/%s: %s", recipe.name, variant.id, plan.solve.reason)
+        plan.keys = contracts.stage_keys(inputs, recipe.files, solve_key=plan.solve.key)
+    return plan
+
+
+def _finished(folder: Path, warm_start: bool):
+    """The manifest of a finished variant folder that answers the request, else None: a
+    warm-started variant does not answer a cold request (pipeline/warm.py, cache keys)."""
+    if not (folder / outputs.MANIFEST).exists():
+        return None
+    manifest = json.loads((folder / outputs.MANIFEST).read_text())
+    if manifest.get("warm_start") and not warm_start:
+        return None
+    return manifest
+
+
+def run_variant(variant, out_root: Path, *, force: bool = False, progress: bool = True,
+                warm_start: bool = False):
+    """Run one variant end to end; skip it when its finished folder already exists.
+
+    ``warm_start``: a solve that is not cached starts from the nearest cached equilibrium of
+    the same surface, constraints, colliders, loads and seed (:mod:`foldgen.pipeline.warm`);
+    off, a variant folder that was warm-started is re-run cold."""
     recipe = variant.recipe
     folder = variant_folder(variant, out_root)
     _remove_dead_temporaries(folder.parent)
-    if (folder / outputs.MANIFEST).exists() and not force:
+    manifest = None if force else _finished(folder, warm_start)
+    if manifest is not None:
         log.info("%s/%s: already done (use --force to re-run)", recipe.name, variant.id)
-        manifest = json.loads((folder / outputs.MANIFEST).read_text())
         return VariantResult(recipe.name, variant.id, folder, "cached", variant.params,
                              manifest.get("metrics", {}))
     start = time.perf_counter()
     recipe_root = folder.parent
-    # Each stage's key is the hash of exactly what it receives (contracts.stage_keys).
-    inputs = contracts.stage_inputs(recipe.model)
-    keys = contracts.stage_keys(inputs, recipe.files)
+    plan = _plan(variant, recipe_root, warm_start)
+    keys, inputs = plan.keys, plan.inputs
     upstream = contracts.Outputs({s: cache.stage_dir(recipe_root, s, keys[s])
                                   for s in cache.STAGE_ORDER})
     records, ran, reused, held = {}, [], [], []
     try:
         for stage in cache.STAGE_ORDER:
-            record, did_run = _ensure_stage(stage, variant, recipe_root, keys, inputs, upstream,
+            record, did_run = _ensure_stage(stage, variant, recipe_root, plan, upstream,
                                             progress, force, held)
             (ran if did_run else reused).append(stage)
             records[stage] = record
         with locks.FolderLock(locks.variant_lock_path(recipe_root, variant.id),
                               f"{recipe.name}/{variant.id}"):
-            if (folder / outputs.MANIFEST).exists() and not force and not ran:
+            manifest = None if force or ran else _finished(folder, warm_start)
+            if manifest is not None:
                 # Another run assembled it while this one waited: same stages, same folder.
                 log.info("%s/%s: finished by another run", recipe.name, variant.id)
-                manifest = json.loads((folder / outputs.MANIFEST).read_text())
                 return VariantResult(recipe.name, variant.id, folder, "cached",
                                      variant.params, manifest.get("metrics", {}),
                                      stages_reused=reused)
@@ -176,10 +220,31 @@ def _prune_empty(folder: Path) -> None:
             log.debug("clean-up after the failure: %s left: %s", path, exc)
 
 
-def _ensure_stage(stage, variant, recipe_root, keys, inputs, upstream, progress, force, held):
+def ensure_solve(variant, out_root: Path, *, progress: bool = True, warm_start: bool = False,
+                 force: bool = False):
+    """Only the solve stage of ``variant`` (re-used or run now, as :func:`run_variant` would):
+    ``(folder, record, ran)``. ``foldgen watch`` renders its quick preview from it before the
+    full stages run (which then re-use it)."""
+    recipe_root = variant_folder(variant, out_root).parent
+    _remove_dead_temporaries(recipe_root)
+    plan = _plan(variant, recipe_root, warm_start)
+    folder = cache.stage_dir(recipe_root, "solve", plan.keys["solve"])
+    held: list = []
+    try:
+        record, ran = _ensure_stage("solve", variant, recipe_root, plan,
+                                    contracts.Outputs({}), progress, force, held)
+    except BaseException:
+        _release(held)
+        _prune_empty(recipe_root)
+        raise
+    _release(held)
+    return folder, record, ran
+
+
+def _ensure_stage(stage, variant, recipe_root, plan, upstream, progress, force, held):
     """A finished, verified stage folder, re-used or written now; its lock is left held shared
     (appended to ``held``) until the variant is assembled. Returns ``(record, ran)``."""
-    key = keys[stage]
+    key = plan.keys[stage]
     lock = locks.FolderLock(locks.stage_lock_path(recipe_root, stage, key),
                             f"{variant.recipe.name} {stage} {key}")
     if not force:
@@ -197,7 +262,7 @@ def _ensure_stage(stage, variant, recipe_root, keys, inputs, upstream, progress,
             if problem:
                 log.warning("%s/%s: cached %s stage %s fails verification (%s); re-running it",
                             variant.recipe.name, variant.id, stage, key, problem)
-            record = _run_stage(stage, variant, recipe_root, keys, inputs, upstream, progress)
+            record = _run_stage(stage, variant, recipe_root, plan, upstream, progress)
         lock.downgrade()
     except BaseException:
         lock.release(remove=True)
@@ -206,22 +271,47 @@ def _ensure_stage(stage, variant, recipe_root, keys, inputs, upstream, progress,
     return record, ran
 
 
-def _run_stage(stage, variant, recipe_root, keys, inputs, upstream, progress) -> dict:
+def _run_stage(stage, variant, recipe_root, plan, upstream, progress) -> dict:
     """Run one stage into its content-addressed folder (its lock held); returns its record.
 
     The stage sees only its input and the upstream outputs, loaded from their stage folders
-    (``upstream``), never this process's memory of them."""
+    (``upstream``), never this process's memory of them; a warm-started solve also its
+    source's equilibrium (read under that stage's shared lock)."""
+    keys = plan.keys
     final = cache.stage_dir(recipe_root, stage, keys[stage])
     with outputs.staged_folder(final, replace=True, locked=True) as tmp:
         start = time.perf_counter()
-        record = STAGE_FUNCTIONS[stage](inputs[stage], tmp, upstream, progress=progress,
-                                        label=f"{variant.recipe.name}/{variant.id}")
+        extra = {}
+        if stage == "solve" and plan.solve is not None and plan.solve.source is not None:
+            extra["warm"] = _warm_source(recipe_root, plan.solve)
+        record = STAGE_FUNCTIONS[stage](plan.inputs[stage], tmp, upstream, progress=progress,
+                                        label=f"{variant.recipe.name}/{variant.id}", **extra)
         record["seconds"] = round(time.perf_counter() - start, 4)
         record["key"] = keys[stage]
+        if stage == "solve":
+            # What a later warm start looks for (pipeline/warm.py): this input's own key and
+            # the digest of each of its sections.
+            record["cold_key"] = plan.cold_key
+            record["match"] = plan.digests
+            record.setdefault("warm_start", None)
         record["files"] = cache.seal(tmp)
         outputs.write_json(tmp / cache.DONE, record)
         _read_only(tmp / cache.DONE)
     return record
+
+
+def _warm_source(recipe_root, solve_plan):
+    """The source equilibrium of a warm start: ``(key, SolveOutput)``, loaded under the
+    source stage's shared lock (so ``foldgen clean`` cannot remove it meanwhile)."""
+    from foldgen.pipeline import warm
+
+    lock = locks.FolderLock(locks.stage_lock_path(recipe_root, "solve", solve_plan.source),
+                            f"warm start from solve {solve_plan.source}")
+    lock.acquire(shared=True)
+    try:
+        return solve_plan.source, warm.load_source(solve_plan.source_folder)
+    finally:
+        lock.release()
 
 
 def _read_only(path: Path) -> None:
@@ -248,6 +338,7 @@ def _manifest(variant, keys, records, ran, reused) -> dict:
         "packages": outputs.package_versions(),
         "mitsuba_variant": records["render"].get("mitsuba_variant") or records["bake"].get("mitsuba_variant"),
         "stage_keys": keys,
+        "warm_start": solve.get("warm_start"),
         "stages_run": ran,
         "stages_reused": reused,
         "surface": solve.get("surface"),
