@@ -7,10 +7,13 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 from pydantic import ValidationError
 
 from foldgen.bake import cast as _cast
@@ -97,18 +100,18 @@ class BakeResult:
     settings: dict = field(default_factory=dict)
 
     @property
-    def covered_texels(self):
+    def covered_texels(self) -> int:
         return self.maps.covered_texels
 
     @property
-    def missed_texels(self):
+    def missed_texels(self) -> int:
         return self.maps.missed_texels
 
     @property
-    def miss_fraction(self):
+    def miss_fraction(self) -> float:
         return self.maps.miss_fraction
 
-    def manifest(self, root=None):
+    def manifest(self, root: str | Path | None = None) -> dict[str, Any]:
         """JSON-ready summary; paths relative to ``root`` when given."""
         def rel(p):
             return str(Path(p).relative_to(root)) if root is not None else str(p)
@@ -132,7 +135,7 @@ class BakeResult:
         }
 
 
-def bake_settings(settings: BakeSettings | None = None, **options) -> BakeSettings:
+def bake_settings(settings: BakeSettings | None = None, **options: Any) -> BakeSettings:
     """The bake's settings: ``settings`` (default: the recipe defaults) with ``options``
     (``[bake]`` keys) replacing its values, checked by the one declaration of the ``[bake]``
     table (foldgen/settings/bake.py)."""
@@ -150,10 +153,13 @@ def bake_settings(settings: BakeSettings | None = None, **options) -> BakeSettin
         raise RecipeError("; ".join(problem_lines(exc, "bake"))) from None
 
 
-def bake(folded_vertices, faces, *, out_dir, settings: BakeSettings | None = None,
-         base_vertices=None, base_faces=None, base_corner_uv=None, fixed_mask=None,
-         variants=MITSUBA_VARIANTS, vertex_attributes=None, glb_normal_bits=8, usd_folded=None,
-         skip_formats=(), **options):
+def bake(folded_vertices: npt.ArrayLike, faces: npt.ArrayLike, *, out_dir: str | Path,
+         settings: BakeSettings | None = None, base_vertices: npt.ArrayLike | None = None,
+         base_faces: npt.ArrayLike | None = None, base_corner_uv: np.ndarray | None = None,
+         fixed_mask: np.ndarray | None = None, variants: Sequence[str] = MITSUBA_VARIANTS,
+         vertex_attributes: dict[str, np.ndarray] | None = None, glb_normal_bits: int = 8,
+         usd_folded: bool | None = None, skip_formats: Collection[str] = (), **options: Any
+         ) -> BakeResult:
     """Bake a folded high-res surface onto a LOD and write the maps and meshes.
 
     The ``[bake]`` keys (``lod``, ``lod_faces``, ``resolution``, ``padding``,
@@ -301,7 +307,8 @@ def _unit_face_normals(vertices, faces):
     return np.where(ok[:, None], fn / np.maximum(length, 1e-300)[:, None], 0.0), length, ok
 
 
-def fit_vertex_normals(vertices, faces, normals, *, iterations=30, margin=0.05):
+def fit_vertex_normals(vertices: npt.ArrayLike, faces: npt.ArrayLike, normals: npt.ArrayLike, *,
+                       iterations: int = 30, margin: float = 0.05) -> tuple[np.ndarray, int]:
     """Turn welded vertex normals, where needed, until they agree with every incident face.
 
     A vertex normal whose dot product with an incident face's normal is below ``margin`` is
@@ -349,7 +356,9 @@ def fit_vertex_normals(vertices, faces, normals, *, iterations=30, margin=0.05):
     return n, int(np.count_nonzero(moved))
 
 
-def agree_with_winding(positions, normals, faces, vertex_index, uv):
+def agree_with_winding(positions: np.ndarray, normals: np.ndarray, faces: np.ndarray,
+                       vertex_index: np.ndarray, uv: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
     """Make every corner's vertex normal agree with its face's winding (positive dot product).
 
     A simplified LOD can fold triangles over (the scrunchie's 5k-face LOD had 14 faces with all
@@ -389,7 +398,8 @@ def agree_with_winding(positions, normals, faces, vertex_index, uv):
             int(len(old)))
 
 
-def winding_disagreements(positions, normals, faces):
+def winding_disagreements(positions: npt.ArrayLike, normals: npt.ArrayLike, faces: npt.ArrayLike
+                          ) -> np.ndarray:
     """Faces (indices) with a corner whose vertex normal has a non-positive dot with the face normal."""
     pos = np.asarray(positions, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)

@@ -18,7 +18,10 @@ Where a ray finds nothing the texel keeps the scalar map's target (the hit along
 """
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
+
 import numpy as np
+import numpy.typing as npt
 
 from foldgen.bake.cast import RayCaster
 from foldgen.surface.topology import vertex_normals
@@ -35,7 +38,8 @@ def _near(caster, origins, directions, reach, delta):
     return caster.nearest_both_ways(origins + delta * directions, directions, reach + delta)
 
 
-def base_targets(split_faces, lod_faces_to_hi, hi_vertices, hi_faces):
+def base_targets(split_faces: np.ndarray, lod_faces_to_hi: npt.ArrayLike, hi_vertices: npt.ArrayLike,
+                 hi_faces: npt.ArrayLike) -> Callable[..., np.ndarray]:
     """Targets for ``lod="base"``: the LOD's split face ``f`` is the hi face ``lod_faces_to_hi[f]``
     with the same corner order, so a texel's barycentrics carry over."""
     hi_v = np.asarray(hi_vertices, dtype=np.float64)
@@ -48,8 +52,10 @@ def base_targets(split_faces, lod_faces_to_hi, hi_vertices, hi_faces):
     return targets
 
 
-def simplified_targets(split_positions, split_normals, split_faces, caster_hi, hi_vertices, hi_faces,
-                       rest_vertices, max_distance, variants):
+def simplified_targets(split_positions: npt.ArrayLike, split_normals: npt.ArrayLike,
+                       split_faces: npt.ArrayLike, caster_hi: RayCaster, hi_vertices: npt.ArrayLike,
+                       hi_faces: npt.ArrayLike, rest_vertices: npt.ArrayLike,
+                       max_distance: float, variants: Sequence[str]) -> Callable[..., np.ndarray]:
     """Targets for a simplified LOD through the rest surface (see the module docstring)."""
     hi_v = np.asarray(hi_vertices, dtype=np.float64)
     hi_f = np.asarray(hi_faces, dtype=np.int64)

@@ -6,6 +6,11 @@ a re-export here: it keeps the bake's positional argument order.
 """
 from __future__ import annotations
 
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
 from foldgen.io import gltf as _gltf
 from foldgen.io.axes import UP_AXES, axes_manifest, from_y_up, to_y_up  # re-export: moved in #14
 from foldgen.io.obj import write_mtl, write_obj  # re-export: moved in #14
@@ -15,8 +20,10 @@ __all__ = ["UP_AXES", "axes_manifest", "from_y_up", "to_y_up", "write_glb", "wri
            "write_obj", "write_ply"]
 
 
-def write_glb(path, positions, normals, tangents, uv, faces, normal_png, *, name="lod", extras=None,
-              material_extras=None):
+def write_glb(path: str | Path, positions: np.ndarray, normals: np.ndarray, tangents: np.ndarray,
+              uv: np.ndarray, faces: np.ndarray, normal_png: bytes, *, name: str = "lod",
+              extras: dict[str, Any] | None = None,
+              material_extras: dict[str, Any] | None = None) -> Path:
     """A textured LOD as glTF 2.0 binary, +Y up: :func:`foldgen.io.gltf.write_glb` in the bake's order.
 
     Parameters

@@ -25,6 +25,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from foldgen.errors import MeshError
 from foldgen.io.arrays import check_mesh  # noqa: F401  (re-export: moved in #14)
@@ -53,7 +54,8 @@ class Lod:
     target_faces: int
 
 
-def boundary_corners(vertices, faces, corner_angle=30.0):
+def boundary_corners(vertices: np.ndarray, faces: np.ndarray, corner_angle: float = 30.0
+                     ) -> np.ndarray:
     """Boundary vertices where the outline turns by more than ``corner_angle`` degrees.
 
     Returns
@@ -95,7 +97,9 @@ def boundary_corners(vertices, faces, corner_angle=30.0):
     return corner
 
 
-def simplify(vertices, faces, target_faces, *, fixed_mask=None, corner_angle=30.0, aggressiveness=7.0):
+def simplify(vertices: npt.ArrayLike, faces: npt.ArrayLike, target_faces: int, *,
+             fixed_mask: np.ndarray | None = None, corner_angle: float = 30.0,
+             aggressiveness: float = 7.0) -> Lod:
     """Simplify a triangle mesh to about ``target_faces`` faces, keeping outline and pins.
 
     Parameters

@@ -23,12 +23,18 @@ counted and reported.
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numba
 import numpy as np
 
 from foldgen.bake.raster import dilate
+
+if TYPE_CHECKING:
+    from foldgen.bake.raster import Raster
+    from foldgen.mitsuba.cast import RayCaster
 
 
 @dataclass(frozen=True, eq=False)
@@ -60,11 +66,12 @@ class Maps:
     missed_texels: int
 
     @property
-    def miss_fraction(self):
+    def miss_fraction(self) -> float:
         return self.missed_texels / max(self.covered_texels, 1)
 
 
-def auto_max_distance(caster_lod, hi_vertices, hi_normals, diagonal, sample=200_000, seed=0):
+def auto_max_distance(caster_lod: RayCaster, hi_vertices: np.ndarray, hi_normals: np.ndarray,
+                      diagonal: float, sample: int = 200_000, seed: int = 0) -> float:
     """A ray length that reaches the high-res surface from the LOD: measured, not guessed.
 
     Casts from (a sample of) the high-res vertices along their normals, both ways, against the
@@ -165,8 +172,11 @@ def _encode(jj, ii, n, frame, s, hit_face, hit_bary, hi_faces, hi_normals, offse
         known[j, i] = True
 
 
-def bake_maps(raster, split_positions, split_normals, split_tangents, split_faces,
-              caster_hi, hi_faces, hi_normals, max_distance, padding, targets=None):
+def bake_maps(raster: Raster, split_positions: np.ndarray, split_normals: np.ndarray,
+              split_tangents: np.ndarray, split_faces: np.ndarray, caster_hi: RayCaster,
+              hi_faces: np.ndarray, hi_normals: np.ndarray, max_distance: float, padding: int,
+              targets: Callable[..., np.ndarray] | None = None
+              ) -> tuple[Maps, dict[str, float]]:
     """Cast the texels' rays and build the maps.
 
     Parameters

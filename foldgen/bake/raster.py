@@ -15,9 +15,11 @@ Texel (i, j): column i, row j from the **bottom**, centre ``((i + .5) / W, (j + 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import cast
 
 import numba
 import numpy as np
+import numpy.typing as npt
 
 
 @dataclass(frozen=True, eq=False)
@@ -39,7 +41,7 @@ class Raster:
     covered: np.ndarray
 
     @property
-    def filled(self):
+    def filled(self) -> np.ndarray:
         """(H, W) bool: covered or in the band (texels the bake evaluates)."""
         return self.face >= 0
 
@@ -89,7 +91,8 @@ def _raster_kernel(uv_pix, faces, width, height, band, face_out, bary_out, dist_
                 bary_out[j, i, 2] = wc
 
 
-def rasterise(uv, faces, resolution, band=1.5):
+def rasterise(uv: npt.ArrayLike, faces: npt.ArrayLike, resolution: int | tuple[int, int],
+              band: float = 1.5) -> Raster:
     """Assign texels of a ``resolution``² atlas to triangles.
 
     Parameters
@@ -106,7 +109,7 @@ def rasterise(uv, faces, resolution, band=1.5):
     -------
     Raster
     """
-    w, h = (resolution, resolution) if np.isscalar(resolution) else resolution
+    w, h = cast(tuple[int, int], (resolution, resolution) if np.isscalar(resolution) else resolution)
     w, h = int(w), int(h)
     uv_pix = np.asarray(uv, dtype=np.float64) * np.array([w, h], dtype=np.float64)
     face = np.full((h, w), -1, dtype=np.int32)
@@ -141,7 +144,7 @@ def _dilate_kernel(values, ring, order):
                 values[j, i, k] = acc[k] / n
 
 
-def dilate(values, known, rings):
+def dilate(values: np.ndarray, known: np.ndarray, rings: int) -> tuple[np.ndarray, np.ndarray]:
     """Grow known texels outward by ``rings`` rings (8-neighbour average), on a copy.
 
     Ring r holds the texels at chessboard distance r from the known ones; each takes the mean of

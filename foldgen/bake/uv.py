@@ -16,6 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from foldgen.errors import MeshError
 from foldgen.surface.topology import face_normals_and_areas
@@ -45,7 +46,8 @@ class Unwrap:
     padding: float
 
 
-def unwrap(vertices, faces, *, resolution, padding=8, max_chart_fraction=0.02, tries=3):
+def unwrap(vertices: npt.ArrayLike, faces: npt.ArrayLike, *, resolution: int, padding: int = 8,
+           max_chart_fraction: float = 0.02, tries: int = 3) -> Unwrap:
     """Chart and pack a (small) mesh with xatlas into one ``resolution``² atlas.
 
     Parameters
@@ -111,7 +113,7 @@ def unwrap(vertices, faces, *, resolution, padding=8, max_chart_fraction=0.02, t
     return Unwrap(vertex_index, out_faces, pix * scale, int(atlas.chart_count), float(padding) * res / size)
 
 
-def split_corner_uv(faces, corner_uv):
+def split_corner_uv(faces: np.ndarray, corner_uv: np.ndarray) -> Unwrap:
     """Split vertices where corner UVs differ (the primitive's own UVs on a base-surface LOD).
 
     Parameters
