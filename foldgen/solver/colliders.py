@@ -13,8 +13,11 @@ to an exact closest-point projection where the grid cannot vouch for a point.
 from __future__ import annotations
 
 import os
+from collections.abc import Iterable
+from typing import Any, cast
 
 import numpy as np
+import numpy.typing as npt
 from pydantic import BaseModel, TypeAdapter, ValidationError
 
 from foldgen.errors import MeshError, RecipeError
@@ -29,7 +32,7 @@ def _sq_dist(points, center):
     return sum((points[:, k] - center[k]) ** 2 for k in range(3))
 
 
-def _vec3(value, label, key):
+def _vec3(value: Any, label: str, key: str) -> np.ndarray:
     if value is None:
         raise RecipeError(f"{label}: `{key}` is required (3 numbers), got none")
     v = np.asarray(value, dtype=np.float64)
@@ -67,13 +70,14 @@ class Plane(Collider):
 
     kind = "plane"
 
-    def __init__(self, point=(0.0, 0.0, 0.0), normal=(0.0, 0.0, 1.0), margin=0.002,
-                 friction=0.0, name=""):
+    def __init__(self, point: npt.ArrayLike = (0.0, 0.0, 0.0),
+                 normal: npt.ArrayLike = (0.0, 0.0, 1.0), margin: float = 0.002,
+                 friction: float = 0.0, name: str = "") -> None:
         super().__init__(margin, friction, name)
         self.point = _vec3(point, self._label(), "point")
         self.normal = _unit(normal, self._label(), "normal")
 
-    def signed_distance(self, points):
+    def signed_distance(self, points: npt.ArrayLike) -> np.ndarray:
         return (_points(points) - self.point) @ self.normal
 
     def _distance_normal(self, points):
@@ -85,12 +89,13 @@ class Sphere(Collider):
 
     kind = "sphere"
 
-    def __init__(self, center=(0.0, 0.0, 0.0), radius=None, margin=0.002, friction=0.0, name=""):
+    def __init__(self, center: npt.ArrayLike = (0.0, 0.0, 0.0), radius: float | None = None,
+                 margin: float = 0.002, friction: float = 0.0, name: str = "") -> None:
         super().__init__(margin, friction, name)
         self.center = _vec3(center, self._label(), "center")
         self.radius = _positive(radius, self._label(), "radius")
 
-    def signed_distance(self, points):
+    def signed_distance(self, points: npt.ArrayLike) -> np.ndarray:
         return np.sqrt(_sq_dist(_points(points), self.center)) - self.radius
 
     def _distance_normal(self, points):
@@ -107,7 +112,9 @@ class Box(Collider):
 
     kind = "box"
 
-    def __init__(self, center=(0.0, 0.0, 0.0), size=None, margin=0.002, friction=0.0, name=""):
+    def __init__(self, center: npt.ArrayLike = (0.0, 0.0, 0.0),
+                 size: npt.ArrayLike | None = None, margin: float = 0.002,
+                 friction: float = 0.0, name: str = "") -> None:
         super().__init__(margin, friction, name)
         label = self._label()
         self.center = _vec3(center, label, "center")
@@ -120,7 +127,7 @@ class Box(Collider):
         local = points - self.center
         return local, np.abs(local) - self.half_size
 
-    def signed_distance(self, points):
+    def signed_distance(self, points: npt.ArrayLike) -> np.ndarray:
         p = _points(points)
         # Column by column: numpy reductions over a length-3 axis are several times slower.
         q = [np.abs(p[:, k] - self.center[k]) - self.half_size[k] for k in range(3)]
@@ -151,7 +158,9 @@ class Capsule(Collider):
 
     kind = "capsule"
 
-    def __init__(self, start=None, end=None, radius=None, margin=0.002, friction=0.0, name=""):
+    def __init__(self, start: npt.ArrayLike | None = None, end: npt.ArrayLike | None = None,
+                 radius: float | None = None, margin: float = 0.002, friction: float = 0.0,
+                 name: str = "") -> None:
         super().__init__(margin, friction, name)
         label = self._label()
         self.start = _vec3(start, label, "start")
@@ -168,7 +177,7 @@ class Capsule(Collider):
         t = np.clip(((points - self.start) @ self._seg) * self._inv_len2, 0.0, 1.0)
         return points - (self.start + t[:, None] * self._seg)
 
-    def signed_distance(self, points):
+    def signed_distance(self, points: npt.ArrayLike) -> np.ndarray:
         p = _points(points)
         t = np.clip((p @ self._seg - self.start @ self._seg) * self._inv_len2, 0.0, 1.0)
         d2 = sum((p[:, k] - self.start[k] - t * self._seg[k]) ** 2 for k in range(3))
@@ -188,8 +197,10 @@ class Torus(Collider):
 
     kind = "torus"
 
-    def __init__(self, center=(0.0, 0.0, 0.0), axis=(0.0, 0.0, 1.0), major_radius=None,
-                 minor_radius=None, margin=0.002, friction=0.0, name=""):
+    def __init__(self, center: npt.ArrayLike = (0.0, 0.0, 0.0),
+                 axis: npt.ArrayLike = (0.0, 0.0, 1.0), major_radius: float | None = None,
+                 minor_radius: float | None = None, margin: float = 0.002,
+                 friction: float = 0.0, name: str = "") -> None:
         super().__init__(margin, friction, name)
         label = self._label()
         self.center = _vec3(center, label, "center")
@@ -205,7 +216,7 @@ class Torus(Collider):
         radial_dir, _ = _normalise_rows(radial, self._side)   # on the axis: any meridian
         return v - self.major_radius * radial_dir, radial_dir
 
-    def signed_distance(self, points):
+    def signed_distance(self, points: npt.ArrayLike) -> np.ndarray:
         p = _points(points)
         z = p @ self.axis - self.center @ self.axis
         rho = np.sqrt(np.maximum(_sq_dist(p, self.center) - z * z, 0.0))
@@ -229,7 +240,7 @@ class ColliderSet:
         :meth:`resolve_contacts`); one collider needs none.
     """
 
-    def __init__(self, colliders, iterations=4):
+    def __init__(self, colliders: Iterable[Collider], iterations: int = 4) -> None:
         self.colliders = tuple(colliders)
         self.iterations = int(iterations)
         self.max_friction = max((c.friction for c in self.colliders), default=0.0)
@@ -237,7 +248,8 @@ class ColliderSet:
     def __len__(self):
         return len(self.colliders)
 
-    def resolve_contacts(self, positions):
+    def resolve_contacts(self, positions: npt.ArrayLike
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`resolve` plus the friction of each contact, (n,) float64 (largest if several).
 
         Each collider first resolves all points in turn. Points that one collider then pushed
@@ -309,7 +321,7 @@ class ColliderSet:
             touched[local] |= on
             col_normal[local] = np.where(on[:, :, None], nn, col_normal[local])
 
-    def resolve(self, positions):
+    def resolve(self, positions: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Resolve every collider.
 
         Parameters
@@ -326,7 +338,9 @@ class ColliderSet:
         out, contact, normal, _ = self.resolve_contacts(positions)
         return out, contact, normal
 
-    def apply_friction(self, velocity, contact_mask, contact_normal, contact_friction=None):
+    def apply_friction(self, velocity: npt.ArrayLike, contact_mask: np.ndarray,
+                       contact_normal: npt.ArrayLike,
+                       contact_friction: np.ndarray | None = None) -> np.ndarray:
         """Contact response on velocities.
 
         At contacts the inward normal part ``min(v.n, 0) n`` is removed and the tangential
@@ -352,7 +366,8 @@ class ColliderSet:
         return v
 
 
-_COLLIDER_SPEC = TypeAdapter(ColliderSpec)
+# The tagged union of settings/colliders.py, built at run time: Any to the type checker.
+_COLLIDER_SPEC: TypeAdapter[Any] = TypeAdapter(cast(Any, ColliderSpec))
 
 
 def _spec_model(spec, label):
@@ -365,7 +380,7 @@ def _spec_model(spec, label):
         raise RecipeError("; ".join(problem_lines(exc, label))) from None
 
 
-def build_colliders(specs):
+def build_colliders(specs: Iterable[Any]) -> ColliderSet:
     """Colliders from ``[[collider]]`` specs: the settings models of
     :mod:`foldgen.settings.colliders` (what the pipeline passes), or tables of their keys.
 
@@ -379,6 +394,7 @@ def build_colliders(specs):
         spec = _spec_model(spec, label)
         common = dict(margin=spec.margin, friction=spec.friction, name=label)
         kind = spec.type
+        col: Collider
         if kind == "plane":
             col = Plane(spec.point, spec.normal, **common)
         elif kind == "sphere":

@@ -17,9 +17,11 @@ stays at its rest position, so such a region is only as rigid as its pins allow)
 """
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
@@ -123,7 +125,7 @@ def _rigid_components(rigid_masks, n, faces):
     return [np.asarray(b, dtype=np.int64) for b in bodies]
 
 
-def kabsch(source, target):
+def kabsch(source: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Best rigid transform (proper rotation, no scaling) taking ``source`` onto ``target``.
 
     Parameters
@@ -171,7 +173,8 @@ class Constraints:
         Vertex indices of each rigid body.
     """
 
-    def __init__(self, rest_positions, specs, faces=None):
+    def __init__(self, rest_positions: npt.ArrayLike, specs: Iterable[ConstraintSpec],
+                 faces: np.ndarray | None = None) -> None:
         rest = np.array(rest_positions, dtype=np.float64)  # own copy: never aliases the input
         if rest.ndim != 2 or rest.shape[1] != 3:
             raise RecipeError(f"constraints: rest positions must be (n, 3), got {rest.shape}")
@@ -230,10 +233,11 @@ class Constraints:
         self._plane_index = np.flatnonzero(sliding & (single_kind == 2))
         self._plane_normal = single_dir[self._plane_index].copy()
         self.rigid_groups = _rigid_components(rigid_masks, n, faces)
-        self._applied = None     # positions returned by the last apply() (rigid projection)
+        self._applied: np.ndarray | None = None     # positions returned by the last apply() (rigid projection)
 
     # -- velocity-like quantities -------------------------------------------------------------
-    def project_displacement(self, dx, positions=None):
+    def project_displacement(self, dx: npt.ArrayLike, positions: np.ndarray | None = None
+                             ) -> np.ndarray:
         """Remove the forbidden part of a per-vertex displacement (or force, or velocity).
 
         Parameters
@@ -276,12 +280,13 @@ class Constraints:
         out[self._fixed_index] = 0.0
         return out
 
-    def project_velocity(self, velocity, positions=None):
+    def project_velocity(self, velocity: npt.ArrayLike, positions: np.ndarray | None = None
+                         ) -> np.ndarray:
         """Same projection as :meth:`project_displacement`, for velocities."""
         return self.project_displacement(velocity, positions)
 
     # -- positions ------------------------------------------------------------------------------
-    def apply(self, positions):
+    def apply(self, positions: npt.ArrayLike) -> np.ndarray:
         """Return positions that satisfy every constraint.
 
         Rigid bodies are snapped to the Kabsch transform of their rest positions onto the
@@ -332,6 +337,8 @@ def _rigid_velocity_projection(points, dx):
     return v + np.cross(w, r)
 
 
-def apply_constraints(positions, rest_positions, specs, faces=None):
+def apply_constraints(positions: npt.ArrayLike, rest_positions: npt.ArrayLike,
+                      specs: Iterable[ConstraintSpec], faces: np.ndarray | None = None
+                      ) -> np.ndarray:
     """One-shot :meth:`Constraints.apply` (builds the state, applies it once)."""
     return Constraints(rest_positions, specs, faces=faces).apply(positions)

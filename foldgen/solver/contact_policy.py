@@ -6,7 +6,10 @@ on only where folds can lie over one another and pack.
 """
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
+import numpy.typing as npt
 
 
 # self_contact = "auto" turns the contact layer on from this area gain (rest-length area over
@@ -16,7 +19,8 @@ import numpy as np
 AUTO_CONTACT_AREA_GAIN = 1.25
 
 
-def decide_self_contact(params, vertices, faces, edge_rest_length, colliders):
+def decide_self_contact(params: Any, vertices: npt.ArrayLike, faces: npt.ArrayLike,
+                        edge_rest_length: np.ndarray, colliders: Any) -> dict[str, Any]:
     """``{"self_contact": bool, "reason": str}``: ``params.self_contact`` when it is a bool;
     for "auto", on when the rest lengths' area exceeds the base area by AUTO_CONTACT_AREA_GAIN
     or more (folds that deep can lie over and pack), or when a collider or an elastic

@@ -18,7 +18,14 @@ vertex, has moved more than skin/2 (a Verlet list, as self_contact.py).
 """
 from __future__ import annotations
 
+from collections.abc import Iterable
+from typing import TYPE_CHECKING
+
 import numpy as np
+import numpy.typing as npt
+
+if TYPE_CHECKING:
+    from foldgen.solver._collider_base import Collider
 
 # Cushion thickness relative to the local edge length: thin, because pressed vertices rest
 # inside it (a sheet on the ground floats by up to this much above the margin), yet several
@@ -40,7 +47,8 @@ class ColliderCushion:
         Penalty stiffness k (N/m per vertex).
     """
 
-    def __init__(self, colliders, vertex_thickness, stiffness):
+    def __init__(self, colliders: Iterable[Collider], vertex_thickness: npt.ArrayLike,
+                 stiffness: float) -> None:
         self.colliders = [c for c in colliders if hasattr(c, "_distance_normal")]
         self.vertex_thickness = np.asarray(vertex_thickness, dtype=np.float64)
         self.stiffness = float(stiffness)
@@ -63,7 +71,7 @@ class ColliderCushion:
         self._x_built = x.copy()
         self.rebuilt = True
 
-    def update(self, x):
+    def update(self, x: np.ndarray) -> None:
         if self._x_built is None:
             self._rebuild(x)
             return
@@ -72,7 +80,7 @@ class ColliderCushion:
         if np.any(moved > (0.5 * SKIN_FACTOR * self.vertex_thickness) ** 2):
             self._rebuild(x)
 
-    def energy_and_force(self, x, out):
+    def energy_and_force(self, x: np.ndarray, out: np.ndarray) -> tuple[float, np.ndarray]:
         """(E, out): the cushion energy at positions ``x`` (n,3) — ½ k depth² up to the cap
         of two thicknesses, linear beyond it, where the force is capped — and its negative
         gradient added to ``out`` (n,3), in one pass."""
@@ -96,10 +104,10 @@ class ColliderCushion:
         self.active = active
         return total, out
 
-    def force(self, x, out):
+    def force(self, x: np.ndarray, out: np.ndarray) -> np.ndarray:
         """Add the cushion forces at positions ``x`` (n,3) to ``out`` (n,3); returns ``out``."""
         return self.energy_and_force(x, out)[1]
 
-    def energy(self, x):
+    def energy(self, x: np.ndarray) -> float:
         """The energy whose negative gradient :meth:`force` adds."""
         return self.energy_and_force(x, np.zeros((len(x), 3)))[0]

@@ -34,6 +34,7 @@ anisotropy in between.
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
@@ -97,8 +98,10 @@ class BandPassFilter:
         T of the resolvent.
     """
 
-    def __init__(self, vertices, faces, vertex_direction, vertex_wavelength, vertex_regularity,
-                 vertex_anisotropy=None, strength=BAND_STRENGTH):
+    def __init__(self, vertices: npt.ArrayLike, faces: npt.ArrayLike,
+                 vertex_direction: npt.ArrayLike, vertex_wavelength: npt.ArrayLike,
+                 vertex_regularity: npt.ArrayLike, vertex_anisotropy: npt.ArrayLike | None = None,
+                 strength: float = BAND_STRENGTH) -> None:
         vertices = np.asarray(vertices, dtype=np.float64)
         faces = np.asarray(faces, dtype=np.int64)
         nv = len(vertices)
@@ -136,7 +139,7 @@ class BandPassFilter:
         # L + U), factorised in 1.2 s instead of 2.0 s and solved faster.
         self._lu = spla.splu(A.tocsc(), permc_spec="MMD_ATA")
 
-    def apply(self, u):
+    def apply(self, u: npt.ArrayLike) -> np.ndarray:
         """Filtered signal u* (n,) solving A u* = M u."""
         u = np.asarray(u, dtype=np.float64)
         if not np.isfinite(u).all():
@@ -145,7 +148,8 @@ class BandPassFilter:
         return self._lu.solve(self.mass * u)
 
 
-def band_pass_1d(u, dx, nu, strength=BAND_STRENGTH):
+def band_pass_1d(u: npt.ArrayLike, dx: float, nu: float, strength: float = BAND_STRENGTH
+                 ) -> np.ndarray:
     """The same resolvent on a periodic 1D signal (finite differences), for reference.
 
     Parameters

@@ -26,12 +26,18 @@ energy the relaxation provably decreases.
 from __future__ import annotations
 
 import time
+from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
 from foldgen.solver.settle import SettleBending
+
+if TYPE_CHECKING:
+    from foldgen.solver.problem import StageProblem
+    from foldgen.solver.rest import RestModel
 
 
 class StageEnergy:
@@ -48,7 +54,8 @@ class StageEnergy:
         β of H_S (k_b = β μ ν²); 0 for none.
     """
 
-    def __init__(self, problem, x, *, lagged, proximal):
+    def __init__(self, problem: StageProblem, x: np.ndarray, *, lagged: bool, proximal: float
+                 ) -> None:
         self.problem = problem
         self.model = problem.model
         self.level = problem.level
@@ -59,7 +66,7 @@ class StageEnergy:
         if m.project != 0.0:
             raise ValueError("method 'lbfgs' needs the unprojected membrane force")
         self.prox = None
-        self.center = None
+        self.center: np.ndarray | None = None
         if proximal > 0.0 and self.lagged:
             geom = m.geometry(x)
             self.prox = SettleBending(x, m.rest.faces, geom.area.copy(), geom.normal.copy(),
@@ -71,7 +78,7 @@ class StageEnergy:
         self._factor(x)
 
     # -- the frozen energy ------------------------------------------------------------------
-    def refresh(self, x):
+    def refresh(self, x: np.ndarray) -> None:
         """Fresh fold filter at ``x``; freezes F_nc(x) and moves H_S's centre to ``x``."""
         m, s = self.model, self.level
         geom = m.geometry(x)
@@ -91,7 +98,7 @@ class StageEnergy:
             self.prox.reference = self.prox.laplacian @ self.center
         self.refreshes += 1
 
-    def evaluate(self, x):
+    def evaluate(self, x: np.ndarray) -> tuple[float, np.ndarray]:
         """(E_k(x), −∇E_k(x) projected by the constraints and the collider contacts)."""
         m, s, p = self.model, self.level, self.problem
         geom = m.geometry(x)
@@ -109,7 +116,7 @@ class StageEnergy:
                 e += layer.energy_and_force(x, f)[0]     # one pass over the pairs
         return e, self.project(f)
 
-    def project(self, f):
+    def project(self, f: np.ndarray) -> np.ndarray:
         """Remove what the constraints forbid and the push into held collider contacts."""
         p, s = self.problem, self.level
         if p.contact is not None:
@@ -157,10 +164,10 @@ class StageEnergy:
         self._lu = splu(sp.csc_matrix(mat), permc_spec="MMD_AT_PLUS_A")
         self.factorisations += 1
 
-    def refactor(self, x):
+    def refactor(self, x: np.ndarray) -> None:
         self._factor(x)
 
-    def precondition(self, r):
+    def precondition(self, r: npt.ArrayLike) -> np.ndarray:
         """P⁻¹ r for r (n,3)."""
         r = np.asarray(r, dtype=np.float64)
         return self._lu.solve(r.reshape(-1)).reshape(r.shape)
@@ -174,7 +181,8 @@ def _blocks(blocks):
     return sp.csr_matrix((blocks.reshape(-1), (rows, cols)), shape=(3 * n, 3 * n))
 
 
-def membrane_hessian(x, rest, lam, mu, clip=True):
+def membrane_hessian(x: np.ndarray, rest: RestModel, lam: float, mu: float, clip: bool = True
+                     ) -> sp.csr_matrix:
     """Hessian (3n,3n) csr of the membrane energy W at ``x`` (n,3); row 3i+c is vertex i,
     coordinate c.
 

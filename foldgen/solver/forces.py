@@ -35,9 +35,12 @@ Two backends: ``numba`` (kernels.py, fused) and ``numpy`` (vectorised, below).
 """
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any, cast
 
 import numpy as np
+import numpy.typing as npt
 
 from foldgen.errors import SolverError
 
@@ -66,7 +69,7 @@ class Loads:
     load: tuple = (0.0, 0.0, 0.0)
 
     @classmethod
-    def from_any(cls, value):
+    def from_any(cls, value: Loads | Mapping[str, Any] | None) -> Loads:
         if value is None:
             return cls()
         if isinstance(value, cls):
@@ -76,13 +79,14 @@ class Loads:
             if unknown:
                 raise SolverError(f"forces: unknown keys {sorted(unknown)}; expected "
                                   "gravity, density, load")
-            return cls(**{k: (tuple(float(c) for c in v) if k != "density" else float(v))
-                          for k, v in value.items()})
+            return cls(**cast(dict[str, Any], {k: (tuple(float(c) for c in v) if k != "density"
+                                                   else float(v)) for k, v in value.items()}))
         raise SolverError(f"forces must be a Loads, a dict or None; received {type(value)!r}")
 
 
 # ---------------------------------------------------------------------------------- numpy
-def membrane_force(x, faces, grad, a0, lam, mu):
+def membrane_force(x: np.ndarray, faces: np.ndarray, grad: np.ndarray, a0: np.ndarray,
+                   lam: float, mu: float) -> tuple[np.ndarray, float]:
     """Unprojected membrane force −∂W/∂x (n,3) and energy W (vectorised numpy)."""
     xf = x[faces]                                            # (m,3,3)
     F = np.einsum("mjc,mja->mca", xf, grad)                  # (m,3,2)
@@ -100,7 +104,7 @@ def membrane_force(x, faces, grad, a0, lam, mu):
     return out, energy
 
 
-def mixed_vertex_area(corner_points):
+def mixed_vertex_area(corner_points: np.ndarray) -> np.ndarray:
     """Mixed Voronoi area per face corner (Meyer et al. 2003), (m,3).
 
     ``corner_points`` (m,3,d): triangle corners in 2D or 3D.
@@ -127,7 +131,8 @@ def mixed_vertex_area(corner_points):
     return np.where(dbl[:, None] > 0, out, 0.0)
 
 
-def mean_curvature(x, faces, boundary_neighbour):
+def mean_curvature(x: np.ndarray, faces: np.ndarray, boundary_neighbour: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Mean curvature κ along the area-weighted normal (cotangent formula, Desbrun 1999).
 
     Sign: κ = +1/r on a sphere with outward normals; κ > 0 on a crest towards N. The cotangent
@@ -174,7 +179,8 @@ def mean_curvature(x, faces, boundary_neighbour):
     return kappa, normal, area
 
 
-def areal_compression(x, faces, tri_rest_area):
+def areal_compression(x: np.ndarray, faces: np.ndarray, tri_rest_area: np.ndarray
+                      ) -> np.ndarray:
     """C_a (n,) = Σ_ring (a0 − a) / Σ_ring a0 over each vertex's incident triangles (4.6)."""
     x = np.asarray(x, dtype=np.float64)
     faces = np.asarray(faces, dtype=np.int64)
@@ -200,7 +206,7 @@ class Geometry:
     kappa: np.ndarray        # (n,)
     compression: np.ndarray  # (n,) C_a
     energy: float            # membrane energy
-    weight_sum: np.ndarray = None  # (n,) Σ_j |cot weights| (numba backend only)
+    weight_sum: np.ndarray | None = None  # (n,) Σ_j |cot weights| (numba backend only)
 
 
 class ForceModel:
@@ -226,9 +232,11 @@ class ForceModel:
         defects), the full membrane force converged to 1e-3 in 660 (docs/solver.md).
     """
 
-    def __init__(self, rest, *, stretch_stiffness, incompressibility, curvature_stiffness,
-                 pressure, vertex_wavelength, vertex_bias, loads=None, backend="numba",
-                 tangent_projection=False):
+    def __init__(self, rest: Any, *, stretch_stiffness: float, incompressibility: float,
+                 curvature_stiffness: float, pressure: float,
+                 vertex_wavelength: npt.ArrayLike, vertex_bias: npt.ArrayLike,
+                 loads: Loads | Mapping[str, Any] | None = None, backend: str = "numba",
+                 tangent_projection: bool = False) -> None:
         if backend not in ("numba", "numpy"):
             raise SolverError(f"solver.backend must be 'numba' or 'numpy'; received {backend!r}")
         self.rest = rest
@@ -255,7 +263,7 @@ class ForceModel:
         self._buf = [np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n), np.zeros(n),
                      np.zeros(n), np.zeros((n, 3)), np.zeros(n), np.zeros(n), np.zeros(n)]
 
-    def set_drive_scale(self, scale, curvature_scale=1.0):
+    def set_drive_scale(self, scale: float, curvature_scale: float = 1.0) -> None:
         """Multiply the fold pressure k_p and the side bias k_pi by ``scale`` and the
         curvature force k_κ by ``curvature_scale`` (the settle phase anneals them to 0,
         docs/solver.md); the membrane and the loads are unchanged."""
@@ -268,7 +276,7 @@ class ForceModel:
         self.bias_coef = self._bias_full * scale
         self.curv_coef = self._curv_full * curvature_scale
 
-    def geometry(self, x):
+    def geometry(self, x: np.ndarray) -> Geometry:
         """Membrane force and current geometry at positions ``x`` (n,3).
 
         The returned arrays are reused by the next call with the numba backend.
@@ -288,7 +296,7 @@ class ForceModel:
         ca = areal_compression(x, r.faces, r.tri_rest_area)
         return Geometry(fm, nrm, area, kappa, ca, energy)
 
-    def fold_drive(self, kstar, compression=None):
+    def fold_drive(self, kstar: np.ndarray, compression: np.ndarray | None = None) -> np.ndarray:
         """S(κ*) (n,) in [−1, 1]: the side each vertex is pushed to (module docstring).
 
         ``compression`` (n,) is C_a; its rest-area-weighted mean decides how narrow S is.
@@ -304,7 +312,8 @@ class ForceModel:
                 inv_width = np.maximum(inv_width, ramp / (RELATIVE_WIDTH * rms))
         return np.tanh(kstar * inv_width)
 
-    def total(self, geom, kstar, drive=None, out=None):
+    def total(self, geom: Geometry, kstar: np.ndarray, drive: np.ndarray | None = None,
+              out: np.ndarray | None = None) -> np.ndarray:
         """Total force (n,3) from a :class:`Geometry`, the filtered curvature κ* (n,) and the
         fold drive S(κ*) (n,) (computed from κ* when not given)."""
         if drive is None:
@@ -330,7 +339,8 @@ class ForceModel:
         return out
 
 
-def vertex_side_bias(vertex_side, side_bias, seed):
+def vertex_side_bias(vertex_side: npt.ArrayLike, side_bias: float, seed: int | None
+                     ) -> np.ndarray:
     """k_pi per vertex (relative): ``side_bias·side`` where a side is preferred (±1), else
     ``side_bias·u`` with u uniform in [−1, 1] from ``numpy.random.default_rng(seed)``."""
     side = np.asarray(vertex_side, dtype=np.float64)

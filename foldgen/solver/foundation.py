@@ -16,17 +16,21 @@ The force is the exact gradient: conservative, so it acts in the settle phase to
 """
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
+import numpy.typing as npt
 
 from foldgen.surface.topology import face_normals_and_areas, vertex_normals
 
 
-def vertex_base_area(vertices, faces):
+def vertex_base_area(vertices: np.ndarray, faces: npt.ArrayLike) -> np.ndarray:
     """Barycentric vertex areas (n,) of the surface (a third of each adjacent face)."""
     _, tri_area = face_normals_and_areas(vertices, faces)
     f = np.asarray(faces, dtype=np.int64)
     n = len(vertices)
-    return sum(np.bincount(f[:, k], weights=tri_area / 3.0, minlength=n) for k in range(3))
+    return cast(np.ndarray, sum(np.bincount(f[:, k], weights=tri_area / 3.0, minlength=n)
+                                for k in range(3)))
 
 
 class Foundation:
@@ -45,7 +49,8 @@ class Foundation:
         λ per vertex.
     """
 
-    def __init__(self, vertices, faces, stiffness, stretch_stiffness, vertex_wavelength):
+    def __init__(self, vertices: npt.ArrayLike, faces: npt.ArrayLike, stiffness: float,
+                 stretch_stiffness: float, vertex_wavelength: npt.ArrayLike) -> None:
         self.base = np.array(vertices, dtype=np.float64, copy=True)
         n = len(self.base)
         self.normal = vertex_normals(self.base, faces)
@@ -54,19 +59,21 @@ class Foundation:
         self.diag = (float(stiffness) * float(stretch_stiffness)
                      * vertex_base_area(self.base, faces) / nu ** 2)
 
-    def offset(self, x):
+    def offset(self, x: npt.ArrayLike) -> np.ndarray:
         """(x − x_base)·n_base per vertex, (n,)."""
         return np.einsum("nc,nc->n", np.asarray(x, np.float64) - self.base, self.normal)
 
-    def energy(self, x):
+    def energy(self, x: npt.ArrayLike) -> float:
         return 0.5 * float(np.dot(self.diag, self.offset(x) ** 2))
 
-    def force(self, x):
+    def force(self, x: npt.ArrayLike) -> np.ndarray:
         """−∂E_f/∂x, (n,3)."""
         return -(self.diag * self.offset(x))[:, None] * self.normal
 
 
-def foundation_force(x, vertices, faces, stiffness, stretch_stiffness, vertex_wavelength):
+def foundation_force(x: npt.ArrayLike, vertices: npt.ArrayLike, faces: npt.ArrayLike,
+                     stiffness: float, stretch_stiffness: float, vertex_wavelength: npt.ArrayLike
+                     ) -> np.ndarray:
     """One-shot :meth:`Foundation.force` of positions ``x`` (n,3) about base ``vertices``."""
     return Foundation(vertices, faces, stiffness, stretch_stiffness,
                       vertex_wavelength).force(x)

@@ -19,6 +19,7 @@ solve removes in few iterations.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -256,8 +257,8 @@ class _RestrictedConstraints:
             self.coarsening.coarse_vertex]
 
 
-def coarse_constraints(constraints, coarsening: Coarsening, n_fine: int,
-                       coarse_vertices: np.ndarray, coarse_faces: np.ndarray):
+def coarse_constraints(constraints: Any, coarsening: Coarsening, n_fine: int,
+                       coarse_vertices: np.ndarray, coarse_faces: np.ndarray) -> Any:
     """The constraints of a fine mesh on its coarse level.
 
     Parameters

@@ -16,8 +16,11 @@ from numba import njit
 
 
 @njit(cache=True, fastmath=False)
-def geometry_and_membrane(x, faces, grad, a0, lam, mu, bnbr,
-                          fm, nrm, varea, kappa, ca, lap, fa, fa0, wsum):
+def geometry_and_membrane(x: np.ndarray, faces: np.ndarray, grad: np.ndarray, a0: np.ndarray,
+                          lam: float, mu: float, bnbr: np.ndarray, fm: np.ndarray,
+                          nrm: np.ndarray, varea: np.ndarray, kappa: np.ndarray, ca: np.ndarray,
+                          lap: np.ndarray, fa: np.ndarray, fa0: np.ndarray, wsum: np.ndarray
+                          ) -> float:
     """Membrane force, normals, areas, mean curvature and areal compression.
 
     Outputs are written into the given buffers: ``fm`` (n,3) unprojected membrane force
@@ -177,8 +180,11 @@ def geometry_and_membrane(x, faces, grad, a0, lam, mu, bnbr,
 
 
 @njit(cache=True, fastmath=False)
-def assemble_total(fm, nrm, varea, kappa, kappa0, kstar, drive, ca, curv_coef, press_coef,
-                   bias_coef, rest_area, gravity, load, project, out):
+def assemble_total(fm: np.ndarray, nrm: np.ndarray, varea: np.ndarray, kappa: np.ndarray,
+                   kappa0: np.ndarray, kstar: np.ndarray, drive: np.ndarray, ca: np.ndarray,
+                   curv_coef: float, press_coef: np.ndarray, bias_coef: np.ndarray,
+                   rest_area: np.ndarray, gravity: np.ndarray, load: np.ndarray, project: float,
+                   out: np.ndarray) -> None:
     """Total force: tangent-projected membrane + normal curvature/pressure + loads.
 
     The curvature force restores κ − κ0 − κ* (the part outside the fold band, see
@@ -196,7 +202,8 @@ def assemble_total(fm, nrm, varea, kappa, kappa0, kstar, drive, ca, curv_coef, p
 
 
 @njit(cache=True, fastmath=False)
-def fire_power(force, vel, inv_mass):
+def fire_power(force: np.ndarray, vel: np.ndarray, inv_mass: np.ndarray
+               ) -> tuple[float, float, float]:
     """Returns (F·v, |v|², |a|²) with a = F/m."""
     p = 0.0
     vv = 0.0
@@ -211,7 +218,8 @@ def fire_power(force, vel, inv_mass):
 
 
 @njit(cache=True, fastmath=False)
-def fire_update(x, vel, force, inv_mass, dt, alpha, scale):
+def fire_update(x: np.ndarray, vel: np.ndarray, force: np.ndarray, inv_mass: np.ndarray,
+                dt: float, alpha: float, scale: float) -> None:
     """FIRE mixing then semi-implicit Euler: v = (1−α)v + α·scale·a + dt·a; x += dt·v.
 
     ``scale`` = |v|/|a| from :func:`fire_power`, so the mixing keeps the speed and turns the
@@ -226,7 +234,7 @@ def fire_update(x, vel, force, inv_mass, dt, alpha, scale):
 
 
 @njit(cache=True, fastmath=False)
-def max_norm_rows(force, mask):
+def max_norm_rows(force: np.ndarray, mask: np.ndarray) -> float:
     """Largest row norm over rows where ``mask`` is False."""
     best = 0.0
     for i in range(force.shape[0]):

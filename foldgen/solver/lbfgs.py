@@ -16,13 +16,19 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
+import numpy.typing as npt
 
 from foldgen.errors import SolverError
 from foldgen.solver import kernels
 from foldgen.solver.energy import StageEnergy
 from foldgen.solver.relax import DIVERGENCE_FACTOR, RelaxOutcome, StallTracker, _check, relax
+
+if TYPE_CHECKING:
+    from foldgen.solver.problem import StageProblem
 
 MEMORY = 8
 ARMIJO = 1e-4
@@ -34,8 +40,12 @@ ENERGY_ROUNDOFF = 1e-12
 REFACTOR_EVERY = 20
 
 
-def minimise(energy, x0, *, tolerance, max_iterations, step_cap, allow_unconverged=False,
-             stage=1, refresh_every=5, progress=None, stall_window=None, after_step=None):
+def minimise(energy: StageEnergy, x0: npt.ArrayLike, *, tolerance: float, max_iterations: int,
+             step_cap: npt.ArrayLike, allow_unconverged: bool = False, stage: int = 1,
+             refresh_every: int = 5, progress: Callable[..., Any] | None = None,
+             stall_window: int | None = None,
+             after_step: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
+             ) -> RelaxOutcome:
     """Minimise the frozen energies of ``energy`` (a :class:`energy.StageEnergy`) from ``x0``
     (n,3) until the residual is below ``tolerance``; same contract as :func:`relax.relax`
     (a :class:`RelaxOutcome`; SolverError on divergence, or when unconverged and not allowed).
@@ -49,6 +59,9 @@ def minimise(energy, x0, *, tolerance, max_iterations, step_cap, allow_unconverg
     residual = kernels.max_norm_rows(f, fixed) / scale
     start = max(residual, 1e-30)
     history = [(0, residual)]
+    mem_s: list[np.ndarray]
+    mem_y: list[np.ndarray]
+    mem_rho: list[float]
     mem_s, mem_y, mem_rho = [], [], []
     it, fresh, converged = 0, True, residual < tolerance
     stalled = False
@@ -64,7 +77,7 @@ def minimise(energy, x0, *, tolerance, max_iterations, step_cap, allow_unconverg
         d = energy.project(d)
         gd = float(np.sum(g * d))
         if not gd < 0.0:
-            mem_s.clear(), mem_y.clear(), mem_rho.clear()
+            mem_s.clear(), mem_y.clear(), mem_rho.clear()  # type: ignore[func-returns-value]
             d = energy.project(-energy.precondition(g))
             gd = float(np.sum(g * d))
         step = np.sqrt(np.einsum("nc,nc->n", d, d))
@@ -89,7 +102,7 @@ def minimise(energy, x0, *, tolerance, max_iterations, step_cap, allow_unconverg
             alpha = min(max(trial, 0.1 * alpha), 0.5 * alpha)
         if not accepted:
             failures += 1
-            mem_s.clear(), mem_y.clear(), mem_rho.clear()
+            mem_s.clear(), mem_y.clear(), mem_rho.clear()  # type: ignore[func-returns-value]
             if failures >= 3:
                 # No descent even along −P⁻¹g: x is a minimum of E_k to round-off.
                 if energy.lagged:
@@ -106,7 +119,7 @@ def minimise(energy, x0, *, tolerance, max_iterations, step_cap, allow_unconverg
         y = (f - ft).ravel()
         sy = float(np.dot(s, y))
         if sy > 1e-12 * float(np.linalg.norm(s) * np.linalg.norm(y)):
-            mem_s.append(s), mem_y.append(y), mem_rho.append(1.0 / sy)
+            mem_s.append(s), mem_y.append(y), mem_rho.append(1.0 / sy)  # type: ignore[func-returns-value]
             if len(mem_s) > MEMORY:
                 mem_s.pop(0), mem_y.pop(0), mem_rho.pop(0)
         x, e, f = xt, et, ft
@@ -145,7 +158,7 @@ def minimise(energy, x0, *, tolerance, max_iterations, step_cap, allow_unconverg
                           "(raise solver.max_iterations, or set solver.allow_unconverged)")
     out = RelaxOutcome(x, it, residual, converged, history, time.perf_counter() - t0, stalled,
                        best_iteration)
-    out.evaluations = evaluations
+    cast(Any, out).evaluations = evaluations     # not a RelaxOutcome field: L-BFGS only
     return out
 
 
@@ -175,7 +188,8 @@ def _two_loop(g, mem_s, mem_y, mem_rho, energy):
 STALL_WINDOW = 200
 
 
-def relax_stage(problem, x, *, method, lagged, proximal, stall_window=None, **kw):
+def relax_stage(problem: StageProblem, x: np.ndarray, *, method: str, lagged: bool,
+                proximal: float, stall_window: int | None = None, **kw: Any) -> RelaxOutcome:
     """One relaxation of a stage by ``method``: "fire"/"explicit" (relax.relax, on forces) or
     "lbfgs" (:func:`minimise` on the frozen energies of ``problem``; ``lagged``: the stage has
     a fold drive to freeze; ``proximal``: β of H_S). Keyword arguments as relax.relax."""
@@ -186,7 +200,7 @@ def relax_stage(problem, x, *, method, lagged, proximal, stall_window=None, **kw
         method = "fire"
     if method != "lbfgs":
         out = relax(problem, x, method=method, stall_window=stall_window, **kw)
-        out.method = method
+        cast(Any, out).method = method
         return out
     level = problem.level
     kw.pop("filter_every", None)
@@ -199,5 +213,5 @@ def relax_stage(problem, x, *, method, lagged, proximal, stall_window=None, **kw
     kw.setdefault("refresh_every", 5)
     out = minimise(energy, x, step_cap=cap, stall_window=window,
                    after_step=problem.after_step, **kw)
-    out.method = "lbfgs"
+    cast(Any, out).method = "lbfgs"
     return out

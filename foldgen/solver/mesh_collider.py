@@ -9,6 +9,7 @@ finishes the job. See the class docstring for the error figures. Re-exported by
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
@@ -108,7 +109,8 @@ class MeshCollider(Collider):
 
     kind = "mesh"
 
-    def __init__(self, vertices, faces, margin=0.002, friction=0.0, spacing=None, name=""):
+    def __init__(self, vertices: npt.ArrayLike, faces: npt.ArrayLike, margin: float = 0.002,
+                 friction: float = 0.0, spacing: float | None = None, name: str = "") -> None:
         super().__init__(margin, friction, name)
         label = self._label()
         v = np.array(vertices, dtype=np.float64)
@@ -345,7 +347,7 @@ class MeshCollider(Collider):
             best[unsure] = flat[first]
         return best
 
-    def exact_signed_distance(self, points):
+    def exact_signed_distance(self, points: npt.ArrayLike) -> np.ndarray:
         """Exact signed distance (k,) to the mesh (no grid): for checks and hard cases."""
         p = _points(points)
         return self._signed_on(p, self._nearest(p))[0]
@@ -399,11 +401,11 @@ class MeshCollider(Collider):
             grad[away] = out / np.sqrt(beyond2[away])[:, None]
         return value, grad, cell
 
-    def grid_signed_distance(self, points):
+    def grid_signed_distance(self, points: npt.ArrayLike) -> np.ndarray:
         """Trilinear grid signed distance (k,) (what :meth:`signed_distance` returns)."""
         return self._lookup(_points(points))[0]
 
-    def signed_distance(self, points):
+    def signed_distance(self, points: npt.ArrayLike) -> np.ndarray:
         """Trilinear grid signed distance; errors in the class docstring."""
         return self._lookup(_points(points))[0]
 

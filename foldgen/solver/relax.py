@@ -15,12 +15,18 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
+import numpy.typing as npt
 
 from foldgen.errors import SolverError
 from foldgen.solver import kernels
+
+if TYPE_CHECKING:
+    from foldgen.solver.problem import StageProblem
 
 FIRE_DT_START = 0.1
 FIRE_DT_MAX = 1.0
@@ -54,14 +60,16 @@ class StallTracker:
     lbfgs.minimise): stalled when the residual has not fallen below STALL_FACTOR × its best for
     ``window`` iterations; a stalled search hands over its lowest-residual state."""
 
-    def __init__(self, x, residual, window):
+    def __init__(self, x: np.ndarray, residual: float, window: int | None) -> None:
         self.window = window
         self.best, self.best_it = residual, 0
         keep = window is not None
-        self.x = x.copy() if keep else None
+        self.x: np.ndarray | None = x.copy() if keep else None
+        self.residual: float
+        self.iteration: int | None
         self.residual, self.iteration = (residual, 0) if keep else (math.inf, None)
 
-    def update(self, x, residual, it):
+    def update(self, x: np.ndarray, residual: float, it: int) -> bool:
         """Record iteration ``it``; True when the search has stalled."""
         if self.x is not None and residual < self.residual:
             self.x[:] = x
@@ -71,10 +79,12 @@ class StallTracker:
             return False
         return self.window is not None and it - self.best_it >= self.window
 
-    def hand_over(self, x, residual, stalled):
+    def hand_over(self, x: np.ndarray, residual: float, stalled: bool
+                  ) -> tuple[np.ndarray, float, int | None]:
         """(positions, residual, best_iteration or None) to hand on."""
         if stalled and self.residual < residual:
-            return self.x, self.residual, self.iteration
+            # self.x is kept whenever a window is set, and only a window stalls
+            return cast(np.ndarray, self.x), self.residual, self.iteration
         return x, residual, None
 
 
@@ -94,8 +104,10 @@ def _check(value, stage, iteration, residual, what):
                           "stage (solver.stages) or stiffer curvature")
 
 
-def relax(problem, x0, *, tolerance, max_iterations, allow_unconverged=False, method="fire",
-          stage=1, filter_every=5, progress=None, stall_window=None):
+def relax(problem: StageProblem, x0: npt.ArrayLike, *, tolerance: float, max_iterations: int,
+          allow_unconverged: bool = False, method: str = "fire", stage: int = 1,
+          filter_every: int = 5, progress: Callable[..., Any] | None = None,
+          stall_window: int | None = None) -> RelaxOutcome:
     """Move ``x0`` (n,3) until the residual is below ``tolerance``.
 
     ``stall_window``: stop early (not converged, ``stalled`` set) when the residual has not

@@ -8,6 +8,7 @@ positions, so the solver builds it once per stage (and again after plasticity).
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 from foldgen.errors import MeshError
 from foldgen.surface.topology import boundary_edges, mesh_edges, vertex_normals
@@ -39,7 +40,7 @@ def _rest_triangles(face_length):
     return corner, int(bad.sum())
 
 
-def shape_gradients(corner):
+def shape_gradients(corner: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Gradients of the three linear basis functions in each 2D rest triangle.
 
     Parameters
@@ -68,7 +69,7 @@ def shape_gradients(corner):
     return grad, 0.5 * np.abs(det)
 
 
-def boundary_neighbours(faces, n_vertices):
+def boundary_neighbours(faces: np.ndarray, n_vertices: int) -> np.ndarray:
     """For each boundary vertex, its two neighbours along the boundary (else -1), (n, 2) int64.
 
     Vertices where more than two boundary edges meet (bow-ties) keep the first two found.
@@ -83,7 +84,7 @@ def boundary_neighbours(faces, n_vertices):
     return nbr
 
 
-def vertex_adjacency(edges, n_vertices):
+def vertex_adjacency(edges: np.ndarray, n_vertices: int) -> tuple[np.ndarray, np.ndarray]:
     """CSR one-ring adjacency (indptr (n+1,), indices) from canonical edges."""
     both = np.concatenate([edges, edges[:, ::-1]]).astype(np.int64)
     order = np.lexsort((both[:, 1], both[:, 0]))
@@ -114,7 +115,8 @@ class RestModel:
     mean_rest_edge_length (float).
     """
 
-    def __init__(self, vertices, faces, edge_rest_length, *, _topology=None):
+    def __init__(self, vertices: npt.ArrayLike, faces: npt.ArrayLike,
+                 edge_rest_length: npt.ArrayLike, *, _topology: tuple | None = None) -> None:
         vertices = np.asarray(vertices, dtype=np.float64)
         faces = np.asarray(faces)
         if vertices.ndim != 2 or vertices.shape[1] != 3:
@@ -164,7 +166,7 @@ class RestModel:
             self.vertex_normal0 = vertex_normals(vertices, self.faces)
             self.vertex_kappa0 = mean_curvature(vertices, self.faces, nbr)[0]
 
-    def with_rest_lengths(self, edge_rest_length):
+    def with_rest_lengths(self, edge_rest_length: npt.ArrayLike) -> RestModel:
         """Same mesh and base surface with new rest lengths (staging, plasticity)."""
         other = RestModel(self.base_vertices, self.faces, edge_rest_length,
                           _topology=(self.edges, self.face_edges,
@@ -174,6 +176,7 @@ class RestModel:
         return other
 
 
-def build_rest_model(vertices, faces, edge_rest_length):
+def build_rest_model(vertices: npt.ArrayLike, faces: npt.ArrayLike,
+                     edge_rest_length: npt.ArrayLike) -> RestModel:
     """One-shot :class:`RestModel` (see its docstring)."""
     return RestModel(vertices, faces, edge_rest_length)

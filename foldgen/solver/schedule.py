@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Any, Callable, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Sequence, cast
 
 import numpy as np
 
@@ -24,6 +24,9 @@ from foldgen.solver.problem import StageProblem, stage_force_model
 from foldgen.solver.relax import RelaxOutcome
 from foldgen.solver.rest import RestModel
 from foldgen.solver.staging import apply_plasticity, edge_lengths, stage_ratio
+
+if TYPE_CHECKING:
+    from foldgen.solver.hierarchy import Coarsening
 
 # Intermediate stages only prepare the next one: they stop at this multiple of the tolerance.
 INTERMEDIATE_TOLERANCE_FACTOR = 10.0
@@ -180,7 +183,7 @@ def _fine_stages(levels: Sequence[Level], kept: dict, initial: np.ndarray | None
     for stage in sorted(kept):
         depth, x = kept[stage]
         for finer in levels[depth + 1:]:
-            x = finer.coarsening.prolong(x, len(finer.vertices))
+            x = cast(Coarsening, finer.coarsening).prolong(x, len(finer.vertices))
         out.append(x)
     return out
 

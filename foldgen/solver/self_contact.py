@@ -46,6 +46,7 @@ returns, over the same pair list (for a line search).
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 from numba import njit
 
 from foldgen.solver.contact_edges import (SAME_TRIANGLE_THICKNESS, _edge_candidates,  # noqa: F401
@@ -225,7 +226,7 @@ def _rest_gap(x_rest, faces, pv, pt):
     return out
 
 
-def vertex_edge_length(vertices, faces):
+def vertex_edge_length(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """Mean length (n,) of the edges at each vertex of ``vertices`` (n,3), ``faces`` (m,3)."""
     edges, _ = mesh_edges(faces)
     n = len(vertices)
@@ -251,7 +252,8 @@ class SelfContact:
         four vertices'); False: vertex–triangle pairs only.
     """
 
-    def __init__(self, vertices, faces, stiffness, thickness=0.5, edges=True):
+    def __init__(self, vertices: npt.ArrayLike, faces: npt.ArrayLike, stiffness: float,
+                 thickness: float = 0.5, edges: bool = True) -> None:
         vertices = np.asarray(vertices, dtype=np.float64)
         self.faces = np.ascontiguousarray(faces, dtype=np.int64)
         n = len(vertices)
@@ -314,7 +316,7 @@ class SelfContact:
         self.builds += 1
         self.rebuilt = True
 
-    def update(self, x):
+    def update(self, x: np.ndarray) -> None:
         """Rebuild the pair list if a vertex moved more than the margin/2 since the last one."""
         if self._x_built is None:
             self._rebuild(x)
@@ -323,18 +325,19 @@ class SelfContact:
         if np.any(moved > (0.5 * MARGIN_FACTOR * self.vertex_thickness) ** 2):
             self._rebuild(x)
 
-    def force(self, x, out=None):
+    def force(self, x: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """Penalty forces (n,3) at positions ``x`` (added to ``out`` when given): −∂E/∂x of
         :meth:`energy` over the same pair list."""
         return self.energy_and_force(x, out)[1]
 
-    def energy(self, x):
+    def energy(self, x: np.ndarray) -> float:
         """Penalty energy Σ ½ k (h − d)² at positions ``x`` (n,3), the energy whose negative
         gradient :meth:`force` returns; the pair list is updated exactly as by ``force`` (so
         ``energy(x)`` and ``force(x)`` use the same pairs). Sets ``active`` too."""
         return self._evaluate(x, _NO_OUT, False)
 
-    def energy_and_force(self, x, out=None):
+    def energy_and_force(self, x: np.ndarray, out: np.ndarray | None = None
+                         ) -> tuple[float, np.ndarray]:
         """(energy, forces (n,3)) at ``x`` in one pass; the forces are added to ``out`` when
         given (and ``out`` is returned)."""
         if out is None:
@@ -356,6 +359,7 @@ class SelfContact:
         return float(e)
 
 
-def self_contact_force(vertices, faces, positions, stiffness, thickness=0.5):
+def self_contact_force(vertices: npt.ArrayLike, faces: npt.ArrayLike, positions: np.ndarray,
+                       stiffness: float, thickness: float = 0.5) -> np.ndarray:
     """One-shot :class:`SelfContact` force (n,3) at ``positions`` for the base ``vertices``."""
     return SelfContact(vertices, faces, stiffness, thickness).force(positions)

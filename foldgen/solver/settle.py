@@ -21,6 +21,7 @@ to any compression, and the fold band ((kν)² = 1) is not penalised at all.
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 import scipy.sparse as sp
 
 
@@ -29,7 +30,7 @@ MAX_COT = 1.0 / np.tan(np.radians(5.0))
 MIN_AREA_FRACTION = 0.05
 
 
-def cotangent_laplacian(x, faces):
+def cotangent_laplacian(x: npt.ArrayLike, faces: npt.ArrayLike) -> sp.csr_matrix:
     """L (n,n) csr with (L x)_i = Σ_j ½(cot α_ij + cot β_ij)(x_i − x_j) at positions ``x``."""
     x = np.asarray(x, dtype=np.float64)
     faces = np.asarray(faces, dtype=np.int64)
@@ -70,8 +71,9 @@ class SettleBending:
         k_b per vertex (β μ ν²).
     """
 
-    def __init__(self, x0, faces, vertex_area, vertex_normal, vertex_kappa_ref,
-                 vertex_stiffness):
+    def __init__(self, x0: np.ndarray, faces: np.ndarray, vertex_area: np.ndarray,
+                 vertex_normal: np.ndarray, vertex_kappa_ref: np.ndarray,
+                 vertex_stiffness: np.ndarray | float) -> None:
         self.laplacian = cotangent_laplacian(x0, faces)
         area = np.maximum(np.asarray(vertex_area, np.float64),
                           MIN_AREA_FRACTION * np.mean(vertex_area))
@@ -84,11 +86,11 @@ class SettleBending:
         # Diagonal of the Hessian k Lᵀ A⁻¹ L, per vertex (for the FIRE masses).
         self.diag = np.asarray(self.laplacian.multiply(self.laplacian).T @ self.weight).ravel()
 
-    def energy(self, x):
+    def energy(self, x: np.ndarray) -> float:
         d = self.laplacian @ x - self.reference
         return 0.5 * float(np.sum(self.weight * np.einsum("nc,nc->n", d, d)))
 
-    def force(self, x):
+    def force(self, x: np.ndarray) -> np.ndarray:
         """−∂E_b/∂x, (n,3)."""
         d = self.laplacian @ x - self.reference
         return -(self._lt @ (self.weight[:, None] * d))

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import numpy.typing as npt
 
 from foldgen.errors import SolverError
 
@@ -17,7 +18,8 @@ from foldgen.errors import SolverError
 AUTO_STAGE_RATIO = 1.25
 
 
-def stage_count(base_length, target_length, stages="auto"):
+def stage_count(base_length: npt.ArrayLike, target_length: npt.ArrayLike,
+                stages: int | str = "auto") -> int:
     """Number of stages: ``stages`` if an int ≥ 1, else ceil(log max ratio / log 1.25).
 
     The ratio counts contraction too (1/s for s < 1); at least one stage.
@@ -33,19 +35,21 @@ def stage_count(base_length, target_length, stages="auto"):
     return max(1, int(math.ceil(math.log(worst) / math.log(AUTO_STAGE_RATIO) - 1e-9)))
 
 
-def stage_ratio(base_length, target_length, n_stages):
+def stage_ratio(base_length: npt.ArrayLike, target_length: npt.ArrayLike, n_stages: int
+                ) -> np.ndarray:
     """Per-edge growth applied at each stage, (E,) = (target/base)^(1/S)."""
     return (np.asarray(target_length, np.float64) / np.asarray(base_length, np.float64)) ** (
         1.0 / n_stages)
 
 
-def apply_plasticity(rest_length, current_length, epsilon):
+def apply_plasticity(rest_length: npt.ArrayLike, current_length: npt.ArrayLike, epsilon: float
+                     ) -> np.ndarray:
     """l0 ← (1 − ε) l0 + ε l, (E,)."""
     if not 0.0 <= epsilon <= 1.0:
         raise SolverError(f"solver.plasticity must be in [0, 1]; received {epsilon!r}")
     return (1.0 - epsilon) * np.asarray(rest_length) + epsilon * np.asarray(current_length)
 
 
-def edge_lengths(vertices, edges):
+def edge_lengths(vertices: np.ndarray, edges: np.ndarray) -> np.ndarray:
     """Current length of each canonical edge, (E,)."""
     return np.linalg.norm(vertices[edges[:, 0]] - vertices[edges[:, 1]], axis=1)
