@@ -179,8 +179,7 @@ class Watcher:
             while not self.stop.is_set():
                 before = snapshot(self.watched)
                 self.cycle(before)
-                if not self.wait_for_change(snapshot(self.watched) if self._moved(before)
-                                            else before):
+                if not self.wait_for_change(self._seen(before)):
                     break
         except KeyboardInterrupt:
             log.info("watch: interrupted")
@@ -188,9 +187,12 @@ class Watcher:
             self.emit("stopped", "not watching (foldgen watch ended)")
         return 0
 
-    def _moved(self, before: dict) -> bool:
-        """The watched set changed with the last load (new inputs): compare from now on."""
-        return set(before) != {str(p) for p in self.watched}
+    def _seen(self, before: dict) -> dict:
+        """What the next change is measured against: the files watched during the run as they
+        were when it started (a save during the run counts), files the run added to the set
+        (new inputs of the recipe) as they are now."""
+        now = snapshot(self.watched)
+        return {path: before.get(path, state) for path, state in now.items()}
 
     def wait_for_change(self, seen: dict) -> bool:
         """Poll until a watched file differs from ``seen`` and then holds still for one poll;
