@@ -22,16 +22,19 @@ VariantSet ``variant`` whose every variant references that variant's ``lod.usda`
 """
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from foldgen.errors import RecipeError
 
 INSTALL_HINT = "pip install 'foldgen[usd]' (or pip install usd-core)"
 
 
-def require_usd():
+def require_usd() -> None:
     """Import pxr or raise a RecipeError that says how to install it."""
     try:
         from pxr import Usd  # noqa: F401
@@ -62,7 +65,8 @@ def _mesh(stage, path, points, faces, normals=None, uv=None):
     return mesh
 
 
-def write_usd(path, result, root, *, folded=None):
+def write_usd(path: str | Path, result: Any, root: str | Path, *,
+              folded: tuple[np.ndarray, np.ndarray] | None = None) -> Path:
     """Write ``result`` (a BakeResult) as a USD stage at ``path`` (.usda text or .usdc binary).
 
     Texture paths are relative to ``root`` (the bake folder, where ``path`` lies).
@@ -133,7 +137,9 @@ def write_usd(path, result, root, *, folded=None):
     return path
 
 
-def write_growth_usd(path, faces, frames, times, *, names=None, fps=24.0):
+def write_growth_usd(path: str | Path, faces: np.ndarray, frames: Sequence[np.ndarray],
+                     times: npt.ArrayLike, *, names: Sequence[str] | None = None,
+                     fps: float = 24.0) -> Path:
     """The growth of a surface as a USD stage: ``/foldgen/growth``, a Mesh with time samples.
 
     Parameters
@@ -194,7 +200,7 @@ def write_growth_usd(path, faces, frames, times, *, names=None, fps=24.0):
     return path
 
 
-def write_variants_usd(path, variants):
+def write_variants_usd(path: str | Path, variants: Mapping[str, str | Path]) -> Path:
     """A batch's ``variants.usda``: ``/foldgen`` with a VariantSet ``variant`` over ``variants``.
 
     Parameters
@@ -234,7 +240,7 @@ def write_variants_usd(path, variants):
     return path
 
 
-def write_batch_usd(recipe_root):
+def write_batch_usd(recipe_root: str | Path) -> Path | None:
     """``<recipe_root>/variants.usda`` over every variant folder that has a ``lod.usda``.
 
     Variant names are the folder names (the variant ids); each variant's parameters go into its

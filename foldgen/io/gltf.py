@@ -30,9 +30,12 @@ from __future__ import annotations
 import json
 import re
 import struct
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from foldgen.errors import FoldgenError
 from foldgen.io.axes import to_y_up
@@ -120,10 +123,16 @@ def _check_times(path, times, count):
     return t
 
 
-def write_glb(path, positions, faces, *, normals=None, tangents=None, uv=None, normal_png=None,
-              attributes=None, y_up=True, name="lod", generator="foldgen bake",
-              material_name="folded", extras=None, material_extras=None,
-              morph_targets=None, morph_normals=None, morph_names=None, morph_times=None):
+def write_glb(path: str | Path, positions: np.ndarray, faces: np.ndarray, *,
+              normals: np.ndarray | None = None, tangents: np.ndarray | None = None,
+              uv: np.ndarray | None = None, normal_png: bytes | None = None,
+              attributes: Mapping[str, np.ndarray] | None = None, y_up: bool = True,
+              name: str = "lod", generator: str = "foldgen bake", material_name: str = "folded",
+              extras: dict[str, Any] | None = None, material_extras: dict[str, Any] | None = None,
+              morph_targets: Sequence[np.ndarray] | None = None,
+              morph_normals: Sequence[np.ndarray] | None = None,
+              morph_names: Sequence[str] | None = None,
+              morph_times: npt.ArrayLike | None = None) -> Path:
     """Write a glTF 2.0 binary with one mesh (and one material).
 
     Parameters
@@ -230,10 +239,10 @@ def write_glb(path, positions, faces, *, normals=None, tangents=None, uv=None, n
         material["normalTexture"] = {"index": 0, "texCoord": 0, "scale": 1.0}
     if material_extras:
         material["extras"] = material_extras
-    asset = {"version": "2.0", "generator": generator}
+    asset: dict[str, Any] = {"version": "2.0", "generator": generator}
     if extras:
         asset["extras"] = extras
-    gltf = {
+    gltf: dict[str, Any] = {
         "asset": asset,
         "scene": 0,
         "scenes": [{"nodes": [0]}],
