@@ -152,9 +152,10 @@ def geometry_and_membrane(x: np.ndarray, faces: np.ndarray, grad: np.ndarray, a0
         q = bnbr[i, 1]
         if p >= 0 and q >= 0:
             # Boundary vertex: the cotangent sum is dominated by the in-plane pull of the
-            # open fan, whose projection on a tilted normal is not a curvature (design.md
-            # trap 1). Use half the normal curvature of the boundary polyline instead: one-sided,
-            # restoring, and the free-edge estimate of H (no bending moment across the edge).
+            # open fan, whose projection on a tilted normal is not a curvature (left as is, it
+            # drove spurious folds along free and pinned edges in a prototype). Use half the
+            # normal curvature of the boundary polyline instead: one-sided, restoring, and the
+            # free-edge estimate of H (no bending moment across the edge).
             lp = 0.0
             lq = 0.0
             for c in range(3):

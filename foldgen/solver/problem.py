@@ -47,7 +47,8 @@ def rest_inverse_mass(model: ForceModel) -> np.ndarray:
     """1 / diagonal stiffness at rest, per vertex (n,): (λ + 2μ + c_κ/2) Σ a0 |∇φ_i|².
 
     Σ a0 |∇φ_i|² is the diagonal of the cotangent Laplacian, so the last term is the normal
-    stiffness of the curvature force; both bound the stable step (design.md trap 2).
+    stiffness of the curvature force; both bound the stable step (too large a step diverges
+    only once folds have formed).
     """
     rest = model.rest
     g2 = np.einsum("mja,mja->mj", rest.tri_shape_gradient, rest.tri_shape_gradient)
@@ -144,7 +145,7 @@ class StageProblem:
     def _update_mass(self, geom):
         """Per-vertex masses from the current state (paper §4.6: per-vertex rates): distorted
         triangles stiffen the curvature force (larger cotangents) and stretched ones the
-        membrane; with rest masses only, fold defects crumpled locally (design.md trap 2)."""
+        membrane; with rest masses only, fold defects crumpled locally."""
         if geom.weight_sum is None:
             return
         s = self.level
