@@ -6,6 +6,8 @@ subclass of :class:`FoldgenError`; anything else is a bug and keeps its tracebac
 from __future__ import annotations
 
 import contextlib
+from collections.abc import Iterator, Mapping
+from pathlib import Path
 
 
 class FoldgenError(Exception):
@@ -52,7 +54,7 @@ _OS_ERRNOS = {
 }
 
 
-def os_error(exc: OSError, where=None) -> FoldgenError | None:
+def os_error(exc: OSError, where: str | Path | None = None) -> FoldgenError | None:
     """The FoldgenError for an OSError caused by the user's environment, or None (a bug).
 
     The message names the path and what was expected, e.g. ``cannot write out/x/batch.json:
@@ -76,7 +78,8 @@ def os_error(exc: OSError, where=None) -> FoldgenError | None:
     return error
 
 
-def with_context(exc: FoldgenError, prefix: str, files=None, base_dir=None) -> FoldgenError:
+def with_context(exc: FoldgenError, prefix: str, files: Mapping[str, str | Path] | None = None,
+                 base_dir: str | Path | None = None) -> FoldgenError:
     """A copy of ``exc`` (same class) whose message starts with ``prefix`` (``x.toml [variant
     abc]``) and, where it mentions one of ``files`` (key path → absolute path), with that key
     (``surface.file = 'm.obj'``, the path relative to ``base_dir`` where it lies inside it)."""
@@ -102,8 +105,10 @@ def with_context(exc: FoldgenError, prefix: str, files=None, base_dir=None) -> F
 
 
 @contextlib.contextmanager
-def run_context(display: str, variant_id: str | None = None, files=None, base_dir=None,
-                where=None):
+def run_context(display: str, variant_id: str | None = None,
+                files: Mapping[str, str | Path] | None = None,
+                base_dir: str | Path | None = None, where: str | Path | None = None
+                ) -> Iterator[None]:
     """Re-raise FoldgenErrors (and the OSErrors of :func:`os_error`, ``where`` the folder
     being written) raised inside the block with the recipe file and variant id in front:
     ``recipes/x.toml [variant abc123]: ...``."""

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import numpy.typing as npt
 
 from foldgen.errors import FieldError
 from foldgen.io.images import (HARD_MAX_IMAGE_PIXELS, MAX_IMAGE_PIXELS,  # noqa: F401  (re-export: moved in #14)
@@ -58,14 +59,14 @@ class Texture:
     _cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
-    def width(self):
+    def width(self) -> int:
         return self.data.shape[1]
 
     @property
-    def height(self):
+    def height(self) -> int:
         return self.data.shape[0]
 
-    def channel(self, name):
+    def channel(self, name: str) -> np.ndarray:
         """(H, W) float64 values of one of ``r g b a luminance`` (rows bottom to top)."""
         if name not in CHANNELS:
             raise FieldError(
@@ -87,7 +88,8 @@ class Texture:
         return out
 
 
-def texture_from_array(values, *, path="<array>", top_row_first=True):
+def texture_from_array(values: npt.ArrayLike, *, path: str | Path = "<array>",
+                       top_row_first: bool = True) -> Texture:
     """Build a :class:`Texture` from an array (no scaling).
 
     Parameters
@@ -114,7 +116,8 @@ def texture_from_array(values, *, path="<array>", top_row_first=True):
     return Texture(data=data, channel_names=names, path=str(path))
 
 
-def load_texture(path, *, max_pixels=HARD_MAX_IMAGE_PIXELS, key=None):
+def load_texture(path: str | Path, *, max_pixels: int = HARD_MAX_IMAGE_PIXELS,
+                 key: str | None = None) -> Texture:
     """Read a PNG (8/16-bit grey, grey+alpha, RGB, RGBA, palette) or an EXR into a Texture.
 
     The header is read first and an image of more than ``max_pixels`` texels is refused before
@@ -158,7 +161,8 @@ def _axis_weights(coord, size, wrap):
     return np.clip(lo, 0, size - 1), np.clip(hi, 0, size - 1), t
 
 
-def sample_texture(texture, uv, channel="r", wrap="repeat"):
+def sample_texture(texture: Texture, uv: np.ndarray, channel: str = "r", wrap: str = "repeat"
+                   ) -> np.ndarray:
     """Bilinear sample of one channel.
 
     Parameters
@@ -233,7 +237,9 @@ def _integral(tables, x, y, wrap):
     return _interp_table(sat, cx, cy) + dx * col + dy * row + dx * dy * corner
 
 
-def sample_texture_filtered(texture, uv, footprint, channel="r", wrap="repeat"):
+def sample_texture_filtered(texture: Texture, uv: np.ndarray,
+                            footprint: float | np.ndarray, channel: str = "r",
+                            wrap: str = "repeat") -> np.ndarray:
     """Box-filtered sample: the mean of the texels over a footprint centred at ``uv``.
 
     The mean is taken over the nearest-texel image on a box of side ``max(footprint, 1 texel)``

@@ -23,10 +23,12 @@ import sys
 import threading
 import time
 import traceback
+from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from multiprocessing import get_context
 from pathlib import Path
+from typing import Any
 
 from foldgen.errors import FoldgenError, run_context
 
@@ -50,7 +52,8 @@ class Job:
         return Path(self.out_root) / self.recipe_name / "logs" / f"{self.variant_id}.log"
 
 
-def plan_jobs(recipes, out_root, *, force=False):
+def plan_jobs(recipes: Iterable[tuple[Any, Sequence[str]]], out_root: str | Path, *,
+              force: bool = False) -> list[Job]:
     """Jobs for every variant of every recipe (foldgen.recipe.Recipe objects)."""
     from foldgen.recipe import expand_variants
 
@@ -217,7 +220,9 @@ def _worker_init(threads: int, parent: int) -> None:
         os.environ.setdefault(var, str(threads))
 
 
-def execute(jobs, *, workers=1, executor="local", scheduler=None, on_done=None):
+def execute(jobs: Sequence[Job], *, workers: int = 1, executor: str = "local",
+            scheduler: str | None = None, on_done: Callable[[dict], Any] | None = None
+            ) -> list[dict]:
     """Run jobs; call ``on_done(record)`` as each finishes; return records in job order."""
     records = {}
 

@@ -7,9 +7,11 @@ scalar variant would trace one ray per Python call, so the caster refuses it rat
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from foldgen.errors import RenderError
 from foldgen.mitsuba.variants import choose_variant
@@ -20,7 +22,7 @@ __all__ = ["Hits", "RayCaster", "VECTOR_PREFIXES", "choose_cast_variant"]
 VECTOR_PREFIXES = ("cuda_", "llvm_")
 
 
-def choose_cast_variant(preferences=MITSUBA_VARIANTS):
+def choose_cast_variant(preferences: Sequence[str] = MITSUBA_VARIANTS) -> str:
     """Activate the first *vectorised* Mitsuba variant of ``preferences`` that loads; return it."""
     vector = tuple(v for v in preferences if v.startswith(VECTOR_PREFIXES))
     if not vector:
@@ -50,7 +52,7 @@ class Hits:
     bary: np.ndarray
 
     @property
-    def hit(self):
+    def hit(self) -> np.ndarray:
         return self.face >= 0
 
 
@@ -66,7 +68,8 @@ class RayCaster:
         :data:`foldgen.settings.render.MITSUBA_VARIANTS`.
     """
 
-    def __init__(self, vertices, faces, variants=MITSUBA_VARIANTS):
+    def __init__(self, vertices: npt.ArrayLike, faces: npt.ArrayLike,
+                 variants: Sequence[str] = MITSUBA_VARIANTS) -> None:
         self.variant = choose_cast_variant(variants)
         import drjit as dr
         import mitsuba as mi
@@ -83,7 +86,8 @@ class RayCaster:
         params.update()
         self.scene = mi.load_dict({"type": "scene", "target": mesh})
 
-    def first_hits(self, origins, directions, max_distance):
+    def first_hits(self, origins: npt.ArrayLike, directions: npt.ArrayLike,
+                   max_distance: float | np.ndarray) -> Hits:
         """Closest hit in front of each origin within ``max_distance`` (scalar or (p,))."""
         mi = self._mi
         o = np.ascontiguousarray(origins, dtype=np.float32)
@@ -104,7 +108,8 @@ class RayCaster:
         t = np.where(valid, t, np.nan)
         return Hits(t, face, bary)
 
-    def nearest_both_ways(self, origins, directions, max_distance):
+    def nearest_both_ways(self, origins: npt.ArrayLike, directions: npt.ArrayLike,
+                          max_distance: float | np.ndarray) -> Hits:
         """Nearest hit along ``+direction`` or ``-direction`` within ``max_distance``.
 
         The forward cast goes first; the backward one only needs to look as far as the forward

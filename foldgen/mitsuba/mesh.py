@@ -9,7 +9,10 @@ flat, float32 / uint32, and of whatever array type the active variant uses (LLVM
 """
 from __future__ import annotations
 
+from typing import Any, cast
+
 import numpy as np
+import numpy.typing as npt
 
 from foldgen.io.arrays import check_mesh, check_vertex_array
 from foldgen.surface.topology import vertex_normals
@@ -21,8 +24,10 @@ __all__ = ["VERTEX_COLOR_ATTRIBUTE", "to_mitsuba_mesh"]
 VERTEX_COLOR_ATTRIBUTE = "vertex_color"
 
 
-def to_mitsuba_mesh(vertices, faces, *, normals=None, uv=None, vertex_color=None, name="mesh",
-                    bsdf=None):
+def to_mitsuba_mesh(vertices: npt.ArrayLike, faces: npt.ArrayLike, *,
+                    normals: npt.ArrayLike | None = None, uv: npt.ArrayLike | None = None,
+                    vertex_color: npt.ArrayLike | None = None, name: str = "mesh",
+                    bsdf: Any = None) -> Any:
     """Build an ``mi.Mesh`` in the active Mitsuba variant (the preferred one if none is).
 
     Parameters
@@ -81,7 +86,8 @@ def to_mitsuba_mesh(vertices, faces, *, normals=None, uv=None, vertex_color=None
         params["vertex_texcoords"] = float_buffer(tex.astype(np.float32).ravel())
     params.update()
     if col is not None:
-        mesh.add_attribute(VERTEX_COLOR_ATTRIBUTE, 3, col.astype(np.float32).ravel())
+        # Mitsuba's stub says Sequence[float]; it takes the float32 array as it is
+        mesh.add_attribute(VERTEX_COLOR_ATTRIBUTE, 3, cast(Any, col.astype(np.float32).ravel()))
     if bsdf is not None:
         mesh.set_bsdf(bsdf)
     return mesh

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+from collections.abc import Iterator, Sequence
 
 from foldgen.errors import RenderError
 from foldgen.settings.render import MITSUBA_VARIANTS
@@ -84,7 +85,7 @@ def use_variant(variant: str) -> str:
     return variant
 
 
-def choose_variant(preferences=DEFAULT_PREFERENCES) -> str:
+def choose_variant(preferences: Sequence[str] = DEFAULT_PREFERENCES) -> str:
     """Activate and return the first variant of ``preferences`` that loads on this machine.
 
     Parameters
@@ -143,7 +144,8 @@ def clear_variant_cache() -> None:
 
 
 @contextlib.contextmanager
-def variant_scope(variant=None, preferences=DEFAULT_PREFERENCES):
+def variant_scope(variant: str | None = None, preferences: Sequence[str] = DEFAULT_PREFERENCES
+                  ) -> Iterator[str]:
     """Run a block with ``variant`` (or the chosen one) active, then restore the previous one.
 
     Mitsuba's variant is process-global; a preview in ``scalar_rgb`` should not leave the bake's
