@@ -15,6 +15,7 @@ neutral centre is an entry). ``colormap(values)`` returns sRGB display colours;
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 from foldgen.errors import FieldError
 
@@ -26,13 +27,13 @@ TABLE_DIGITS = 8
 NAN_COLOR = np.array([0.5, 0.5, 0.5])
 
 
-def srgb_to_linear(rgb):
+def srgb_to_linear(rgb: npt.ArrayLike) -> np.ndarray:
     """sRGB-encoded values in [0, 1] → linear values (same shape, float64)."""
     c = np.clip(np.asarray(rgb, dtype=np.float64), 0.0, 1.0)
     return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
 
 
-def linear_to_srgb(rgb):
+def linear_to_srgb(rgb: npt.ArrayLike) -> np.ndarray:
     """Linear values → sRGB-encoded values in [0, 1] (clipped; same shape, float64)."""
     c = np.clip(np.asarray(rgb, dtype=np.float64), 0.0, 1.0)
     return np.where(c <= 0.0031308, 12.92 * c, 1.055 * c ** (1.0 / 2.4) - 0.055)
@@ -49,13 +50,13 @@ _M2_INV = np.linalg.inv(_M2)
 _M1_INV = np.linalg.inv(_M1)
 
 
-def linear_srgb_to_oklab(rgb):
+def linear_srgb_to_oklab(rgb: npt.ArrayLike) -> np.ndarray:
     """Linear sRGB (..., 3) → OKLab (..., 3)."""
     lms = np.asarray(rgb, dtype=np.float64) @ _M1.T
     return np.cbrt(lms) @ _M2.T
 
 
-def oklab_to_linear_srgb(lab):
+def oklab_to_linear_srgb(lab: npt.ArrayLike) -> np.ndarray:
     """OKLab (..., 3) → linear sRGB (..., 3), not clipped (out-of-gamut values leave [0, 1])."""
     lms_root = np.asarray(lab, dtype=np.float64) @ _M2_INV.T
     return (lms_root ** 3) @ _M1_INV.T
@@ -344,7 +345,7 @@ DIVERGING_NAMES = tuple(name for name, (kind, _) in _TABLES.items() if kind == "
 COLORMAP_NAMES = tuple(_LUTS)
 
 
-def colormap_lut(name="viridis"):
+def colormap_lut(name: str = "viridis") -> np.ndarray:
     """The sRGB LUT of a named map, (256, 3) float64 ((257, 3) for diverging maps); a copy."""
     try:
         return _LUTS[name].copy()
@@ -354,7 +355,8 @@ def colormap_lut(name="viridis"):
         ) from None
 
 
-def colormap(values, vmin=None, vmax=None, name="viridis"):
+def colormap(values: npt.ArrayLike, vmin: float | None = None, vmax: float | None = None,
+             name: str = "viridis") -> np.ndarray:
     """Map scalars to sRGB display colours.
 
     Parameters
@@ -396,7 +398,8 @@ def colormap(values, vmin=None, vmax=None, name="viridis"):
     return out
 
 
-def diverging_colormap(values, limit=None, center=0.0, name="diverging"):
+def diverging_colormap(values: npt.ArrayLike, limit: float | None = None, center: float = 0.0,
+                       name: str = "diverging") -> np.ndarray:
     """Map signed scalars so that ``center`` is neutral and ±``limit`` are the saturated ends.
 
     Parameters

@@ -22,11 +22,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import numpy.typing as npt
 
 from foldgen.errors import FieldError, RenderError
 
 
-def load_normal_map(path):
+def load_normal_map(path: str | Path) -> np.ndarray:
     """Read a tangent-space normal map file into (H, W, 3) float64 in [-1, 1], row 0 at v = 0.
 
     EXR files hold the components as they are; PNG files (8 or 16 bit) hold ``(n + 1) / 2``.
@@ -51,7 +52,7 @@ def load_normal_map(path):
     return data
 
 
-def triangle_dp_du(vertices, uv, faces):
+def triangle_dp_du(vertices: npt.ArrayLike, uv: npt.ArrayLike, faces: npt.ArrayLike) -> np.ndarray:
     """(l, 3) position derivative along u per triangle, as Mitsuba computes it.
 
     Triangles with a degenerate UV map get zeros (Mitsuba then picks an arbitrary tangent;
@@ -70,7 +71,9 @@ def triangle_dp_du(vertices, uv, faces):
     return (duv1[:, 1:2] * dp0 - duv0[:, 1:2] * dp1) * inv[:, None]
 
 
-def mitsuba_frames(vertices, normals, uv, faces, face, bary):
+def mitsuba_frames(vertices: npt.ArrayLike, normals: npt.ArrayLike, uv: npt.ArrayLike,
+                   faces: npt.ArrayLike, face: np.ndarray, bary: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Mitsuba's shading frame ``(s, t, n)`` at points given by triangle and barycentrics.
 
     Parameters
@@ -103,7 +106,9 @@ def mitsuba_frames(vertices, normals, uv, faces, face, bary):
     return s, np.cross(n, s), n
 
 
-def mikk_to_mitsuba(normal_map, vertices, faces, uv, normals, tangents, *, band=1.5, padding=8):
+def mikk_to_mitsuba(normal_map: npt.ArrayLike, vertices: npt.ArrayLike, faces: npt.ArrayLike,
+                    uv: npt.ArrayLike, normals: npt.ArrayLike, tangents: npt.ArrayLike | None, *,
+                    band: float = 1.5, padding: int = 8) -> np.ndarray:
     """Re-express a MikkTSpace normal map in Mitsuba's ``normalmap`` frame.
 
     Parameters
@@ -166,7 +171,7 @@ def mikk_to_mitsuba(normal_map, vertices, faces, uv, normals, tangents, *, band=
     return (out / np.maximum(length, 1e-12)).astype(np.float32)
 
 
-def decode_mitsuba(coeff, s, t, n):
+def decode_mitsuba(coeff: np.ndarray, s: np.ndarray, t: np.ndarray, n: np.ndarray) -> np.ndarray:
     """World normals ``normalize(x s + y t + z n)``: what Mitsuba's ``normalmap`` shades with."""
     out = coeff[:, 0:1] * s + coeff[:, 1:2] * t + coeff[:, 2:3] * n
     return out / np.maximum(np.linalg.norm(out, axis=1, keepdims=True), 1e-300)

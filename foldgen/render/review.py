@@ -33,7 +33,7 @@ from foldgen.render.review_static import EARLY_SCRIPT, SCRIPT, STYLE
 MANIFEST = "manifest.json"
 
 
-def load_variant(recipe_folder: Path, entry) -> dict:
+def load_variant(recipe_folder: Path, entry: dict) -> dict:
     """One variant's manifest, with ``folder`` (Path) added.
 
     ``entry`` is a dict with ``variant_id`` (folder ``recipe_folder/variant_id``) or ``folder``;
@@ -138,7 +138,8 @@ def _tolerance_note() -> str:
             + cards.differences_legend() + ".")
 
 
-def write_review_page(recipe_folder, variants=None, *, title=None) -> Path:
+def write_review_page(recipe_folder: str | Path, variants: list[dict] | None = None, *,
+                      title: str | None = None) -> Path:
     """Write ``recipe_folder/index.html`` for the given variants (default: every sub-folder
     holding a manifest.json, plus the failed variants ``batch.json`` lists).
 

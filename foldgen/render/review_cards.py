@@ -28,7 +28,7 @@ _PANEL_DIFF = {"folded": "noise_floor", "lod_normal_map": "lod_normal_map",
                "lod_displaced": "lod_displaced"}
 
 
-def e(text) -> str:
+def e(text: object) -> str:
     return html.escape(str(text), quote=True)
 
 

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any, cast
 
 
 @dataclass(frozen=True)
@@ -49,7 +50,7 @@ STAGES = ("solve", "bake", "render")
 _RENDER_STEPS = ("turntable", "compare")
 
 
-def dig(data, *keys):
+def dig(data: Any, *keys: str) -> Any:
     for k in keys:
         if not isinstance(data, dict) or k not in data:
             return None
@@ -57,7 +58,7 @@ def dig(data, *keys):
     return data
 
 
-def number(value):
+def number(value: Any) -> float | None:
     """A finite float, or None (bools, strings, NaN and missing values are not numbers)."""
     if isinstance(value, bool) or value is None:
         return None
@@ -253,7 +254,7 @@ def solver_history(manifest: dict) -> dict:
             "final": number(dig(manifest, "solver", "residual"))}
 
 
-def spectrum(manifest: dict):
+def spectrum(manifest: dict) -> list[tuple[float, float]] | None:
     """The fold spectrum, if the manifest records one: ``metrics.spectrum`` as
     ``{"wavelength": [m, ...], "power": [...]}`` (or ``"k"`` in cycles per metre instead of
     ``"wavelength"``). None when absent: today's manifests record only the peak (``wavelength``)."""
@@ -268,10 +269,11 @@ def spectrum(manifest: dict):
         return None
     pts = [(number(a), number(b)) for a, b in zip(lam, power)]
     pts = sorted((a, b) for a, b in pts if a and a > 0 and b is not None)
-    return pts if len(pts) >= 3 else None
+    # the filter above leaves no None in pts
+    return cast(list[tuple[float, float]], pts) if len(pts) >= 3 else None
 
 
-def params_text(params) -> str:
+def params_text(params: Any) -> str:
     if not params:
         return "(base recipe)"
     return ", ".join(f"{k} = {v}" for k, v in sorted(params.items()))

@@ -41,7 +41,7 @@ def _fmt_len(x):
     return f"{x * 100:.3g} cm" if x < 1 else f"{x:.3g} m"
 
 
-def wavelength_svg(manifest: dict, spectrum=None) -> str:
+def wavelength_svg(manifest: dict, spectrum: list[tuple[float, float]] | None = None) -> str:
     """λ measured against λ asked and its ±10 % band; with ``spectrum`` (``[(λ, power)]``)
     the spectrum's curve over the same axis."""
     m = manifest.get("metrics") or {}
