@@ -109,7 +109,7 @@ def _exr_size(blob, where):
                      "file)")
 
 
-def check_image_size(header: ImageHeader, max_pixels: int, *, path: str | Path,
+def check_image_size(header: ImageHeader, max_pixels: float, *, path: str | Path,
                      key: str | None = None, limit_key: str | None = None) -> None:
     """Refuse an image whose header gives more than ``max_pixels`` texels (FieldError)."""
     if header.pixels > max_pixels:
