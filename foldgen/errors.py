@@ -21,6 +21,10 @@ class FoldgenError(Exception):
 class RecipeError(FoldgenError):
     """A recipe is invalid: unknown keys, wrong types, out-of-range values, missing files."""
 
+    # Set by foldgen.recipe.errors.raise_problems (declared only: absent until set).
+    problems: list[str]
+    recipe: str
+
 
 class MeshError(FoldgenError):
     """An input mesh is refused (non-manifold, NaN coordinates, ...)."""
