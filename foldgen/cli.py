@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import logging
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 
 import foldgen
@@ -213,7 +214,7 @@ def _cmd_batch(args) -> int:
     return 2 if any(r["status"] == "failed" for r in records) else 0
 
 
-def main(argv=None) -> int:
+def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     _configure_logging(args.quiet, args.verbose)
     try:

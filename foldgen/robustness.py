@@ -32,6 +32,7 @@ from __future__ import annotations
 import math
 import re
 import time
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -146,7 +147,7 @@ def _mesh_case(name, spec, paint, folder):
     return Case(f"{name}-{paint}", "mesh", tuple(over), quick, "mesh")
 
 
-def select(cases, pattern=None):
+def select(cases: Iterable[Case], pattern: str | None = None) -> list[Case]:
     """Cases whose id matches the regular expression ``pattern`` (search), all without one."""
     if not pattern:
         return list(cases)
@@ -351,6 +352,6 @@ def table_row(r: CaseResult) -> str:
     return "| " + " | ".join(c.replace("|", "/") for c in cells) + " |"
 
 
-def table(results) -> str:
+def table(results: Iterable[CaseResult]) -> str:
     head = "| " + " | ".join(COLUMNS) + " |\n|" + "---|" * len(COLUMNS) + "\n"
     return head + "\n".join(table_row(r) for r in results)
