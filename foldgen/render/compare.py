@@ -17,6 +17,12 @@ of sRGB values in [0, 1] over the pixels that either render's asset covers, betw
 high-res surface and, in turn, the LOD with its normal map, the bare LOD (no map) and the
 displaced LOD; ``noise_floor`` is the same figure between two renders of the high-res surface
 that differ only in their sampler seed.
+
+With ``denoise`` the panels (for looking at) are denoised (:mod:`foldgen.render.denoise`), the
+difference renders never are: the denoiser is a non-linear filter guided by each render's own
+normals and albedo, so it would smooth the high-res folds and the normal map's differently and
+take the sampling noise out of the noise floor while leaving its own bias in the differences;
+the figures would measure the filter. At ``difference_spp`` the plain renders need none.
 """
 from __future__ import annotations
 
@@ -28,6 +34,7 @@ import numpy as np
 
 from foldgen.errors import MeshError, RenderError
 from foldgen.io.arrays import check_mesh as check_mesh_arrays
+from foldgen.render.denoise import render_denoised
 from foldgen.render.normalmap import load_normal_map, mikk_to_mitsuba
 from foldgen.render.preview import atomic_save_png, contact_sheet
 from foldgen.render.scenes import Asset, LookdevScene
@@ -177,7 +184,7 @@ def _displacement(lod):
 def render_comparison(base, folded, lod, out_png, *, resolution=(384, 384), spp=32,
                       scene="studio", material="cloth", elevation=25.0, fov=35.0, variant=None,
                       overrides=None, tessellation=None, distance=3.0, difference_spp=256,
-                      seed=0, panels_dir=None):
+                      seed=0, panels_dir=None, denoise=False):
     """Render the four-panel comparison sheet and the image-difference figures.
 
     Parameters
@@ -203,6 +210,8 @@ def render_comparison(base, folded, lod, out_png, *, resolution=(384, 384), spp=
     seed : int
     panels_dir : str or Path, optional
         Where the single panels go (default ``<out_png stem>_panels/`` beside the sheet).
+    denoise : bool
+        Denoise the panels (not the difference renders; see the module docstring).
 
     Returns
     -------
@@ -211,7 +220,9 @@ def render_comparison(base, folded, lod, out_png, *, resolution=(384, 384), spp=
         ``tessellation``, ``difference``: ``{"distance": d, "spp": s, "metric": ...,
         "lod_normal_map": {rms, mean_abs, pixels}, "lod_bare": {...}, "lod_displaced": {...} or
         None, "noise_floor": {...}}``; ``noise_floor`` compares two renders of the high-res
-        surface that differ only in their sampler seed (the smallest difference to expect).
+        surface that differ only in their sampler seed (the smallest difference to expect);
+        ``denoised`` (the panels; bool) and ``denoise`` (the first panel's record of
+        :func:`~foldgen.render.denoise.render_denoised`).
     """
     start = time.perf_counter()
     bv, bf = check_mesh_arrays(*base)
@@ -244,11 +255,12 @@ def render_comparison(base, folded, lod, out_png, *, resolution=(384, 384), spp=
     out = Path(out_png)
     folder = Path(panels_dir) if panels_dir is not None else out.parent / f"{out.stem}_panels"
     order = ["base", "folded", "lod_normal_map", "lod_displaced"]
-    panel_paths, labels = [], []
+    panel_paths, labels, records = [], [], []
     for key, label in zip(order, PANEL_LABELS):
         if key not in scenes:
             continue
-        pixels = scenes[key].render_srgb(seed=seed)
+        pixels, record = render_denoised(scenes[key], seed=seed, denoise=denoise)
+        records.append(record)
         panel_paths.append(str(atomic_save_png(pixels, folder / f"{key}.png")))
         labels.append(label)
     sheet = contact_sheet(panel_paths, out, labels, columns=len(panel_paths))
@@ -268,7 +280,7 @@ def render_comparison(base, folded, lod, out_png, *, resolution=(384, 384), spp=
             atomic_save_png(far[key][0], folder / f"far_{key}.png")
     hi_img, hi_mask = far["folded"]
     diff = {"distance": float(distance), "spp": far_spp,
-            "resolution": far_size,
+            "resolution": far_size, "denoised": False,
             "metric": "RMS of sRGB [0,1] differences from the high-res render, over pixels "
                       "covered by either asset, film resolution / distance"}
     for key in ("lod_normal_map", "lod_bare", "lod_displaced"):
@@ -281,4 +293,5 @@ def render_comparison(base, folded, lod, out_png, *, resolution=(384, 384), spp=
                                            hi_mask)
     variant_used = scenes["folded"].variant
     return {"path": str(sheet), "panels": panel_paths, "labels": labels, "variant": variant_used,
-            "seconds": time.perf_counter() - start, "tessellation": level, "difference": diff}
+            "seconds": time.perf_counter() - start, "tessellation": level, "difference": diff,
+            "denoised": all(r["denoised"] for r in records), "denoise": records[0]}

@@ -251,13 +251,15 @@ class PreviewScene:
             origin=[0.0, 0.0, 0.0], target=key.tolist(), up=list(_up_for(key)))
         self._params.update()
 
-    def render_linear(self, *, elevation=30.0, azimuth=-60.0, seed=0):
-        """Render one view; returns (height, width, 4) float32: linear RGB and coverage alpha."""
+    def render_linear(self, *, elevation=30.0, azimuth=-60.0, seed=0, integrator=None, spp=None):
+        """Render one view; returns (height, width, 4) float32: linear RGB and coverage alpha,
+        or the channels of ``integrator`` (:mod:`foldgen.render.denoise`'s AOVs) at ``spp``."""
         import mitsuba as mi
 
         with variant_scope(self.variant):
             self._pose(elevation, azimuth)
-            image = mi.render(self._scene, spp=self.spp, seed=int(seed))
+            image = mi.render(self._scene, spp=int(spp or self.spp), seed=int(seed),
+                              integrator=integrator)
             return np.array(image, dtype=np.float32)
 
     def render_srgb(self, *, elevation=30.0, azimuth=-60.0, seed=0):
@@ -265,13 +267,18 @@ class PreviewScene:
         rgba = self.render_linear(elevation=elevation, azimuth=azimuth, seed=seed)
         return composite_srgb(rgba, self.background)
 
-    def render_png(self, out_png, *, elevation=30.0, azimuth=-60.0, seed=0):
-        """Render one view to an 8-bit sRGB PNG (written atomically); returns a summary dict."""
+    def render_png(self, out_png, *, elevation=30.0, azimuth=-60.0, seed=0, denoise=False):
+        """Render one view to an 8-bit sRGB PNG (written atomically); returns a summary dict
+        with the denoiser's record (:func:`foldgen.render.denoise.render_denoised`)."""
+        # Imported here: the denoiser's module imports this one (composite_srgb).
+        from foldgen.render.denoise import render_denoised
+
         start = time.perf_counter()
-        pixels = self.render_srgb(elevation=elevation, azimuth=azimuth, seed=seed)
+        pixels, record = render_denoised(self, elevation=elevation, azimuth=azimuth, seed=seed,
+                                         denoise=denoise)
         path = atomic_save_png(pixels, out_png)
         return {"variant": self.variant, "seconds": time.perf_counter() - start,
-                "path": str(path)}
+                "path": str(path), **record}
 
 
 def atomic_save_png(pixels, out_png):
@@ -309,7 +316,7 @@ def composite_srgb(rgba, background=(1.0, 1.0, 1.0)):
 
 def render_preview(vertices, faces, out_png, *, vertex_color=None, resolution=(512, 512), spp=16,
                    elevation=30.0, azimuth=-60.0, fov=35.0, variant=None,
-                   background=(1.0, 1.0, 1.0), lighting=Lighting(), seed=0):
+                   background=(1.0, 1.0, 1.0), lighting=Lighting(), seed=0, denoise=False):
     """Render a studio preview of a mesh to an 8-bit sRGB PNG.
 
     Parameters
@@ -333,17 +340,23 @@ def render_preview(vertices, faces, out_png, *, vertex_color=None, resolution=(5
         sRGB.
     lighting : Lighting
     seed : int
+    denoise : bool
+        Denoise with Open Image Denoise (:mod:`foldgen.render.denoise`; the plain render, with a
+        warning, when it cannot load).
 
     Returns
     -------
     dict
-        ``variant`` (str), ``seconds`` (scene build + render + write), ``path`` (str).
+        ``variant`` (str), ``seconds`` (scene build + render + write), ``path`` (str),
+        ``denoised`` (bool), ``spp`` (and the denoiser's record, see
+        :func:`~foldgen.render.denoise.render_denoised`).
     """
     start = time.perf_counter()
     scene = PreviewScene(vertices, faces, vertex_color=vertex_color, resolution=resolution,
                          spp=spp, fov=fov, variant=variant, background=background,
                          lighting=lighting)
-    info = scene.render_png(out_png, elevation=elevation, azimuth=azimuth, seed=seed)
+    info = scene.render_png(out_png, elevation=elevation, azimuth=azimuth, seed=seed,
+                            denoise=denoise)
     info["seconds"] = time.perf_counter() - start
     return info
 

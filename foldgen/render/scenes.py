@@ -391,13 +391,14 @@ class LookdevScene:
         self._params.update()
         return pose
 
-    def render_linear(self, azimuth=None, elevation=None, seed=0):
-        """(height, width, 4) float32: linear RGB (premultiplied) and alpha."""
+    def render_linear(self, azimuth=None, elevation=None, seed=0, integrator=None, spp=None):
+        """(height, width, 4) float32: linear RGB (premultiplied) and alpha, or the channels of
+        ``integrator`` (:mod:`foldgen.render.denoise`'s AOVs) at ``spp`` (default the scene's)."""
         import mitsuba as mi
 
         with variant_scope(self.variant):
             self._set_view(azimuth, elevation)
-            image = mi.render(self._scene, spp=self.spp, seed=int(seed))
+            image = mi.render(self._scene, spp=int(spp or self.spp), seed=int(seed), integrator=integrator)
             return np.array(image, dtype=np.float32)
 
     def render_srgb(self, azimuth=None, elevation=None, seed=0):

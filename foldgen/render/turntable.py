@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from foldgen.errors import RenderError
+from foldgen.render.denoise import render_denoised
 from foldgen.render.preview import atomic_save_png
 from foldgen.render.scenes import Asset, LookdevScene
 
@@ -67,7 +68,7 @@ def write_animation(frame_paths, out_path, *, frame_seconds=0.25):
 def render_turntable(vertices, faces, out_dir, *, frames=8, resolution=(512, 512), spp=64,
                      elevation=25.0, fov=35.0, scene="studio", material="cloth", variant=None,
                      overrides=None, start_azimuth=None, animation="webp", seed=0,
-                     progress=True, normals=None):
+                     progress=True, normals=None, denoise=False):
     """Render a turntable of a mesh into ``out_dir``.
 
     Parameters
@@ -97,6 +98,8 @@ def render_turntable(vertices, faces, out_dir, *, frames=8, resolution=(512, 512
     progress : bool
         Draw a tqdm bar on stderr.
     normals : (n, 3) float, optional
+    denoise : bool
+        Denoise every frame (:func:`~foldgen.render.denoise.render_denoised`).
 
     Returns
     -------
@@ -104,7 +107,8 @@ def render_turntable(vertices, faces, out_dir, *, frames=8, resolution=(512, 512
         ``frames`` (list of str), ``animation`` (str or None), ``variant``, ``seconds`` (total),
         ``load_seconds``, ``frame_seconds`` (list), ``azimuths``, ``coverage`` (fraction of
         pixels whose centre ray hits the asset, per frame), ``scene``, ``material``,
-        ``resolution``, ``spp``, ``elevation``, ``fov``.
+        ``resolution``, ``spp``, ``elevation``, ``fov``, ``denoised`` (every frame) and
+        ``denoise`` (frame 0's denoiser record).
     """
     start = time.perf_counter()
     count = int(frames)
@@ -120,7 +124,12 @@ def render_turntable(vertices, faces, out_dir, *, frames=8, resolution=(512, 512
     load_seconds = time.perf_counter() - start
     az0 = lookdev.azimuth if start_azimuth is None else float(start_azimuth)
     azimuths = orbit_azimuths(count, az0)
-    coverage = []
+    coverage, records = [], []
+
+    def frame(k):
+        pixels, record = render_denoised(lookdev, azimuth=azimuths[k], seed=seed, denoise=denoise)
+        records.append(record)
+        return pixels
 
     def mask(k):
         # The mask before the render: the first mask builds a second scene, and new shapes
@@ -128,7 +137,7 @@ def render_turntable(vertices, faces, out_dir, *, frames=8, resolution=(512, 512
         coverage.append(float(lookdev.asset_mask(azimuths[k]).mean()))
 
     paths, seconds, anim = _render_frames(
-        count, lambda k: lookdev.render_srgb(azimuths[k], seed=seed), out, "frame",
+        count, frame, out, "frame",
         animation and f"turntable.{animation}", desc=f"turntable ({lookdev.variant})",
         progress=progress, before=mask)
     total = time.perf_counter() - start
@@ -140,6 +149,7 @@ def render_turntable(vertices, faces, out_dir, *, frames=8, resolution=(512, 512
         "coverage": coverage, "scene": str(scene), "material": str(material),
         "resolution": [lookdev.width, lookdev.height], "spp": lookdev.spp,
         "elevation": lookdev.elevation, "fov": lookdev.fov,
+        "denoised": all(r["denoised"] for r in records), "denoise": records[0],
     }
 
 
@@ -158,7 +168,7 @@ def growth_frame(frames, s):
 def render_growth_turntable(frames_in, faces, out_dir, *, frames=16, resolution=(384, 384),
                             spp=16, elevation=25.0, fov=35.0, scene="studio", material="cloth",
                             variant=None, overrides=None, start_azimuth=None, turns=1.0,
-                            animation="webp", seed=0, progress=True):
+                            animation="webp", seed=0, progress=True, denoise=False):
     """A turntable during which the surface grows through ``frames_in``.
 
     Parameters
@@ -173,7 +183,7 @@ def render_growth_turntable(frames_in, faces, out_dir, *, frames=16, resolution=
     turns : float
         Turns of the turntable over the animation (0: a fixed camera).
     resolution, spp, elevation, fov, scene, material, variant, overrides, start_azimuth,
-    animation, seed, progress
+    animation, seed, progress, denoise
         As :func:`render_turntable`.
 
     Returns
@@ -181,7 +191,7 @@ def render_growth_turntable(frames_in, faces, out_dir, *, frames=16, resolution=
     dict
         ``frames`` (list of str), ``animation``, ``variant``, ``seconds``, ``frame_seconds``,
         ``azimuths``, ``growth`` (the fraction of the sequence per frame), ``keyframes``,
-        ``resolution``, ``spp``.
+        ``resolution``, ``spp``, ``denoised``.
     """
     start = time.perf_counter()
     count = int(frames)
@@ -199,7 +209,7 @@ def render_growth_turntable(frames_in, faces, out_dir, *, frames=16, resolution=
     lo = np.min([f.min(axis=0) for f in seq], axis=0)
     hi = np.max([f.max(axis=0) for f in seq], axis=0)
     growth = [k / (count - 1) if count > 1 else 1.0 for k in range(count)]
-    azimuths, used = [], []
+    azimuths, used, denoised = [], [], []
 
     def render(k):
         lookdev = LookdevScene([Asset(growth_frame(seq, growth[k]), faces)], scene=scene,
@@ -209,7 +219,9 @@ def render_growth_turntable(frames_in, faces, out_dir, *, frames=16, resolution=
         az0 = lookdev.azimuth if start_azimuth is None else float(start_azimuth)
         azimuths.append(az0 - 360.0 * float(turns) * k / count)
         used.append(lookdev.variant)
-        return lookdev.render_srgb(azimuths[-1], seed=seed)
+        pixels, record = render_denoised(lookdev, azimuth=azimuths[-1], seed=seed, denoise=denoise)
+        denoised.append(record["denoised"])
+        return pixels
 
     paths, seconds, anim = _render_frames(count, render, out, "growth",
                                           animation and f"growth.{animation}",
@@ -220,7 +232,8 @@ def render_growth_turntable(frames_in, faces, out_dir, *, frames=16, resolution=
              len(seq), name, total)
     return {"frames": paths, "animation": anim, "variant": name, "seconds": total,
             "frame_seconds": seconds, "azimuths": azimuths, "growth": growth,
-            "keyframes": len(seq), "resolution": [int(r) for r in resolution], "spp": int(spp)}
+            "keyframes": len(seq), "resolution": [int(r) for r in resolution], "spp": int(spp),
+            "denoised": all(denoised)}
 
 
 def _render_frames(count, render, out, stem, animation, *, desc, progress, before=None):

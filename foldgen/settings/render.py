@@ -35,6 +35,10 @@ class RenderSettings(Table):
     fov: float = Field(35.0, ge=1, le=179, description="camera field of view, degrees")
     material: Literal["clay", "cloth", "plastic"] = Field("cloth", description="surface look")
     compare: bool = Field(True, description="render the before/after comparison sheet")
+    denoise: bool = Field(True, description="denoise the previews, turntables and comparison "
+                          "panels with Intel Open Image Denoise, guided by albedo and normal "
+                          "AOVs (pyoidn; the plain render, with a warning, where it cannot "
+                          "load; the comparison's difference figures are never denoised)")
     growth_frames: int = Field(0, ge=0, le=3600, description="frames of a turntable that shows "
                                "the folds forming through the solver's stages "
                                "(renders/growth/growth.webp; 0: none)")
