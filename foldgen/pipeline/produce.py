@@ -205,13 +205,15 @@ def render_stage(inp: RenderInput, tmp: Path, upstream: Outputs, *, progress: bo
     if solved.vertex_factor is not None:
         timer.run("preview_expansion", render_field_preview, surface.vertices, surface.faces,
                   solved.vertex_factor, folder / "expansion.png", resolution=(384, 384), spp=16,
-                  variant=mi_variant)
-    timer.run("preview_folded", render_preview, solved.folded, surface.faces,
-              folder / "folded.png", resolution=(512, 512), spp=16, variant=mi_variant)
-    info = {"previews": ["previews/expansion.png", "previews/folded.png"]}
+                  variant=mi_variant, denoise=settings.denoise)
+    folded = timer.run("preview_folded", render_preview, solved.folded, surface.faces,
+                       folder / "folded.png", resolution=(512, 512), spp=16, variant=mi_variant,
+                       denoise=settings.denoise)
+    info = {"previews": ["previews/expansion.png", "previews/folded.png"],
+            "previews_denoised": folded["denoised"]}
     look = dict(resolution=tuple(settings.resolution), spp=settings.spp,
                 elevation=settings.elevation, fov=settings.fov, scene=settings.scene,
-                material=settings.material, variant=mi_variant)
+                material=settings.material, variant=mi_variant, denoise=settings.denoise)
     metrics = {}
     if settings.turntable_frames > 0:
         from foldgen.render.turntable import render_turntable
@@ -240,7 +242,8 @@ def render_stage(inp: RenderInput, tmp: Path, upstream: Outputs, *, progress: bo
                          tmp / "renders" / "compare.png",
                          resolution=(384, 384), spp=max(32, look["spp"]),
                          scene=look["scene"], material=look["material"],
-                         elevation=look["elevation"], fov=look["fov"], variant=mi_variant)
+                         elevation=look["elevation"], fov=look["fov"], variant=mi_variant,
+                         denoise=settings.denoise)
         info["compare"] = _relative(comp, tmp)
         diff = comp.get("difference") or {}
         for key in ("lod_normal_map", "lod_bare", "lod_displaced", "noise_floor"):
