@@ -560,3 +560,12 @@ def _is_numeric(path):
 
     node = node_at(parse_path(path.replace("[]", "[0]")))
     return node is not None and node.kind == "leaf" and node.tp in (int, float)
+
+
+def test_growth_turntable_frames_count_in_the_render_budget():
+    from foldgen.recipe import load_recipe
+
+    over = ["render.spp=4096", "render.turntable_frames=0", "render.growth_frames=3600"]
+    with pytest.raises(RecipeError, match=r"render.growth_frames = 3600: .* 3600 frames"):
+        load_recipe(TARP, over)
+    load_recipe(TARP, over[:2] + ["render.growth_frames=0"])      # the same without growth

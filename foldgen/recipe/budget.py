@@ -586,7 +586,9 @@ def budget_problems(model: Any, files: dict[str, Any] | None = None) -> list[str
     render = model.render
     if render.enabled:
         w, h = render.resolution
-        samples = (float(w) * h * render.spp * render.turntable_frames
+        # The growth turntable renders at the turntable's look (pipeline/produce.render_stage).
+        frames = render.turntable_frames + render.growth_frames
+        samples = (float(w) * h * render.spp * frames
                    + (_COMPARE_PIXELS * max(32, render.spp) if render.compare else 0)
                    + _PREVIEW_SAMPLES)
         limit = _limit(limits, "max_render_samples")
@@ -594,11 +596,12 @@ def budget_problems(model: Any, files: dict[str, Any] | None = None) -> list[str
             ratios = {"render.resolution": (w * h / (512 * 512), render.resolution),
                       "render.spp": (render.spp / 64, render.spp),
                       "render.turntable_frames": (render.turntable_frames / 8,
-                                                  render.turntable_frames)}
+                                                  render.turntable_frames),
+                      "render.growth_frames": (render.growth_frames / 8, render.growth_frames)}
             key = max(ratios, key=lambda k: ratios[k][0])
             lines.append(_over(key, ratios[key][1],
                                f"{w} x {h} pixels × {render.spp} spp × "
-                               f"{render.turntable_frames} frames (+ previews) =", samples,
+                               f"{frames} frames (+ previews) =", samples,
                                "samples", "max_render_samples", limit))
     for key, path in sorted((files or {}).items()):
         path = str(path)
