@@ -513,3 +513,19 @@ def test_chromium_sees_a_missing_image_and_a_script_error(tmp_path, browser):
     assert browser.eval("document.body.dataset.consoleErrors") == "1"
     errors = " ".join(browser.errors())
     assert "notDefined" in errors and "ERR_FILE_NOT_FOUND" in errors, errors
+
+
+def test_a_card_shows_the_growth_turntable_and_where_a_warm_start_came_from(tmp_path):
+    from foldgen.render.review_cards import card
+
+    folder = tmp_path / "v1"
+    (folder / "renders" / "growth").mkdir(parents=True)
+    (folder / "renders" / "growth" / "growth.webp").write_bytes(b"RIFF")
+    v = {"folder": str(folder), "variant_id": "v1", "metrics": {}, "solver": {},
+         "warm_start": {"from": "abc123", "transfer": "same mesh"}}
+    html_card, _, _, _ = card(v, tmp_path)
+    assert 'src="v1/renders/growth/growth.webp"' in html_card
+    assert "growth (solver stages)" in html_card
+    assert "warm start from solve <code>abc123</code>" in html_card
+    cold, _, _, _ = card(dict(v, warm_start=None), tmp_path)
+    assert "warm start" not in cold

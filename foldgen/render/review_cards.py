@@ -16,6 +16,7 @@ from foldgen.render.review_checks import (DIFFERENCES, checks, differences, numb
 ANIMATIONS = ("renders/turntable/turntable.webp", "renders/turntable/turntable.gif",
               "renders/turntable.webp", "renders/turntable.gif")
 THUMBNAILS = ("renders/turntable/frame_000.png", "renders/frame_000.png", "previews/folded.png")
+GROWTH = ("renders/growth/growth.webp", "renders/growth/growth.gif")
 PREVIEWS = (("expansion", "expansion field", "previews/expansion.png"),
             ("folded", "folded (preview)", "previews/folded.png"))
 # Comparison panels: one camera, lights and seed for all (render.compare).
@@ -54,6 +55,8 @@ def media(v: dict, root: Path) -> dict:
     out = {"animation": first([(render.get("turntable") or {}).get("animation"), *ANIMATIONS],
                               ("turntable.webp", "turntable.gif")),
            "thumb": first(THUMBNAILS, ("frame_000.png",)),
+           "growth": first([(render.get("growth") or {}).get("animation"), *GROWTH],
+                           ("growth.webp", "growth.gif")),
            "previews": [], "panels": [], "far": [], "sheet": first([SHEET], ("compare.png",))}
     for key, label, path in PREVIEWS:
         src = first([path])
@@ -136,6 +139,9 @@ def _facts(v: dict) -> str:
             bits.append(f"{label} <b>{format(float(x), spec)}</b>")
     if s.get("method"):
         bits.append(f"solver <b>{e(s['method'])}</b>, {e(s.get('stages', '?'))} stages")
+    warm = v.get("warm_start")
+    if isinstance(warm, dict) and warm.get("from"):
+        bits.append(f"warm start from solve <code>{e(warm['from'])}</code>")
     sc = s.get("self_contact")
     if isinstance(sc, dict):
         bits.append(f"self-contact <b>{'on' if sc.get('self_contact') else 'off'}</b>")
@@ -219,9 +225,12 @@ def card(v: dict, root: Path) -> tuple[str, str, list, str]:
                     f'alt="{e(vid)} turntable"></a>')
     elif med["thumb"]:
         col1.append(f'<img class="turntable" src="{med["thumb"]}" alt="{e(vid)} render">')
+    shown = list(med["previews"])
+    if med.get("growth"):
+        shown.append(("growth", "growth (solver stages)", med["growth"]))
     prev = "".join(f'<figure><a href="{src}"><img class="preview" src="{src}" alt="{e(label)}">'
                    f"</a><figcaption>{e(label)}</figcaption></figure>"
-                   for _, label, src in med["previews"])
+                   for _, label, src in shown)
     if prev:
         col1.append(f'<div class="previews">{prev}</div>')
     if not col1:
