@@ -30,8 +30,7 @@ import numpy as np
 
 from foldgen.errors import RenderError
 from foldgen.mitsuba.variants import variant_scope
-from foldgen.render.colormap import srgb_to_linear
-from foldgen.render.preview import composite_srgb
+from foldgen.render.colormap import linear_to_srgb, srgb_to_linear
 
 log = logging.getLogger("foldgen.render")
 
@@ -151,9 +150,8 @@ def denoise_rgba(rgba, aovs, background):
 
     Returns
     -------
-    (h, w, 4) float32
-        Denoised linear RGB of the composited image, alpha 1 (so that
-        :func:`~foldgen.render.preview.composite_srgb` only encodes it).
+    (h, w, 3) float32
+        Denoised linear RGB of the composited image.
     """
     rgba = np.asarray(rgba, dtype=np.float32)
     aovs = np.asarray(aovs, dtype=np.float32)
@@ -166,8 +164,7 @@ def denoise_rgba(rgba, aovs, background):
     # an edge of the image, and the albedo of uncovered pixels is the background's own colour.
     color = rgba[..., :3] + empty * bg
     albedo = np.clip(aovs[..., :3] + empty * bg, 0.0, 1.0)
-    out = denoise_image(color, albedo, aovs[..., 3:6])
-    return np.concatenate([out, np.ones_like(out[..., :1])], axis=2)
+    return denoise_image(color, albedo, aovs[..., 3:6])
 
 
 def render_denoised(scene, *, seed=0, denoise=True, **view):
@@ -176,11 +173,11 @@ def render_denoised(scene, *, seed=0, denoise=True, **view):
     Parameters
     ----------
     scene : LookdevScene or PreviewScene
-        Anything with ``variant``, ``spp``, ``background`` and ``render_linear(seed=...,
-        integrator=..., spp=..., **view)``.
+        Anything with ``variant``, ``spp``, ``background``, ``render_srgb(seed=..., **view)``
+        and ``render_linear(seed=..., integrator=..., spp=..., **view)``.
     seed : int
     denoise : bool
-        False: exactly the plain render (no AOV pass).
+        False: exactly the plain render (``scene.render_srgb``, no AOV pass).
     **view
         The scene's view keywords (``azimuth``, ``elevation``).
 
@@ -192,22 +189,24 @@ def render_denoised(scene, *, seed=0, denoise=True, **view):
         ``denoised`` (bool), ``spp``, and when denoised ``aov_spp``, ``quality``, ``denoiser``;
         ``reason`` when asked but not done.
     """
-    rgba = scene.render_linear(seed=seed, **view)
     record = {"denoised": False, "spp": int(scene.spp)}
-    if not denoise:
-        return composite_srgb(rgba, scene.background), record
-    reason = denoiser_problem()
-    if reason is None:
+    reason = denoiser_problem() if denoise else None
+    if denoise and reason is None:
         try:
             spp = aov_spp(scene.spp)
+            rgba = scene.render_linear(seed=seed, **view)
             aovs = scene.render_linear(seed=seed, integrator=aov_integrator(scene.variant),
                                        spp=spp, **view)
-            rgba = denoise_rgba(rgba, aovs, scene.background)
+            linear = denoise_rgba(rgba, aovs, scene.background)
             record.update(denoised=True, aov_spp=spp, quality=QUALITY,
                           denoiser=f"Open Image Denoise {_oidn().version.oidn_version}")
+            # The background is in already (alpha 1): what is left is the sRGB encoding.
+            return np.round(linear_to_srgb(linear) * 255.0).astype(np.uint8), record
         except Exception as exc:  # noqa: BLE001 -- a denoiser failure must never cost the render
             reason = f"Open Image Denoise failed ({type(exc).__name__}: {exc})"
     if reason is not None:
         _warn_once(reason)
         record["reason"] = reason
-    return composite_srgb(rgba, scene.background), record
+    # The plain render through the scene's own path (after a failure, rendered again: rare,
+    # and this module then needs nothing of preview.py, which imports it).
+    return scene.render_srgb(seed=seed, **view), record

@@ -29,6 +29,7 @@ from foldgen.io.arrays import check_mesh as check_mesh_arrays
 from foldgen.mitsuba.mesh import VERTEX_COLOR_ATTRIBUTE, to_mitsuba_mesh
 from foldgen.mitsuba.variants import variant_scope
 from foldgen.render.colormap import DIVERGING_NAMES, colormap, linear_to_srgb, srgb_to_linear
+from foldgen.render.denoise import render_denoised
 
 CLAY_COLOR = (0.72, 0.72, 0.70)  # sRGB; a warm light grey that keeps highlights off the clip
 
@@ -270,9 +271,6 @@ class PreviewScene:
     def render_png(self, out_png, *, elevation=30.0, azimuth=-60.0, seed=0, denoise=False):
         """Render one view to an 8-bit sRGB PNG (written atomically); returns a summary dict
         with the denoiser's record (:func:`foldgen.render.denoise.render_denoised`)."""
-        # Imported here: the denoiser's module imports this one (composite_srgb).
-        from foldgen.render.denoise import render_denoised
-
         start = time.perf_counter()
         pixels, record = render_denoised(self, elevation=elevation, azimuth=azimuth, seed=seed,
                                          denoise=denoise)
