@@ -280,7 +280,8 @@ class Watcher:
             (self.recipe_root / PREVIEW_DIR).mkdir(parents=True, exist_ok=True)
             render_preview(solved.folded, solved.surface.faces, self.recipe_root / rel,
                            resolution=PREVIEW_RESOLUTION, spp=PREVIEW_SPP,
-                           variant=choose_variant(tuple(variant.recipe.model.render.variants)))
+                           variant=choose_variant(tuple(variant.recipe.model.render.variants)),
+                           denoise=variant.recipe.model.render.denoise)
         warm = record.get("warm_start")
         how = f"warm start from {warm['from']}" if warm else "cold start"
         solver = record.get("solver") or {}
