@@ -65,7 +65,12 @@ def vertex_normals(x: np.ndarray, faces: np.ndarray) -> np.ndarray:
     for v in range(n):
         s = math.sqrt(acc[v, 0] ** 2 + acc[v, 1] ** 2 + acc[v, 2] ** 2)
         if s > 0:
-            acc[v] /= s
+            # Three scalar divisions, not ``acc[v] /= s``: the row form pulls numba's broadcast
+            # checks and their error-message strings into the kernel, 2.9 s of first-use
+            # compilation against 0.7 s (measured; the same quotients either way).
+            acc[v, 0] /= s
+            acc[v, 1] /= s
+            acc[v, 2] /= s
     return acc
 
 
