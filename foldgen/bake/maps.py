@@ -144,6 +144,8 @@ def _encode(jj, ii, n, frame, s, hit_face, hit_bary, hi_faces, hi_normals, offse
     ``offset`` (p, 3): object-space offset from the LOD point to the folded surface's point."""
     coeff = np.empty(3)
     tnb = np.empty((1, 3, 3))
+    # an int64, not the literal 0, which numba would compile _solve3 for a second time
+    first = np.int64(0)
     for q in range(len(jj)):
         j, i = jj[q], ii[q]
         if hit_face[q] < 0:
@@ -166,7 +168,7 @@ def _encode(jj, ii, n, frame, s, hit_face, hit_bary, hi_faces, hi_normals, offse
             tnb[0, 0, k] = frame[q, 0, k]
             tnb[0, 1, k] = frame[q, 1, k] / lb
             tnb[0, 2, k] = n[q, k]
-        _solve3(tnb, 0, offset[q, 0], offset[q, 1], offset[q, 2], coeff)
+        _solve3(tnb, first, offset[q, 0], offset[q, 1], offset[q, 2], coeff)
         stack[j, i, 4], stack[j, i, 5], stack[j, i, 6] = coeff[0], coeff[2], coeff[1]
         stack[j, i, 7], stack[j, i, 8], stack[j, i, 9] = offset[q, 0], offset[q, 1], offset[q, 2]
         known[j, i] = True
