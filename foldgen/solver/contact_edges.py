@@ -35,6 +35,10 @@ from numba import njit
 # at its rest distance, so the rest state has no edge contact on any mesh (on the primitives
 # the cap never binds: 2.4 × the halved thickness at least).
 SAME_TRIANGLE_THICKNESS = 0.5
+# Loosening of the scan's box tests, relative to the largest reach plus the coordinates' size:
+# far above the rounding of the closest points, so a box test never drops a pair the distance
+# test would keep.
+BOX_SLACK = 1e-9
 
 
 @njit(cache=True, fastmath=False)
@@ -195,13 +199,17 @@ def _edge_candidates(x, x_rest, edges, edge_apex, hv, margin, same_scale):
     grow = hmax * (1.0 + margin) + 0.5 * lmax
     lo, cell, dims, start, order = _grid(mid, grow)
     # the edges' data packed in cell order: the scans below read consecutive memory
-    pm = np.empty((ne, 6))                  # box centre (the midpoint), box half widths
+    pm = np.empty((ne, 7))                  # box centre (the midpoint), box half widths, reach
     for q in range(ne):
         e = order[q]
         for k in range(3):
             pm[q, k] = mid[e, k]
             pm[q, 3 + k] = 0.5 * abs(x[edges[e, 1], k] - x[edges[e, 0], k])
+        pm[q, 6] = (1.0 + margin) * max(hv[edges[e, 0]], hv[edges[e, 1]])
     rmax = hmax * (1.0 + margin)
+    # (1 + margin) × the largest of its four vertex thicknesses bounds a pair's reach, so two
+    # edges whose boxes are that far apart are out; the bound is loosened by BOX_SLACK
+    slack = BOX_SLACK * (rmax + np.abs(x).max())
     out1 = []
     out2 = []
     out_h = []
@@ -227,6 +235,15 @@ def _edge_candidates(x, x_rest, edges, edge_apex, hv, margin, same_scale):
                             or abs(my - pm[q2, 1]) >= wy + pm[q2, 4]
                             or abs(mz - pm[q2, 2]) >= wz + pm[q2, 5]):
                         continue
+                    # nor can they be listed if the boxes are farther apart than the pair's
+                    # reach bound (the test above with the largest reach of the mesh drops
+                    # a third as many on the sheets of the robustness matrix)
+                    gx = max(abs(mx - pm[q2, 0]) - pm[q1, 3] - pm[q2, 3], 0.0)
+                    gy = max(abs(my - pm[q2, 1]) - pm[q1, 4] - pm[q2, 4], 0.0)
+                    gz = max(abs(mz - pm[q2, 2]) - pm[q1, 5] - pm[q2, 5], 0.0)
+                    rr = max(pm[q1, 6], pm[q2, 6]) + slack
+                    if gx * gx + gy * gy + gz * gz >= rr * rr:
+                        continue
                     e2 = order[q2]
                     c = edges[e2, 0]
                     d = edges[e2, 1]
@@ -241,6 +258,10 @@ def _edge_candidates(x, x_rest, edges, edge_apex, hv, margin, same_scale):
                         continue
                     if _spans_triangle(a, b, c, d, e1, e2, edge_apex):
                         h *= same_scale
+                        # the rest cap below can only lower h: out already (most such pairs
+                        # on a flat sheet, 0.7 edges apart against 0.57)
+                        if dd >= (h + skin) * (h + skin):
+                            continue
                     sr, tr = _segments(x_rest, a, b, c, d)
                     r0, r1, r2 = _segment_gap(x_rest, a, b, c, d, sr, tr)
                     h = min(h, np.sqrt(r0 * r0 + r1 * r1 + r2 * r2))

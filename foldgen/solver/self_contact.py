@@ -68,6 +68,10 @@ RING_MARGIN_FACTOR = 0.2
 # between triangles one edge apart — creases sharper than the mesh, which the contact of the
 # two-ring resists. At rest the nearest two-ring triangle is 0.7 edge lengths away (> 0.5).
 EXCLUDE_RING = 1
+# Loosening of the scans' box tests, relative to the largest reach plus the coordinates' size:
+# far above the rounding of a closest point (which lies in its triangle's box only to that),
+# so a box test never drops a pair the distance test would keep.
+BOX_SLACK = 1e-9
 _NO_OUT = np.zeros((0, 3))   # the force buffer of an energy-only pass (never written)
 
 
@@ -123,23 +127,39 @@ def _candidates(x, faces, reach, reach_ring, nbr_ptr, nbr_idx, ring):
     m = faces.shape[0]
     rmax = reach.max()
     lo, cell, dims, start, order = _grid(x, rmax)
+    # positions and reaches in grid order, for a box test that drops most candidates before
+    # the ring and distance tests, reading consecutive memory (the pairs found are the same:
+    # the box only drops vertices farther than their reach, loosened by BOX_SLACK)
+    n = x.shape[0]
+    slack = BOX_SLACK * (rmax + np.abs(x).max())
+    pk = np.empty((n, 4))
+    for s in range(n):
+        v = order[s]
+        pk[s, 0], pk[s, 1], pk[s, 2], pk[s, 3] = x[v, 0], x[v, 1], x[v, 2], reach[v] + slack
     out_v = []
     out_t = []
     for t in range(m):
         a = faces[t, 0]
         b = faces[t, 1]
         c = faces[t, 2]
-        lo0 = max(int((min(x[a, 0], x[b, 0], x[c, 0]) - rmax - lo[0]) / cell), 0)
-        hi0 = min(int((max(x[a, 0], x[b, 0], x[c, 0]) + rmax - lo[0]) / cell), dims[0] - 1)
-        lo1 = max(int((min(x[a, 1], x[b, 1], x[c, 1]) - rmax - lo[1]) / cell), 0)
-        hi1 = min(int((max(x[a, 1], x[b, 1], x[c, 1]) + rmax - lo[1]) / cell), dims[1] - 1)
-        lo2 = max(int((min(x[a, 2], x[b, 2], x[c, 2]) - rmax - lo[2]) / cell), 0)
-        hi2 = min(int((max(x[a, 2], x[b, 2], x[c, 2]) + rmax - lo[2]) / cell), dims[2] - 1)
+        x0, x1 = min(x[a, 0], x[b, 0], x[c, 0]), max(x[a, 0], x[b, 0], x[c, 0])
+        y0, y1 = min(x[a, 1], x[b, 1], x[c, 1]), max(x[a, 1], x[b, 1], x[c, 1])
+        z0, z1 = min(x[a, 2], x[b, 2], x[c, 2]), max(x[a, 2], x[b, 2], x[c, 2])
+        lo0 = max(int((x0 - rmax - lo[0]) / cell), 0)
+        hi0 = min(int((x1 + rmax - lo[0]) / cell), dims[0] - 1)
+        lo1 = max(int((y0 - rmax - lo[1]) / cell), 0)
+        hi1 = min(int((y1 + rmax - lo[1]) / cell), dims[1] - 1)
+        lo2 = max(int((z0 - rmax - lo[2]) / cell), 0)
+        hi2 = min(int((z1 + rmax - lo[2]) / cell), dims[2] - 1)
         for kk in range(lo2, hi2 + 1):
             for jj in range(lo1, hi1 + 1):
                 # cells (lo0..hi0, jj, kk) are consecutive keys: one range of ``order``
                 row = dims[0] * (jj + dims[1] * kk)
                 for s in range(start[row + lo0], start[row + hi0 + 1]):
+                    rv = pk[s, 3]
+                    if (pk[s, 0] < x0 - rv or pk[s, 0] > x1 + rv or pk[s, 1] < y0 - rv
+                            or pk[s, 1] > y1 + rv or pk[s, 2] < z0 - rv or pk[s, 2] > z1 + rv):
+                        continue
                     v = order[s]
                     if v == a or v == b or v == c:
                         continue

@@ -1,0 +1,105 @@
+"""The self-contact pair scans against brute force, on an uneven crumpled mesh (fast).
+
+The scans (self_contact._candidates, contact_edges._edge_candidates) drop candidates by box
+tests with each pair's own reach before the exact tests; these check that the pairs they list
+are exactly the pairs the exact tests accept among all pairs of the mesh.
+"""
+import numpy as np
+from numba import njit
+
+from foldgen.solver.contact_edges import _segment_gap, _segments, _spans_triangle
+from foldgen.solver.self_contact import (EXCLUDE_RING, MARGIN_FACTOR, SAME_TRIANGLE_THICKNESS,
+                                         SelfContact, _closest)
+
+from reference_forces import grid_mesh
+
+
+def uneven_crumpled_sheet(seed=0):
+    """A 0.6 m grid whose edges grow 5× from one corner to the other, then crumpled (folds a
+    few edges deep, so that parts of it come within reach of each other): (rest, deformed,
+    faces)."""
+    v, f = grid_mesh(17, 17, size=(0.6, 0.6))
+    u = (v[:, :2] + 0.3) / 0.6                       # 0 … 1 across
+    rest = v.copy()
+    rest[:, :2] = -0.3 + 0.6 * (u + 2.0 * u * u) / 3.0
+    rng = np.random.default_rng(seed)
+    x = rest.copy()
+    for _ in range(6):
+        k = rng.normal(size=2) * 18.0
+        x[:, 2] += 0.02 * np.sin(rest[:, :2] @ k + rng.uniform(0, 2 * np.pi))
+    x[:, 0] *= 0.7                                   # squeezed: the folds lean into each other
+    x += rng.normal(scale=0.002, size=x.shape)
+    return rest, x, f.astype(np.int64)
+
+
+@njit(cache=False)
+def _brute_vertex_triangle(x, faces, reach, reach_ring, nbr_ptr, nbr_idx, ring):
+    out = []
+    for t in range(faces.shape[0]):
+        a, b, c = faces[t, 0], faces[t, 1], faces[t, 2]
+        for v in range(x.shape[0]):
+            if v == a or v == b or v == c:
+                continue
+            near = False
+            for q in range(nbr_ptr[v], nbr_ptr[v + 1]):
+                if nbr_idx[q] == a or nbr_idx[q] == b or nbr_idx[q] == c:
+                    near = True
+            if near and ring == 2:
+                continue
+            rv = reach_ring[v] if near else reach[v]
+            wa, wb, wc, _ = _closest(x, v, a, b, c)
+            d2 = 0.0
+            for k in range(3):
+                d2 += (x[v, k] - (wa * x[a, k] + wb * x[b, k] + wc * x[c, k])) ** 2
+            if d2 < rv * rv:
+                out.append((v, t))
+    return out
+
+
+@njit(cache=False)
+def _brute_edge_edge(x, x_rest, edges, edge_apex, hv, margin, same_scale):
+    out = []
+    thickness = []
+    for e1 in range(edges.shape[0]):
+        a, b = edges[e1, 0], edges[e1, 1]
+        for e2 in range(e1 + 1, edges.shape[0]):
+            c, d = edges[e2, 0], edges[e2, 1]
+            if a == c or a == d or b == c or b == d:
+                continue
+            h = 0.25 * (hv[a] + hv[b] + hv[c] + hv[d])
+            if _spans_triangle(a, b, c, d, e1, e2, edge_apex):
+                h *= same_scale
+            s, t = _segments(x_rest, a, b, c, d)
+            r0, r1, r2 = _segment_gap(x_rest, a, b, c, d, s, t)
+            h = min(h, np.sqrt(r0 * r0 + r1 * r1 + r2 * r2))
+            skin = margin * max(max(hv[a], hv[b]), max(hv[c], hv[d]))
+            s, t = _segments(x, a, b, c, d)
+            r0, r1, r2 = _segment_gap(x, a, b, c, d, s, t)
+            if r0 * r0 + r1 * r1 + r2 * r2 < (h + skin) * (h + skin):
+                out.append((e1, e2))
+                thickness.append(h)
+    return out, thickness
+
+
+def test_scans_list_exactly_the_pairs_brute_force_accepts():
+    rest, x, f = uneven_crumpled_sheet()
+    sc = SelfContact(rest, f, stiffness=1.0)
+    assert sc.vertex_thickness.max() > 3.0 * sc.vertex_thickness.min()   # uneven
+    sc._rebuild(np.ascontiguousarray(x))
+    pairs = set(zip(sc.pair_vertex.tolist(), sc.pair_triangle.tolist()))
+    brute = set(_brute_vertex_triangle(x, sc.faces, sc.reach, sc.reach_ring, sc.nbr_ptr,
+                                       sc.nbr_idx, EXCLUDE_RING))
+    # guard: pairs beyond the two-ring (parts of the sheet over one another) are there
+    far = [p for p in brute if not np.isin(sc.faces[p[1]], sc.nbr_idx[
+        sc.nbr_ptr[p[0]]:sc.nbr_ptr[p[0] + 1]]).any()]
+    assert len(far) > 50
+    assert pairs == brute and len(pairs) == len(sc.pair_vertex)
+    assert np.all(np.diff(sc.pair_triangle) >= 0)       # by triangle, as the forces sum them
+
+    edge_pairs, thickness = _brute_edge_edge(x, sc.rest_vertices, sc.mesh_edges, sc.edge_apex,
+                                             sc.vertex_thickness, MARGIN_FACTOR,
+                                             SAME_TRIANGLE_THICKNESS)
+    assert len(edge_pairs) > 100
+    listed = dict(zip(map(tuple, sc.pair_edge.tolist()), sc.pair_edge_thickness))
+    assert set(listed) == set(edge_pairs) and len(listed) == len(sc.pair_edge)
+    np.testing.assert_allclose([listed[p] for p in edge_pairs], thickness, rtol=1e-12)
