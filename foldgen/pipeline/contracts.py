@@ -16,7 +16,7 @@ import hashlib
 import json
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -24,7 +24,6 @@ import foldgen
 from foldgen.settings import (BakeSettings, Constraint, ExpansionLayer, FoldSettings,
                               ForceSettings, RecipeModel, RemeshSettings, RenderSettings,
                               SolverSettings, SurfaceSettings)
-from foldgen.settings.colliders import Collider
 
 STAGE_ORDER = ("solve", "bake", "render")
 
@@ -36,8 +35,8 @@ class _Input:
     def of(cls, model: RecipeModel):
         """The stage's input from a validated recipe: each field is the recipe key of its name
         (the render's Mitsuba ``variants`` preference list for the bake's ray caster)."""
-        values = {}
-        for f in fields(cls):
+        values: dict[str, Any] = {}
+        for f in fields(cast(Any, cls)):
             if f.name == "variants":
                 values[f.name] = tuple(model.render.variants)
             elif f.name == "growth":
@@ -51,8 +50,8 @@ class _Input:
                  digest=None) -> dict[str, Any]:
         """JSON-ready content of the input; values at the key paths of ``files`` (recipe key
         path -> absolute path) are replaced by ``"sha256:<digest>"`` of the file."""
-        data = {}
-        for f in fields(self):
+        data: dict[str, Any] = {}
+        for f in fields(cast(Any, self)):
             value = getattr(self, f.name)
             if f.name == "growth" and not value:
                 continue          # absent unless asked: the solve's files are the same then
@@ -94,7 +93,8 @@ class SolveInput(_Input):
     folds: FoldSettings
     constraint: tuple[Constraint, ...]
     forces: ForceSettings
-    collider: tuple[Collider, ...]
+    # settings.colliders.Collider specs (a tagged union built at import: Any for the checker)
+    collider: tuple[Any, ...]
     solver: SolverSettings
     remesh: RemeshSettings
     growth: bool = False
@@ -115,7 +115,8 @@ class RenderInput(_Input):
     render: RenderSettings
 
 
-INPUT_TYPES = {"solve": SolveInput, "bake": BakeInput, "render": RenderInput}
+INPUT_TYPES: dict[str, type[_Input]] = {"solve": SolveInput, "bake": BakeInput,
+                                        "render": RenderInput}
 
 
 def stage_inputs(model: RecipeModel) -> dict[str, _Input]:
@@ -257,7 +258,7 @@ class BakeOutput:
                 "displacement_map_path": self.displacement_map_path}
 
 
-OUTPUT_TYPES = {"solve": SolveOutput, "bake": BakeOutput}
+OUTPUT_TYPES: dict[str, Any] = {"solve": SolveOutput, "bake": BakeOutput}
 
 
 class Outputs:

@@ -31,7 +31,7 @@ from pathlib import Path
 try:
     import fcntl
 except ImportError:            # Windows: no flock; folders are written unlocked (warned)
-    fcntl = None
+    fcntl = None  # type: ignore[assignment]
 
 log = logging.getLogger("foldgen")
 
@@ -141,7 +141,7 @@ class _Guard:
 
 _GUARDS: dict[str, _Guard] = {}
 _GUARDS_LOCK = threading.Lock()
-_UNSUPPORTED_WARNED = set()
+_UNSUPPORTED_WARNED: set[str] = set()
 _NO_LOCK_ERRNOS = {errno.ENOLCK, errno.EOPNOTSUPP, errno.ENOSYS, errno.EINVAL}
 
 
@@ -167,8 +167,8 @@ class FolderLock:
     def __init__(self, path: Path, what: str = ""):
         self.path = Path(path)
         self.what = what or self.path.name
-        self.fd = None
-        self.shared = None
+        self.fd: int | None = None
+        self.shared: bool | None = None
 
     def acquire(self, *, shared: bool = False, blocking: bool = True) -> bool:
         assert self.fd is None, "lock already held"
@@ -279,7 +279,7 @@ class FolderLock:
                 except OSError:
                     pass           # someone else holds or waits: they will remove it
             os.close(fd)
-        guard.release(shared)
+        guard.release(bool(shared))
 
     @property
     def held(self) -> bool:

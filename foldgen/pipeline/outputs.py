@@ -107,7 +107,7 @@ def staged_folder(final: Path, *, replace: bool = False, locked: bool = False):
 
 def package_versions() -> dict:
     """Versions of foldgen's dependencies, for the manifest (reproducibility)."""
-    out = {}
+    out: dict[str, str | None] = {}
     for name in _PACKAGES:
         try:
             out[name] = metadata.version(name)

@@ -9,6 +9,8 @@ was re-used from the cache.
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
+from typing import Any
 from pathlib import Path
 
 import numpy as np
@@ -143,7 +145,7 @@ def bake_stage(inp: BakeInput, tmp: Path, upstream: Outputs, *, progress: bool,
     result = bake(solved.folded, surface.faces, base_vertices=surface.vertices,
                   base_corner_uv=surface.corner_uv, fixed_mask=solved.fixed, out_dir=tmp,
                   settings=inp.bake, skip_formats=("ply",), variants=inp.variants)
-    record = {"bake": result.manifest(tmp),
+    record: dict[str, Any] = {"bake": result.manifest(tmp),
               "timings": {f"bake_{k}": round(float(v), 4) for k, v in result.timings.items()},
               "mitsuba_variant": result.variant}
     if inp.bake.growth_animation:
@@ -211,9 +213,10 @@ def render_stage(inp: RenderInput, tmp: Path, upstream: Outputs, *, progress: bo
                        denoise=settings.denoise)
     info = {"previews": ["previews/expansion.png", "previews/folded.png"],
             "previews_denoised": folded["denoised"]}
-    look = dict(resolution=tuple(settings.resolution), spp=settings.spp,
-                elevation=settings.elevation, fov=settings.fov, scene=settings.scene,
-                material=settings.material, variant=mi_variant, denoise=settings.denoise)
+    look: dict[str, Any] = dict(
+        resolution=tuple(settings.resolution), spp=settings.spp, elevation=settings.elevation,
+        fov=settings.fov, scene=settings.scene, material=settings.material, variant=mi_variant,
+        denoise=settings.denoise)
     metrics = {}
     if settings.turntable_frames > 0:
         from foldgen.render.turntable import render_turntable
@@ -269,7 +272,8 @@ def _relative(value, root: Path):
     return value
 
 
-STAGE_FUNCTIONS = {"solve": solve_stage, "bake": bake_stage, "render": render_stage}
+STAGE_FUNCTIONS: dict[str, Callable[..., dict]] = {"solve": solve_stage, "bake": bake_stage,
+                                                  "render": render_stage}
 
 
 def _progress_bar(label):

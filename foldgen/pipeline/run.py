@@ -17,6 +17,7 @@ import logging
 import os
 import stat
 import time
+from typing import cast
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -108,7 +109,8 @@ def _plan(variant, recipe_root: Path, warm_start: bool) -> _Plan:
     # Each stage's key is the hash of exactly what it receives (contracts.stage_keys).
     inputs = contracts.stage_inputs(recipe.model)
     keys = contracts.stage_keys(inputs, recipe.files)
-    digests = warm.match_digests(contracts.solve_key_data(inputs["solve"], recipe.files))
+    digests = warm.match_digests(contracts.solve_key_data(
+        cast(contracts.SolveInput, inputs["solve"]), recipe.files))
     plan = _Plan(inputs, keys, digests, keys["solve"])
     if warm_start:
         plan.solve = warm.plan_solve(recipe_root, inputs["solve"], keys["solve"], digests)
@@ -149,7 +151,10 @@ def run_variant(variant, out_root: Path, *, force: bool = False, progress: bool 
     keys, inputs = plan.keys, plan.inputs
     upstream = contracts.Outputs({s: cache.stage_dir(recipe_root, s, keys[s])
                                   for s in cache.STAGE_ORDER})
-    records, ran, reused, held = {}, [], [], []
+    records: dict[str, dict] = {}
+    ran: list[str] = []
+    reused: list[str] = []
+    held: list[locks.FolderLock] = []
     try:
         for stage in cache.STAGE_ORDER:
             record, did_run = _ensure_stage(stage, variant, recipe_root, plan, upstream,

@@ -124,7 +124,7 @@ def inject_page_script(page: Path, generation: int) -> None:
 
 def snapshot(paths) -> dict:
     """``{path: (mtime_ns, size) or None}`` of each path (None: missing)."""
-    out = {}
+    out: dict[str, tuple[int, int] | None] = {}
     for path in paths:
         try:
             st = os.stat(path)

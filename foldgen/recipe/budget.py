@@ -331,6 +331,7 @@ def field_problems(model: Any) -> list[str]:
         w, tight = _reaches(layer.magnitude)
         if w is None:
             continue
+        mask: tuple[float, float] | None
         if layer.mask is None:
             mask = (1.0, 1.0)
         elif getattr(layer.mask, "type", "selection") in ("selection", None) or hasattr(

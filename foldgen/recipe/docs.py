@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import typing
 from dataclasses import dataclass, field
+from collections.abc import Sequence
 from typing import Any, Literal
 
 import annotated_types
@@ -87,7 +88,7 @@ def default_text(node: Node) -> str:
         return ""
     if info.default is PydanticUndefined and info.default_factory is None:
         return "required"
-    value: Any = info.default_factory() if info.default_factory else info.default
+    value: Any = info.get_default(call_default_factory=True)
     if value is None:
         return "—"
     if isinstance(value, dict) and not value and node.kind == "model":
@@ -135,7 +136,7 @@ def reference_sections() -> list[Section]:
     return [sections[m] for m in order]
 
 
-def _plain_table(rows: list[tuple[str, ...]]) -> str:
+def _plain_table(rows: Sequence[tuple[str, ...]]) -> str:
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
     return "\n".join("  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows)
 

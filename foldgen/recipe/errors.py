@@ -15,6 +15,7 @@ from __future__ import annotations
 import difflib
 import math
 import typing
+from collections.abc import Mapping
 from typing import Any, Iterable, Literal
 
 from pydantic import BaseModel, ValidationError
@@ -65,7 +66,7 @@ def _literal_options(node: Node | None) -> list[str]:
     return [str(a) for a in typing.get_args(node.tp)]
 
 
-def _phrase(error: dict, node: Node | None) -> str:
+def _phrase(error: Mapping[str, Any], node: Node | None) -> str:
     """What is wrong and what was expected, for pydantic's own error types."""
     kind, ctx, value = error["type"], error.get("ctx") or {}, error["input"]
     wrong = f"wrong type ({kind_of(value)})"
@@ -106,7 +107,7 @@ def node_is_tables(node: Node) -> bool:
     return node_of(node.item).kind in ("model", "choice")
 
 
-def error_line(error: dict, located: Located) -> str:
+def error_line(error: Mapping[str, Any], located: Located) -> str:
     """The report line of one pydantic error."""
     kind, ctx, value = error["type"], error.get("ctx") or {}, error["input"]
     path = located.path

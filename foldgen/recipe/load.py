@@ -125,6 +125,7 @@ def nesting_depth(value: Any) -> int:
     deepest, stack = 0, [(value, 0)]
     while stack:
         node, depth = stack.pop()
+        items: Iterable[Any]
         if isinstance(node, dict):
             items = node.values()
         elif isinstance(node, list):
@@ -358,9 +359,11 @@ def build_recipe(tree: dict, *, path: Path, display: str, sources: tuple[Path, .
             lines += [f"{line} (variant {named})" for line in found if line not in seen]
             seen.update(found)
     raise_problems(display, lines)
+    assert model is not None                       # no problem lines: it validated
     data = _type_first(model.model_dump(mode="json", by_alias=True, exclude_none=True,
                                         exclude={"extends"}))
-    return Recipe(path=path, name=model.name, base_dir=path.parent, model=model, data=data,
+    return Recipe(path=path, name=model.name or path.stem, base_dir=path.parent, model=model,
+                  data=data,
                   sources=tuple(sources), files=files, display=display,
                   tree=tree, check_files=check_files)
 

@@ -56,10 +56,10 @@ def _unwrap(annotation: Any) -> tuple[Any, list]:
 
 def node_of(annotation: Any, info: FieldInfo | None = None) -> Node:
     """The node of an annotation (``info`` adds the field's own metadata)."""
-    tp, meta = _unwrap(annotation)
+    tp, found = _unwrap(annotation)
     if info is not None:
-        meta = meta + list(info.metadata)
-    meta = tuple(meta)
+        found = found + list(info.metadata)
+    meta = tuple(found)
     if any(isinstance(m, Choice) for m in meta):
         return Node("choice", tp, meta, info)
     if isinstance(tp, type) and issubclass(tp, BaseModel):
@@ -219,11 +219,12 @@ def suggest_path(path: str) -> str | None:
     # Longest valid prefix, then the closest sibling of the first wrong key.
     for cut in range(len(parts), 0, -1):
         head = parts[:cut]
-        if node_at(head) is not None and cut < len(parts):
+        parent = node_at(head)
+        if parent is not None and cut < len(parts):
             wrong = parts[cut]
             if isinstance(wrong, int):
                 return None
-            siblings = list(children(node_at(head)))
+            siblings = list(children(parent))
             match = difflib.get_close_matches(wrong, siblings, n=1)
             if match:
                 fixed = head + [match[0]] + parts[cut + 1:]

@@ -5,6 +5,9 @@ The recipe loader has its own, richer report (foldgen/recipe/errors.py: every st
 """
 from __future__ import annotations
 
+from collections.abc import Mapping
+from typing import Any
+
 from pydantic import ValidationError
 
 
@@ -17,7 +20,7 @@ def problem_lines(exc: ValidationError, head: str) -> list[str]:
     return [_line(error, head) for error in exc.errors()]
 
 
-def _line(error: dict, head: str) -> str:
+def _line(error: Mapping[str, Any], head: str) -> str:
     where = ".".join(str(part) for part in error["loc"]
                      if not str(part)[:1].isupper() and part != "number"
                      and not str(part).startswith("function-")

@@ -5,6 +5,7 @@ so one validation shows every problem of a table.
 """
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 from pydantic import BaseModel, ConfigDict, ValidationError, model_validator
@@ -13,7 +14,7 @@ from pydantic_core import InitErrorDetails, PydanticCustomError
 from foldgen.settings.types import RECIPE_ERROR
 
 
-def _reinit(error: dict) -> InitErrorDetails:
+def _reinit(error: Mapping[str, Any]) -> InitErrorDetails:
     """Turn a reported error back into one that can be raised again, unchanged."""
     if error["type"] == RECIPE_ERROR:
         kind = PydanticCustomError(RECIPE_ERROR, "{msg}", error["ctx"])

@@ -151,7 +151,7 @@ def _check_points(value: Any) -> list:
         try:
             points.append(_check_point(item))
         except PydanticCustomError as exc:
-            raise recipe_error(f"point {i} {exc.context['msg']}") from None
+            raise recipe_error(f"point {i} {(exc.context or {})['msg']}") from None
     if len({len(p) for p in points}) != 1:
         raise recipe_error(f"mixes 2D and 3D points; {expected} (all of one length)")
     return points
