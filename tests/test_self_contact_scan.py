@@ -1,8 +1,11 @@
-"""The self-contact pair scans against brute force, on an uneven crumpled mesh (fast).
+"""The self-contact pair lists against brute force and full scans, on an uneven crumpled mesh.
 
 The scans (self_contact._candidates, contact_edges._edge_candidates) drop candidates by box
-tests with each pair's own reach before the exact tests; these check that the pairs they list
-are exactly the pairs the exact tests accept among all pairs of the mesh.
+tests with each pair's own reach before the exact tests: the pairs they list must be exactly
+the pairs the exact tests accept among all pairs of the mesh. The partial updates
+(SelfContact._rebuild_near) list again only the pairs of the vertices that moved past half the
+skin, at the vertices' reference positions: the lists must be what a full scan at those
+positions lists, and the forces what a full scan at the current positions gives (fast).
 """
 import numpy as np
 from numba import njit
@@ -103,3 +106,73 @@ def test_scans_list_exactly_the_pairs_brute_force_accepts():
     listed = dict(zip(map(tuple, sc.pair_edge.tolist()), sc.pair_edge_thickness))
     assert set(listed) == set(edge_pairs) and len(listed) == len(sc.pair_edge)
     np.testing.assert_allclose([listed[p] for p in edge_pairs], thickness, rtol=1e-12)
+
+
+def _lists(sc):
+    """{(vertex, triangle): thickness}, {(e1, e2): (thickness, weights)} of ``sc``."""
+    vt = dict(zip(zip(sc.pair_vertex.tolist(), sc.pair_triangle.tolist()), sc.pair_thickness))
+    ee = dict(zip(map(tuple, sc.pair_edge.tolist()),
+                  zip(sc.pair_edge_thickness, map(tuple, sc.pair_edge_weight))))
+    assert len(vt) == len(sc.pair_vertex) and len(ee) == len(sc.pair_edge)   # no duplicates
+    return vt, ee
+
+
+def test_partial_updates_list_what_a_full_scan_at_the_references_lists():
+    rest, x, f = uneven_crumpled_sheet(seed=1)
+    sc = SelfContact(rest, f, stiffness=3.0)
+    sc.force(x)
+    rng = np.random.default_rng(5)
+    h = sc.vertex_thickness[:, None]
+    seen = 0
+    for _ in range(30):
+        # a few vertices past half the skin (0.25 h), all of them a little
+        x = x + rng.normal(scale=0.02, size=x.shape) * h
+        few = rng.choice(len(x), 8, replace=False)
+        x[few] += rng.normal(scale=0.3, size=(8, 3)) * h[few]
+        before = sc.partial_builds
+        sc.force(x)
+        assert sc.partial_builds == before + 1
+        full = SelfContact(rest, f, stiffness=3.0)
+        full._rebuild(np.ascontiguousarray(sc._x_built))      # a full scan at the references
+        vt, ee = _lists(sc)
+        vt_full, ee_full = _lists(full)
+        assert set(vt) == set(vt_full) and set(ee) == set(ee_full)
+        np.testing.assert_allclose([vt[p] for p in vt_full], list(vt_full.values()), rtol=1e-12)
+        np.testing.assert_allclose([ee[p][0] for p in ee_full],
+                                   [v[0] for v in ee_full.values()], rtol=1e-12)
+        np.testing.assert_allclose([ee[p][1] for p in ee_full],
+                                   [v[1] for v in ee_full.values()], atol=1e-9)
+        np.testing.assert_allclose(sc.diag, full.diag, rtol=1e-12)
+        # every pair within its thickness at x that the skin covers is listed: all edge
+        # pairs (skin 0.5 × the largest of four thicknesses, each end moved < 0.25 × its
+        # own), and the vertex-triangle ones beyond the two-ring (whose thin skin leaves some
+        # out for a while, by design) where the vertex is not much thinner than the corners
+        now = SelfContact(rest, f, stiffness=3.0)
+        now.force(x)
+        active = _active_pairs(now, x)
+        assert active[1] <= set(ee)
+        t = sc.vertex_thickness
+        covered = {(v, tri) for v, tri in active[0]
+                   if not np.isin(sc.faces[tri], sc.nbr_idx[sc.nbr_ptr[v]:sc.nbr_ptr[v + 1]]).any()
+                   and 0.75 * t[v] >= 0.5 * sc._tri_h[tri] + 0.25 * t[sc.faces[tri]].max()}
+        assert covered <= set(vt)
+        seen += len(covered) + len(active[1])
+    assert sc.builds == sc.partial_builds + 1 and len(vt) > 200 and len(ee) > 500
+    assert seen > 100                                       # the layer is engaged
+
+
+def _active_pairs(sc, x):
+    """The listed pairs of ``sc`` within their thickness at ``x``."""
+    vt = set()
+    for v, t, h in zip(sc.pair_vertex, sc.pair_triangle, sc.pair_thickness):
+        wa, wb, wc, _ = _closest(x, v, *sc.faces[t])
+        if np.linalg.norm(x[v] - np.array([wa, wb, wc]) @ x[sc.faces[t]]) < h:
+            vt.add((int(v), int(t)))
+    ee = set()
+    for (e1, e2), h in zip(sc.pair_edge, sc.pair_edge_thickness):
+        a, b = sc.mesh_edges[e1]
+        c, d = sc.mesh_edges[e2]
+        s, t = _segments(x, a, b, c, d)
+        if np.linalg.norm(_segment_gap(x, a, b, c, d, s, t)) < h:
+            ee.add((int(e1), int(e2)))
+    return vt, ee

@@ -184,6 +184,16 @@ def _edge_candidates(x, x_rest, edges, edge_apex, hv, margin, same_scale):
     tests the segment distance of those whose box comes within the reach of its own.
     """
     ne = edges.shape[0]
+    return _edge_candidates_of(x, x_rest, edges, edge_apex, hv, margin, same_scale,
+                               np.empty(0, np.int64), np.ones(ne, np.bool_), True)
+
+
+@njit(cache=True, fastmath=False)
+def _edge_candidates_of(x, x_rest, edges, edge_apex, hv, margin, same_scale, queries, is_query,
+                        every):
+    """:func:`_edge_candidates` with ``every`` (the whole scan, in grid order); else the pairs
+    of the edges ``queries`` with every edge (a pair of two edges marked in ``is_query`` once)."""
+    ne = edges.shape[0]
     hmax = hv.max()
     mid = np.empty((ne, 3))
     half = np.empty(ne)
@@ -217,7 +227,11 @@ def _edge_candidates(x, x_rest, edges, edge_apex, hv, margin, same_scale):
     out_t = []
     bl = np.empty(3, np.int64)
     bh = np.empty(3, np.int64)
-    for q1 in range(ne):
+    rank = np.empty(ne, np.int64)
+    for q in range(ne):
+        rank[order[q]] = q
+    for i in range(ne if every else queries.shape[0]):
+        q1 = i if every else rank[queries[i]]
         e1 = order[q1]
         a = edges[e1, 0]
         b = edges[e1, 1]
@@ -229,7 +243,9 @@ def _edge_candidates(x, x_rest, edges, edge_apex, hv, margin, same_scale):
         for kk in range(bl[2], bh[2] + 1):
             for jj in range(bl[1], bh[1] + 1):
                 row = dims[0] * (jj + dims[1] * kk)
-                for q2 in range(max(start[row + bl[0]], q1 + 1), start[row + bh[0] + 1]):
+                # the whole scan: each pair from the earlier in grid order
+                first = max(start[row + bl[0]], q1 + 1) if every else start[row + bl[0]]
+                for q2 in range(first, start[row + bh[0] + 1]):
                     # the boxes, one grown by the largest reach, do not overlap: too far
                     if (abs(mx - pm[q2, 0]) >= wx + pm[q2, 3]
                             or abs(my - pm[q2, 1]) >= wy + pm[q2, 4]
@@ -245,6 +261,8 @@ def _edge_candidates(x, x_rest, edges, edge_apex, hv, margin, same_scale):
                     if gx * gx + gy * gy + gz * gz >= rr * rr:
                         continue
                     e2 = order[q2]
+                    if not every and (e2 == e1 or (is_query[e2] and e2 < e1)):
+                        continue
                     c = edges[e2, 0]
                     d = edges[e2, 1]
                     if a == c or a == d or b == c or b == d:

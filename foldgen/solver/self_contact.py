@@ -19,9 +19,15 @@ thickness while self-contact is on (solve.py), and a vertex cannot cross the lay
 (A side memory — pushing a crossed vertex back — was tried first: where the closest point moved
 from a triangle's inside to its edge the force flipped, and vertices locked at the edge; on the
 reduced scrunchie the residual froze at 0.127 for 3,000 iterations.) Pairs are listed within
-h + margin (a Verlet list: uniform-grid broad phase, exact point–triangle distances) and the list
-is rebuilt when a vertex has moved more than margin/2 since the last build, so no pair can come
-within h unseen.
+h + margin (a Verlet list: uniform-grid broad phase, a box test with each candidate's own reach,
+exact point–triangle distances), measured at each vertex's reference position, which is where
+it was when its pairs were last listed; when a vertex has moved more than margin/2 from its
+reference, its pairs are listed again with its current position as the new reference
+(:meth:`SelfContact._rebuild_near`), so no pair can come within h unseen. (Before #12 every pair
+was listed again whenever any vertex had moved that far: in the full robustness matrix every
+1–4 iterations, while 5 % of the vertices had, and that rebuild took 68–87 % of the solve; see
+docs/benchmarks.md, "Self-contact cost". The lists now are what a full scan at the references
+would give.)
 
 One-ring exclusion: the triangles that hold the vertex are left to the membrane and
 curvature forces. The two-ring's triangles are 0.7 edge lengths away at rest (more than the
@@ -47,10 +53,13 @@ from __future__ import annotations
 
 import numpy as np
 import numpy.typing as npt
-from numba import njit
 
 from foldgen.solver.contact_edges import (SAME_TRIANGLE_THICKNESS, _edge_candidates,  # noqa: F401
-                                           _edge_contact, _grid)
+                                           _edge_candidates_of, _edge_contact)
+# re-export: the vertex-triangle kernels moved to contact_vertices.py in #12
+from foldgen.solver.contact_vertices import (_candidates, _candidates_among,  # noqa: F401
+                                             _closest, _contact, _kept, _moved_parts,
+                                             _rest_gap, _stiffness_diag)
 from foldgen.solver.rest import vertex_adjacency
 from foldgen.surface.topology import mesh_edges
 
@@ -68,182 +77,17 @@ RING_MARGIN_FACTOR = 0.2
 # between triangles one edge apart — creases sharper than the mesh, which the contact of the
 # two-ring resists. At rest the nearest two-ring triangle is 0.7 edge lengths away (> 0.5).
 EXCLUDE_RING = 1
-# Loosening of the scans' box tests, relative to the largest reach plus the coordinates' size:
-# far above the rounding of a closest point (which lies in its triangle's box only to that),
-# so a box test never drops a pair the distance test would keep.
-BOX_SLACK = 1e-9
+# Where at most this fraction of the vertices moved past margin/2, only their pairs may be listed
+# again (SelfContact._rebuild_near); 0: every update lists all pairs again (as before #12).
+PARTIAL_FRACTION = 0.3
+# Cost of a partial update relative to a full one: per vertex moved (× the vertex count) and
+# fixed; measured on the full matrix's ellipse (6.5k vertices): 5.6 ms with 330 vertices moved,
+# 15 ms for a full rebuild. A full rebuild at least every REFRESH_CALLS updates re-measures how
+# long one lasts.
+PARTIAL_COST = 5.5
+PARTIAL_FIXED = 0.1
+REFRESH_CALLS = 200
 _NO_OUT = np.zeros((0, 3))   # the force buffer of an energy-only pass (never written)
-
-
-@njit(cache=True, fastmath=False, inline="always")
-def _closest(x, v, a, b, c):
-    """Closest-point weights (wa, wb, wc) and region (0: interior) of triangle (a, b, c) of
-    positions ``x`` to vertex ``v`` (Ericson's region tests, scalars only: no allocation)."""
-    abx, aby, abz = x[b, 0] - x[a, 0], x[b, 1] - x[a, 1], x[b, 2] - x[a, 2]
-    acx, acy, acz = x[c, 0] - x[a, 0], x[c, 1] - x[a, 1], x[c, 2] - x[a, 2]
-    apx, apy, apz = x[v, 0] - x[a, 0], x[v, 1] - x[a, 1], x[v, 2] - x[a, 2]
-    d1 = abx * apx + aby * apy + abz * apz
-    d2 = acx * apx + acy * apy + acz * apz
-    if d1 <= 0.0 and d2 <= 0.0:
-        return 1.0, 0.0, 0.0, 1
-    bpx, bpy, bpz = x[v, 0] - x[b, 0], x[v, 1] - x[b, 1], x[v, 2] - x[b, 2]
-    d3 = abx * bpx + aby * bpy + abz * bpz
-    d4 = acx * bpx + acy * bpy + acz * bpz
-    if d3 >= 0.0 and d4 <= d3:
-        return 0.0, 1.0, 0.0, 2
-    vc = d1 * d4 - d3 * d2
-    if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
-        t = d1 / (d1 - d3)
-        return 1.0 - t, t, 0.0, 4
-    cpx, cpy, cpz = x[v, 0] - x[c, 0], x[v, 1] - x[c, 1], x[v, 2] - x[c, 2]
-    d5 = abx * cpx + aby * cpy + abz * cpz
-    d6 = acx * cpx + acy * cpy + acz * cpz
-    if d6 >= 0.0 and d5 <= d6:
-        return 0.0, 0.0, 1.0, 3
-    vb = d5 * d2 - d1 * d6
-    if vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:
-        t = d2 / (d2 - d6)
-        return 1.0 - t, 0.0, t, 6
-    va = d3 * d6 - d5 * d4
-    if va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:
-        t = (d4 - d3) / ((d4 - d3) + (d5 - d6))
-        return 0.0, 1.0 - t, t, 5
-    denom = va + vb + vc
-    if denom <= 0.0:                      # degenerate triangle: its first corner
-        return 1.0, 0.0, 0.0, 1
-    w1 = vb / denom
-    w2 = vc / denom
-    return 1.0 - w1 - w2, w1, w2, 0
-
-
-@njit(cache=True, fastmath=False)
-def _candidates(x, faces, reach, reach_ring, nbr_ptr, nbr_idx, ring):
-    """(vertex, triangle) pairs within ``reach`` (n,) of the vertex, outside its ``ring``;
-    triangles of its two-ring (ring 1) within ``reach_ring`` (n,).
-
-    Vertices are binned in a uniform grid of cells one reach wide (one entry each); every
-    triangle visits the cells its box, grown by the reach, touches.
-    """
-    m = faces.shape[0]
-    rmax = reach.max()
-    lo, cell, dims, start, order = _grid(x, rmax)
-    # positions and reaches in grid order, for a box test that drops most candidates before
-    # the ring and distance tests, reading consecutive memory (the pairs found are the same:
-    # the box only drops vertices farther than their reach, loosened by BOX_SLACK)
-    n = x.shape[0]
-    slack = BOX_SLACK * (rmax + np.abs(x).max())
-    pk = np.empty((n, 4))
-    for s in range(n):
-        v = order[s]
-        pk[s, 0], pk[s, 1], pk[s, 2], pk[s, 3] = x[v, 0], x[v, 1], x[v, 2], reach[v] + slack
-    out_v = []
-    out_t = []
-    for t in range(m):
-        a = faces[t, 0]
-        b = faces[t, 1]
-        c = faces[t, 2]
-        x0, x1 = min(x[a, 0], x[b, 0], x[c, 0]), max(x[a, 0], x[b, 0], x[c, 0])
-        y0, y1 = min(x[a, 1], x[b, 1], x[c, 1]), max(x[a, 1], x[b, 1], x[c, 1])
-        z0, z1 = min(x[a, 2], x[b, 2], x[c, 2]), max(x[a, 2], x[b, 2], x[c, 2])
-        lo0 = max(int((x0 - rmax - lo[0]) / cell), 0)
-        hi0 = min(int((x1 + rmax - lo[0]) / cell), dims[0] - 1)
-        lo1 = max(int((y0 - rmax - lo[1]) / cell), 0)
-        hi1 = min(int((y1 + rmax - lo[1]) / cell), dims[1] - 1)
-        lo2 = max(int((z0 - rmax - lo[2]) / cell), 0)
-        hi2 = min(int((z1 + rmax - lo[2]) / cell), dims[2] - 1)
-        for kk in range(lo2, hi2 + 1):
-            for jj in range(lo1, hi1 + 1):
-                # cells (lo0..hi0, jj, kk) are consecutive keys: one range of ``order``
-                row = dims[0] * (jj + dims[1] * kk)
-                for s in range(start[row + lo0], start[row + hi0 + 1]):
-                    rv = pk[s, 3]
-                    if (pk[s, 0] < x0 - rv or pk[s, 0] > x1 + rv or pk[s, 1] < y0 - rv
-                            or pk[s, 1] > y1 + rv or pk[s, 2] < z0 - rv or pk[s, 2] > z1 + rv):
-                        continue
-                    v = order[s]
-                    if v == a or v == b or v == c:
-                        continue
-                    near = False        # the triangle holds a neighbour of v: two-ring
-                    for q in range(nbr_ptr[v], nbr_ptr[v + 1]):
-                        u = nbr_idx[q]
-                        if u == a or u == b or u == c:
-                            near = True
-                            break
-                    if near and ring == 2:
-                        continue
-                    rv = reach_ring[v] if near else reach[v]
-                    wa, wb, wc, region = _closest(x, v, a, b, c)
-                    r0 = x[v, 0] - (wa * x[a, 0] + wb * x[b, 0] + wc * x[c, 0])
-                    r1 = x[v, 1] - (wa * x[a, 1] + wb * x[b, 1] + wc * x[c, 1])
-                    r2 = x[v, 2] - (wa * x[a, 2] + wb * x[b, 2] + wc * x[c, 2])
-                    if r0 * r0 + r1 * r1 + r2 * r2 < rv * rv:
-                        out_v.append(v)
-                        out_t.append(t)
-    nv = len(out_v)
-    pv = np.empty(nv, np.int64)
-    pt = np.empty(nv, np.int64)
-    for q in range(nv):
-        pv[q] = out_v[q]
-        pt[q] = out_t[q]
-    return pv, pt
-
-
-@njit(cache=True, fastmath=False)
-def _contact(x, faces, pv, pt, pair_h, k, out, add):
-    """Energy Σ ½ k (h − d)² of the listed pairs within their thickness, and (``add``) their
-    forces added to ``out`` (n,3); returns (energy, active count).
-
-    A pair at d ≤ 1e-9 h (the vertex in the triangle) counts its energy ½ k h² but gets no
-    force: the direction is undefined there (the energy's kink); it is not counted active.
-    """
-    active = 0
-    energy = 0.0
-    for q in range(pv.shape[0]):
-        v = pv[q]
-        t = pt[q]
-        a = faces[t, 0]
-        b = faces[t, 1]
-        c = faces[t, 2]
-        h = pair_h[q]
-        wa, wb, wc, region = _closest(x, v, a, b, c)
-        r0 = x[v, 0] - (wa * x[a, 0] + wb * x[b, 0] + wc * x[c, 0])
-        r1 = x[v, 1] - (wa * x[a, 1] + wb * x[b, 1] + wc * x[c, 1])
-        r2 = x[v, 2] - (wa * x[a, 2] + wb * x[b, 2] + wc * x[c, 2])
-        d = np.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
-        if d >= h:
-            continue
-        energy += 0.5 * k * (h - d) * (h - d)
-        if d <= 1e-9 * h:
-            continue
-        active += 1
-        if not add:
-            continue
-        f = k * (h - d) / d
-        for c3, rc in ((0, r0), (1, r1), (2, r2)):
-            fc = f * rc
-            out[v, c3] += fc
-            out[a, c3] -= wa * fc
-            out[b, c3] -= wb * fc
-            out[c, c3] -= wc * fc
-    return energy, active
-
-
-@njit(cache=True, fastmath=False)
-def _rest_gap(x_rest, faces, pv, pt):
-    """Point–triangle distance (P,) of each listed pair in the rest positions ``x_rest``."""
-    out = np.empty(pv.shape[0])
-    for q in range(pv.shape[0]):
-        v = pv[q]
-        a = faces[pt[q], 0]
-        b = faces[pt[q], 1]
-        c = faces[pt[q], 2]
-        wa, wb, wc, region = _closest(x_rest, v, a, b, c)
-        d2 = 0.0
-        for k in range(3):
-            r = x_rest[v, k] - (wa * x_rest[a, k] + wb * x_rest[b, k] + wc * x_rest[c, k])
-            d2 += r * r
-        out[q] = np.sqrt(d2)
-    return out
 
 
 def vertex_edge_length(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -302,48 +146,115 @@ class SelfContact:
         self.pair_triangle = np.empty(0, np.int64)
         self.pair_thickness = np.empty(0)
         self.diag = np.zeros(n)
+        self.pair_edge_weight = np.empty((0, 4))
         self.builds = 0
+        self.partial_builds = 0
         self.active = 0
         self.rebuilt = False
+        self._all_vertices = np.arange(n, dtype=np.int64)
+        self._tri_h = self.vertex_thickness[self.faces].mean(axis=1)
+        self._move2 = (0.5 * MARGIN_FACTOR * self.vertex_thickness) ** 2
+        self._calls = 0                     # updates since the last full rebuild
+        self._interval = None               # of them until a vertex first moved past margin/2
 
     def _rebuild(self, x):
+        """All pairs listed again at ``x``, which every vertex's reference becomes."""
         pv, pt = _candidates(x, self.faces, self.reach, self.reach_ring, self.nbr_ptr,
                              self.nbr_idx, EXCLUDE_RING)
         self.pair_vertex, self.pair_triangle = pv, pt
-        tri_h = self.vertex_thickness[self.faces].mean(axis=1)
-        # Capped at the pair's rest distance, as the edge pairs are: artist meshes have parts
-        # that touch at rest (the repaired teapot and Suzanne: thousands of active pairs before
-        # any growth), which the layer would otherwise push apart as if they had crossed.
-        self.pair_thickness = np.minimum(0.5 * (self.vertex_thickness[pv] + tri_h[pt]),
-                                         _rest_gap(self.rest_vertices, self.faces, pv, pt))
-        diag = np.bincount(pv, minlength=self.n).astype(np.float64)
-        for c in range(3):
-            diag += np.bincount(self.faces[pt, c], minlength=self.n)
+        self.pair_thickness = self._vertex_pair_thickness(pv, pt)
         if self.edges:
             p1, p2, ph, w = _edge_candidates(x, self.rest_vertices, self.mesh_edges,
                                              self.edge_apex, self.vertex_thickness,
                                              MARGIN_FACTOR, SAME_TRIANGLE_THICKNESS)
             self.pair_edge = np.stack([p1, p2], axis=1)
             self.pair_edge_thickness = ph
-            # Each pair's stiffness on its vertices, k w² (its Hessian's diagonal at the
-            # closest points of this build). k on all four, like the vertex–triangle pairs,
-            # made the masses so heavy that the reduced scrunchie did not settle in 3,000
-            # iterations (residual 1.6e-3, converged 6,789 with w²); none: residual 0.015.
-            quad = np.concatenate([self.mesh_edges[p1], self.mesh_edges[p2]], axis=1)
-            diag += np.bincount(quad.ravel(), weights=w.ravel(), minlength=self.n)
-        self.diag = self.stiffness * diag
+            self.pair_edge_weight = w
+        self._set_diag()
         self._x_built = x.copy()
+        self._calls, self._interval = 0, None
         self.builds += 1
         self.rebuilt = True
 
+    def _rebuild_near(self, x, dirty):
+        """The pairs of the vertices ``dirty`` (n,) bool listed again, at the references
+        (which theirs become ``x``); the others' stay (see the module docstring)."""
+        y = self._x_built
+        y[dirty] = x[dirty]
+        corner, near = _moved_parts(dirty, self.faces, self.mesh_edges)
+        keep = _kept(self.pair_vertex, self.pair_triangle, dirty, corner)
+        ring = (self.reach, self.reach_ring, self.nbr_ptr, self.nbr_idx, EXCLUDE_RING)
+        # the triangles with a dirty corner against every vertex, the others against the
+        # dirty vertices
+        new = [_candidates_among(y, self.faces, np.flatnonzero(corner), self._all_vertices,
+                                 *ring),
+               _candidates_among(y, self.faces, np.flatnonzero(~corner),
+                                 np.flatnonzero(dirty), *ring)]
+        pv = np.concatenate([p[0] for p in new])
+        pt = np.concatenate([p[1] for p in new])
+        self.pair_vertex = np.concatenate([self.pair_vertex[keep], pv])
+        self.pair_triangle = np.concatenate([self.pair_triangle[keep], pt])
+        self.pair_thickness = np.concatenate([self.pair_thickness[keep],
+                                              self._vertex_pair_thickness(pv, pt)])
+        if self.edges:
+            pe = self.pair_edge
+            keep = _kept(pe[:, 0], pe[:, 1], near, near)
+            p1, p2, ph, w = _edge_candidates_of(y, self.rest_vertices, self.mesh_edges,
+                                                self.edge_apex, self.vertex_thickness,
+                                                MARGIN_FACTOR, SAME_TRIANGLE_THICKNESS,
+                                                np.flatnonzero(near), near, False)
+            self.pair_edge = np.concatenate([pe[keep], np.stack([p1, p2], axis=1)])
+            self.pair_edge_thickness = np.concatenate([self.pair_edge_thickness[keep], ph])
+            self.pair_edge_weight = np.concatenate([self.pair_edge_weight[keep], w])
+        self._set_diag()
+        self.builds += 1
+        self.partial_builds += 1
+        self.rebuilt = True
+
+    def _vertex_pair_thickness(self, pv, pt):
+        # Capped at the pair's rest distance, as the edge pairs are: artist meshes have parts
+        # that touch at rest (the repaired teapot and Suzanne: thousands of active pairs before
+        # any growth), which the layer would otherwise push apart as if they had crossed.
+        return np.minimum(0.5 * (self.vertex_thickness[pv] + self._tri_h[pt]),
+                          _rest_gap(self.rest_vertices, self.faces, pv, pt))
+
+    def _set_diag(self):
+        # Each edge pair's stiffness on its vertices is k w² (its Hessian's diagonal at the
+        # closest points of its listing). k on all four, like the vertex–triangle pairs, made
+        # the masses so heavy that the reduced scrunchie did not settle in 3,000 iterations
+        # (residual 1.6e-3, converged 6,789 with w²); none: residual 0.015.
+        pe = self.pair_edge
+        self.diag = _stiffness_diag(self.n, self.faces, self.pair_vertex, self.pair_triangle,
+                                    self.mesh_edges, np.ascontiguousarray(pe[:, 0]),
+                                    np.ascontiguousarray(pe[:, 1]), self.pair_edge_weight,
+                                    self.stiffness)
+
     def update(self, x: np.ndarray) -> None:
-        """Rebuild the pair list if a vertex moved more than the margin/2 since the last one."""
+        """Update the pair list if a vertex moved more than margin/2 × its thickness from its
+        reference: those vertices' pairs, or all where more than PARTIAL_FRACTION moved."""
         if self._x_built is None:
             self._rebuild(x)
             return
-        moved = np.einsum("nc,nc->n", x - self._x_built, x - self._x_built)
-        if np.any(moved > (0.5 * MARGIN_FACTOR * self.vertex_thickness) ** 2):
+        d = x - self._x_built
+        dirty = np.einsum("nc,nc->n", d, d) > self._move2
+        count = int(np.count_nonzero(dirty))
+        self._calls += 1
+        if not count:
+            return
+        if self._interval is None:
+            self._interval = self._calls
+        # Partial updates are cheaper per vertex moved, but there is one on nearly every call
+        # once the references spread; a full one waits until the fastest vertex has moved.
+        # Compared per call, in units of a full rebuild: a partial one PARTIAL_COST × the
+        # fraction moved + PARTIAL_FIXED, a full one 1 / the calls it lasted last time (on the
+        # full matrix's ellipse 0.4 against 0.7: partial, 1.5x faster; factor2 0.3 against 0.1:
+        # full). The choice counts calls, not seconds, so a solve stays deterministic.
+        partial = PARTIAL_COST * count / self.n + PARTIAL_FIXED
+        if (count > PARTIAL_FRACTION * self.n or partial * self._interval >= 1.0
+                or self._calls > REFRESH_CALLS):
             self._rebuild(x)
+        else:
+            self._rebuild_near(x, dirty)
 
     def force(self, x: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """Penalty forces (n,3) at positions ``x`` (added to ``out`` when given): −∂E/∂x of

@@ -1,0 +1,246 @@
+"""Vertex–triangle kernels of the self-contact layer (self_contact.py): the closest point, the
+pair scan, the penalty, and the bookkeeping of a partial update of the pair list.
+
+Kept apart from self_contact.py, which holds the :class:`SelfContact` state, as the edge–edge
+kernels are in contact_edges.py. numba, as in the solver's other kernels: these loops run on
+every pair-list update and every force evaluation.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from foldgen.solver.contact_edges import BOX_SLACK, _grid
+
+
+@njit(cache=True, fastmath=False, inline="always")
+def _closest(x, v, a, b, c):
+    """Closest-point weights (wa, wb, wc) and region (0: interior) of triangle (a, b, c) of
+    positions ``x`` to vertex ``v`` (Ericson's region tests, scalars only: no allocation)."""
+    abx, aby, abz = x[b, 0] - x[a, 0], x[b, 1] - x[a, 1], x[b, 2] - x[a, 2]
+    acx, acy, acz = x[c, 0] - x[a, 0], x[c, 1] - x[a, 1], x[c, 2] - x[a, 2]
+    apx, apy, apz = x[v, 0] - x[a, 0], x[v, 1] - x[a, 1], x[v, 2] - x[a, 2]
+    d1 = abx * apx + aby * apy + abz * apz
+    d2 = acx * apx + acy * apy + acz * apz
+    if d1 <= 0.0 and d2 <= 0.0:
+        return 1.0, 0.0, 0.0, 1
+    bpx, bpy, bpz = x[v, 0] - x[b, 0], x[v, 1] - x[b, 1], x[v, 2] - x[b, 2]
+    d3 = abx * bpx + aby * bpy + abz * bpz
+    d4 = acx * bpx + acy * bpy + acz * bpz
+    if d3 >= 0.0 and d4 <= d3:
+        return 0.0, 1.0, 0.0, 2
+    vc = d1 * d4 - d3 * d2
+    if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
+        t = d1 / (d1 - d3)
+        return 1.0 - t, t, 0.0, 4
+    cpx, cpy, cpz = x[v, 0] - x[c, 0], x[v, 1] - x[c, 1], x[v, 2] - x[c, 2]
+    d5 = abx * cpx + aby * cpy + abz * cpz
+    d6 = acx * cpx + acy * cpy + acz * cpz
+    if d6 >= 0.0 and d5 <= d6:
+        return 0.0, 0.0, 1.0, 3
+    vb = d5 * d2 - d1 * d6
+    if vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:
+        t = d2 / (d2 - d6)
+        return 1.0 - t, 0.0, t, 6
+    va = d3 * d6 - d5 * d4
+    if va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:
+        t = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+        return 0.0, 1.0 - t, t, 5
+    denom = va + vb + vc
+    if denom <= 0.0:                      # degenerate triangle: its first corner
+        return 1.0, 0.0, 0.0, 1
+    w1 = vb / denom
+    w2 = vc / denom
+    return 1.0 - w1 - w2, w1, w2, 0
+
+
+@njit(cache=True, fastmath=False)
+def _candidates(x, faces, reach, reach_ring, nbr_ptr, nbr_idx, ring):
+    """(vertex, triangle) pairs within ``reach`` (n,) of the vertex, outside its ``ring``;
+    triangles of its two-ring (ring 1) within ``reach_ring`` (n,).
+
+    Vertices are binned in a uniform grid of cells one reach wide (one entry each); every
+    triangle visits the cells its box, grown by the reach, touches.
+    """
+    return _candidates_among(x, faces, np.arange(faces.shape[0]), np.arange(x.shape[0]), reach,
+                             reach_ring, nbr_ptr, nbr_idx, ring)
+
+
+@njit(cache=True, fastmath=False)
+def _candidates_among(x, faces, tris, verts, reach, reach_ring, nbr_ptr, nbr_idx, ring):
+    """:func:`_candidates` between the triangles ``tris`` and the vertices ``verts`` only
+    (the grid holds those vertices; the largest reach is the whole mesh's)."""
+    rmax = reach.max()
+    n = verts.shape[0]
+    if n == 0 or tris.shape[0] == 0:
+        return np.empty(0, np.int64), np.empty(0, np.int64)
+    p = np.empty((n, 3))
+    for i in range(n):
+        p[i, 0], p[i, 1], p[i, 2] = x[verts[i], 0], x[verts[i], 1], x[verts[i], 2]
+    lo, cell, dims, start, order = _grid(p, rmax)
+    # positions and reaches in grid order, for a box test that drops most candidates before
+    # the ring and distance tests, reading consecutive memory (the pairs found are the same:
+    # the box only drops vertices farther than their reach, loosened by BOX_SLACK)
+    slack = BOX_SLACK * (rmax + np.abs(x).max())
+    pk = np.empty((n, 4))
+    vid = np.empty(n, np.int64)             # the vertex in grid order
+    for s in range(n):
+        v = verts[order[s]]
+        vid[s] = v
+        pk[s, 0], pk[s, 1], pk[s, 2], pk[s, 3] = x[v, 0], x[v, 1], x[v, 2], reach[v] + slack
+    out_v = []
+    out_t = []
+    for t in tris:
+        a = faces[t, 0]
+        b = faces[t, 1]
+        c = faces[t, 2]
+        x0, x1 = min(x[a, 0], x[b, 0], x[c, 0]), max(x[a, 0], x[b, 0], x[c, 0])
+        y0, y1 = min(x[a, 1], x[b, 1], x[c, 1]), max(x[a, 1], x[b, 1], x[c, 1])
+        z0, z1 = min(x[a, 2], x[b, 2], x[c, 2]), max(x[a, 2], x[b, 2], x[c, 2])
+        lo0 = max(int((x0 - rmax - lo[0]) / cell), 0)
+        hi0 = min(int((x1 + rmax - lo[0]) / cell), dims[0] - 1)
+        lo1 = max(int((y0 - rmax - lo[1]) / cell), 0)
+        hi1 = min(int((y1 + rmax - lo[1]) / cell), dims[1] - 1)
+        lo2 = max(int((z0 - rmax - lo[2]) / cell), 0)
+        hi2 = min(int((z1 + rmax - lo[2]) / cell), dims[2] - 1)
+        if lo0 > hi0 or lo1 > hi1 or lo2 > hi2:
+            continue                        # beyond the grid of a few vertices
+        for kk in range(lo2, hi2 + 1):
+            for jj in range(lo1, hi1 + 1):
+                # cells (lo0..hi0, jj, kk) are consecutive keys: one range of ``order``
+                row = dims[0] * (jj + dims[1] * kk)
+                for s in range(start[row + lo0], start[row + hi0 + 1]):
+                    rv = pk[s, 3]
+                    if (pk[s, 0] < x0 - rv or pk[s, 0] > x1 + rv or pk[s, 1] < y0 - rv
+                            or pk[s, 1] > y1 + rv or pk[s, 2] < z0 - rv or pk[s, 2] > z1 + rv):
+                        continue
+                    v = vid[s]
+                    if v == a or v == b or v == c:
+                        continue
+                    near = False        # the triangle holds a neighbour of v: two-ring
+                    for q in range(nbr_ptr[v], nbr_ptr[v + 1]):
+                        u = nbr_idx[q]
+                        if u == a or u == b or u == c:
+                            near = True
+                            break
+                    if near and ring == 2:
+                        continue
+                    rv = reach_ring[v] if near else reach[v]
+                    wa, wb, wc, region = _closest(x, v, a, b, c)
+                    r0 = x[v, 0] - (wa * x[a, 0] + wb * x[b, 0] + wc * x[c, 0])
+                    r1 = x[v, 1] - (wa * x[a, 1] + wb * x[b, 1] + wc * x[c, 1])
+                    r2 = x[v, 2] - (wa * x[a, 2] + wb * x[b, 2] + wc * x[c, 2])
+                    if r0 * r0 + r1 * r1 + r2 * r2 < rv * rv:
+                        out_v.append(v)
+                        out_t.append(t)
+    nv = len(out_v)
+    pv = np.empty(nv, np.int64)
+    pt = np.empty(nv, np.int64)
+    for q in range(nv):
+        pv[q] = out_v[q]
+        pt[q] = out_t[q]
+    return pv, pt
+
+
+@njit(cache=True, fastmath=False)
+def _contact(x, faces, pv, pt, pair_h, k, out, add):
+    """Energy Σ ½ k (h − d)² of the listed pairs within their thickness, and (``add``) their
+    forces added to ``out`` (n,3); returns (energy, active count).
+
+    A pair at d ≤ 1e-9 h (the vertex in the triangle) counts its energy ½ k h² but gets no
+    force: the direction is undefined there (the energy's kink); it is not counted active.
+    """
+    active = 0
+    energy = 0.0
+    for q in range(pv.shape[0]):
+        v = pv[q]
+        t = pt[q]
+        a = faces[t, 0]
+        b = faces[t, 1]
+        c = faces[t, 2]
+        h = pair_h[q]
+        wa, wb, wc, region = _closest(x, v, a, b, c)
+        r0 = x[v, 0] - (wa * x[a, 0] + wb * x[b, 0] + wc * x[c, 0])
+        r1 = x[v, 1] - (wa * x[a, 1] + wb * x[b, 1] + wc * x[c, 1])
+        r2 = x[v, 2] - (wa * x[a, 2] + wb * x[b, 2] + wc * x[c, 2])
+        d = np.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+        if d >= h:
+            continue
+        energy += 0.5 * k * (h - d) * (h - d)
+        if d <= 1e-9 * h:
+            continue
+        active += 1
+        if not add:
+            continue
+        f = k * (h - d) / d
+        for c3, rc in ((0, r0), (1, r1), (2, r2)):
+            fc = f * rc
+            out[v, c3] += fc
+            out[a, c3] -= wa * fc
+            out[b, c3] -= wb * fc
+            out[c, c3] -= wc * fc
+    return energy, active
+
+
+@njit(cache=True, fastmath=False)
+def _rest_gap(x_rest, faces, pv, pt):
+    """Point–triangle distance (P,) of each listed pair in the rest positions ``x_rest``."""
+    out = np.empty(pv.shape[0])
+    for q in range(pv.shape[0]):
+        v = pv[q]
+        a = faces[pt[q], 0]
+        b = faces[pt[q], 1]
+        c = faces[pt[q], 2]
+        wa, wb, wc, region = _closest(x_rest, v, a, b, c)
+        d2 = 0.0
+        for k in range(3):
+            r = x_rest[v, k] - (wa * x_rest[a, k] + wb * x_rest[b, k] + wc * x_rest[c, k])
+            d2 += r * r
+        out[q] = np.sqrt(d2)
+    return out
+
+
+@njit(cache=True, fastmath=False)
+def _moved_parts(dirty, faces, edges):
+    """The triangles (m,) and edges (ne,) bool with a vertex of ``dirty`` (n,) bool."""
+    corner = np.zeros(faces.shape[0], np.bool_)
+    for t in range(faces.shape[0]):
+        corner[t] = dirty[faces[t, 0]] or dirty[faces[t, 1]] or dirty[faces[t, 2]]
+    near = np.zeros(edges.shape[0], np.bool_)
+    for e in range(edges.shape[0]):
+        near[e] = dirty[edges[e, 0]] or dirty[edges[e, 1]]
+    return corner, near
+
+
+@njit(cache=True, fastmath=False)
+def _kept(first, second, gone_first, gone_second):
+    """Indices (P,) of the pairs (``first``, ``second``) (P,) neither of which is gone."""
+    keep = np.empty(first.shape[0], np.int64)
+    k = 0
+    for q in range(first.shape[0]):
+        if not (gone_first[first[q]] or gone_second[second[q]]):
+            keep[k] = q
+            k += 1
+    return keep[:k]
+
+
+@njit(cache=True, fastmath=False)
+def _stiffness_diag(n, faces, pv, pt, edges, p1, p2, w, k):
+    """k × (the pairs each vertex is in + the edge pairs' w² on their four vertices) (n,),
+    summed as np.bincount sums them (the edge weights apart, pair by pair)."""
+    count = np.zeros(n)
+    for q in range(pv.shape[0]):
+        count[pv[q]] += 1.0
+    for c in range(3):
+        for q in range(pt.shape[0]):
+            count[faces[pt[q], c]] += 1.0
+    weight = np.zeros(n)
+    for q in range(p1.shape[0]):
+        weight[edges[p1[q], 0]] += w[q, 0]
+        weight[edges[p1[q], 1]] += w[q, 1]
+        weight[edges[p2[q], 0]] += w[q, 2]
+        weight[edges[p2[q], 1]] += w[q, 3]
+    out = np.empty(n)
+    for v in range(n):
+        out[v] = k * (count[v] + weight[v])
+    return out
