@@ -4,6 +4,7 @@ from __future__ import annotations
 from typing import Annotated, Literal
 
 from pydantic import Field
+from pydantic_core import InitErrorDetails
 
 from foldgen.settings.table import Table
 from foldgen.settings.types import LodFaces, auto_or, problem
@@ -35,7 +36,7 @@ class BakeSettings(Table):
                                    "\"usd\" in formats, growth.usda (time samples)")
 
     @classmethod
-    def table_problems(cls, data):
+    def table_problems(cls, data: dict) -> list[InitErrorDetails]:
         formats = data.get("formats")
         if isinstance(formats, list) and all(isinstance(f, str) for f in formats) and (
                 len(set(formats)) != len(formats)):

@@ -4,6 +4,7 @@ from __future__ import annotations
 from typing import Annotated, Any, Literal, Union
 
 from pydantic import BaseModel, BeforeValidator, Discriminator, Field, Tag
+from pydantic_core import InitErrorDetails
 
 from foldgen.settings.fields import Vec3, Vec3NonZero, Vec3Positive, unknown_tag
 from foldgen.settings.table import Table
@@ -60,7 +61,7 @@ class TorusCollider(ColliderBase):
     axis: Vec3NonZero = Field([0.0, 0.0, 1.0], description="torus axis")
 
     @classmethod
-    def table_problems(cls, data):
+    def table_problems(cls, data: dict) -> list[InitErrorDetails]:
         major, minor = number_at(data, "major_radius", None), number_at(data, "minor_radius", None)
         if major and minor and 0 < major <= minor:
             return [problem(("minor_radius",), minor, f"is not below major_radius {major!r}; "

@@ -4,6 +4,7 @@ from __future__ import annotations
 from typing import Literal
 
 from pydantic import Field
+from pydantic_core import InitErrorDetails
 
 from foldgen.settings.fields import (Direction, Selection, Vec3, Vec3NonZero, mask_field,
                                      scalar_field)
@@ -32,7 +33,7 @@ class ExpansionLayer(Table):
     name: str = Field("", description="label")
 
     @classmethod
-    def table_problems(cls, data):
+    def table_problems(cls, data: dict) -> list[InitErrorDetails]:
         errors = []
         kind = data.get("type", "unidirectional")
         if kind == "ellipse":
@@ -81,7 +82,7 @@ class Constraint(Table):
     name: str = Field("", description="label")
 
     @classmethod
-    def table_problems(cls, data):
+    def table_problems(cls, data: dict) -> list[InitErrorDetails]:
         errors = []
         kind = data.get("type", "pin")
         for key, owner in (("axis", "axis"), ("normal", "plane")):

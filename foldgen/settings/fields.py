@@ -7,6 +7,7 @@ reported together with the per-key errors, so one run shows every problem.
 from __future__ import annotations
 
 import difflib
+from collections.abc import Iterable
 from typing import Annotated, Any, Literal, Union
 
 from pydantic import (BaseModel, BeforeValidator, ConfigDict, Discriminator, Field, Tag,
@@ -78,11 +79,11 @@ class GradientField(FieldBase):
     to: float = Field(1.0, ge=-1e6, le=1e6, description="value at end")
 
     @classmethod
-    def prepare_table(cls, data):
+    def prepare_table(cls, data: dict) -> dict:
         return _infer_space(data, "start")
 
     @classmethod
-    def table_problems(cls, data):
+    def table_problems(cls, data: dict) -> list[InitErrorDetails]:
         found = _space_problems(data, ("start", "end"))
         start, end = data.get("start"), data.get("end")
         if not found and isinstance(start, list) and isinstance(end, list):
@@ -108,14 +109,14 @@ class BandsField(FieldBase):
                                            "(default: from the axis)")
 
     @classmethod
-    def prepare_table(cls, data):
+    def prepare_table(cls, data: dict) -> dict:
         if "space" not in data:
             axis = data.get("axis")
             data["space"] = "world" if isinstance(axis, list) else "uv"
         return data
 
     @classmethod
-    def table_problems(cls, data):
+    def table_problems(cls, data: dict) -> list[InitErrorDetails]:
         found = []
         period, width, axis, space = (data.get(k) for k in ("period", "width", "axis", "space"))
         if is_number(period) and is_number(width) and period > 0 and width >= period:
@@ -172,11 +173,11 @@ class RadialField(FieldBase):
     outer: float = Field(0.0, ge=-1e6, le=1e6, description="value at and beyond radius")
 
     @classmethod
-    def prepare_table(cls, data):
+    def prepare_table(cls, data: dict) -> dict:
         return _infer_space(data, "center")
 
     @classmethod
-    def table_problems(cls, data):
+    def table_problems(cls, data: dict) -> list[InitErrorDetails]:
         return _space_problems(data, ("center",))
 
 
@@ -202,11 +203,11 @@ class StrokeField(FieldBase):
     falloff: Falloff = Field("smooth", description="profile away from the stroke")
 
     @classmethod
-    def prepare_table(cls, data):
+    def prepare_table(cls, data: dict) -> dict:
         return _infer_space(data, "points", nested=True)
 
     @classmethod
-    def table_problems(cls, data):
+    def table_problems(cls, data: dict) -> list[InitErrorDetails]:
         return _space_problems(data, ("points",), nested=True)
 
 
@@ -217,7 +218,7 @@ FIELD_TYPES: dict[str, type[FieldBase]] = {
 }
 
 
-def unknown_tag(tag: Any, options, what: str) -> PydanticCustomError:
+def unknown_tag(tag: Any, options: Iterable[str], what: str) -> PydanticCustomError:
     names = ", ".join(f'"{o}"' for o in options)
     hint = difflib.get_close_matches(tag, list(options), n=1) if isinstance(tag, str) else []
     extra = f"; did you mean '{hint[0]}'?" if hint else ""
@@ -267,7 +268,7 @@ def _tag(value: Any) -> str | None:
     return getattr(value, "type", "selection")
 
 
-def scalar_field(*, gt: float | None = None, ge: float | None = None):
+def scalar_field(*, gt: float | None = None, ge: float | None = None) -> Any:
     """Annotated type: a float (uniform field) or a scalar field table selected by `type`."""
     members = tuple((tag, model) for tag, model in FIELD_TYPES.items())
     union = Union[(Annotated[float, Tag("number")],)
@@ -299,7 +300,7 @@ class Direction(Table):
                                                          "layer's stroke magnitude")
 
     @classmethod
-    def table_problems(cls, data):
+    def table_problems(cls, data: dict) -> list[InitErrorDetails]:
         found = [k for k in DIRECTION_KEYS if k in data]
         options = ", ".join(DIRECTION_KEYS)
         errors = []
@@ -322,7 +323,7 @@ class BoxRegion(Table):
     max: Vec3 = Field(description="upper corner [x, y, z]")
 
     @classmethod
-    def table_problems(cls, data):
+    def table_problems(cls, data: dict) -> list[InitErrorDetails]:
         low, high = data.get("min"), data.get("max")
         if (isinstance(low, list) and isinstance(high, list) and len(low) == len(high) == 3
                 and all(is_number(v) for v in low + high)
@@ -366,7 +367,7 @@ class Selection(Table):
     invert: bool = Field(False, description="select the complement")
 
     @classmethod
-    def table_problems(cls, data):
+    def table_problems(cls, data: dict) -> list[InitErrorDetails]:
         found = [k for k in SELECTION_KEYS if k in data]
         errors = []
         if len(found) != 1:
@@ -380,7 +381,7 @@ class Selection(Table):
         return errors
 
 
-def mask_field():
+def mask_field() -> Any:
     """Annotated type of a layer mask: a scalar field, a float, or a selection table."""
     members = tuple(FIELD_TYPES.items()) + (("selection", Selection),)
     union = Union[(Annotated[float, Tag("number")],)

@@ -5,6 +5,7 @@ import re
 from typing import Annotated, Any
 
 from pydantic import Field
+from pydantic_core import InitErrorDetails
 
 from foldgen.settings.bake import BakeSettings
 from foldgen.settings.colliders import Collider
@@ -44,7 +45,7 @@ class RecipeModel(Table):
                                                      "plus optional zip")
 
     @classmethod
-    def table_problems(cls, data):
+    def table_problems(cls, data: dict) -> list[InitErrorDetails]:
         name = data.get("name")
         if isinstance(name, str) and not _NAME.match(name):
             return [problem(("name",), name, "is not usable as a folder name; expected "

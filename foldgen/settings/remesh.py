@@ -2,8 +2,10 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 from pydantic import Field
+from pydantic_core import InitErrorDetails
 
 from foldgen.settings.table import Table
 from foldgen.settings.types import number_at, problem
@@ -28,7 +30,7 @@ class RemeshSettings(Table):
                                             "invariants are violated")
 
     @classmethod
-    def table_problems(cls, data):
+    def table_problems(cls, data: dict) -> list[InitErrorDetails]:
         split = number_at(data, "split_ratio", 1.5)
         collapse = number_at(data, "collapse_ratio", 0.5)
         # A split edge's halves must not be collapse candidates, or the two undo each other
@@ -58,7 +60,8 @@ class RemeshParams(RemeshSettings):
     min_length: float | None = Field(None, gt=0, description="metres; splits stop below it")
 
     @classmethod
-    def from_settings(cls, settings: RemeshSettings | dict | None = None, **extra) -> RemeshParams:
+    def from_settings(cls, settings: RemeshSettings | dict | None = None,
+                      **extra: Any) -> RemeshParams:
         """From the validated ``[remesh]`` table (or a dict of its keys) plus ``extra``."""
         if isinstance(settings, RemeshSettings):
             settings = settings.model_dump()

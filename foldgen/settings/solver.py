@@ -1,7 +1,7 @@
 """Settings of the solver stage: the `[solver]` table."""
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal
 
 from pydantic import Field
 
@@ -70,7 +70,8 @@ class SolverParams(SolverSettings):
     side_bias: float = FoldSettings.model_fields["side_bias"]
 
     @classmethod
-    def from_settings(cls, settings: SolverSettings | dict | None = None, **extra) -> SolverParams:
+    def from_settings(cls, settings: SolverSettings | dict | None = None,
+                      **extra: Any) -> SolverParams:
         """From the validated ``[solver]`` table (or a dict of its keys) plus ``extra``
         (``side_bias``, or keys replacing the table's)."""
         if isinstance(settings, SolverSettings):

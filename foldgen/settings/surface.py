@@ -4,6 +4,7 @@ from __future__ import annotations
 from typing import Literal
 
 from pydantic import Field
+from pydantic_core import InitErrorDetails
 
 from foldgen.settings.fields import Vec3Positive
 from foldgen.settings.table import Table
@@ -42,7 +43,7 @@ class SurfaceSettings(Table):
                                      "refuses a non-manifold mesh")
 
     @classmethod
-    def table_problems(cls, data):
+    def table_problems(cls, data: dict) -> list[InitErrorDetails]:
         errors = []
         if "primitive" in data and "file" in data:
             errors.append(problem(("file",), data["file"], "given together with primitive "

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Annotated, Any
+from typing import Annotated, Any, TypeGuard
 
 from pydantic import PlainValidator
 from pydantic_core import InitErrorDetails, PydanticCustomError
@@ -45,11 +45,11 @@ class Choice:
     label: str
     tag_key: str = "type"
 
-    def member(self, tag: str):
+    def member(self, tag: str) -> Any:
         return dict(self.members).get(tag)
 
 
-def is_number(value: Any) -> bool:
+def is_number(value: Any) -> TypeGuard[float]:
     """True for finite ints and floats (TOML booleans are not numbers)."""
     return (isinstance(value, (int, float)) and not isinstance(value, bool)
             and math.isfinite(value))
@@ -115,7 +115,7 @@ def _check_vector(value: Any, n: int, *, positive: bool, nonzero: bool, what: st
 
 
 def vector(n: int, *, positive: bool = False, nonzero: bool = False, what: str | None = None,
-           doc: str | None = None):
+           doc: str | None = None) -> Any:
     """An annotated type for a list of ``n`` finite numbers (stored as floats)."""
     names = {2: "[a, b]", 3: "[x, y, z]"}
     what = what or f"a list of {n} numbers {names.get(n, '')}".strip()
@@ -178,7 +178,7 @@ Resolution = Annotated[Any, PlainValidator(_check_resolution),
                        Doc(f"[int, int] 1..{MAX_RESOLUTION}")]
 
 
-def auto_or(number_type: type, *, minimum: float, inclusive: bool, doc: str):
+def auto_or(number_type: type, *, minimum: float, inclusive: bool, doc: str) -> Any:
     """An annotated type accepting the string "auto" or a number above ``minimum``."""
     bound = (">= " if inclusive else "> ") + f"{minimum:g}"
     word = "an integer" if number_type is int else "a number"
@@ -233,7 +233,7 @@ BandsAxis = Annotated[Any, PlainValidator(_check_bands_axis), Doc('"u" | "v" | [
 PathStr = Annotated[str, PathKey(), Doc("path")]
 
 
-def auto_or_bool(doc: str):
+def auto_or_bool(doc: str) -> Any:
     """An annotated type accepting the string "auto" or a bool."""
     def check(value: Any) -> Any:
         if value == "auto" or isinstance(value, bool):
