@@ -31,14 +31,10 @@ def test_mypy_is_clean_on_foldgen():
                                   f"(no errors):\n{proc.stdout}{proc.stderr}")
 
 
-# settings/ is annotated in a later step (its modules are being changed now).
-ANNOTATED = tuple(p for p in annotation_survey.CORE if p != "settings")
-
-
 def test_every_public_function_of_the_core_packages_is_annotated():
     found = annotation_survey.survey()
     missing = [f"{rel}:{line}: {name} ({have}/{want} annotations)"
-               for part in ANNOTATED
+               for part in annotation_survey.CORE
                for rel, name, line, have, want in found.get(part, []) if have < want]
     assert not missing, ("public functions of the core packages without full annotations; "
                          "expected none:\n" + "\n".join(missing))
