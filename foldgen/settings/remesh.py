@@ -12,7 +12,8 @@ from foldgen.settings.types import number_at, problem
 
 
 class RemeshSettings(Table):
-    """`[remesh]`: adaptive refinement while folds form."""
+    """`[remesh]`: adaptive refinement of the base mesh, once before the solve, where folds
+    will form."""
 
     enabled: bool = Field(True, description="refine the base mesh once, before the solve, "
                                              "where folds will form")
@@ -26,8 +27,9 @@ class RemeshSettings(Table):
                                                                 "that call for refinement")
     min_angle: float = Field(20.0, gt=0, lt=60, description="degrees: smallest triangle angle "
                                                             "aimed for")
-    strict: bool = Field(False, description="fail instead of warning when mesh quality "
-                                            "invariants are violated")
+    strict: bool = Field(False, description="check the mesh invariants after every remesh "
+                                            "operation and fail on the first violation "
+                                            "(unchecked otherwise; FOLDGEN_STRICT=1 forces it)")
 
     @classmethod
     def table_problems(cls, data: dict) -> list[InitErrorDetails]:
