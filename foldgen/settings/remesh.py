@@ -12,8 +12,7 @@ from foldgen.settings.types import number_at, problem
 
 
 class RemeshSettings(Table):
-    """`[remesh]`: adaptive refinement of the base mesh, once before the solve, where folds
-    will form."""
+    """`[remesh]`: refinement of the base mesh where folds will form, once before the solve."""
 
     enabled: bool = Field(True, description="refine the base mesh once, before the solve, "
                                              "where folds will form")
