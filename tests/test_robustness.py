@@ -76,12 +76,14 @@ FULL_FAIL = {
     "woody-spots": "λ +191 % by the radial spectrum",
     "woody-gradient": "λ +191 % by the radial spectrum, area −6.1 %",
 }
-# Stopped by the 90 s wall cap on the shared machine (load 2–4; the self-contact rebuilds
-# dominate): whether they converge at the iteration cap was not measured, so not strict.
+# Stopped by the 90 s wall cap on the shared machine (load 2–4): whether they converge at the
+# iteration cap was not measured, so not strict. The seven sheet cases that were here
+# (angle45-lr-refon, angle60-lr-refoff, angle75-lr-refon, angle90-lr-refoff, angle90-lr-refon,
+# factor4, ellipse: self-contact rebuilds 68–87 % of the solve) converged within the rule
+# after the partial pair-list updates: 25–52 s at load 2–3 (docs/benchmarks.md, "Self-contact
+# cost"). Self-contact is off ("auto") on the spots cases below, on for the gradient ones.
 FULL_STALLED = {k: "stalled at the 90 s wall cap (docs/benchmarks.md, full matrix at 10e84b8)"
-                for k in ("angle45-lr-refon", "angle60-lr-refoff", "angle75-lr-refon",
-                          "angle90-lr-refoff", "angle90-lr-refon", "factor4", "ellipse",
-                          "teapot-spots", "teapot-fixed-spots", "teapot-gradient",
+                for k in ("teapot-spots", "teapot-fixed-spots", "teapot-gradient",
                           "teapot-fixed-gradient", "suzanne-spots", "suzanne-fixed-spots",
                           "suzanne-gradient", "suzanne-fixed-gradient")}
 
