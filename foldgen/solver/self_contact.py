@@ -24,10 +24,10 @@ exact point–triangle distances), measured at each vertex's reference position,
 it was when its pairs were last listed; when a vertex has moved more than margin/2 from its
 reference, its pairs are listed again with its current position as the new reference
 (:meth:`SelfContact._rebuild_near`), so no pair can come within h unseen. (Before #12 every pair
-was listed again whenever any vertex had moved that far: in the full robustness matrix every
-1–4 iterations, while 5 % of the vertices had, and that rebuild took 68–87 % of the solve; see
-docs/benchmarks.md, "Self-contact cost". The lists now are what a full scan at the references
-would give.)
+was listed again whenever any vertex had moved that far: on the full-size sheets of the
+robustness matrix every 1.4–4.6 force evaluations, when a few dozen of the 6,561 vertices had,
+and those rebuilds took 68–87 % of the solve; docs/benchmarks.md, "Self-contact cost". The
+lists now are what a full scan at the references would give.)
 
 One-ring exclusion: the triangles that hold the vertex are left to the membrane and
 curvature forces. The two-ring's triangles are 0.7 edge lengths away at rest (more than the
@@ -231,7 +231,8 @@ class SelfContact:
 
     def update(self, x: np.ndarray) -> None:
         """Update the pair list if a vertex moved more than margin/2 × its thickness from its
-        reference: those vertices' pairs, or all where more than PARTIAL_FRACTION moved."""
+        reference: those vertices' pairs, or all of them where that is estimated cheaper or
+        more than PARTIAL_FRACTION of the vertices moved."""
         if self._x_built is None:
             self._rebuild(x)
             return
@@ -247,8 +248,8 @@ class SelfContact:
         # once the references spread; a full one waits until the fastest vertex has moved.
         # Compared per call, in units of a full rebuild: a partial one PARTIAL_COST × the
         # fraction moved + PARTIAL_FIXED, a full one 1 / the calls it lasted last time (on the
-        # full matrix's ellipse 0.4 against 0.7: partial, 1.5x faster; factor2 0.3 against 0.1:
-        # full). The choice counts calls, not seconds, so a solve stays deterministic.
+        # full matrix's ellipse about 0.4 against 0.7: partial; factor2 0.3 against 0.1: full).
+        # The choice counts calls, not seconds, so a solve stays deterministic.
         partial = PARTIAL_COST * count / self.n + PARTIAL_FIXED
         if (count > PARTIAL_FRACTION * self.n or partial * self._interval >= 1.0
                 or self._calls > REFRESH_CALLS):
