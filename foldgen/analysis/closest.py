@@ -92,9 +92,7 @@ def closest_point_distances(points: npt.ArrayLike, vertices: npt.ArrayLike, face
     p = np.asarray(points, dtype=np.float64)
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
-    k = min(candidates, len(f))
-    _, near = cKDTree(v[f].mean(axis=1)).query(p, k=k)
-    near = near.reshape(len(p), k)
+    near = _candidate_faces(v[f], p, candidates)
     q = p[:, None, :]
     out = closest_points_on_triangles(q, *(v[f[near, i]] for i in range(3)))
     return np.linalg.norm(out - q, axis=2).min(axis=1)
@@ -124,10 +122,8 @@ def project_onto_base(base_vertices: npt.ArrayLike, faces: npt.ArrayLike, points
     f = np.asarray(faces)
     p = np.asarray(points, float)
     tri = v[f]
-    tree = cKDTree(tri.mean(axis=1))
-    k = min(candidates, len(f))
-    _, idx = tree.query(p, k=k)
-    idx = np.asarray(idx).reshape(len(p), k)
+    idx = _candidate_faces(tri, p, candidates)
+    k = idx.shape[1]
     best_d = np.full(len(p), np.inf)
     best_q = np.zeros_like(p)
     best_f = np.zeros(len(p), int)
@@ -140,6 +136,14 @@ def project_onto_base(base_vertices: npt.ArrayLike, faces: npt.ArrayLike, points
     normal = face_normals_and_areas(v, f)[0][best_f]
     signed = np.einsum("ij,ij->i", p - best_q, normal)
     return best_q, best_f, signed
+
+
+def _candidate_faces(tri: np.ndarray, points: np.ndarray, candidates: int) -> np.ndarray:
+    """(n, k) indices of the ``k = min(candidates, m)`` triangles (m, 3, 3) whose centroids are
+    nearest each point: the candidates both closest-point searches test exactly."""
+    k = min(candidates, len(tri))
+    _, idx = cKDTree(tri.mean(axis=1)).query(points, k=k)
+    return np.asarray(idx).reshape(len(points), k)
 
 
 def _dot(x, y):
