@@ -66,7 +66,7 @@ def test_sigkill_of_the_batch_kills_its_workers(tmp_path):
             try:
                 child.kill()
             except psutil.NoSuchProcess:
-                pass
+                pass        # teardown only: a child that already exited needs no kill
         if proc.poll() is None:
             proc.kill()
 

@@ -403,7 +403,7 @@ class Browser:
         try:
             self.call("Browser.close", timeout=10)
         except (RuntimeError, TimeoutError, OSError):
-            pass
+            pass    # teardown only: a browser that will not close politely is killed below
         try:
             self.proc.wait(timeout=15)
         except subprocess.TimeoutExpired:
