@@ -3,21 +3,34 @@ at ~10k, 50k and 200k vertices, λ = 8 edge lengths.
 
     .venv/bin/python benchmarks/solve.py [--sizes 100 224 448] [--multilevel auto|0] [--method fire]
     .venv/bin/python benchmarks/solve.py --sizes 100 224 --self-contact off --profile
+    .venv/bin/python benchmarks/solve.py --sizes 224 --self-contact off --blender [--blender-frames 10]
+    .venv/bin/python benchmarks/solve.py --sizes 632 --self-contact off --max-iterations 2000
 
 Prints vertices, iterations, seconds (setup + relax), final residual and the wavelength error
-measured by foldgen.metrics, and the iterations per level (coarse-to-fine). ``--profile`` adds,
-after each row, where that solve's time went (benchmarks/solve_profile.py: the numba kernels,
-the fold filter's solves and factorisation, the Python-level steps). Figures for this machine
-are in docs/benchmarks.md.
+measured by foldgen.metrics, the cost of an iteration (ms per fine-level iteration and that per
+1,000 vertices, so linearity in the vertex count shows down the column; ms per coarse-level
+iteration) and the iterations per level (coarse-to-fine). ``--max-iterations`` caps each relaxation
+(SolverParams.max_iterations: coarse levels and settle rounds get the fractions SolverParams
+gives them) and lets the solve stop unconverged: for the per-iteration cost of sizes too slow
+to equilibrium (the row says "capped").
+``--profile`` adds, after each row, where that solve's time went (benchmarks/solve_profile.py:
+the numba kernels, the fold filter's solves and factorisation, the Python-level steps).
+``--blender`` adds after each size the peer row of Blender 4.5's cloth modifier on the same
+sheet (benchmarks/blender_cloth.py, run by ``.venv-interop/bin/python`` in a subprocess, as
+``make test-interop`` builds it): seconds per frame, whether it settled, and each foldgen row
+of that size as a number of Blender frames. Without that venv the row says so and the rest
+runs. Figures for this machine are in docs/benchmarks.md.
 """
 from __future__ import annotations
 
 import argparse
 import contextlib
+import json
 import platform
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -31,6 +44,9 @@ try:                    # run as a script: benchmarks/ is on sys.path
     from solve_profile import SolveProfile
 except ImportError:     # imported as benchmarks.solve
     from benchmarks.solve_profile import SolveProfile
+
+HERE = Path(__file__).resolve().parent
+INTEROP_PYTHON = HERE.parent / ".venv-interop" / "bin" / "python"
 
 
 def tarp(cells, per_wavelength=8, factor=1.5):
@@ -64,6 +80,76 @@ def per_level(res):
     return " ".join(f"{n}:{it}" for n, it in sorted(out.items()))
 
 
+def iteration_cost(res, vertices):
+    """(ms per fine iteration, that per 1k vertices, ms per coarse iteration or None).
+
+    From ``res.history``'s relax seconds (setup excluded); level 0 is the fine mesh.
+    """
+    fine = [h for h in res.history if h["level"] == 0]
+    coarse = [h for h in res.history if h["level"] != 0]
+    it = sum(h["iterations"] for h in fine)
+    ms = 1e3 * sum(h["seconds"] for h in fine) / max(it, 1)
+    it_c = sum(h["iterations"] for h in coarse)
+    ms_c = 1e3 * sum(h["seconds"] for h in coarse) / it_c if it_c else None
+    return ms, ms / (vertices / 1e3), ms_c
+
+
+def blender_row(cells, frames, python=INTEROP_PYTHON):
+    """Blender's cloth on the tarp of ``cells`` (benchmarks/blender_cloth.py's JSON row) or a
+    string saying why there is none (no interop venv, or the script failed)."""
+    if not Path(python).exists():
+        return (f"no Blender row: {python} not found (`make test-interop` builds the venv with "
+                "bpy 4.5)")
+    cmd = [str(python), str(HERE / "blender_cloth.py"), "--cells", str(cells),
+           "--frames", str(frames), "--growth", "1.5", "--json"]
+    done = subprocess.run(cmd, capture_output=True, text=True)
+    lines = [line for line in done.stdout.splitlines() if line.startswith("{")]
+    if done.returncode != 0 or not lines:
+        tail = (done.stderr or done.stdout).strip().splitlines()[-3:]
+        return f"no Blender row: {' '.join(cmd)} exited {done.returncode}: {' | '.join(tail)}"
+    return json.loads(lines[-1])
+
+
+def print_blender(row, foldgen_seconds):
+    """The peer row; foldgen_seconds maps a row label ('off', 'on') to its seconds."""
+    if isinstance(row, str):
+        print(f"# {row}", flush=True)
+        return
+    ratios = ", ".join(f"foldgen (sc {k}) = {s / row['s_per_frame']:.1f} Blender frames"
+                       for k, s in foldgen_seconds.items())
+    print(f"# Blender {row['blender']} cloth (quality {row['quality']}, {row['cores']} cores): "
+          f"{row['vertices']} vertices, {row['s_per_frame']:.3f} s per frame (mean of "
+          f"{row['frames']} after {row['warmup_frames']} warm-up, median "
+          f"{row['s_per_frame_median']:.3f}), last frame moved {row['max_move_last']:.1e} m, "
+          f"{'settled' if row['settled'] else 'not settled'} (tol {row['settle_tol']:.0e} m); "
+          f"{ratios}", flush=True)
+
+
+def row(cells, contact, run, profile_on):
+    """Solve the tarp of ``cells`` once, print its row (and profile); returns its seconds."""
+    case = tarp(cells)
+    v, f, _, _, lam = case
+    profile = SolveProfile() if profile_on else None
+    t = time.perf_counter()
+    with profile if profile is not None else contextlib.nullcontext():
+        res = run(case, contact)
+    seconds = time.perf_counter() - t
+    x = res.vertex_position
+    measured = metrics.dominant_wavelength(v, f, x, direction=(1.0, 0.0, 0.0))
+    ms, ms_per_k, ms_coarse = iteration_cost(res, len(v))
+    coarse = f"{ms_coarse:>7.2f}" if ms_coarse is not None else f"{'-':>7}"
+    capped = "" if res.converged else "  capped (not converged)"
+    print(f"{len(v):>9} {lam:>7.4f} {res.stages:>6} {res.iterations:>10} {seconds:>8.1f} "
+          f"{res.timings['filter']:>8.1f} {ms:>7.2f} {ms_per_k:>8.3f} {coarse} "
+          f"{res.residual:>9.2e} {measured / lam - 1:>+10.1%} {metrics.area_gain(v, x, f):>9.3f} "
+          f"{'on' if contact else 'off':>3} {metrics.self_intersections(x, f):>8}  "
+          f"{per_level(res)}{capped}",
+          flush=True)
+    if profile is not None:
+        print(profile.table(seconds, res), flush=True)
+    return seconds
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[100, 224, 448],
@@ -78,13 +164,28 @@ def main(argv=None):
     ap.add_argument("--profile", action="store_true",
                     help="time every kernel, filter solve and Python-level step of each solve "
                          "and print the table after its row")
+    ap.add_argument("--max-iterations", type=int, default=None,
+                    help="SolverParams.max_iterations (each relaxation: the fine level's main "
+                         "one, the coarse levels and settle rounds at the fractions SolverParams "
+                         "gives them) and accept an unconverged solve: the per-iteration cost of "
+                         "a size too slow to equilibrium")
+    ap.add_argument("--blender", action="store_true",
+                    help="after each size, Blender 4.5's cloth on the same sheet "
+                         "(benchmarks/blender_cloth.py in .venv-interop)")
+    ap.add_argument("--blender-frames", type=int, default=10,
+                    help="timed Blender frames (after one warm-up frame)")
+    ap.add_argument("--blender-python", type=Path, default=INTEROP_PYTHON,
+                    help="the Python with bpy 4.5 (default: .venv-interop's)")
     args = ap.parse_args(argv)
     contact_modes = {"on": [True], "off": [False], "both": [False, True]}[args.self_contact]
     multilevel = args.multilevel if args.multilevel == "auto" else int(args.multilevel)
     print(f"# {cpu_model()}, python {platform.python_version()}, backend {args.backend}")
     print(f"{'vertices':>9} {'lambda':>7} {'stages':>6} {'iterations':>10} {'seconds':>8} "
-          f"{'filter s':>8} {'residual':>9} {'lambda err':>10} {'area gain':>9} {'sc':>3} "
-          f"{'self-int':>8}  iterations per level")
+          f"{'filter s':>8} {'ms/it':>7} {'ms/it/1k':>8} {'ms/it c':>7} {'residual':>9} "
+          f"{'lambda err':>10} {'area gain':>9} {'sc':>3} {'self-int':>8}  iterations per level")
+
+    cap = {} if args.max_iterations is None else {"max_iterations": args.max_iterations,
+                                                   "allow_unconverged": True}
 
     def run(case, contact):
         v, f, rest, pins, lam = case
@@ -92,7 +193,7 @@ def main(argv=None):
         return solve(v, f, rest, vertex_direction=d, vertex_wavelength=lam,
                      vertex_regularity=lam, vertex_side=0.0,
                      params=SolverParams(backend=args.backend, multilevel=multilevel,
-                                         method=args.method, self_contact=contact),
+                                         method=args.method, self_contact=contact, **cap),
                      constraints=Constraints(v, [ConstraintSpec("pin", pins)]), seed=0)
 
     if args.profile:
@@ -100,24 +201,14 @@ def main(argv=None):
         # all); a small untimed solve first keeps that out of the per-call figures.
         for contact in contact_modes:
             run(tarp(16), contact)
-    for cells, contact in ((c, m) for c in args.sizes for m in contact_modes):
-        case = tarp(cells)
-        v, f, _, _, lam = case
-        profile = SolveProfile() if args.profile else None
-        t = time.perf_counter()
-        with profile if profile is not None else contextlib.nullcontext():
-            res = run(case, contact)
-        seconds = time.perf_counter() - t
-        x = res.vertex_position
-        measured = metrics.dominant_wavelength(v, f, x, direction=(1.0, 0.0, 0.0))
-        print(f"{len(v):>9} {lam:>7.4f} {res.stages:>6} {res.iterations:>10} {seconds:>8.1f} "
-              f"{res.timings['filter']:>8.1f} {res.residual:>9.2e} "
-              f"{measured / lam - 1:>+10.1%} {metrics.area_gain(v, x, f):>9.3f} "
-              f"{'on' if contact else 'off':>3} {metrics.self_intersections(x, f):>8}  "
-              f"{per_level(res)}",
-              flush=True)
-        if profile is not None:
-            print(profile.table(seconds, res), flush=True)
+    for cells in args.sizes:
+        foldgen_seconds = {}
+        for contact in contact_modes:
+            seconds = row(cells, contact, run, args.profile)
+            foldgen_seconds["on" if contact else "off"] = seconds
+        if args.blender:
+            print_blender(blender_row(cells, args.blender_frames, args.blender_python),
+                          foldgen_seconds)
     return 0
 
 
