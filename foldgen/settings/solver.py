@@ -28,7 +28,10 @@ class SolverSettings(Table):
     allow_unconverged: bool = Field(False, description="accept a stage that reached "
                                                        "max_iterations")
     method: Literal["fire", "explicit", "lbfgs"] = Field("fire", description="equilibrium search")
-    backend: Literal["numba", "numpy"] = Field("numba", description="force kernels")
+    backend: Literal["numba", "numpy", "drjit"] = Field(
+        "numba", description="force kernels: numba (CPU), numpy (reference), drjit (LLVM on "
+                             "CPU, CUDA where a GPU exists; no self-contact, colliders, rigid "
+                             "constraints or lbfgs: docs/backends.md)")
     multilevel: auto_or(int, minimum=0, inclusive=True, doc='"auto" or int >= 0') = Field(
         "auto", description="coarse levels solved first on subdivided meshes (0: one mesh)")
     settle: bool = Field(True, description="after the growth, fade the fold pressure out and "

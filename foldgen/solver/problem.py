@@ -34,13 +34,22 @@ def stage_force_model(params: Any, level: Level, rest: RestModel, loads: Loads) 
     Returns
     -------
     ForceModel
+        A backend_drjit.DrjitForceModel for ``solver.backend = "drjit"``, after
+        backend_drjit.check_supported has refused what that backend does not do.
     """
     p = params
-    return ForceModel(rest, stretch_stiffness=p.stretch_stiffness,
-                      incompressibility=p.incompressibility,
-                      curvature_stiffness=p.curvature_stiffness, pressure=p.pressure,
-                      vertex_wavelength=level.wavelength, vertex_bias=level.bias,
-                      loads=loads, backend=p.backend)
+    kind = ForceModel
+    if p.backend == "drjit":
+        # drjit is imported only when asked for (backend_drjit.py, docs/backends.md)
+        from foldgen.solver.backend_drjit import DrjitForceModel, check_supported
+
+        check_supported(p, level)
+        kind = DrjitForceModel
+    return kind(rest, stretch_stiffness=p.stretch_stiffness,
+                incompressibility=p.incompressibility,
+                curvature_stiffness=p.curvature_stiffness, pressure=p.pressure,
+                vertex_wavelength=level.wavelength, vertex_bias=level.bias,
+                loads=loads, backend=p.backend)
 
 
 def rest_inverse_mass(model: ForceModel) -> np.ndarray:
