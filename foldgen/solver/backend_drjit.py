@@ -116,13 +116,13 @@ class CornerTable:
     ----------
     valence : int
     vertex : list of 3 UInt (n·V,)
-        The entry's face corners (own, next, previous); 0 on padding.
+        The entry's face corners (own, next, previous); 0, 0, 0 on padding: a degenerate
+        triangle with zero gradients and area, whose every share is an exact zero.
     grad : list of 3 pairs of Float (n·V,)
         Their shape gradients (zero on padding, so padding adds exact zeros).
     a0 : Float (n·V,)
     first : Float (n·V,)
         a0 where the entry's vertex is the face's corner 0, else 0: each face's energy once.
-    valid : Bool (n·V,)
     """
 
     def __init__(self, faces: np.ndarray, grad: np.ndarray, a0: np.ndarray, n: int,
@@ -143,9 +143,6 @@ class CornerTable:
         slot = np.arange(len(flat)) - np.repeat(start, count)
         entry = flat[order] * self.valence + slot
         face, k = order // 3, order % 3
-        valid = np.zeros(size, dtype=bool)
-        valid[entry] = True
-        self.valid = t.Bool(valid)
         self.vertex, self.grad = [], []
         for r in range(3):
             corner = (k + r) % 3
@@ -208,7 +205,7 @@ class DeviceGeometry:
     kappa: Any
     compression: Any
     weight_sum: Any
-    energy: Any       # per table entry (n·valence,): dr.sum gives W
+    energy: Any       # per table entry (n·valence,): dr.sum gives W; None if not asked
 
 
 class DeviceForces:
@@ -246,9 +243,10 @@ class DeviceForces:
         self.load = [float(c) for c in model.load]
         self.dr.eval(self.fa0)
 
-    def geometry(self, x: Any) -> DeviceGeometry:
+    def geometry(self, x: Any, energy: bool = True) -> DeviceGeometry:
         """Membrane force, normals, areas, κ, C_a and |cot| sums at positions ``x`` (Array3,
         n); the arithmetic of ``kernels.geometry_and_membrane`` (module docstring).
+        ``energy=False`` leaves the membrane energy out (None; FIRE does not use it).
 
         The corner pass runs once per table entry (n·valence): each entry evaluates its face
         seen from its own vertex (corner 0 of the rotated face) and keeps that corner's share;
@@ -260,8 +258,7 @@ class DeviceForces:
         lam, mu = self.lam, self.mu
         tb = self.table
         with dr.scoped_set_flag(dr.JitFlag.FastMath, False):
-            valid = tb.valid
-            x0, x1, x2 = (dr.gather(Vec, x, i, valid) for i in tb.vertex)
+            x0, x1, x2 = (dr.gather(Vec, x, i) for i in tb.vertex)
             (g0a, g0b), (g1a, g1b), (g2a, g2b) = tb.grad
             fa = x0 * g0a + x1 * g1a + x2 * g2a            # deformation gradient, column a
             fb = x0 * g0b + x1 * g1b + x2 * g2b
@@ -274,8 +271,9 @@ class DeviceForces:
             s01 = 2.0 * mu * e01
             s11 = lam * tr + 2.0 * mu * e11
             # W per entry, its face counted once (``first``); summed only when asked for
-            energy = tb.first * (0.5 * lam * tr * tr
-                                 + mu * (e00 * e00 + 2.0 * e01 * e01 + e11 * e11))
+            w_entry = (tb.first * (0.5 * lam * tr * tr
+                                   + mu * (e00 * e00 + 2.0 * e01 * e01 + e11 * e11))
+                       if energy else None)
             p0 = fa * s00 + fb * s01
             p1 = fa * s01 + fb * s11
             force = -(tb.a0 * (p0 * g0a + p1 * g0b))
@@ -283,7 +281,7 @@ class DeviceForces:
             cross = Vec(u.y * v.z - u.z * v.y, u.z * v.x - u.x * v.z, u.x * v.y - u.y * v.x)
             dbl = dr.sqrt(cross.x * cross.x + cross.y * cross.y + cross.z * cross.z)
             area = 0.5 * dbl
-            ok = valid & (dbl > 0.0)
+            ok = dbl > 0.0
             safe = dr.select(ok, dbl, 1.0)
             # cot of the own corner and of the next and previous ones (opposite edges a-b:
             # cot = (xa-xk).(xb-xk)/|cross|)
@@ -300,9 +298,8 @@ class DeviceForces:
             va = dr.select(cot0 < 0.0, 0.5 * area,
                            dr.select((cot1 < 0.0) | (cot2 < 0.0), 0.25 * area, voronoi))
             va = dr.select(ok, va, 0.0)
-            per_entry = (force, dr.select(valid, cross, 0.0), dr.select(valid, area, 0.0),
-                         lap, va, wsum)
-            dr.eval(*per_entry, energy)     # the corner pass: one kernel
+            per_entry = (force, cross, area, lap, va, wsum)
+            dr.eval(*per_entry, w_entry)    # the corner pass: one kernel
             fm, nrm, farea, lsum, varea, ws = (tb.sum(c) for c in per_entry)
             nn = dr.sqrt(nrm.x * nrm.x + nrm.y * nrm.y + nrm.z * nrm.z)
             nns = dr.select(nn > 0.0, nn, 1.0)
@@ -323,7 +320,7 @@ class DeviceForces:
             sb = tb.x * nrm.x + tb.y * nrm.y + tb.z * nrm.z
             kb = dr.select(okb, -sb / (lps + lqs), 0.0)
             kappa = dr.select(self.boundary, kb, kappa)
-            geom = DeviceGeometry(fm, nrm, varea, kappa, ca, ws, energy)
+            geom = DeviceGeometry(fm, nrm, varea, kappa, ca, ws, w_entry)
             dr.eval(geom.membrane, geom.normal, geom.area, geom.kappa, geom.compression,
                     geom.weight_sum)
         return geom
@@ -386,9 +383,10 @@ class DrjitForceModel(ForceModel):
     def geometry(self, x: np.ndarray) -> HostGeometry:
         """As ForceModel.geometry, at positions ``x`` (n,3); the arrays are fresh copies."""
         dg = self.kernels.geometry(self.types.vec(x))
+        energy = float(self.kernels.dr.sum(dg.energy).numpy()[0])
         return HostGeometry(to_numpy(dg.membrane), to_numpy(dg.normal), to_numpy(dg.area),
-                            to_numpy(dg.kappa), to_numpy(dg.compression),
-                            float(self.kernels.dr.sum(dg.energy).numpy()[0]), to_numpy(dg.weight_sum), device=dg)
+                            to_numpy(dg.kappa), to_numpy(dg.compression), energy,
+                            to_numpy(dg.weight_sum), device=dg)
 
     def total(self, geom: Geometry, kstar: np.ndarray, drive: np.ndarray | None = None,
               out: np.ndarray | None = None) -> np.ndarray:

@@ -115,7 +115,7 @@ class DeviceStage:
         dr, t, k, level, model = self.dr, self.t, self.k, self.level, self.model
         problem = self.problem
         self.x_prev = x
-        geom = k.geometry(x)
+        geom = k.geometry(x, energy=False)
         if refresh or level.kstar is None or self.coef is None:
             tic = time.perf_counter()
             ca = to_numpy(geom.compression)
@@ -170,7 +170,8 @@ class DeviceStage:
         a = f * self.inv_mass
         sums = (dr.max(dr.select(self.free, f.x * f.x + f.y * f.y + f.z * f.z, 0.0)),
                 dr.sum(x.x + x.y + x.z), dr.sum(f.x * v.x + f.y * v.y + f.z * v.z),
-                dr.sum(v.x * v.x + v.y * v.y + v.z * v.z), dr.sum(a.x * a.x + a.y * a.y + a.z * a.z))
+                dr.sum(v.x * v.x + v.y * v.y + v.z * v.z),
+                dr.sum(a.x * a.x + a.y * a.y + a.z * a.z))
         dr.eval(*sums)
         out = [float(s.numpy()[0]) for s in sums]
         out[0] = math.sqrt(out[0])

@@ -1,0 +1,234 @@
+"""drjit solver backend against numba (issue #15): per-iteration force cost, the fold filter's
+solve (host LU against a drjit Jacobi-preconditioned CG), and a whole tarp solve.
+
+    .venv/bin/python benchmarks/drjit_backend.py [--sizes 100 224] [--solve 100] [--reps 20]
+
+Rows, for each size of benchmarks/solve.py's tarp (cells per side; 100 → 10,201 vertices,
+224 → 50,625), measured in one run with the two backends interleaved (the machine is shared):
+
+* ``force``: one force evaluation at a folded-looking state (geometry + total force):
+  numba (kernels.py), drjit on the device (arrays stay there), drjit through the host API
+  (numpy in and out, as relax.py's FIRE uses it);
+* ``fire step``: one whole device FIRE iteration (force, reductions, update, step cap, pins)
+  against relax.py's iteration with numba forces, from 50 iterations of each;
+* ``filter``: one fold-filter application: scipy's LU on the host (what both backends use)
+  against a warm-started Jacobi-preconditioned CG on drjit to rtol 1e-4;
+* ``solve``: the tarp of ``--solve`` cells to the default tolerance (self-contact off),
+  numba against drjit with the whole relaxation on the device (schedule.relax_stage pointed
+  at backend_drjit_relax.relax_stage, the dispatch lbfgs.relax_stage is to get), with
+  seconds, iterations, λ error and residual.
+
+Prints the device, drjit's thread count, the CPU and the load. Figures: docs/backends.md.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from unittest import mock
+
+import numpy as np
+
+import foldgen  # noqa: F401  (points drjit at a libLLVM before it is imported)
+from foldgen import metrics
+from foldgen.solver import SolverParams, solve
+from foldgen.solver.backend_drjit import DeviceCSR, DrjitForceModel, Types, device_backend
+from foldgen.solver.constraints import Constraints, ConstraintSpec
+from foldgen.solver.diffusion import BandPassFilter
+from foldgen.solver.forces import ForceModel
+from foldgen.solver.rest import RestModel
+
+sys.path.insert(0, os.path.dirname(__file__))
+from solve import cpu_model, tarp  # noqa: E402
+
+
+def _ms(samples):
+    return f"{np.median(samples) * 1e3:8.2f} ms (min {np.min(samples) * 1e3:7.2f})"
+
+
+def _state(cells, seed=1):
+    """The tarp's base mesh with its grown rest lengths and a wavy state near its folds."""
+    v, f, rest, pins, lam = tarp(cells)
+    rng = np.random.default_rng(seed)
+    x = v.copy()
+    x[:, 2] = 0.02 * np.sin(2 * np.pi * v[:, 0] / lam) + rng.normal(scale=0.05 / cells,
+                                                                  size=len(v))
+    return v, f, rest, pins, lam, x
+
+
+def _models(v, f, rest_len, lam):
+    rest = RestModel(v, f, rest_len)
+    args = dict(stretch_stiffness=1.0, incompressibility=0.5, curvature_stiffness=1.0,
+                pressure=1.0, vertex_wavelength=lam, vertex_bias=0.1)
+    return ForceModel(rest, backend="numba", **args), DrjitForceModel(rest, **args)
+
+
+def bench_force(cells, reps):
+    v, f, rest_len, _, lam, x = _state(cells)
+    numba, drjit = _models(v, f, rest_len, lam)
+    t, k = drjit.types, drjit.kernels
+    dr = k.dr
+    kstar = np.random.default_rng(2).normal(size=len(v))
+    drive = numba.fold_drive(kstar)
+    xd, kd, cd = t.vec(x), t.Float(kstar), t.Float(drjit.drive_coefficient(drive))
+
+    def run_numba():
+        numba.total(numba.geometry(x), kstar, drive)
+
+    def run_device():
+        k.total(k.geometry(xd), kd, cd, drjit.curv_coef)
+        dr.sync_thread()
+
+    def run_host_api():
+        drjit.total(drjit.geometry(x), kstar, drive)
+
+    runs = {"numba": run_numba, "drjit device": run_device, "drjit host API": run_host_api}
+    times = {name: [] for name in runs}
+    for fn in runs.values():
+        fn()
+        fn()
+    for _ in range(reps):
+        for name, fn in runs.items():
+            t0 = time.perf_counter()
+            fn()
+            times[name].append(time.perf_counter() - t0)
+    for name, ts in times.items():
+        print(f"{len(v):>8} force      {name:<16} {_ms(ts)}")
+    return times
+
+
+def device_cg(matrix, rhs, x0, t, rtol=1e-4, max_iter=2000):
+    """Jacobi-preconditioned CG on drjit for the fold filter's SPD system (measured only)."""
+    import drjit as dr
+
+    inv_diag = t.Float(1.0 / matrix.diagonal())
+    a = DeviceCSR(matrix, t)
+
+    def matvec(u):      # DeviceCSR works on Array3: carry the scalar in x, zeros elsewhere
+        zero = dr.zeros(t.Float, dr.width(u))
+        return a.matvec(t.Vec(u, zero, zero)).x
+
+    x = t.Float(x0)
+    b = t.Float(rhs)
+    r = b - matvec(x)
+    z = inv_diag * r
+    p = dr.copy(z)
+    rz = float(dr.sum(r * z).numpy()[0])
+    bnorm = float(dr.sqrt(dr.sum(b * b)).numpy()[0])
+    for it in range(max_iter):
+        if float(dr.sqrt(dr.sum(r * r)).numpy()[0]) <= rtol * bnorm:
+            return x, it
+        ap = matvec(p)
+        alpha = rz / float(dr.sum(p * ap).numpy()[0])
+        x = x + dr.opaque(t.Float, alpha) * p
+        r = r - dr.opaque(t.Float, alpha) * ap
+        z = inv_diag * r
+        rz_new = float(dr.sum(r * z).numpy()[0])
+        p = z + dr.opaque(t.Float, rz_new / rz) * p
+        rz = rz_new
+        dr.eval(x, r, p)
+    return x, max_iter
+
+
+def bench_filter(cells, reps):
+    v, f, _, _, lam, x = _state(cells)
+    d = np.tile([1.0, 0.0, 0.0], (len(v), 1))
+    filt = BandPassFilter(v, f, d, lam, 0.1)
+    numba, _ = _models(v, f, tarp(cells)[2], lam)
+    kappa = numba.geometry(x).kappa
+    t = Types.of()
+    previous = filt.apply(kappa * 0.98)        # a warm start: the last refresh's κ*
+    lu, cg, its = [], [], []
+    for _ in range(max(3, reps // 4)):
+        t0 = time.perf_counter()
+        ref = filt.apply(kappa)
+        lu.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        got, n = device_cg(filt.matrix, filt.mass * kappa, previous, t)
+        got = got.numpy()
+        cg.append(time.perf_counter() - t0)
+        its.append(n)
+    err = np.linalg.norm(got - ref) / np.linalg.norm(ref)
+    print(f"{len(v):>8} filter     {'host LU':<16} {_ms(lu)}")
+    print(f"{len(v):>8} filter     {'drjit PCG':<16} {_ms(cg)}  {its[-1]} iterations, "
+          f"relative error {err:.1e} against the LU")
+
+
+def bench_fire_step(cells, iterations=50):
+    """Seconds per FIRE iteration, relax.py (numba) against relax_device, from the same start."""
+    import foldgen.solver.schedule as schedule
+    from foldgen.solver.backend_drjit_relax import relax_stage
+
+    v, f, rest, pins, lam = tarp(cells)
+    cons = Constraints(v, [ConstraintSpec("pin", pins)])
+    out = {}
+    for backend in ("numba", "drjit"):
+        params = SolverParams(backend=backend, self_contact=False, multilevel=0, settle=False,
+                              stages=1, max_iterations=iterations, allow_unconverged=True)
+        ctx = mock.patch.object(schedule, "relax_stage", relax_stage)
+        with ctx:
+            res = solve(v, f, rest, vertex_direction=np.tile([1.0, 0.0, 0.0], (len(v), 1)),
+                        vertex_wavelength=lam,
+                        vertex_regularity=0.1, vertex_side=0.0, params=params,
+                        constraints=cons)
+        h = res.history[-1]
+        out[backend] = h["seconds"] / max(h["iterations"], 1)
+        print(f"{len(v):>8} fire step  {backend:<16} {out[backend] * 1e3:8.2f} ms "
+              f"({h['iterations']} iterations, filter every 5 included)")
+    return out
+
+
+def bench_solve(cells):
+    import foldgen.solver.schedule as schedule
+    from foldgen.solver.backend_drjit_relax import relax_stage
+
+    v, f, rest, pins, lam = tarp(cells)
+    cons = Constraints(v, [ConstraintSpec("pin", pins)])
+    for backend in ("numba", "drjit"):
+        ctx = (mock.patch.object(schedule, "relax_stage", relax_stage) if backend == "drjit"
+               else mock.MagicMock())
+        t0 = time.perf_counter()
+        with ctx:
+            res = solve(v, f, rest, vertex_direction=np.tile([1.0, 0.0, 0.0], (len(v), 1)),
+                        vertex_wavelength=lam,
+                        vertex_regularity=0.1, vertex_side=0.0, constraints=cons,
+                        params=SolverParams(backend=backend, self_contact=False))
+        sec = time.perf_counter() - t0
+        got = metrics.dominant_wavelength(v, f, res.vertex_position, direction=(1.0, 0.0, 0.0))
+        print(f"{len(v):>8} solve      {backend:<16} {sec:8.2f} s  {res.iterations} iterations, "
+              f"residual {res.residual:.2e}, converged {res.converged}, "
+              f"λ error {got / lam - 1:+.1%}, filter {res.timings.get('filter', 0):.2f} s")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[100, 224],
+                    help="tarp cells per side for the force / step / filter rows")
+    ap.add_argument("--solve", type=int, default=100, help="cells of the whole solve (0: none)")
+    ap.add_argument("--reps", type=int, default=20)
+    ap.add_argument("--no-filter", action="store_true", help="skip the filter rows")
+    ap.add_argument("--threads", type=int, default=None,
+                    help="drjit's thread pool size (default: drjit's, one per core)")
+    args = ap.parse_args(argv)
+    import drjit as dr
+
+    if args.threads is not None:
+        dr.set_thread_count(args.threads)
+
+    print(f"device drjit-{device_backend()}, drjit {dr.__version__}, "
+          f"{dr.thread_count()} drjit threads; CPU {cpu_model()}, {os.cpu_count()} cores; "
+          f"load {os.getloadavg()[0]:.1f} at the start")
+    print(f"{'vertices':>8} {'row':<10} {'backend':<16} time")
+    for cells in args.sizes:
+        bench_force(cells, args.reps)
+        bench_fire_step(cells)
+        if not args.no_filter:
+            bench_filter(cells, args.reps)
+    if args.solve:
+        bench_solve(args.solve)
+    print(f"load {os.getloadavg()[0]:.1f} at the end")
+
+
+if __name__ == "__main__":
+    main()
