@@ -7,16 +7,24 @@ LOCK := requirements.lock
 # The lock also constrains pip's isolated build environment (setuptools), which `-c` does not.
 PIP_LOCKED := PIP_CONSTRAINT=$(abspath $(LOCK)) $(PY) -m pip install -c $(LOCK)
 
-.PHONY: demo test test-slow test-latest test-interop lock venv clean bench keys browser
+.PHONY: demo warmup test test-slow test-latest test-interop lock venv clean bench keys browser
 
+# The last step compiles the demo's kernels into the on-disk caches (numba's __pycache__ beside
+# the sources, Dr.Jit's ~/.drjit), so the first `make demo` does not spend a minute compiling;
+# a failed warm-up is reported and the install goes on (the demo then compiles as it runs).
 $(STAMP): pyproject.toml $(LOCK)
 	$(PYTHON) -m venv $(VENV)
 	$(PIP_LOCKED) pip setuptools
 	$(PIP_LOCKED) -e '.[test]'
 	$(PY) -m pip check
+	$(VENV)/bin/foldgen warmup || echo "foldgen warmup failed; continuing without it"
 	touch $(STAMP)
 
 venv: $(STAMP)
+
+# Again, e.g. after a pull changed kernels (the demo would compile the changed ones itself).
+warmup: $(STAMP)
+	$(VENV)/bin/foldgen warmup
 
 demo: $(STAMP)
 	$(VENV)/bin/foldgen demo

@@ -1,4 +1,4 @@
-"""The ``foldgen`` command: run, watch, batch, validate, demo, keys.
+"""The ``foldgen`` command: run, watch, batch, validate, demo, warmup, keys.
 
 Every user error (a foldgen.errors.FoldgenError) is printed as one message and ends the process
 with exit status 2; nothing is written in that case because every stage writes into a temporary
@@ -61,6 +61,10 @@ def _parser() -> argparse.ArgumentParser:
 
     p_demo = sub.add_parser("demo", help=f"run recipes/{DEMO_RECIPE}")
     _add_run_options(p_demo)
+
+    p_warm = sub.add_parser("warmup", help="compile the demo's kernels into the on-disk caches "
+                            "(run by `make` after the install; a failure is reported, not fatal)")
+    p_warm.add_argument("--strict", action="store_true", help="exit 1 if the warm-up fails")
 
     p_batch = sub.add_parser("batch", help="run every variant of several recipes in parallel")
     p_batch.add_argument("recipes", type=Path, nargs="+")
@@ -234,6 +238,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_batch(args)
         if args.command == "watch":
             return _cmd_watch(args)
+        if args.command == "warmup":
+            from foldgen.pipeline.warmup import run as warm_up
+
+            return warm_up(strict=args.strict)
         if args.command == "demo":
             return _cmd_run(_recipes_dir() / DEMO_RECIPE, args)
         return _cmd_run(args.recipe, args)
