@@ -3,7 +3,8 @@ within 3 %).
 
 Three edits an artist makes in ``foldgen watch``, each solved twice through the pipeline
 (``run_variant`` with bake and render off, so the figures are the solve stage's):
-- ``λ 0.10 → 0.11``: ``folds.wavelength`` of recipes/tarp.toml;
+- ``λ 0.10 → 0.11``: ``folds.wavelength`` of recipes/tarp.toml (and ``λ 0.10 → 0.09``, the
+  other way: the similar start reads beyond the old sheet's edge there);
 - ``factor 1.5 → 1.6``: ``expansion[0].factor``;
 - ``texture edit``: the tarp with ``magnitude`` read from a 64² PNG (w = 0.7 … 1.0 along v),
   edited to w = 1 in a soft disk of radius 0.2 m around (0.25, 0.25) m.
@@ -39,6 +40,7 @@ TARP = ROOT / "recipes" / "tarp.toml"
 QUIET = ["bake.enabled=false", "render.enabled=false"]
 CASES = {
     "λ 0.10 → 0.11": ["folds.wavelength=0.11"],
+    "λ 0.10 → 0.09": ["folds.wavelength=0.09"],
     "factor 1.5 → 1.6": ["expansion[0].factor=1.6"],
     "texture edit": None,
 }
@@ -83,6 +85,7 @@ def solve(recipe, out, overrides, *, warm):
             "iterations": m["solver"]["iterations"],
             "lam": metrics.get("wavelength"), "lam_world": metrics.get("wavelength_world"),
             "warm_start": m.get("warm_start"), "area_gain": metrics.get("area_gain"),
+            "history": [(h["phase"], h["iterations"]) for h in m["solver"]["history"]],
             "key": m["stage_keys"]["solve"]}
 
 
@@ -110,8 +113,8 @@ def run_case(name, work: Path, tarp_source: Path):
 def table(rows):
     head = ("| edit | cold: CPU s (wall s) | warm: CPU s (wall s) | warm / cold CPU | "
             "iterations cold → warm | λ cold → warm | λ world cold → warm | "
-            "cold seed 1: λ, λ world |\n"
-            "|---|---:|---:|---:|---:|---:|---:|---:|")
+            "cold seed 1: λ, λ world | area gain cold → warm | transfer |\n"
+            "|---|---:|---:|---:|---:|---:|---:|---:|---:|---|")
     lines = [head]
 
     def change(a, b):
@@ -119,7 +122,7 @@ def table(rows):
 
     for name, runs in rows.items():
         med = {k: {f: statistics.median(r[k][f] for r in runs)
-                   for f in ("stage", "cpu", "iterations", "lam", "lam_world")}
+                   for f in ("stage", "cpu", "iterations", "lam", "lam_world", "area_gain")}
                for k in ("cold", "warm", "seed")}
         c, w, s = med["cold"], med["warm"], med["seed"]
         lines.append(
@@ -128,7 +131,8 @@ def table(rows):
             f"{w['iterations']:,.0f} | {c['lam']:.4f} → {w['lam']:.4f} "
             f"({change(c['lam'], w['lam'])}) | {c['lam_world']:.4f} → {w['lam_world']:.4f} "
             f"({change(c['lam_world'], w['lam_world'])}) | {change(c['lam'], s['lam'])}, "
-            f"{change(c['lam_world'], s['lam_world'])} |")
+            f"{change(c['lam_world'], s['lam_world'])} | {c['area_gain']:.3f} → "
+            f"{w['area_gain']:.3f} | {runs[0]['warm']['warm_start']['transfer']} |")
     return "\n".join(lines)
 
 

@@ -151,15 +151,66 @@ def test_no_warm_start_across_seeds_pins_or_with_plasticity(tmp_path, change):
     assert m["warm_start"] is None
 
 
-def test_a_remeshed_start_is_carried_over_barycentrically(tmp_path):
-    """With remeshing the refined mesh follows λ: the old folds are moved onto the new mesh
-    through the rest configuration."""
+def test_a_lambda_edit_on_a_remeshed_sheet_starts_from_the_similar_pattern(tmp_path):
+    """With remeshing the refined mesh follows λ: the old folds are carried onto the new mesh
+    through the rest configuration, scaled by the λ ratio (a flat base)."""
     text = tiny_recipe("w")
     _, cold = _run(tmp_path, text, warm_start=False)
     _, m = _run(tmp_path, text, ["folds.wavelength=0.04"])
     assert m["surface"]["vertices"] != cold["surface"]["vertices"]
-    assert m["warm_start"]["transfer"] == "barycentric"
-    assert m["warm_start"]["max_distance"] < 1e-9
+    assert m["warm_start"]["transfer"] == "similar"
+    assert m["warm_start"]["scale"] == pytest.approx(
+        0.04 / cold["metrics"]["requested_wavelength"], rel=1e-9)
+    assert m["metrics"]["requested_wavelength"] == pytest.approx(0.04)
+
+
+def _pattern(vertices, wavelength, centre):
+    """A fold pattern of wavelength λ about ``centre``: d(p) = λ f((p − c) / λ), in and out of
+    the plane (what a self-similar equilibrium looks like)."""
+    u = (vertices[:, 0] - centre[0]) / wavelength
+    w = (vertices[:, 1] - centre[1]) / wavelength
+    d = np.column_stack([0.05 * np.sin(2 * np.pi * u), 0.02 * np.cos(np.pi * w),
+                         0.2 * np.cos(2 * np.pi * u) * (1 + 0.1 * w)])
+    return vertices + wavelength * d
+
+
+@pytest.mark.parametrize("scale", [1.1, 0.9])
+def test_the_similar_transfer_carries_a_self_similar_pattern_to_the_new_wavelength(scale):
+    from foldgen.surface.primitives import make_primitive
+
+    sheet = make_primitive("grid", 0.005, size=(1.0, 1.0))
+    v = np.asarray(sheet.vertices, np.float64)
+    pins = np.abs(v[:, 0]) > 0.499
+    pins[np.argmax(v[:, 1])] = True     # an uneven pin set: the centre is the pins' centroid
+    centre = v[pins].mean(axis=0)
+    old = _pattern(v, 0.1, centre)
+    new, sim = warm.transfer_positions(sheet, old, sheet, scale=scale, old_fixed=pins)
+    assert sim["transfer"] == "similar" and sim["scale"] == scale
+    expect = _pattern(v, 0.1 * scale, centre)
+    inside = np.all(np.abs(centre[:2] + (v[:, :2] - centre[:2]) / scale) < 0.5, axis=1)
+    # linear interpolation of the old pattern on a λ/20 grid: h²/8 · |d″| ≈ 2e-4 m here
+    err = np.linalg.norm(new - expect, axis=1)
+    assert err[inside].max() < 5e-4 and inside.sum() > 0.7 * len(v)
+    # the plain transfer is what it was: the old pattern, 10 % off the new one
+    plain, info = warm.transfer_positions(sheet, old, sheet)
+    assert info["transfer"] == "same mesh" and np.array_equal(plain, old)
+    assert np.linalg.norm(plain - expect, axis=1)[inside].max() > 10 * err[inside].max()
+    assert np.isfinite(new).all()
+    # λ down reads beyond the old boundary (clamped onto it, and said); λ up stays inside
+    assert (sim["max_distance"] > 0.01) == (scale < 1)
+
+
+def test_a_curved_base_gets_the_plain_transfer_and_says_why():
+    from foldgen.surface.primitives import make_primitive
+
+    sphere = make_primitive("sphere", 0.2, radius=0.5)
+    folded = np.asarray(sphere.vertices) * 1.01
+    moved, info = warm.transfer_positions(sphere, folded, sphere, scale=1.2)
+    assert info["transfer"] == "same mesh" and np.array_equal(moved, folded)
+    assert "not flat" in info["similar_skipped"]
+    # a λ change too small to matter is carried plainly, with nothing to say
+    same, info = warm.transfer_positions(sphere, folded, sphere, scale=1.001)
+    assert info == {"transfer": "same mesh", "max_distance": 0.0}
 
 
 def test_a_stage_record_names_its_sections_for_the_scan(tmp_path):

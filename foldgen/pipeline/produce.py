@@ -26,7 +26,7 @@ def solve_stage(inp: SolveInput, tmp: Path, upstream: Outputs, *, progress: bool
     """Surface → expansion → equilibrium; writes rest.ply, folded.ply, pins.npz, expansion.npz
     (and growth.npz when ``inp.growth``: the base and every stage's equilibrium).
 
-    ``warm``: ``(source key, SolveOutput)`` of a cached equilibrium to start from
+    ``warm``: the ``warm.WarmSource`` of a cached equilibrium to start from
     (:mod:`foldgen.pipeline.warm`); its folded positions are carried onto this rest mesh."""
     from foldgen.analysis.variant import (mean_direction, measure_material, measure_world,
                                           vertex_area_ratio, vertex_mean)
@@ -43,13 +43,12 @@ def solve_stage(inp: SolveInput, tmp: Path, upstream: Outputs, *, progress: bool
     log.info("%s: solving %d vertices, %d faces", label, surface.n_vertices, surface.n_faces)
     initial, warm_record = None, None
     if warm is not None:
-        from foldgen.pipeline.warm import transfer_positions
+        from foldgen.pipeline.warm import start_positions
 
-        source_key, source = warm
-        initial, info = timer.run("warm_transfer", transfer_positions, source.surface,
-                                  source.folded, surface)
-        warm_record = {"from": source_key, **info}
-        log.info("%s: warm start from solve %s (%s)", label, source_key, info["transfer"])
+        initial, info = timer.run("warm_transfer", start_positions, warm, surface,
+                                  float(np.median(expansion.vertex_wavelength)))
+        warm_record = {"from": warm.key, **info}
+        log.info("%s: warm start from solve %s (%s)", label, warm.key, info["transfer"])
     result = timer.run("solve", solve, surface.vertices, surface.faces, prep.edge_rest_length,
                        progress=_progress_bar(label) if progress else None,
                        initial_position=initial, keep_stages=inp.growth,

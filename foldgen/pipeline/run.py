@@ -306,7 +306,7 @@ def _run_stage(stage, variant, recipe_root, plan, upstream, progress) -> dict:
 
 
 def _warm_source(recipe_root, solve_plan):
-    """The source equilibrium of a warm start: ``(key, SolveOutput)``, loaded under the
+    """The source equilibrium of a warm start (a ``warm.WarmSource``), loaded under the
     source stage's shared lock (so ``foldgen clean`` cannot remove it meanwhile)."""
     from foldgen.pipeline import warm
 
@@ -314,7 +314,7 @@ def _warm_source(recipe_root, solve_plan):
                             f"warm start from solve {solve_plan.source}")
     lock.acquire(shared=True)
     try:
-        return solve_plan.source, warm.load_source(solve_plan.source_folder)
+        return warm.load_source(solve_plan.source_folder, solve_plan.source)
     finally:
         lock.release()
 

@@ -3,8 +3,9 @@
 An artist iterating on a look changes λ, a growth factor or a texture and re-runs; the surface,
 its pins, colliders and loads stay. The previous equilibrium is then a far better start than
 the flat base: its folds only have to move (a new λ), grow (a new factor) or change where the
-texture changed. :func:`plan_solve` picks the start, :func:`transfer_positions` carries its
-folded positions onto the new rest mesh, and the solver (``solve(..., initial_position=...)``)
+texture changed. :func:`plan_solve` picks the start, :func:`start_positions` carries its
+folded positions onto the new rest mesh (scaled by the λ ratio on a flat base, so that a λ
+edit starts with the folds at the new spacing), and the solver (``solve(..., initial_position=...)``)
 skips the partial-expansion stages and the coarse levels (docs/solver.md, "Warm start").
 
 **Which equilibria qualify.** A cached solve whose input matches on :data:`MATCH_SECTIONS`
@@ -33,10 +34,14 @@ import json
 import logging
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from foldgen.pipeline import cache
+
+if TYPE_CHECKING:
+    from foldgen.pipeline.contracts import SolveOutput
 
 log = logging.getLogger("foldgen")
 
@@ -146,7 +151,8 @@ def _solve_records(recipe_root: Path):
             yield record, done.parent
 
 
-def transfer_positions(old_rest, old_folded: np.ndarray, new_rest) -> tuple[np.ndarray, dict]:
+def transfer_positions(old_rest, old_folded: np.ndarray, new_rest, *, scale: float = 1.0,
+                       old_fixed: np.ndarray | None = None) -> tuple[np.ndarray, dict]:
     """The old equilibrium carried onto the new rest mesh.
 
     Each new rest vertex is located on the old rest surface (closest point, its barycentric
@@ -155,35 +161,112 @@ def transfer_positions(old_rest, old_folded: np.ndarray, new_rest) -> tuple[np.n
     both meshes refine the same base surface, so the rest configurations are the common frame.
     Equal meshes are copied exactly.
 
+    With ``scale`` ≠ 1 (a λ edit: new λ / old λ) on a flat base, the old fold pattern is
+    carried *similar* instead (:func:`similar_displacement`): the new vertex at p takes
+    ``scale`` × the old displacement read at ``c + (p − c) / scale``, c the centroid of the
+    old pins (of the base where nothing is pinned). A fold pattern of uniform growth is
+    self-similar in λ (the same shape with every length × s has the same area gain), so the
+    folds start at the new spacing and only the pins' neighbourhood and the phase have to
+    settle, instead of the whole pattern travelling sideways to the new spacing (measured in
+    docs/lookdev.md, "Watch and warm start"). A curved base has no such map on the surface
+    (a scaled point leaves it), so it gets the plain transfer, and says so.
+
     Parameters
     ----------
     old_rest, new_rest : foldgen.surface.mesh.Surface
         The rest surfaces of the source solve and of the new one.
     old_folded : (n0, 3) float64
         The source's equilibrium.
+    scale : float
+        New λ over the source's λ (medians); 1: the plain transfer.
+    old_fixed : (n0,) bool or None
+        The source's pinned vertices: the centre of the similarity.
 
     Returns
     -------
     positions : (n, 3) float64
     info : dict
-        ``{"transfer": "same mesh" | "barycentric", "max_distance": float}`` (metres from
-        a new rest vertex to the old rest surface).
+        ``{"transfer": "same mesh" | "barycentric" | "similar", "max_distance": float}``
+        (metres from a new rest vertex to the old rest surface), with ``"scale"`` for a
+        similar transfer and ``"similar_skipped"`` (why) where one was asked for but not made.
     """
     from foldgen.analysis.closest import project_onto_base
 
     old_v = np.asarray(old_rest.vertices, np.float64)
     new_v = np.asarray(new_rest.vertices, np.float64)
+    faces = np.asarray(old_rest.faces)
+    skipped = None
+    if abs(scale - 1.0) > SIMILAR_MIN_CHANGE:
+        skipped = _flatness_problem(old_v, faces)
+        if skipped is None:
+            positions, distance = similar_displacement(old_v, faces, old_folded, new_v, scale,
+                                                       old_fixed)
+            return positions, {"transfer": "similar", "scale": float(scale),
+                               "max_distance": distance}
     if (old_v.shape == new_v.shape and np.array_equal(old_rest.faces, new_rest.faces)
             and np.array_equal(old_v, new_v)):
-        return np.array(old_folded, np.float64, copy=True), {"transfer": "same mesh",
-                                                              "max_distance": 0.0}
-    faces = np.asarray(old_rest.faces)
-    closest, face, _ = project_onto_base(old_v, faces, new_v)
-    weights = barycentric(closest, old_v[faces[face]])
-    folded = np.asarray(old_folded, np.float64)[faces[face]]
-    positions = np.einsum("nk,nkj->nj", weights, folded)
-    distance = float(np.linalg.norm(closest - new_v, axis=1).max()) if len(new_v) else 0.0
-    return positions, {"transfer": "barycentric", "max_distance": distance}
+        info = {"transfer": "same mesh", "max_distance": 0.0}
+        positions = np.array(old_folded, np.float64, copy=True)
+    else:
+        closest, face, _ = project_onto_base(old_v, faces, new_v)
+        weights = barycentric(closest, old_v[faces[face]])
+        folded = np.asarray(old_folded, np.float64)[faces[face]]
+        positions = np.einsum("nk,nkj->nj", weights, folded)
+        distance = float(np.linalg.norm(closest - new_v, axis=1).max()) if len(new_v) else 0.0
+        info = {"transfer": "barycentric", "max_distance": distance}
+    if skipped is not None:
+        info["similar_skipped"] = skipped
+    return positions, info
+
+
+# A λ change below this (relative) is carried plainly: the similar map would move the pattern
+# by less than the solver's own drift.
+SIMILAR_MIN_CHANGE = 0.005
+# A base is flat when every vertex is within this fraction of its bounding-box diagonal of the
+# best-fit plane (the tarp: 0; a 1 m sheet with a 1 mm bump: 7e-4).
+FLAT_TOLERANCE = 1e-3
+
+
+def _flatness_problem(vertices: np.ndarray, faces: np.ndarray) -> str | None:
+    """None where the base is flat enough for a similar transfer, else why not."""
+    if len(vertices) < 3 or len(faces) == 0:
+        return "the base has no triangles"
+    centred = vertices - vertices.mean(axis=0)
+    diagonal = float(np.linalg.norm(centred.max(axis=0) - centred.min(axis=0)))
+    if diagonal <= 0:
+        return "the base has no extent"
+    normal = np.linalg.svd(centred, full_matrices=False)[2][-1]
+    off = float(np.abs(centred @ normal).max())
+    if off > FLAT_TOLERANCE * diagonal:
+        return (f"the base is not flat ({off:.3g} m off its plane, over "
+                f"{FLAT_TOLERANCE:g} of its {diagonal:.3g} m size)")
+    return None
+
+
+def similar_displacement(old_vertices: np.ndarray, faces: np.ndarray, old_folded: np.ndarray,
+                         new_vertices: np.ndarray, scale: float,
+                         old_fixed: np.ndarray | None = None) -> tuple[np.ndarray, float]:
+    """Positions (n, 3) of ``new_vertices`` (n, 3) on a flat base carrying the old fold pattern
+    scaled by ``scale`` about the old pins' centroid (see :func:`transfer_positions`), and the
+    largest distance (m) from a scaled query point to the old base (> 0 where ``scale`` < 1
+    reads beyond the old boundary: the boundary's displacement is used there).
+
+    ``old_vertices`` (n0, 3) and ``faces`` (m0, 3): the old rest surface; ``old_folded``
+    (n0, 3): its equilibrium; ``old_fixed`` (n0,) bool or None."""
+    from foldgen.analysis.closest import project_onto_base
+
+    pinned = (np.zeros(len(old_vertices), bool) if old_fixed is None
+              else np.asarray(old_fixed, bool))
+    if pinned.shape != (len(old_vertices),) or not pinned.any():
+        pinned = np.ones(len(old_vertices), bool)
+    centre = old_vertices[pinned].mean(axis=0)
+    query = centre + (new_vertices - centre) / scale
+    closest, face, _ = project_onto_base(old_vertices, faces, query)
+    weights = barycentric(closest, old_vertices[faces[face]])
+    displacement = (np.asarray(old_folded, np.float64) - old_vertices)[faces[face]]
+    positions = new_vertices + scale * np.einsum("nk,nkj->nj", weights, displacement)
+    distance = float(np.linalg.norm(closest - query, axis=1).max()) if len(query) else 0.0
+    return positions, distance
 
 
 def barycentric(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
@@ -203,8 +286,48 @@ def barycentric(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     return out / out.sum(axis=1, keepdims=True)
 
 
-def load_source(folder: Path):
-    """The rest surface and equilibrium of a source solve folder (SolveOutput)."""
+@dataclass(frozen=True)
+class WarmSource:
+    """A cached equilibrium a solve starts from.
+
+    Attributes
+    ----------
+    key : str
+        Its solve stage's key.
+    output : foldgen.pipeline.contracts.SolveOutput
+        Its rest surface, equilibrium and pins.
+    wavelength : float or None
+        The λ it was solved for (``metrics.requested_wavelength`` of its record: the median
+        over vertices); None where the record lacks it (then no similar transfer).
+    """
+
+    key: str
+    output: "SolveOutput"
+    wavelength: float | None = None
+
+
+def load_source(folder: Path, key: str = "") -> WarmSource:
+    """The rest surface, equilibrium and λ of a source solve folder."""
     from foldgen.pipeline.contracts import SolveOutput
 
-    return SolveOutput.load(folder)
+    wavelength = None
+    try:
+        record = json.loads((Path(folder) / cache.DONE).read_text())
+        value = (record.get("metrics") or {}).get("requested_wavelength")
+        if isinstance(value, (int, float)) and np.isfinite(value) and value > 0:
+            wavelength = float(value)
+    except (OSError, ValueError, AttributeError):
+        wavelength = None      # an old record: the plain transfer, which needs no λ
+    return WarmSource(key, SolveOutput.load(folder), wavelength)
+
+
+def start_positions(source: WarmSource, new_rest, new_wavelength: float
+                    ) -> tuple[np.ndarray, dict]:
+    """The warm start of a solve of ``new_rest`` at λ ``new_wavelength`` (median, m) from
+    ``source``: :func:`transfer_positions`, similar when λ changed."""
+    out = source.output
+    scale = 1.0
+    if source.wavelength and new_wavelength > 0:
+        scale = float(new_wavelength) / source.wavelength
+    return transfer_positions(out.surface, out.folded, new_rest, scale=scale,
+                              old_fixed=out.fixed)

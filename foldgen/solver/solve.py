@@ -59,7 +59,7 @@ class Solver:
                  vertex_regularity: np.ndarray | float, vertex_side: np.ndarray | float,
                  params: SolverParams | None = None, constraints: Any = None,
                  colliders: Any = None, forces: Any = None, seed: int = 0,
-                 vertex_anisotropy: np.ndarray | None = None):
+                 vertex_anisotropy: np.ndarray | None = None, coarse_levels: bool = True):
         t0 = time.perf_counter()
         self.params = params if params is not None else SolverParams()
         p = self.params
@@ -81,7 +81,10 @@ class Solver:
                            direction=direction, regularity=regularity, anisotropy=anisotropy,
                            constraints=constraints, colliders=colliders, options=options)
         self.n_stages = stage_count(fine.base_length, fine.target_length, p.stages)
-        self.levels = build_hierarchy(fine, limit=coarse_level_limit(p.multilevel, p.plasticity),
+        # A warm start solves the fine level alone (schedule.run_schedule): the one-shot
+        # solve() does not build coarse levels it would not use.
+        limit = coarse_level_limit(p.multilevel, p.plasticity) if coarse_levels else 0
+        self.levels = build_hierarchy(fine, limit=limit,
                                       direction=direction, regularity=regularity,
                                       anisotropy=anisotropy, options=options)
         self.setup_seconds = time.perf_counter() - t0
@@ -170,5 +173,6 @@ def solve(vertices: np.ndarray, faces: np.ndarray, edge_rest_length: np.ndarray,
                   vertex_wavelength=vertex_wavelength, vertex_regularity=vertex_regularity,
                   vertex_side=vertex_side, params=params, constraints=constraints,
                   colliders=colliders, forces=forces, seed=seed,
-                  vertex_anisotropy=vertex_anisotropy).run(
+                  vertex_anisotropy=vertex_anisotropy,
+                  coarse_levels=initial_position is None).run(
                       progress, initial_position=initial_position, keep_stages=keep_stages)
