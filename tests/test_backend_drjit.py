@@ -225,3 +225,19 @@ def test_recipe_key_accepts_drjit_only_among_backends():
     assert SolverParams(backend="drjit").backend == "drjit"
     with pytest.raises(ValidationError, match="backend"):
         SolverParams(backend="cuda")
+
+
+def test_cli_refuses_lbfgs_on_drjit_with_exit_2(tmp_path, capsys):
+    from foldgen.cli import main
+
+    from tiny_recipe import tiny_recipe
+
+    recipe = tmp_path / "tiny.toml"
+    recipe.write_text(tiny_recipe())
+    out = tmp_path / "out"
+    status = main(["run", str(recipe), "-o", str(out), "--set", 'solver.backend="drjit"',
+                   "--set", 'solver.method="lbfgs"'])
+    assert status == 2
+    err = capsys.readouterr().err
+    assert "solver.method" in err and "lbfgs" in err and "'numba'" in err
+    assert not out.exists()

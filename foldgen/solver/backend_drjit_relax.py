@@ -117,6 +117,7 @@ class DeviceStage:
         self.x_prev = x
         geom = k.geometry(x, energy=False)
         if refresh or level.kstar is None or self.coef is None:
+            dr.sync_thread()        # the geometry's kernels are not the filter's time
             tic = time.perf_counter()
             ca = to_numpy(geom.compression)
             if refresh or level.kstar is None:
