@@ -18,9 +18,10 @@ with self-contact off, unless ``--self-collision``).
 Blender has no equilibrium solve: it integrates in time. So it is timed per frame: frame 1 is
 the rest state, ``--warmup`` frames are stepped untimed (the first evaluation builds the
 springs and the solver's matrices), then ``--frames`` frames one by one with
-``scene.frame_set``. After each frame the evaluated positions are read back (outside the timer)
-to say whether the sheet has settled: the largest vertex displacement over the last frame
-against ``--settle-tol`` (metres per frame). The area gain (foldgen's equilibrium: 1.5; here the
+``scene.frame_set`` (wall seconds, and CPU seconds of all Blender's threads together). After
+each frame the evaluated positions are read back (outside the timer) to say whether the sheet
+has settled: the largest vertex displacement over the last frame against ``--settle-tol``
+(metres per frame). The area gain (foldgen's equilibrium: 1.5; here the
 sheet starts at it) says whether the cloth kept its rest lengths, and the pins are checked to
 end on the flat sheet.
 
@@ -127,11 +128,12 @@ def run(cells, *, frames=10, warmup=1, growth=1.5, self_collision=False, quality
         scene.frame_set(frame)
     warm = time.perf_counter() - t
     previous = positions(bpy, obj)
-    seconds, moved = [], []
+    seconds, cpu, moved = [], [], []
     for frame in range(2 + warmup, 2 + warmup + frames):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         scene.frame_set(frame)
         seconds.append(time.perf_counter() - t)
+        cpu.append(time.process_time() - c)     # all of Blender's threads
         x = positions(bpy, obj)
         moved.append(float(np.linalg.norm(x - previous, axis=1).max()))
         previous = x
@@ -149,6 +151,7 @@ def run(cells, *, frames=10, warmup=1, growth=1.5, self_collision=False, quality
         "cores": len(os.sched_getaffinity(0)), "setup_s": setup, "warmup_frames": warmup,
         "warmup_s": warm, "frames": frames, "seconds": seconds,
         "s_per_frame": float(np.mean(seconds)), "s_per_frame_median": float(np.median(seconds)),
+        "cpu_s_per_frame": float(np.mean(cpu)),
         "max_move_last": moved[-1], "max_move_first": moved[0],
         "area_gain": area(previous, faces) / area0, "settle_tol": settle_tol,
         "settled": moved[-1] < settle_tol,

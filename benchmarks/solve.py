@@ -3,7 +3,7 @@ at ~10k, 50k and 200k vertices, λ = 8 edge lengths.
 
     .venv/bin/python benchmarks/solve.py [--sizes 100 224 448] [--multilevel auto|0] [--method fire]
     .venv/bin/python benchmarks/solve.py --sizes 100 224 --self-contact off --profile
-    .venv/bin/python benchmarks/solve.py --sizes 224 --self-contact off --blender [--blender-frames 10]
+    .venv/bin/python benchmarks/solve.py --sizes 224 --self-contact off --blender
     .venv/bin/python benchmarks/solve.py --sizes 632 --self-contact off --max-iterations 2000
 
 Prints vertices, iterations, seconds (setup + relax), final residual and the wavelength error
@@ -45,6 +45,12 @@ try:                    # run as a script: benchmarks/ is on sys.path
 except ImportError:     # imported as benchmarks.solve
     from benchmarks.solve_profile import SolveProfile
 
+# iteration_cost's figures as printed: key, format, width; and their column titles
+# (ms: wall clock; cpu: this process's CPU time; per fine-level iteration unless "c": coarse)
+COST_COLUMNS = (("ms", ".2f", 7), ("ms_1k", ".3f", 8), ("cpu", ".2f", 7), ("cpu_1k", ".3f", 9),
+                ("ms_coarse", ".2f", 7), ("cpu_coarse", ".2f", 7))
+COST_TITLES = ("ms/it", "ms/it/1k", "cpu ms", "cpu ms/1k", "ms/it c", "cpu c")
+
 HERE = Path(__file__).resolve().parent
 INTEROP_PYTHON = HERE.parent / ".venv-interop" / "bin" / "python"
 
@@ -80,18 +86,53 @@ def per_level(res):
     return " ".join(f"{n}:{it}" for n, it in sorted(out.items()))
 
 
-def iteration_cost(res, vertices):
-    """(ms per fine iteration, that per 1k vertices, ms per coarse iteration or None).
+@contextlib.contextmanager
+def cpu_per_relaxation():
+    """CPU seconds of each relaxation of the solves inside, in call order: [(iterations, s)].
 
-    From ``res.history``'s relax seconds (setup excluded); level 0 is the fine mesh.
+    Wraps ``foldgen.solver.schedule.relax_stage`` (called once per ``SolveResult.history``
+    entry) for the duration; no solver code changed. CPU, because on this shared machine the
+    wall clock per iteration moves with the other jobs' load and the process's CPU time less.
     """
-    fine = [h for h in res.history if h["level"] == 0]
-    coarse = [h for h in res.history if h["level"] != 0]
-    it = sum(h["iterations"] for h in fine)
-    ms = 1e3 * sum(h["seconds"] for h in fine) / max(it, 1)
-    it_c = sum(h["iterations"] for h in coarse)
-    ms_c = 1e3 * sum(h["seconds"] for h in coarse) / it_c if it_c else None
-    return ms, ms / (vertices / 1e3), ms_c
+    from foldgen.solver import schedule
+
+    original = schedule.relax_stage
+    calls = []
+
+    def timed(*args, **kwargs):
+        c = time.process_time()
+        out = original(*args, **kwargs)
+        calls.append((out.iterations, time.process_time() - c))
+        return out
+
+    schedule.relax_stage = timed
+    try:
+        yield calls
+    finally:
+        schedule.relax_stage = original
+
+
+def iteration_cost(res, vertices, cpu_calls=()):
+    """Cost of an iteration from ``res.history`` (relax time, setup excluded; level 0 is fine).
+
+    Returns a dict: ``ms`` wall ms per fine iteration, ``ms_1k`` that per 1,000 vertices,
+    ``cpu`` and ``cpu_1k`` the same in CPU time (None unless ``cpu_calls``, from
+    :func:`cpu_per_relaxation`, pairs one to one with the history), ``ms_coarse`` and
+    ``cpu_coarse`` per coarse iteration (None without a coarse level).
+    """
+    pairs = len(cpu_calls) == len(res.history) and all(
+        it == h["iterations"] for (it, _), h in zip(cpu_calls, res.history))
+    out = {}
+    for key, fine in (("", True), ("_coarse", False)):
+        rows = [(h, c) for h, c in zip(res.history, cpu_calls if pairs else [None] * len(
+            res.history)) if (h["level"] == 0) == fine]
+        it = sum(h["iterations"] for h, _ in rows)
+        out["ms" + key] = 1e3 * sum(h["seconds"] for h, _ in rows) / it if it else None
+        out["cpu" + key] = 1e3 * sum(c[1] for _, c in rows) / it if it and pairs else None
+    per_k = vertices / 1e3
+    out["ms_1k"] = out["ms"] / per_k if out["ms"] is not None else None
+    out["cpu_1k"] = out["cpu"] / per_k if out["cpu"] is not None else None
+    return out
 
 
 def blender_row(cells, frames, python=INTEROP_PYTHON):
@@ -111,43 +152,53 @@ def blender_row(cells, frames, python=INTEROP_PYTHON):
 
 
 def print_blender(row, foldgen_seconds):
-    """The peer row; foldgen_seconds maps a row label ('off', 'on') to its seconds."""
+    """The peer row; foldgen_seconds maps a row label ('off', 'on') to its (wall, CPU) seconds.
+
+    Wall seconds against wall seconds per frame is the ratio the issue asks for; CPU against
+    CPU (Blender's cloth runs on every core, foldgen's solve mostly on one) says the same for
+    the work done, and moves less with the machine's load."""
     if isinstance(row, str):
         print(f"# {row}", flush=True)
         return
-    ratios = ", ".join(f"foldgen (sc {k}) = {s / row['s_per_frame']:.1f} Blender frames"
-                       for k, s in foldgen_seconds.items())
+    ratios = ", ".join(f"foldgen (sc {k}) = {wall / row['s_per_frame']:.1f} Blender frames "
+                       f"({cpu / row['cpu_s_per_frame']:.1f} in CPU time)"
+                       for k, (wall, cpu) in foldgen_seconds.items())
     print(f"# Blender {row['blender']} cloth (quality {row['quality']}, {row['cores']} cores): "
           f"{row['vertices']} vertices, {row['s_per_frame']:.3f} s per frame (mean of "
           f"{row['frames']} after {row['warmup_frames']} warm-up, median "
-          f"{row['s_per_frame_median']:.3f}), last frame moved {row['max_move_last']:.1e} m, "
+          f"{row['s_per_frame_median']:.3f}; CPU {row['cpu_s_per_frame']:.3f} s), last frame "
+          f"moved {row['max_move_last']:.1e} m, "
           f"{'settled' if row['settled'] else 'not settled'} (tol {row['settle_tol']:.0e} m); "
           f"{ratios}", flush=True)
 
 
 def row(cells, contact, run, profile_on):
-    """Solve the tarp of ``cells`` once, print its row (and profile); returns its seconds."""
+    """Solve the tarp of ``cells`` once, print its row (and profile).
+
+    Returns (wall seconds, CPU seconds of this process: the solve's threads together)."""
     case = tarp(cells)
     v, f, _, _, lam = case
     profile = SolveProfile() if profile_on else None
-    t = time.perf_counter()
-    with profile if profile is not None else contextlib.nullcontext():
+    t, cpu = time.perf_counter(), time.process_time()
+    with cpu_per_relaxation() as calls, \
+            profile if profile is not None else contextlib.nullcontext():
         res = run(case, contact)
-    seconds = time.perf_counter() - t
+    seconds, cpu = time.perf_counter() - t, time.process_time() - cpu
     x = res.vertex_position
     measured = metrics.dominant_wavelength(v, f, x, direction=(1.0, 0.0, 0.0))
-    ms, ms_per_k, ms_coarse = iteration_cost(res, len(v))
-    coarse = f"{ms_coarse:>7.2f}" if ms_coarse is not None else f"{'-':>7}"
+    cost = iteration_cost(res, len(v), calls)
+    figures = " ".join(f"{'-' if cost[k] is None else format(cost[k], spec):>{w}}"
+                       for k, spec, w in COST_COLUMNS)
     capped = "" if res.converged else "  capped (not converged)"
     print(f"{len(v):>9} {lam:>7.4f} {res.stages:>6} {res.iterations:>10} {seconds:>8.1f} "
-          f"{res.timings['filter']:>8.1f} {ms:>7.2f} {ms_per_k:>8.3f} {coarse} "
+          f"{cpu:>6.1f} {res.timings['filter']:>8.1f} {figures} "
           f"{res.residual:>9.2e} {measured / lam - 1:>+10.1%} {metrics.area_gain(v, x, f):>9.3f} "
           f"{'on' if contact else 'off':>3} {metrics.self_intersections(x, f):>8}  "
           f"{per_level(res)}{capped}",
           flush=True)
     if profile is not None:
         print(profile.table(seconds, res), flush=True)
-    return seconds
+    return seconds, cpu
 
 
 def main(argv=None):
@@ -181,8 +232,10 @@ def main(argv=None):
     multilevel = args.multilevel if args.multilevel == "auto" else int(args.multilevel)
     print(f"# {cpu_model()}, python {platform.python_version()}, backend {args.backend}")
     print(f"{'vertices':>9} {'lambda':>7} {'stages':>6} {'iterations':>10} {'seconds':>8} "
-          f"{'filter s':>8} {'ms/it':>7} {'ms/it/1k':>8} {'ms/it c':>7} {'residual':>9} "
-          f"{'lambda err':>10} {'area gain':>9} {'sc':>3} {'self-int':>8}  iterations per level")
+          f"{'cpu s':>6} {'filter s':>8} "
+          + " ".join(f"{title:>{w}}" for title, (_, _, w) in zip(COST_TITLES, COST_COLUMNS))
+          + f" {'residual':>9} {'lambda err':>10} {'area gain':>9} {'sc':>3} {'self-int':>8}  "
+          "iterations per level")
 
     cap = {} if args.max_iterations is None else {"max_iterations": args.max_iterations,
                                                    "allow_unconverged": True}
@@ -204,8 +257,7 @@ def main(argv=None):
     for cells in args.sizes:
         foldgen_seconds = {}
         for contact in contact_modes:
-            seconds = row(cells, contact, run, args.profile)
-            foldgen_seconds["on" if contact else "off"] = seconds
+            foldgen_seconds["on" if contact else "off"] = row(cells, contact, run, args.profile)
         if args.blender:
             print_blender(blender_row(cells, args.blender_frames, args.blender_python),
                           foldgen_seconds)

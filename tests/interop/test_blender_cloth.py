@@ -48,7 +48,8 @@ def test_cloth_sheet_matches_the_tarp_and_keeps_the_grown_lengths():
 
 def test_solve_benchmark_prints_the_peer_row_and_its_ratio():
     done = subprocess.run([sys.executable, str(SOLVE), "--sizes", "20", "--self-contact", "off",
-                           "--blender", "--blender-frames", "2", "--blender-python", sys.executable],
+                           "--blender", "--blender-frames", "2",
+                           "--blender-python", sys.executable],
                           capture_output=True, text=True, timeout=1200)
     assert done.returncode == 0, done.stderr[-3000:]
     lines = done.stdout.splitlines()
