@@ -320,10 +320,8 @@ class DeviceForces:
             sb = tb.x * nrm.x + tb.y * nrm.y + tb.z * nrm.z
             kb = dr.select(okb, -sb / (lps + lqs), 0.0)
             kappa = dr.select(self.boundary, kb, kappa)
-            geom = DeviceGeometry(fm, nrm, varea, kappa, ca, ws, w_entry)
-            dr.eval(geom.membrane, geom.normal, geom.area, geom.kappa, geom.compression,
-                    geom.weight_sum)
-        return geom
+            # left unevaluated: the vertex pass fuses into the total force's kernel
+            return DeviceGeometry(fm, nrm, varea, kappa, ca, ws, w_entry)
 
     def total(self, geom: DeviceGeometry, kstar: Any, drive_coef: Any, curv_coef: float
               ) -> Any:
@@ -340,7 +338,6 @@ class DeviceForces:
             out = (fm + (normal - self.project * dot) * nrm
                    + t.Vec(g[0] * self.rest_area, g[1] * self.rest_area, g[2] * self.rest_area)
                    + t.Vec(q[0] * geom.area, q[1] * geom.area, q[2] * geom.area))
-            dr.eval(out)
         return out
 
 
@@ -383,6 +380,9 @@ class DrjitForceModel(ForceModel):
     def geometry(self, x: np.ndarray) -> HostGeometry:
         """As ForceModel.geometry, at positions ``x`` (n,3); the arrays are fresh copies."""
         dg = self.kernels.geometry(self.types.vec(x))
+        dr = self.kernels.dr
+        with dr.scoped_set_flag(dr.JitFlag.FastMath, False):
+            dr.eval(dg.membrane, dg.normal, dg.area, dg.kappa, dg.compression, dg.weight_sum)
         energy = float(self.kernels.dr.sum(dg.energy).numpy()[0])
         return HostGeometry(to_numpy(dg.membrane), to_numpy(dg.normal), to_numpy(dg.area),
                             to_numpy(dg.kappa), to_numpy(dg.compression), energy,
@@ -400,6 +400,9 @@ class DrjitForceModel(ForceModel):
                                 t.Float(geom.kappa), t.Float(geom.compression), None, None)
         f = self.kernels.total(dg, t.Float(np.asarray(kstar, np.float64)),
                                t.Float(self.drive_coefficient(drive)), self.curv_coef)
+        dr = self.kernels.dr
+        with dr.scoped_set_flag(dr.JitFlag.FastMath, False):
+            dr.eval(f)
         res = to_numpy(f)
         if out is None:
             return res

@@ -117,6 +117,7 @@ class DeviceStage:
         self.x_prev = x
         geom = k.geometry(x, energy=False)
         if refresh or level.kstar is None or self.coef is None:
+            dr.eval(geom.kappa, geom.compression, geom.weight_sum)
             dr.sync_thread()        # the geometry's kernels are not the filter's time
             tic = time.perf_counter()
             ca = to_numpy(geom.compression)
@@ -280,6 +281,20 @@ def relax_device(problem: StageProblem, x0: npt.ArrayLike, *, tolerance: float,
     t0 = time.perf_counter()
     ds = DeviceStage(problem)
     dr, t = ds.dr, ds.t
+    with dr.scoped_set_flag(dr.JitFlag.FastMath, False):
+        return _relax_device(ds, problem, x0, tolerance=tolerance,
+                             max_iterations=max_iterations,
+                             allow_unconverged=allow_unconverged, method=method, stage=stage,
+                             filter_every=filter_every, progress=progress,
+                             stall_window=stall_window, t0=t0)
+
+
+def _relax_device(ds: DeviceStage, problem: StageProblem, x0: npt.ArrayLike, *,
+                  tolerance: float, max_iterations: int, allow_unconverged: bool, method: str,
+                  stage: int, filter_every: int, progress: Callable[..., Any] | None,
+                  stall_window: int | None, t0: float) -> RelaxOutcome:
+    """The body of :func:`relax_device`, with drjit's fast-math flag off."""
+    dr, t = ds.dr, ds.t
     scale = problem.force_scale
     x = t.vec(np.asarray(x0, dtype=np.float64))
     v = dr.zeros(t.Vec, ds.k.n)
@@ -293,38 +308,37 @@ def relax_device(problem: StageProblem, x0: npt.ArrayLike, *, tolerance: float,
     converged = residual < tolerance
     stalled = False
     tracker = _Tracker(x, residual, stall_window, dr)
-    with dr.scoped_set_flag(dr.JitFlag.FastMath, False):
-        while not converged and it < max_iterations:
-            it += 1
-            a = force * ds.inv_mass
-            # opaque scalars: literals would make every new dt a new kernel to compile
-            if method == "fire":
-                back, c_v, c_a, c_dt = fire.advance(m[2], m[3], m[4], it)
-                if back is not None:
-                    x = x - dr.opaque(t.Float, back) * v
-                    v = dr.zeros(t.Vec, ds.k.n)
-                c_v, c_a, c_dt = (dr.opaque(t.Float, c) for c in (c_v, c_a, c_dt))
-                v = c_v * v + c_a * a + c_dt * a
-            else:
-                c_dt = EXPLICIT_DT
-                v = (1.0 - EXPLICIT_DAMPING) * v + c_dt * a
-            x, v = ds.after_step(x + c_dt * v, v)
-            dr.eval(x, v)
-            force = ds.force(x, it % filter_every == 0)
-            m = ds.measure(force, x, v)         # one synchronisation per iteration
-            _check(m[1], stage, it, history[-1][1], "a vertex position")
+    while not converged and it < max_iterations:
+        it += 1
+        a = force * ds.inv_mass
+        # opaque scalars: literals would make every new dt a new kernel to compile
+        if method == "fire":
+            back, c_v, c_a, c_dt = fire.advance(m[2], m[3], m[4], it)
+            if back is not None:
+                x = x - dr.opaque(t.Float, back) * v
+                v = dr.zeros(t.Vec, ds.k.n)
+            c_v, c_a, c_dt = (dr.opaque(t.Float, c) for c in (c_v, c_a, c_dt))
+            v = c_v * v + c_a * a + c_dt * a
+        else:
+            c_dt = EXPLICIT_DT
+            v = (1.0 - EXPLICIT_DAMPING) * v + c_dt * a
+        x, v = ds.after_step(x + c_dt * v, v)
+        dr.eval(x, v)
+        force = ds.force(x, it % filter_every == 0)
+        m = ds.measure(force, x, v)         # one synchronisation per iteration
+        _check(m[1], stage, it, history[-1][1], "a vertex position")
+        residual = m[0] / scale
+        _check(residual, stage, it, history[-1][1], "the residual")
+        _diverged(residual, start, stage, it)
+        if residual < tolerance:
+            # Confirm with a fresh fold filter: a stale κ* must not pass for equilibrium.
+            force = ds.force(x, True)
+            m = ds.measure(force, x, v)
             residual = m[0] / scale
-            _check(residual, stage, it, history[-1][1], "the residual")
-            _diverged(residual, start, stage, it)
-            if residual < tolerance:
-                # Confirm with a fresh fold filter: a stale κ* must not pass for equilibrium.
-                force = ds.force(x, True)
-                m = ds.measure(force, x, v)
-                residual = m[0] / scale
-                converged = residual < tolerance
-            stalled = _record(tracker, x, residual, it, history, progress, stage)
-            if stalled:
-                break
+            converged = residual < tolerance
+        stalled = _record(tracker, x, residual, it, history, progress, stage)
+        if stalled:
+            break
     history.append((it, residual))
     best_iteration = None
     if stalled and tracker.residual < residual:
