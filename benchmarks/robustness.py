@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/robustness.py [--quick] [--cases REGEX] [--wall 90]
                                               [--max-iterations N] [--out table.md]
+                                              [--clock wall|cpu] [--restart-limit N|none]
 
 Budget rule: a case passes when it converges within 30 s per 20,000 vertices (30 s at or below
 20k, linear above; wall time on this machine, shared), with |λ error| ≤ 10 % (material frame,
@@ -52,15 +53,37 @@ def main(argv=None):
                     help="an extra recipe override for every case (repeatable), e.g. "
                          "solver.method=fire to compare methods")
     ap.add_argument("--no-warmup", action="store_true", help="skip the untimed warm-up cases")
+    ap.add_argument("--restart-limit", default=None, metavar="N|none",
+                    help="foldgen.solver.relax.RESTART_LIMIT for this run (FIRE restarts per "
+                         "RESTART_WINDOW iterations that lower dt_max); 'none' never lowers it, "
+                         "the behaviour before #12's restart-storm fix (before/after runs)")
+    ap.add_argument("--clock", choices=("wall", "cpu"), default="wall",
+                    help="what --wall caps and the seconds column counts: wall time, or this "
+                         "process's CPU time (the solve is single-threaded, so on a machine "
+                         "shared with other jobs its CPU time is what the wall time would be "
+                         "alone)")
     args = ap.parse_args(argv)
+    if args.clock == "cpu":
+        import types
+
+        # foldgen.robustness times and caps a case with time.perf_counter
+        R.time = types.SimpleNamespace(perf_counter=time.process_time)  # type: ignore[assignment]
+    if args.restart_limit is not None:
+        from foldgen.solver import relax
+
+        relax.RESTART_LIMIT = (None if args.restart_limit.lower() == "none"
+                               else int(args.restart_limit))
     cases = [dataclasses.replace(c, overrides=c.overrides + tuple(args.set))
              for c in R.select(R.matrix(), args.cases)]
     if args.list:
         print("\n".join(c.id for c in cases))
         return 0
     print(f"# {machine_line()}", flush=True)
+    from foldgen.solver import relax
+
     print(f"# {len(cases)} cases, {'quick' if args.quick else 'full'} sizes, wall cap "
-          f"{args.wall:.0f} s, budget 30 s per 20k vertices", flush=True)
+          f"{args.wall:.0f} s ({args.clock} time), budget 30 s per 20k vertices, "
+          f"relax.RESTART_LIMIT {relax.RESTART_LIMIT}", flush=True)
     # warm-up: numba compiles the kernels on the first solve of a process (seconds); not timed
     # and the remesher on its first pass; both warm-up cases are discarded
     for warm in (() if args.no_warmup else ("^angle00-bnd-refoff$", "^angle45-bnd-refon$")):

@@ -236,3 +236,60 @@ def test_project_onto_base_sphere():
     q, face, signed = aw.project_onto_base(v, f, (c + 0.001 * n)[None])
     assert face[0] == 7 and signed[0] == pytest.approx(0.001, rel=1e-6)
     np.testing.assert_allclose(q[0], c, atol=1e-12)
+
+
+# --------------------------------------------------------------------------- FIRE restart storms
+class _ChainWithAStiffVertex:
+    """relax.RelaxProblem: a soft chain of springs pulled to x = 1 (its slow modes need FIRE's
+    momentum) and one vertex whose stiffness over its mass is ``stiff``: near 4, FIRE's
+    stability limit at dt = 1, it oscillates every 2–3 steps and, carrying the largest force,
+    turns the power F·v negative — the storm the remeshed Suzanne's tiny vertices raised
+    (relax.RESTART_LIMIT)."""
+
+    def __init__(self, n=60, stiff=3.6):
+        self.n, self.stiff = n, stiff
+        self.free = np.ones(n + 1, bool)
+        self.inv_mass = np.r_[np.full(n, 0.5), 1.0]     # the chain's diagonal 2k; the vertex 1
+        self.force_scale = 1.0
+
+    def force(self, x, refresh):
+        n = self.n
+        f = np.zeros_like(x)
+        c = x[:n] - np.array([1.0, 0.0, 0.0])
+        d = np.diff(c, axis=0)
+        f[:n - 1] += d
+        f[1:n] -= d
+        f[0] -= c[0]
+        f[n] = -self.stiff * (x[n] - np.array([0.0, 0.0, 1.0]))
+        return f
+
+    def after_step(self, x, v):
+        return x
+
+
+def _relax_chain(monkeypatch, limit, stiff):
+    from foldgen.solver import relax
+
+    monkeypatch.setattr(relax, "RESTART_LIMIT", limit)
+    p = _ChainWithAStiffVertex(stiff=stiff)
+    x0 = np.zeros((p.n + 1, 3))
+    x0[-1] = (0.3, 0.0, 1.0)
+    return relax.relax(p, x0, tolerance=1e-6, max_iterations=20000, allow_unconverged=True)
+
+
+def test_a_restart_storm_lowers_the_step_limit(monkeypatch):
+    # measured: 7,658 iterations and 665 restarts at dt <= 1; 445 and 17 once dt_max is 0.7
+    old = _relax_chain(monkeypatch, None, 3.6)
+    new = _relax_chain(monkeypatch, 10, 3.6)
+    assert old.converged and new.converged
+    assert old.dt_max == 1.0 and old.restarts > 300
+    assert new.dt_max < 1.0 and new.restarts < 50
+    assert new.iterations * 5 < old.iterations
+
+
+def test_without_a_storm_the_relaxation_is_unchanged_bit_for_bit(monkeypatch):
+    old = _relax_chain(monkeypatch, None, 1.0)
+    new = _relax_chain(monkeypatch, 10, 1.0)
+    assert new.dt_max == 1.0 and new.restarts == old.restarts
+    assert new.iterations == old.iterations
+    assert np.array_equal(new.positions, old.positions)

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, cast
@@ -41,6 +42,21 @@ EXPLICIT_DAMPING = 0.05
 DIVERGENCE_FACTOR = 1e4
 # A stall: the residual has not fallen below this fraction of its best value for a window.
 STALL_FACTOR = 0.7
+# Restart storms (#12). A mode whose stiffness over its mass is near the stability limit of the
+# step (dt² k/m → 4) oscillates with a period of 3–4 iterations; where it carries the largest
+# forces it turns the global power F·v negative every few steps, so FIRE restarts, dt never
+# grows and the whole mesh loses its momentum. Measured on the remeshed Suzanne of the
+# robustness matrix (edges 0.7–51 mm, the settle bending k_b = β μ ν² dominating the
+# membrane on the 2 % smallest vertices: λ_max(M⁻¹J) ≈ 2.7–2.9): 112–140 restarts per
+# 1,334–1,666 settle iterations (median gap 3) and no convergence at dt ≤ 1; at dt ≤ 0.5,
+# 2–6 restarts per relaxation and converged. So when RESTART_LIMIT restarts fall within
+# RESTART_WINDOW iterations, dt_max of that relaxation is multiplied by DT_MAX_SHRINK (down to
+# DT_MAX_FLOOR). A relaxation without such a storm is unchanged bit for bit;
+# RESTART_LIMIT = None never lowers dt_max (the behaviour before).
+RESTART_WINDOW = 100
+RESTART_LIMIT: int | None = 10
+DT_MAX_SHRINK = 0.7
+DT_MAX_FLOOR = 0.2
 
 
 @dataclass
@@ -53,6 +69,8 @@ class RelaxOutcome:
     seconds: float = 0.0
     stalled: bool = False
     best_iteration: int | None = None   # the state handed over after a stall
+    restarts: int = 0                   # FIRE restarts (power F·v ≤ 0)
+    dt_max: float = FIRE_DT_MAX         # FIRE's step limit at the end (lowered by storms)
 
 
 class StallTracker:
@@ -134,6 +152,7 @@ def relax(problem: StageProblem, x0: npt.ArrayLike, *, tolerance: float, max_ite
     start = max(residual, 1e-30)
     history = [(0, residual)]
     dt, alpha, n_pos = FIRE_DT_START, FIRE_ALPHA0, 0
+    storm = _RestartStorm()
     it = 0
     converged = residual < tolerance
     stalled = False
@@ -145,12 +164,12 @@ def relax(problem: StageProblem, x0: npt.ArrayLike, *, tolerance: float, max_ite
             if p > 0.0:
                 n_pos += 1
                 if n_pos > FIRE_N_DELAY:
-                    dt = min(dt * FIRE_F_INC, FIRE_DT_MAX)
+                    dt = min(dt * FIRE_F_INC, storm.dt_max)
                     alpha *= FIRE_F_ALPHA
                 mix = alpha
             else:
                 n_pos = 0
-                dt *= FIRE_F_DEC
+                dt = min(dt * FIRE_F_DEC, storm.restart(it))
                 alpha = FIRE_ALPHA0
                 x -= 0.5 * dt * v        # step back half of the overshoot (FIRE 2.0)
                 v[:] = 0.0
@@ -189,4 +208,27 @@ def relax(problem: StageProblem, x0: npt.ArrayLike, *, tolerance: float, max_ite
                           f"> tolerance {tolerance:.3g} after {it} iterations "
                           "(raise solver.max_iterations, or set solver.allow_unconverged)")
     return RelaxOutcome(x, it, residual, converged, history, time.perf_counter() - t0,
-                        stalled, best_iteration)
+                        stalled, best_iteration, storm.count, storm.dt_max)
+
+
+class _RestartStorm:
+    """FIRE's step limit of one relaxation, lowered in restart storms (RESTART_LIMIT)."""
+
+    def __init__(self) -> None:
+        self.dt_max = FIRE_DT_MAX
+        self.count = 0
+        self._recent: deque[int] = deque()
+
+    def restart(self, it: int) -> float:
+        """Record a restart at iteration ``it``; returns the (possibly lowered) dt_max."""
+        self.count += 1
+        if RESTART_LIMIT is None:
+            return self.dt_max
+        recent = self._recent
+        recent.append(it)
+        while recent[0] <= it - RESTART_WINDOW:
+            recent.popleft()
+        if len(recent) >= RESTART_LIMIT and self.dt_max > DT_MAX_FLOOR:
+            self.dt_max = max(DT_MAX_FLOOR, self.dt_max * DT_MAX_SHRINK)
+            recent.clear()     # the next lowering needs a storm at the new limit
+        return self.dt_max
