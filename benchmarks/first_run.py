@@ -2,22 +2,23 @@
 
 Each run is a fresh process (as ``foldgen demo`` is) with ``NUMBA_CACHE_DIR`` pointed at a
 folder of its own: ``cold`` starts from an empty one, so every kernel compiles (the state right
-after an install), ``warm`` re-uses the folder the cold run filled. ``--cold-drjit`` also gives
-the cold run an empty Dr.Jit kernel cache (``HOME`` pointed at an empty folder: Dr.Jit keeps its
-LLVM kernels in ``~/.drjit``); without it the renderer's kernels come from this machine's cache,
-which earlier renders filled. Per run it prints the wall and CPU seconds of the process, the
-stage seconds of the manifest, and the numba compilations (``numba:compile`` events of
-numba.core.event; a kernel loaded from the cache raises none): per module, and per kernel
-compiled from Python with its seconds including the callees and the numba library code
-(``np.empty``, ``str()``, ...) compiled for it, and its signature, so a second type
-specialisation of one kernel shows as a second row. The sha256 of folded.ply and the baked
-maps are printed too: a change that only cuts compilation must leave them as they were.
+after an install without the warm-up), ``warm`` re-uses the folder the cold run filled.
+``--cold-drjit`` also gives the cold run an empty Dr.Jit kernel cache (``HOME`` pointed at an
+empty folder: Dr.Jit keeps its LLVM kernels in ``~/.drjit``); without it the renderer's kernels
+come from this machine's cache, which earlier renders filled. Per run it prints the wall and CPU
+seconds of the process, the stage seconds of the manifest, the numba compilations
+(``numba:compile`` events of numba.core.event; a kernel loaded from the cache raises none): per
+module, and per kernel compiled from Python with its seconds including the callees and the numba
+library code (``np.empty``, ``str()``, ...) compiled for it, and its signature, so a second type
+specialisation of one kernel shows as a second row; and the Dr.Jit kernels built (not found in
+``~/.drjit``) with their build seconds, read from Dr.Jit's own log (level Info: "cache miss,
+build: ..."). The sha256 of folded.ply and the baked maps are printed too: a change that only
+cuts compilation must leave them as they were.
 
-``prewarm`` measures what a warm-up at install time would buy: on a fresh cache of its own
-(and a fresh Dr.Jit cache with ``--cold-drjit``), the demo recipe at toy sizes
-(``WARMUP_SET``: 41² vertices, 64² renders at 1 spp, one turntable frame, 64² maps), then the
-demo. numba specialises on types, not sizes, so the toy run compiles what the demo needs; the
-demo's time after it is the first run an install that ran the warm-up would see.
+``prewarm`` measures what the install's warm-up buys: on fresh caches of its own (numba, and
+Dr.Jit with ``--cold-drjit``), ``foldgen warmup`` (:mod:`foldgen.pipeline.warmup`: the demo
+recipe at the toy sizes of its ``WARMUP_SET``), then the demo. The demo's time after it is the
+first run an install that ran the warm-up sees.
 
 Run: ``.venv/bin/python benchmarks/first_run.py`` (``--runs cold warm prewarm``, ``--cold-drjit``,
 ``--keep DIR``, ``--top 40``). Figures for this machine are in docs/benchmarks.md ("First run").
@@ -27,6 +28,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import resource
 import subprocess
 import sys
@@ -39,10 +41,8 @@ ROOT = Path(__file__).resolve().parent.parent
 COMPARED = ("folded.ply", "maps/normal.exr", "maps/displacement.exr",
             "maps/vector_displacement.exr", "lod.obj")
 STAGES = ("remesh", "solve", "solve_total", "bake_total", "render_total", "total")
-# The demo at toy sizes (prewarm): same stages and kernel types, a second or two of work.
-WARMUP_SET = ("surface.edge_length=0.025", "folds.wavelength=0.2", "folds.regularity=0.1",
-              "render.resolution=[64,64]", "render.spp=1", "render.turntable_frames=1",
-              "bake.resolution=64", "bake.lod_faces=200")
+# Dr.Jit's Info-level line for a kernel it had to compile ("cache hit, load: ..." otherwise).
+DRJIT_MISS = re.compile(r"cache miss, build: ([0-9.]+) (s|ms|us)")
 
 # Run inside the child: the demo through foldgen.cli with a listener on numba:compile.
 CHILD = r"""
@@ -68,7 +68,9 @@ class Compiles(event.Listener):
                         "seconds": total - inner, "inclusive": total})
 
 event.register("numba:compile", Compiles())
-from foldgen import cli
+from foldgen import cli  # foldgen first: it points Dr.Jit at its libLLVM
+import drjit
+drjit.set_log_level(drjit.LogLevel.Info)  # one line per kernel built or loaded, in the log
 status = cli.main(sys.argv[2:])
 with open(sys.argv[1], "w") as fh:
     json.dump(records, fh)
@@ -76,44 +78,66 @@ sys.exit(status)
 """
 
 
-def run_demo(out: Path, cache: Path, home: Path | None, log: Path,
-             overrides: tuple[str, ...] = ()) -> dict:
-    """One ``foldgen demo`` (with ``--set`` ``overrides``) in a fresh interpreter; returns wall
-    and CPU seconds, compilations and the manifest."""
+def drjit_builds(log: Path) -> list[float]:
+    """Seconds of every Dr.Jit kernel built (a cache miss) in a run's log."""
+    scale = {"s": 1.0, "ms": 1e-3, "us": 1e-6}
+    return [float(v) * scale[u] for v, u in DRJIT_MISS.findall(log.read_text(errors="replace"))]
+
+
+def run_child(argv: list[str], records: Path, cache: Path, home: Path | None,
+              log: Path) -> dict:
+    """``foldgen <argv>`` in a fresh interpreter; returns wall and CPU seconds, the numba
+    compilations and the Dr.Jit builds."""
     env = dict(os.environ, NUMBA_CACHE_DIR=str(cache))
     if home is not None:
         env["HOME"] = str(home)
-    records = out.with_suffix(".compiles.json")
     t = time.perf_counter()
     cpu0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     with open(log, "w") as fh:
-        sets = [a for o in overrides for a in ("--set", o)]
-        proc = subprocess.run([sys.executable, "-c", CHILD, str(records), "-q", "demo",
-                               "-o", str(out), "--force", *sets], env=env, cwd=ROOT,
-                              stdout=fh, stderr=subprocess.STDOUT)
+        proc = subprocess.run([sys.executable, "-c", CHILD, str(records), *argv], env=env,
+                              cwd=ROOT, stdout=fh, stderr=subprocess.STDOUT)
     wall = time.perf_counter() - t
     cpu1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (cpu1.ru_utime - cpu0.ru_utime) + (cpu1.ru_stime - cpu0.ru_stime)
     if proc.returncode != 0:
-        raise SystemExit(f"foldgen demo failed with status {proc.returncode}; see {log}")
+        raise SystemExit(f"foldgen {argv[1]} failed with status {proc.returncode}; see {log}")
+    return {"wall": wall, "cpu": cpu, "compiles": json.loads(records.read_text()),
+            "drjit": drjit_builds(log), "manifest": None}
+
+
+def run_demo(out: Path, cache: Path, home: Path | None, log: Path) -> dict:
+    """One ``foldgen demo`` in a fresh interpreter: :func:`run_child`'s record and the
+    manifest."""
+    result = run_child(["-q", "demo", "-o", str(out), "--force"],
+                       out.with_suffix(".compiles.json"), cache, home, log)
     manifests = sorted(out.glob("*/*/manifest.json"))
     if len(manifests) != 1:
         raise SystemExit(f"expected one manifest.json under {out}, found {len(manifests)}")
-    return {"wall": wall, "cpu": cpu, "compiles": json.loads(records.read_text()),
-            "manifest": json.loads(manifests[0].read_text())}
+    result["manifest"] = json.loads(manifests[0].read_text())
+    return result
+
+
+def run_warmup(base: Path, cache: Path, home: Path | None) -> dict:
+    """``foldgen warmup --strict`` (the install's step) in a fresh interpreter."""
+    return run_child(["-q", "warmup", "--strict"], base / "warm-up.compiles.json", cache, home,
+                     base / "warm-up.log")
 
 
 def report(name: str, result: dict, top_n: int) -> None:
     m = result["manifest"]
-    t = m["timings"]
     compiles = result["compiles"]
     total = sum(c["seconds"] for c in compiles)
-    print(f"\n## {name}: {result['wall']:.1f} s wall, {result['cpu']:.1f} s CPU (process), "
-          f"manifest total "
-          f"{t['total']:.1f} s, {len(compiles)} compilations, {total:.1f} s compiling")
-    print("  " + "  ".join(f"{s} {t.get(s, 0.0):.2f}" for s in STAGES))
-    for f in COMPARED:
-        print(f"  sha256 {f}: {m['checksums'].get(f, '-')}")
+    built = result["drjit"]
+    head = f"\n## {name}: {result['wall']:.1f} s wall, {result['cpu']:.1f} s CPU (process), "
+    if m is not None:
+        head += f"manifest total {m['timings']['total']:.1f} s, "
+    print(head + f"{len(compiles)} numba compilations, {total:.1f} s compiling; "
+          f"{len(built)} Dr.Jit kernels built, {sum(built):.1f} s")
+    if m is not None:
+        t = m["timings"]
+        print("  " + "  ".join(f"{s} {t.get(s, 0.0):.2f}" for s in STAGES))
+        for f in COMPARED:
+            print(f"  sha256 {f}: {m['checksums'].get(f, '-')}")
     # A top-level compilation is a kernel called from Python; its inclusive seconds hold the
     # callees and numba's own library code it pulled in (np.empty, str(), ...), which the
     # kernel's cache entry then holds too.
@@ -168,9 +192,8 @@ def main(argv: list[str] | None = None) -> int:
                     home = base / f"home-{name}"
                     home.mkdir(exist_ok=True)
             if name == "prewarm":
-                warmup = run_demo(base / "warm-up", run_cache, home, base / "warm-up.log",
-                                  WARMUP_SET)
-                report("warm-up (toy demo, fresh caches)", warmup, args.top)
+                report("foldgen warmup (fresh caches)", run_warmup(base, run_cache, home),
+                       args.top)
             results[name] = run_demo(base / name, run_cache, home, base / f"{name}.log")
             report(name if name != "prewarm" else "demo after the warm-up", results[name],
                    args.top)
