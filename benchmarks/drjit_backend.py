@@ -10,7 +10,8 @@ Rows, for each size of benchmarks/solve.py's tarp (cells per side; 100 → 10,20
   numba (kernels.py), drjit on the device (arrays stay there), drjit through the host API
   (numpy in and out, as relax.py's FIRE uses it);
 * ``fire step``: one whole device FIRE iteration (force, reductions, update, step cap, pins)
-  against relax.py's iteration with numba forces, from 50 iterations of each;
+  against relax.py's iteration with numba forces, from 200 iterations of each after a
+  20-iteration warm-up (compilation);
 * ``filter``: one fold-filter application: scipy's LU on the host (what both backends use)
   against a warm-started Jacobi-preconditioned CG on drjit to rtol 1e-4;
 * ``solve``: the tarp of ``--solve`` cells to the default tolerance (self-contact off),
@@ -43,8 +44,19 @@ sys.path.insert(0, os.path.dirname(__file__))
 from solve import cpu_model, tarp  # noqa: E402
 
 
-def _ms(samples):
-    return f"{np.median(samples) * 1e3:8.2f} ms (min {np.min(samples) * 1e3:7.2f})"
+def _ms(samples, cpu=None):
+    out = f"{np.median(samples) * 1e3:8.2f} ms (min {np.min(samples) * 1e3:7.2f})"
+    if cpu is not None:
+        out += f", CPU {np.median(cpu) * 1e3:7.2f} ms"
+    return out
+
+
+def _timed(fn):
+    """(wall, process CPU) seconds of one call; CPU counts drjit's worker threads too, and
+    is what a loaded machine does not inflate."""
+    w, c = time.perf_counter(), time.process_time()
+    fn()
+    return time.perf_counter() - w, time.process_time() - c
 
 
 def _state(cells, seed=1):
@@ -84,17 +96,17 @@ def bench_force(cells, reps):
         drjit.total(drjit.geometry(x), kstar, drive)
 
     runs = {"numba": run_numba, "drjit device": run_device, "drjit host API": run_host_api}
-    times = {name: [] for name in runs}
+    times = {name: ([], []) for name in runs}
     for fn in runs.values():
         fn()
         fn()
     for _ in range(reps):
         for name, fn in runs.items():
-            t0 = time.perf_counter()
-            fn()
-            times[name].append(time.perf_counter() - t0)
-    for name, ts in times.items():
-        print(f"{len(v):>8} force      {name:<16} {_ms(ts)}")
+            wall, cpu = _timed(fn)
+            times[name][0].append(wall)
+            times[name][1].append(cpu)
+    for name, (wall, cpu) in times.items():
+        print(f"{len(v):>8} force      {name:<16} {_ms(wall, cpu)}")
     return times
 
 
@@ -155,7 +167,7 @@ def bench_filter(cells, reps):
           f"relative error {err:.1e} against the LU")
 
 
-def bench_fire_step(cells, iterations=50):
+def bench_fire_step(cells, iterations=200):
     """Seconds per FIRE iteration, relax.py (numba) against relax_device, from the same start."""
     import foldgen.solver.schedule as schedule
     from foldgen.solver.backend_drjit_relax import relax_stage
@@ -163,19 +175,27 @@ def bench_fire_step(cells, iterations=50):
     v, f, rest, pins, lam = tarp(cells)
     cons = Constraints(v, [ConstraintSpec("pin", pins)])
     out = {}
-    for backend in ("numba", "drjit"):
+    # the second pass is the one printed: the first (20 iterations) compiles the numba and
+    # most drjit kernels (a fresh solve still builds a dozen drjit variants, ~0.1 s each)
+    for backend, count in (("numba", 20), ("drjit", 20), ("numba", iterations),
+                           ("drjit", iterations)):
         params = SolverParams(backend=backend, self_contact=False, multilevel=0, settle=False,
-                              stages=1, max_iterations=iterations, allow_unconverged=True)
-        ctx = mock.patch.object(schedule, "relax_stage", relax_stage)
-        with ctx:
+                              stages=1, max_iterations=count, allow_unconverged=True)
+        c0 = time.process_time()
+        with mock.patch.object(schedule, "relax_stage", relax_stage):
             res = solve(v, f, rest, vertex_direction=np.tile([1.0, 0.0, 0.0], (len(v), 1)),
                         vertex_wavelength=lam,
                         vertex_regularity=0.1, vertex_side=0.0, params=params,
                         constraints=cons)
+        cpu = time.process_time() - c0
         h = res.history[-1]
+        if backend not in out:
+            out[backend] = None
+            continue
         out[backend] = h["seconds"] / max(h["iterations"], 1)
         print(f"{len(v):>8} fire step  {backend:<16} {out[backend] * 1e3:8.2f} ms "
-              f"({h['iterations']} iterations, filter every 5 included)")
+              f"({h['iterations']} iterations, filter every 5 included; whole call "
+              f"{cpu:.2f} s CPU incl. setup)")
     return out
 
 
@@ -188,15 +208,16 @@ def bench_solve(cells):
     for backend in ("numba", "drjit"):
         ctx = (mock.patch.object(schedule, "relax_stage", relax_stage) if backend == "drjit"
                else mock.MagicMock())
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         with ctx:
             res = solve(v, f, rest, vertex_direction=np.tile([1.0, 0.0, 0.0], (len(v), 1)),
                         vertex_wavelength=lam,
                         vertex_regularity=0.1, vertex_side=0.0, constraints=cons,
                         params=SolverParams(backend=backend, self_contact=False))
-        sec = time.perf_counter() - t0
+        sec, cpu = time.perf_counter() - t0, time.process_time() - c0
         got = metrics.dominant_wavelength(v, f, res.vertex_position, direction=(1.0, 0.0, 0.0))
-        print(f"{len(v):>8} solve      {backend:<16} {sec:8.2f} s  {res.iterations} iterations, "
+        print(f"{len(v):>8} solve      {backend:<16} {sec:8.2f} s (CPU {cpu:.2f} s)  "
+              f"{res.iterations} iterations, "
               f"residual {res.residual:.2e}, converged {res.converged}, "
               f"λ error {got / lam - 1:+.1%}, filter {res.timings.get('filter', 0):.2f} s")
 
