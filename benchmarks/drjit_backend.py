@@ -224,7 +224,7 @@ def bench_solve(cells):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--sizes", type=int, nargs="+", default=[100, 224],
+    ap.add_argument("--sizes", type=int, nargs="*", default=[100, 224],
                     help="tarp cells per side for the force / step / filter rows")
     ap.add_argument("--solve", type=int, default=100, help="cells of the whole solve (0: none)")
     ap.add_argument("--reps", type=int, default=20)

@@ -181,11 +181,18 @@ def test_device_relaxation_records_its_backend():
     from foldgen.solver.backend_drjit import device_backend
     from foldgen.solver.backend_drjit_relax import relax_device
 
-    problem, v = _stage("drjit", foundation=0.0)
-    out = relax_device(problem, v, tolerance=1e-2, max_iterations=400, allow_unconverged=True)
+    runs = []
+    for _ in range(2):
+        problem, v = _stage("drjit", foundation=0.0)
+        runs.append(relax_device(problem, v, tolerance=1e-2, max_iterations=300,
+                                 allow_unconverged=True))
+    out = runs[0]
     assert out.backend == problem.model.device == f"drjit-{device_backend()}"
     assert out.method == "fire" and out.iterations > 0
-    assert np.isfinite(out.positions).all()
+    assert np.isfinite(out.positions).all() and np.abs(out.positions - v).max() > 1e-4
+    # no atomics: the same start gives the same positions, bit for bit
+    np.testing.assert_array_equal(runs[1].positions, out.positions)
+    assert runs[1].iterations == out.iterations
 
 
 def _tiny(**params):

@@ -8,14 +8,16 @@ device is CUDA when drjit finds one, else LLVM (:func:`device_backend`); which o
 What runs here, per force evaluation, in float64 with drjit's fast-math flag off (numba's
 kernels are ``fastmath=False``; the flag would let LLVM contract and reorder the arithmetic):
 
-* a pass over the faces (the membrane force −∂W/∂x of each corner, cross products, cotangent
-  Laplacian terms, mixed Voronoi areas, |cot| weights; the same arithmetic as
-  ``kernels.geometry_and_membrane``, written per corner into arrays of size 3m);
-* a pass over the vertices that sums each vertex's corners by gathers over a padded
-  vertex-to-corner table, in increasing face order — the order in which the numba loop
-  accumulates — so the sums are deterministic (no atomics) and agree with numba to round-off;
-  then normals, areal compression C_a, mean curvature (boundary vertices: half the normal
-  curvature of the boundary polyline) and the total force (``kernels.assemble_total``);
+* a corner pass over a padded vertex-to-face table (:class:`CornerTable`: n × V entries, V
+  the largest valence, each face rotated so the entry's vertex is its corner 0): the membrane
+  force −∂W/∂x of that corner, the face's cross product and area, the corner's share of the
+  cotangent Laplacian, of the mixed Voronoi area and of Σ|cot| — the arithmetic of
+  ``kernels.geometry_and_membrane``, each face evaluated from each of its corners;
+* block sums of each vertex's V contiguous entries (deterministic: no atomics, the result
+  does not depend on thread timing; round-off apart from numba's face-order sums, ≤ 4e-15
+  relative measured), then normals, areal compression C_a, mean curvature (boundary
+  vertices: half the normal curvature of the boundary polyline) and the total force
+  (``kernels.assemble_total``);
 * the foundation (foundation.py) and the frozen settle bending (settle.py, two padded sparse
   matrix-vector products), for the device-resident FIRE of backend_drjit_relax.py.
 
@@ -36,9 +38,8 @@ import numpy as np
 from foldgen.errors import SolverError
 from foldgen.solver.forces import ForceModel, Geometry
 
-# The per-vertex sums are unrolled over this many slots at most (incident faces per vertex);
-# the corner pass runs over valence × n entries, so a fan of 100 triangles would make every
-# vertex pay for 100.
+# Largest number of faces at one vertex: the corner pass runs over valence × n entries, so a
+# fan of 100 triangles would make every vertex pay for 100.
 MAX_VALENCE = 24
 
 
