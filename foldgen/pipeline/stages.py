@@ -133,7 +133,8 @@ def solver_params(model):
     """SolverParams: the ``[solver]`` settings plus ``folds.side_bias``."""
     from foldgen.settings.solver import SolverParams
 
-    return SolverParams.from_settings(model.solver, side_bias=model.folds.side_bias)
+    return SolverParams.from_settings(model.solver, side_bias=model.folds.side_bias,
+                                      wavelength_frame=model.folds.frame)
 
 
 def forces_of(model) -> dict:

@@ -66,6 +66,12 @@ class FoldSettings(Table):
     side: Literal["random", "out", "in"] = Field("random", description="preferred side along "
                                                                        "the oriented normal")
     side_bias: float = Field(0.02, ge=0, description="magnitude of k_pi (relative)")
+    frame: Literal["material", "balanced"] = Field(
+        "material", description="where λ holds: material (on the base surface, the paper's) or "
+                                "balanced (the fold filter is re-tuned to the sheet's in-plane "
+                                "stretch J once the folds have formed, so λ holds within √J "
+                                "both on the base and as seen; one more fold phase: "
+                                "docs/solver.md)")
 
 
 class Constraint(Table):

@@ -62,8 +62,9 @@ class SolverSettings(Table):
 
 
 class SolverParams(SolverSettings):
-    """What the solver core receives: the ``[solver]`` table plus ``folds.side_bias`` (the
-    preferred-side bias lives with the folds in the recipe, the solver applies it).
+    """What the solver core receives: the ``[solver]`` table plus ``folds.side_bias`` and
+    ``folds.frame`` (as ``wavelength_frame``): they live with the folds in the recipe, the
+    solver applies them.
 
     Python callers may build it directly (``SolverParams(tolerance=1e-4)``); the rules are the
     recipe's, so a bad value raises pydantic's ``ValidationError`` naming the key.
@@ -71,6 +72,8 @@ class SolverParams(SolverSettings):
 
     # The one declaration of side_bias (default, bounds, text) is the [folds] table's.
     side_bias: float = FoldSettings.model_fields["side_bias"]
+    # ... and folds.frame's, which the solver carries out (solver/world_frame.py).
+    wavelength_frame: Literal["material", "balanced"] = FoldSettings.model_fields["frame"]
 
     @classmethod
     def from_settings(cls, settings: SolverSettings | dict | None = None,

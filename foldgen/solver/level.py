@@ -112,6 +112,11 @@ class Level:
         Filtered curvature κ* of the last filter refresh; None before the first.
     filter_seconds : float
         Time spent in the fold filter, over all stages on this level.
+    direction : (n,3) float64 or None
+        The growth direction the filter was built with (zero: isotropic).
+    filter_factory : callable or None
+        ``filter_factory(vertex_wavelength) -> filter``: this level's fold filter re-tuned to
+        another λ field, with the same direction, Λ and anisotropy (world_frame.py).
     """
 
     vertices: np.ndarray
@@ -131,6 +136,8 @@ class Level:
     coarsening: Coarsening | None = None
     kstar: np.ndarray | None = None
     filter_seconds: float = 0.0
+    direction: np.ndarray | None = None
+    filter_factory: Any = None
 
     @classmethod
     def build(cls, *, vertices: np.ndarray, faces: np.ndarray, edge_rest_length: np.ndarray,
@@ -172,8 +179,11 @@ class Level:
         if (base_length <= 0).any():
             raise SolverError(f"{(base_length <= 0).sum()} edges of the base surface have "
                               "zero length")
-        fold_filter = options.filter_type(vertices, rest.faces, direction, filter_wavelength,
-                                          regularity, anisotropy)
+        def filter_factory(field: np.ndarray) -> Any:
+            return options.filter_type(vertices, rest.faces, direction, field, regularity,
+                                       anisotropy)
+
+        fold_filter = filter_factory(filter_wavelength)
         n = len(vertices)
         fixed = (np.zeros(n, bool) if constraints is None
                  else np.asarray(constraints.fixed_mask, bool))
@@ -197,7 +207,8 @@ class Level:
                    base_length=base_length, wavelength=wavelength, bias=bias,
                    filter=fold_filter, constraints=constraints, colliders=colliders,
                    free=~fixed, step_cap=step_cap, foundation=foundation,
-                   self_contact=self_contact, cushion=cushion)
+                   self_contact=self_contact, cushion=cushion,
+                   direction=np.asarray(direction, np.float64), filter_factory=filter_factory)
 
 
 def coarse_level_limit(multilevel: Any, plasticity: float) -> int:

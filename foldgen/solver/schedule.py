@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Any, Callable, Sequence, cast
 
 import numpy as np
 
+from foldgen.errors import SolverError
 from foldgen.solver.forces import Loads
 from foldgen.solver.lbfgs import relax_stage
 from foldgen.solver.level import Level
@@ -131,7 +132,10 @@ def run_schedule(levels: Sequence[Level], params: Any, *, n_stages: int, loads: 
             tol = p.tolerance if last else p.tolerance * INTERMEDIATE_TOLERANCE_FACTOR
             if last and not fine:
                 tol = p.tolerance * COARSE_TOLERANCE_FACTOR
-            if warm and settle:
+            balanced = last and fine and getattr(p, "wavelength_frame", "material") == "balanced"
+            if (warm or balanced) and settle:
+                # A balanced solve's first fold phase only forms the folds whose stretch the
+                # filter is re-tuned to; its second is a warm start's (world_frame.py).
                 tol = p.tolerance * WARM_FOLD_TOLERANCE_FACTOR
             # A coarse level only prepares a start: if it does not settle within a quarter
             # of the budget the finer level goes on from where it stopped. With the settle
@@ -148,6 +152,13 @@ def run_schedule(levels: Sequence[Level], params: Any, *, n_stages: int, loads: 
             total_it += outcome.iterations
             history.append(_record(outcome, stage=stage, index=index, level=level, rest=rest,
                                    phase="fold", scale=1.0, method=p.method))
+            if balanced:
+                x, outcome = _balanced_fold_phase(problem, x, p, tol, stage=stage,
+                                                  progress=progress, settle=settle)
+                total_it += outcome.iterations
+                history.append(_record(outcome, stage=stage, index=index, level=level,
+                                       rest=rest, phase="fold-balanced", scale=1.0,
+                                       method=p.method))
             if last and settle:
                 x, rounds = settle_stage(problem, x, p, stage=stage, progress=progress)
                 total_it += sum(o.iterations for o, _ in rounds)
@@ -172,6 +183,31 @@ def run_schedule(levels: Sequence[Level], params: Any, *, n_stages: int, loads: 
                        stage_positions=(_fine_stages(levels, kept, initial) if keep_stages
                                         else None),
                        warm_start=warm)
+
+
+def _balanced_fold_phase(problem: StageProblem, x: np.ndarray, params: Any, tolerance: float,
+                         *, stage: int, progress: Progress | None, settle: bool
+                         ) -> tuple[np.ndarray, RelaxOutcome]:
+    """``folds.frame = "balanced"``: re-tune the fine level's fold filter to the in-plane
+    stretch of the folds just formed (world_frame.py) and run the fold phase again from them."""
+    from foldgen.solver.world_frame import balanced_wavelength, in_plane_stretch
+
+    level = problem.level
+    if level.direction is None or level.filter_factory is None:
+        raise SolverError("folds.frame = \"balanced\" needs a level built by Level.build "
+                          "(its growth direction and filter factory); this one has neither")
+    lam = float(np.median(level.wavelength))
+    stretch = in_plane_stretch(level.vertices, level.rest.faces, x, level.direction, lam)
+    t = time.perf_counter()
+    level.filter = level.filter_factory(balanced_wavelength(level.wavelength, stretch))
+    level.filter_seconds += time.perf_counter() - t
+    level.kstar = None
+    outcome = relax_stage(problem, x, lagged=True, proximal=params.settle_bending,
+                          tolerance=tolerance, max_iterations=params.max_iterations,
+                          allow_unconverged=params.allow_unconverged or settle,
+                          method=params.method, stage=stage, progress=progress,
+                          stall_window=SETTLE_STALL_WINDOW if settle else None)
+    return outcome.positions, outcome
 
 
 def _fine_stages(levels: Sequence[Level], kept: dict, initial: np.ndarray | None) -> list:
