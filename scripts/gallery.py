@@ -1,10 +1,15 @@
 """Render every recipe in recipes/ and write docs/gallery.md with modest-size images.
 
-Each recipe runs through the whole pipeline (bake off; one studio frame at 320², 128 spp,
-instead of a turntable; at most 60,000 iterations a stage — the bending square needs 38k — so
-a recipe that does not converge fails in minutes, not hours), then its first frame is copied to
-docs/gallery/<recipe>.png beside a line with the paper figure it reproduces (from the recipe's
-header) and what the solve measured.
+Each recipe runs through the whole pipeline (bake off; one studio frame at 320², 16 spp
+denoised, instead of a turntable; at most 60,000 iterations a stage — the bending square needs
+38k — so a recipe that does not converge fails in minutes, not hours), then its first frame is
+copied to docs/gallery/<recipe>.png beside a line with the paper figure it reproduces (from the
+recipe's header), what the solve measured and the commit it was rendered from.
+
+Why 16 spp denoised (Intel Open Image Denoise, ``render.denoise``): on the tarp's frame it is
+as close to a 1024-spp reference as 128 spp denoised and 4 times closer than 128 spp plain
+(sRGB RMS 0.0069, 0.0067, 0.0273; docs/benchmarks.md, "Denoised look-dev"), for an eighth of
+the samples.
 
 Run: .venv/bin/python scripts/gallery.py [-o out/gallery] [RECIPE ...]
 """
@@ -12,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -20,7 +26,20 @@ from PIL import Image
 
 ROOT = Path(__file__).resolve().parent.parent
 OVERRIDES = ["bake.enabled=false", "render.turntable_frames=1", "render.resolution=[320,320]",
-             "render.spp=128", "render.compare=false"]
+             "render.spp=16", "render.denoise=true", "render.compare=false"]
+
+
+def commit() -> str:
+    """The short hash of HEAD, with ``+changes`` when the tree differs from it (the gallery
+    shows what was rendered, which other people's commits change)."""
+    def git(*args):
+        return subprocess.run(["git", *args], cwd=ROOT, capture_output=True,
+                              text=True).stdout.strip()
+
+    head = git("rev-parse", "--short", "HEAD") or "unknown"
+    dirty = git("status", "--porcelain", "--untracked-files=no", "--", "foldgen", "recipes",
+                "scenes")
+    return head + ("+changes" if dirty else "")
 
 
 def header(recipe_path: Path) -> str:
@@ -34,7 +53,7 @@ def header(recipe_path: Path) -> str:
 
 
 def _save_row(images: Path, name, head, image, figures) -> None:
-    (images / f"{name}.json").write_text(json.dumps([name, head, image, figures]))
+    (images / f"{name}.json").write_text(json.dumps([name, head, image, figures, commit()]))
 
 
 def main(argv=None) -> int:
@@ -79,17 +98,17 @@ def main(argv=None) -> int:
                   ", ".join(bits))
         print(f"{path.stem}: {', '.join(bits)}")
     # Rows of earlier runs (one JSON file a recipe) are kept, so recipes can be run apart.
-    rows = [tuple(json.loads(p.read_text())) for p in sorted(images.glob("*.json"))]
+    rows = [json.loads(p.read_text()) for p in sorted(images.glob("*.json"))]
     lines = ["# Gallery", "",
              "Every recipe in `recipes/`, rendered by `scripts/gallery.py` (studio scene, one "
-             "turntable frame at 320², 128 spp; the variant shown is each recipe's first). Each "
-             "line names the paper figure the recipe reproduces and what its solve measured "
-             "on this 2-core machine.", ""]
-    for name, head, image, figures in rows:
+             "turntable frame at 320², 16 spp denoised; the variant shown is each recipe's "
+             "first). Each line names the paper figure the recipe reproduces, what its solve "
+             "measured on this 2-core machine and the commit it was rendered from.", ""]
+    for name, head, image, figures, *rest in rows:
         lines += [f"## {name}", "", head, ""]
         if image is not None:
             lines += [f"![{name}]({image})", ""]
-        lines += [figures, ""]
+        lines += [figures + (f" (commit {rest[0]})" if rest else ""), ""]
     (ROOT / "docs" / "gallery.md").write_text("\n".join(lines))
     return 0
 
