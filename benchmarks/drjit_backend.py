@@ -83,7 +83,7 @@ def bench_force(cells, reps):
     dr = k.dr
     kstar = np.random.default_rng(2).normal(size=len(v))
     drive = numba.fold_drive(kstar)
-    xd, kd, cd = t.vec(x), t.Float(kstar), t.Float(drjit.drive_coefficient(drive))
+    xd, kd, cd = t.vec(x), t.float(kstar), t.float(drjit.drive_coefficient(drive))
 
     def run_numba():
         numba.total(numba.geometry(x), kstar, drive)
@@ -114,15 +114,15 @@ def device_cg(matrix, rhs, x0, t, rtol=1e-4, max_iter=2000):
     """Jacobi-preconditioned CG on drjit for the fold filter's SPD system (measured only)."""
     import drjit as dr
 
-    inv_diag = t.Float(1.0 / matrix.diagonal())
+    inv_diag = t.float(1.0 / matrix.diagonal())
     a = DeviceCSR(matrix, t)
 
     def matvec(u):      # DeviceCSR works on Array3: carry the scalar in x, zeros elsewhere
         zero = dr.zeros(t.Float, dr.width(u))
         return a.matvec(t.Vec(u, zero, zero)).x
 
-    x = t.Float(x0)
-    b = t.Float(rhs)
+    x = t.float(x0)
+    b = t.float(rhs)
     r = b - matvec(x)
     z = inv_diag * r
     p = dr.copy(z)

@@ -81,13 +81,37 @@ class Types:
         mod = importlib.import_module(f"drjit.{name}")
         return cls(name, mod.Float64, mod.UInt32, mod.Bool, mod.Array3f64)
 
+    def owned(self, kind: Any, a: np.ndarray) -> Any:
+        """A copy of the numpy array ``a`` in drjit's own (64-byte aligned) memory.
+
+        drjit maps a NumPy array in place, and a kernel reading mapped memory is compiled for
+        its alignment: uploads at varying alignments made every solve compile a dozen kernel
+        variants again (~0.1 s each, measured); a copy keeps one variant per kernel.
+        """
+        dr = _drjit()
+        mapped = kind(np.ascontiguousarray(a))
+        # (a gather by arange is simplified to the mapped array itself; a scatter is not)
+        out = dr.empty(kind, len(a))
+        dr.scatter(out, mapped, dr.arange(self.UInt, len(a)))
+        dr.eval(out)
+        return out
+
+    def float(self, a: Any) -> Any:
+        """(n,) -> Float64."""
+        return self.owned(self.Float, np.asarray(a, dtype=np.float64))
+
+    def bool(self, a: Any) -> Any:
+        """(n,) -> Bool."""
+        return self.owned(self.Bool, np.asarray(a, dtype=bool))
+
     def vec(self, a: np.ndarray) -> Any:
         """(n,3) float64 -> Array3f64."""
         a = np.asarray(a, dtype=np.float64)
-        return self.Vec(*(self.Float(np.ascontiguousarray(a[:, c])) for c in range(3)))
+        return self.Vec(*(self.float(a[:, c]) for c in range(3)))
 
     def index(self, a: np.ndarray) -> Any:
-        return self.UInt(np.ascontiguousarray(a, dtype=np.uint32))
+        """(n,) -> UInt32."""
+        return self.owned(self.UInt, np.asarray(a, dtype=np.uint32))
 
 
 def to_numpy(v: Any) -> np.ndarray:
@@ -152,14 +176,14 @@ class CornerTable:
             self.vertex.append(t.index(idx))
             g = np.zeros((size, 2))
             g[entry] = grad[face, corner]
-            self.grad.append((t.Float(np.ascontiguousarray(g[:, 0])),
-                              t.Float(np.ascontiguousarray(g[:, 1]))))
+            self.grad.append((t.float(g[:, 0]),
+                              t.float(g[:, 1])))
         area = np.zeros(size)
         area[entry] = a0[face]
-        self.a0 = t.Float(area)
+        self.a0 = t.float(area)
         first = np.zeros(size)
         first[entry] = np.where(k == 0, a0[face], 0.0)
-        self.first = t.Float(first)
+        self.first = t.float(first)
 
     def sum(self, values: Any) -> Any:
         """Per-vertex sums (n,) (or Array3) of per-entry ``values`` (n·V,), padding 0."""
@@ -185,7 +209,7 @@ class DeviceCSR:
             val = np.zeros(n)
             col[has] = m.indices[m.indptr[:-1][has] + s]
             val[has] = m.data[m.indptr[:-1][has] + s]
-            self.cols.append((t.index(col), t.Float(val), t.Bool(has)))
+            self.cols.append((t.index(col), t.float(val), t.bool(has)))
 
     def matvec(self, x: Any) -> Any:
         """A x for an Array3 ``x`` (n)."""
@@ -231,11 +255,11 @@ class DeviceForces:
         a0 = np.asarray(r.tri_rest_area, dtype=np.float64)
         self.table = CornerTable(faces, g, a0, n, t)
         self.fa0 = self.table.sum(self.table.a0)
-        self.kappa0 = t.Float(np.asarray(r.vertex_kappa0, dtype=np.float64))
-        self.rest_area = t.Float(np.asarray(r.vertex_rest_area, dtype=np.float64))
+        self.kappa0 = t.float(np.asarray(r.vertex_kappa0, dtype=np.float64))
+        self.rest_area = t.float(np.asarray(r.vertex_rest_area, dtype=np.float64))
         bn = np.asarray(r.vertex_boundary_neighbour, dtype=np.int64)
         isb = (bn[:, 0] >= 0) & (bn[:, 1] >= 0)
-        self.boundary = t.Bool(isb)
+        self.boundary = t.bool(isb)
         self.bp = t.index(np.where(isb, bn[:, 0], 0))
         self.bq = t.index(np.where(isb, bn[:, 1], 0))
         self.lam, self.mu = float(model.lam), float(model.mu)
@@ -397,10 +421,10 @@ class DrjitForceModel(ForceModel):
         t = self.types
         dg = getattr(geom, "device", None)
         if dg is None:          # a geometry measured elsewhere: upload it
-            dg = DeviceGeometry(t.vec(geom.membrane), t.vec(geom.normal), t.Float(geom.area),
-                                t.Float(geom.kappa), t.Float(geom.compression), None, None)
-        f = self.kernels.total(dg, t.Float(np.asarray(kstar, np.float64)),
-                               t.Float(self.drive_coefficient(drive)), self.curv_coef)
+            dg = DeviceGeometry(t.vec(geom.membrane), t.vec(geom.normal), t.float(geom.area),
+                                t.float(geom.kappa), t.float(geom.compression), None, None)
+        f = self.kernels.total(dg, t.float(np.asarray(kstar, np.float64)),
+                               t.float(self.drive_coefficient(drive)), self.curv_coef)
         dr = self.kernels.dr
         with dr.scoped_set_flag(dr.JitFlag.FastMath, False):
             dr.eval(f)

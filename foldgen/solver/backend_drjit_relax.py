@@ -52,23 +52,23 @@ class DeviceStage:
         k = model.kernels
         self.dr, self.t, self.k = k.dr, k.t, k
         t, n = self.t, k.n
-        self.free = t.Bool(np.asarray(problem.free, bool))
-        self.inv_mass = t.Float(np.asarray(problem.inv_mass, np.float64))
-        self.membrane_diag = t.Float(np.asarray(problem._membrane_diag, np.float64))
-        self.step_cap = t.Float(np.asarray(self.level.step_cap, np.float64))
+        self.free = t.bool(np.asarray(problem.free, bool))
+        self.inv_mass = t.float(np.asarray(problem.inv_mass, np.float64))
+        self.membrane_diag = t.float(np.asarray(problem._membrane_diag, np.float64))
+        self.step_cap = t.float(np.asarray(self.level.step_cap, np.float64))
         self.extra_diag = np.zeros(n)
         self.bending = None
         if problem.bending is not None:
             b = problem.bending
             self.bending = (DeviceCSR(b.laplacian, t), DeviceCSR(b._lt, t), t.vec(b.reference),
-                            t.Float(np.asarray(b.weight, np.float64)))
+                            t.float(np.asarray(b.weight, np.float64)))
             self.extra_diag += b.diag
         self.foundation = None
         if self.level.foundation is not None:
             f = self.level.foundation
-            self.foundation = (t.vec(f.base), t.vec(f.normal), t.Float(f.diag))
+            self.foundation = (t.vec(f.base), t.vec(f.normal), t.float(f.diag))
             self.extra_diag += f.diag
-        self.extra = t.Float(self.extra_diag)
+        self.extra = t.float(self.extra_diag)
         self._constraints(self.level.constraints, n)
         self.kstar = self.coef = None
         self.x_prev: Any = None
@@ -86,7 +86,7 @@ class DeviceStage:
         kind[cons._plane_index] = 2
         direction[cons._plane_index] = cons._plane_normal
         kind[cons._fixed_index] = 3
-        self.kind = t.UInt(kind)
+        self.kind = t.index(kind)
         self.direction = t.vec(direction)
         self.rest = t.vec(cons.rest_positions)
 
@@ -127,8 +127,8 @@ class DeviceStage:
                 problem.drive = model.fold_drive(level.kstar, ca)
             elif problem.drive is None:
                 problem.drive = model.fold_drive(level.kstar, ca)
-            self.kstar = t.Float(level.kstar)
-            self.coef = t.Float(model.drive_coefficient(problem.drive))
+            self.kstar = t.float(level.kstar)
+            self.coef = t.float(model.drive_coefficient(problem.drive))
             level.filter_seconds += time.perf_counter() - tic
             if refresh or self.inv_mass is None:
                 self._update_mass(geom)
