@@ -248,3 +248,27 @@ def test_cli_refuses_lbfgs_on_drjit_with_exit_2(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "solver.method" in err and "lbfgs" in err and "'numba'" in err
     assert not out.exists()
+
+
+@pytest.mark.parametrize("method", ["fire", "explicit"])
+def test_device_relaxation_follows_relax_py(method):
+    # relax_device against relax.relax with numba forces, from one start, with the
+    # foundation, pins and a plane slider: the same iterations and, round-off apart, the
+    # same positions after 80 steps (FIRE restarts included).
+    from foldgen.solver.backend_drjit_relax import relax_device
+    from foldgen.solver.relax import relax
+
+    host, v = _stage("numba")
+    dev, _ = _stage("drjit")
+    rng = np.random.default_rng(7)
+    x0 = v + rng.normal(scale=0.002, size=v.shape) * host.free[:, None]
+    kw = dict(tolerance=1e-12, max_iterations=80, allow_unconverged=True, method=method)
+    a = relax(host, x0, **kw)
+    b = relax_device(dev, x0, **kw)
+    assert a.iterations == b.iterations == 80
+    moved = np.abs(a.positions - x0).max()
+    assert moved > 1e-4
+    np.testing.assert_allclose(b.positions, a.positions, rtol=0, atol=1e-9 * moved)
+    assert b.residual == pytest.approx(a.residual, rel=1e-6)
+    if method == "fire":
+        assert getattr(b, "restarts", 0) == getattr(a, "restarts", 0)
