@@ -105,9 +105,14 @@ class Types:
         return self.owned(self.Bool, np.asarray(a, dtype=bool))
 
     def vec(self, a: np.ndarray) -> Any:
-        """(n,3) float64 -> Array3f64."""
-        a = np.asarray(a, dtype=np.float64)
-        return self.Vec(*(self.float(a[:, c]) for c in range(3)))
+        """(n,3) float64 -> Array3f64, in drjit's own memory (one kernel for the three)."""
+        dr = _drjit()
+        a = np.ascontiguousarray(a, dtype=np.float64)
+        flat = self.Float(a.reshape(-1))
+        idx = dr.arange(self.UInt, len(a)) * 3
+        out = self.Vec(*(dr.gather(self.Float, flat, idx + c) for c in range(3)))
+        dr.eval(out)
+        return out
 
     def index(self, a: np.ndarray) -> Any:
         """(n,) -> UInt32."""
