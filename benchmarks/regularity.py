@@ -155,14 +155,16 @@ FILTERS = {
 }
 
 
-def use_filter(name):
-    """Swap the solver's fold filter for ``FILTERS[name]`` in this process."""
+def use_filter(name, drive_seed=None):
+    """Swap the solver's fold filter for ``FILTERS[name]`` in this process, with the Λ drive
+    of ``drive_seed`` on (``BandPassFilter.with_drive``) unless it is None."""
     import importlib
 
     # (``foldgen.solver.solve`` as an attribute is the function the package re-exports)
     S = importlib.import_module("foldgen.solver.solve")
     cls = FILTERS[name]
-    S.BandPassFilter = D.BandPassFilter if cls is None else cls
+    cls = D.BandPassFilter if cls is None else cls
+    S.BandPassFilter = cls if drive_seed is None else cls.with_drive(drive_seed)
 
 
 # --------------------------------------------------------------------------- runs
@@ -201,10 +203,14 @@ def target_side(vertices, direction, wavelength, regularity, seed, count=200):
     return np.where(val >= 0, 1, -1).astype(np.int8)
 
 
-def run(wavelength, ratio, seed, extra=(), side_field="white"):
-    """One tarp solve; returns a dict of figures plus the per-vertex heights."""
+def run(wavelength, ratio, seed, extra=(), side_field="white", filter_name="current",
+        drive=False, png=None):
+    """One tarp solve; returns a dict of figures plus the per-vertex heights. ``drive``: the
+    fold filter's Λ drive on, seeded like the side bias; ``png``: a path to write the height
+    map to (heights over the base, diverging colours, ±3 rms)."""
     from foldgen.analysis import (FoldSpectrum, coherence_metrics, height_field,
                                   mean_direction, ridge_coherence)
+    from foldgen.analysis.metrics import area_gain
     from foldgen.pipeline.stages import (build_constraints, build_expansion, build_surface,
                                          forces_of, solver_params)
     from foldgen.recipe import load_recipe
@@ -229,6 +235,7 @@ def run(wavelength, ratio, seed, extra=(), side_field="white"):
     edges, _ = mesh_edges(surface.faces)
     rest = np.linalg.norm(surface.vertices[edges[:, 1]] - surface.vertices[edges[:, 0]],
                           axis=1) * expansion.edge_growth
+    use_filter(filter_name, model.seed if drive else None)
     t0 = time.perf_counter()
     res = solve(surface.vertices, surface.faces, rest,
                 vertex_direction=expansion.vertex_direction,
@@ -249,6 +256,8 @@ def run(wavelength, ratio, seed, extra=(), side_field="white"):
     lam_mat = spec.dominant_wavelength(direction)
     old_len, old_sat = spec.coherence_length()
     lam_radial = spec.dominant_wavelength()
+    if png is not None:
+        write_height_png(field, png)
     return {"ratio": ratio, "regularity": reg, "seed": seed, "iterations": int(res.iterations),
             "seconds": seconds, "residual": float(res.residual), "converged": bool(res.converged),
             "wavelength": lam_mat, "coherence": m["ridge_coherence_length"],
@@ -257,7 +266,22 @@ def run(wavelength, ratio, seed, extra=(), side_field="white"):
             "over_regularity": m["ridge_coherence_over_regularity"],
             "old_regularity": old_len / lam_radial if np.isfinite(lam_radial) else math.nan,
             "old_saturated": old_sat, "height": height,
-            "height_rms": float(np.sqrt(np.mean(height ** 2)))}
+            "height_rms": float(np.sqrt(np.mean(height ** 2))),
+            "area_gain": float(area_gain(surface.vertices, folded, surface.faces))}
+
+
+def write_height_png(field, path):
+    """A height field as an 8-bit sRGB PNG (foldgen's own diverging map, ±3 rms of the
+    detrended heights; outside the sheet grey), row 0 at the top (largest y)."""
+    from foldgen.analysis.spectrum import _detrend
+    from foldgen.io.png import write_png
+    from foldgen.render.colormap import colormap
+
+    z = _detrend(field.height, field.valid, 3)
+    rms = float(np.sqrt(np.mean(z[field.valid] ** 2))) or 1.0
+    rgb = colormap(z.ravel(), -3 * rms, 3 * rms, name="diverging").reshape(z.shape + (3,))
+    rgb[~field.valid] = 0.5
+    write_png(path, rgb[::-1], bits=8, linear=False)
 
 
 def _f(x, fmt):
@@ -266,8 +290,8 @@ def _f(x, fmt):
 
 def runs_table(rows) -> str:
     head = ("| Λ/λ | Λ m | seed | iterations | solve s | residual | λ mat. m | coherence m | "
-            "C(window) | coherence/Λ | old regularity | height corr. with previous Λ |\n"
-            "|---|---|---|---|---|---|---|---|---|---|---|---|\n")
+            "C(window) | coherence/Λ | area gain | old regularity | height corr. with previous Λ |\n"
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n")
     out = []
     for r in rows:
         coh = ("≥ " if r["saturated"] else "") + _f(r["coherence"], ".3f")
@@ -276,6 +300,7 @@ def runs_table(rows) -> str:
             f"{r['seconds']:.1f} | {r['residual']:.2g}{'' if r['converged'] else ' (unconv.)'} | "
             f"{_f(r['wavelength'], '.4f')} | {coh} | {_f(r['c_window'], '.2f')} | "
             f"{('≥ ' if r['saturated'] else '') + _f(r['over_regularity'], '.2f')} | "
+            f"{_f(r.get('area_gain'), '.3f')} | "
             f"{_f(r['old_regularity'], '.2f')}{' sat.' if r['old_saturated'] else ''} | "
             f"{_f(r.get('corr_prev'), '.3f')} |")
     return head + "\n".join(out)
@@ -392,10 +417,24 @@ def main(argv=None):
                          "a random wave pattern of coherence Λ (target_side)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="extra recipe override for every run (e.g. folds.side_bias=0.2)")
+    ap.add_argument("--drive", action="store_true",
+                    help="the fold filter's Λ drive on (BandPassFilter.with_drive(seed))")
+    ap.add_argument("--drive-set", action="append", default=[], metavar="NAME=VALUE",
+                    help="set a constant of foldgen.solver.diffusion for this process "
+                         "(DRIVE_WEIGHT, TEMPLATE_RIDGE, TEMPLATE_BAND, ENVELOPE_RADIUS)")
+    ap.add_argument("--png", default=None, metavar="DIR",
+                    help="write each run's height map to DIR/regularity-<λ>-<Λ/λ>-<seed>.png")
+    ap.add_argument("--no-warmup", action="store_true",
+                    help="skip the discarded first solve (timings then include compilation)")
     ap.add_argument("--gains", action="store_true", help="print the filter gain tables")
     ap.add_argument("--no-runs", action="store_true", help="only the gain tables")
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
+    for item in args.drive_set:
+        name, value = item.split("=", 1)
+        if not hasattr(D, name):
+            ap.error(f"--drive-set: foldgen.solver.diffusion has no {name!r}")
+        setattr(D, name, float(value))
     ratios = [float(x) for x in args.ratios.split(",")]
     seeds = [int(x) for x in args.seeds.split(",")]
     text = []
@@ -403,18 +442,23 @@ def main(argv=None):
         text.append(gain_tables(args.wavelength, ratios))
         print(text[-1], flush=True)
     if not args.no_runs:
-        use_filter(args.filter)
-        label = f"filter {args.filter}, side field {args.side_field}"
+        label = (f"filter {args.filter}{' + drive' if args.drive else ''}, "
+                 f"side field {args.side_field}")
         print(f"# tarp λ = {args.wavelength} m, {label}, seeds {seeds}", flush=True)
-        if args.set:
-            label += ", " + " ".join(args.set)
-        run(args.wavelength, ratios[0], seeds[0], args.set)   # warm-up: numba compiles
+        if args.set or args.drive_set:
+            label += ", " + " ".join(args.set + args.drive_set)
+        if not args.no_warmup:       # numba compiles
+            run(args.wavelength, ratios[0], seeds[0], args.set, filter_name=args.filter,
+                drive=args.drive)
 
         rows = []
         for seed in seeds:
             prev = None
             for ratio in ratios:
-                r = run(args.wavelength, ratio, seed, args.set, side_field=args.side_field)
+                png = (None if args.png is None else
+                       Path(args.png) / f"regularity-{args.wavelength:g}-{ratio:g}-{seed}.png")
+                r = run(args.wavelength, ratio, seed, args.set, side_field=args.side_field,
+                        filter_name=args.filter, drive=args.drive, png=png)
                 if prev is not None:
                     r["corr_prev"] = float(np.corrcoef(prev, r["height"])[0, 1])
                 prev = r["height"]

@@ -33,6 +33,8 @@ anisotropy in between.
 """
 from __future__ import annotations
 
+from typing import Any, NamedTuple
+
 import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sp
@@ -42,6 +44,20 @@ from foldgen.errors import SolverError
 
 # T of the resolvent: gain 1/(1 + T(1 − ν²k²)²). With 10, wavelengths 25 % off λ keep < 0.5.
 BAND_STRENGTH = 10.0
+
+
+class FilterPieces(NamedTuple):
+    """The FEM pieces of one filter that the Λ drive reuses: per face the unit normal (m,3),
+    the direction (m,3), the anisotropy (m,), the area (m,) and ν² (m,); the lumped mass (n,)
+    and P = M − K_band (n,n)."""
+
+    normal: np.ndarray
+    direction: np.ndarray
+    anisotropy: np.ndarray
+    area: np.ndarray
+    mass: np.ndarray
+    nu2: np.ndarray
+    band: sp.csr_matrix
 
 
 def _face_tensors(vertices, faces, vertex_direction, vertex_anisotropy):
@@ -96,12 +112,15 @@ class BandPassFilter:
         1 for unidirectional growth, 0 for isotropic (default: 1 where a direction is given).
     strength : float
         T of the resolvent.
+    drive_seed : int, optional
+        Seed of the Λ drive (:class:`RegularityDrive`); default the class's ``drive_seed``
+        (None: no drive).
     """
 
     def __init__(self, vertices: npt.ArrayLike, faces: npt.ArrayLike,
                  vertex_direction: npt.ArrayLike, vertex_wavelength: npt.ArrayLike,
                  vertex_regularity: npt.ArrayLike, vertex_anisotropy: npt.ArrayLike | None = None,
-                 strength: float = BAND_STRENGTH) -> None:
+                 strength: float = BAND_STRENGTH, drive_seed: int | None = None) -> None:
         vertices = np.asarray(vertices, dtype=np.float64)
         faces = np.asarray(faces, dtype=np.int64)
         nv = len(vertices)
@@ -138,14 +157,163 @@ class BandPassFilter:
         # MMD on AᵀA: 17 % less fill than COLAMD on the 50k tarp (13.6M against 16.3M entries in
         # L + U), factorised in 1.2 s instead of 2.0 s and solved faster.
         self._lu = spla.splu(A.tocsc(), permc_spec="MMD_ATA")
+        seed = self.drive_seed if drive_seed is None else drive_seed
+        if seed is not None and aniso_f.max() > 0:
+            self.drive = RegularityDrive(
+                vertices, faces, FilterPieces(normal, dirf, aniso_f, area, mass, nu2, P),
+                reg, aniso, int(seed), strength)
+
+    # The Λ drive (RegularityDrive) when the filter is seeded: ``with_drive(seed)`` or
+    # ``drive_seed=``; None keeps the filter linear, A u* = M u exactly.
+    drive_seed: int | None = None
+    drive: Any = None
+
+    @classmethod
+    def with_drive(cls, seed: int) -> type[BandPassFilter]:
+        """This filter class with the Λ drive of ``seed`` on (what the solver builds)."""
+        return type(cls.__name__, (cls,), {"drive_seed": int(seed), "__doc__": cls.__doc__})
 
     def apply(self, u: npt.ArrayLike) -> np.ndarray:
-        """Filtered signal u* (n,) solving A u* = M u."""
+        """Filtered signal u* (n,): A u* = M u, then the Λ drive's blend where it is on."""
         u = np.asarray(u, dtype=np.float64)
         if not np.isfinite(u).all():
             raise SolverError("the fold filter received a non-finite curvature "
                               f"({int((~np.isfinite(u)).sum())} vertices)")
-        return self._lu.solve(self.mass * u)
+        out = self._lu.solve(self.mass * u)
+        return out if self.drive is None else self.drive.blend(out)
+
+
+# ------------------------------------------------------------------------------ the Λ drive
+# Weight of the template in the filter output where the growth is unidirectional (× the
+# anisotropy): 1 hands the fold pattern to the template, 0 is the plain filter.
+DRIVE_WEIGHT = 0.8
+# Ridge length of the template's low-pass along the ridges, ℓ = TEMPLATE_RIDGE · Λ: calibrated
+# so that the template's own ridge coherence (analysis/coherence.py) is about Λ
+# (docs/regularity.md, "The drive").
+TEMPLATE_RIDGE = 0.8
+# The template's band is this many times narrower in T than the filter's (a random pattern's
+# spectral peak wanders within its band: measured ±10 % with T = 10).
+TEMPLATE_BAND = 10.0
+# Saturate-and-refilter rounds of the template (RegularityDrive).
+TEMPLATE_ROUNDS = 1
+# Radius of the local mean that measures fold amplitudes, r = ENVELOPE_RADIUS · λ: the mean of
+# a fold's square over r ripples by < 10 % (gain 1/(1 + (4π r/λ)²) at twice the wavenumber).
+ENVELOPE_RADIUS = 0.5
+# Lattice of the template's noise, in units of the smallest λ (white well past 1/λ).
+NOISE_SPACING = 0.25
+_HASH_PRIMES = (0x9E3779B97F4A7C15, 0xC2B2AE3D27D4EB4F, 0x165667B19E3779F9, 0xD6E8FEB86659FD93)
+
+
+def _splitmix(x: np.ndarray) -> np.ndarray:
+    x = x + np.uint64(0x9E3779B97F4A7C15)
+    x = (x ^ (x >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    x = (x ^ (x >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return x ^ (x >> np.uint64(31))
+
+
+def lattice_noise(points: npt.ArrayLike, spacing: float, seed: int) -> np.ndarray:
+    """White noise that does not depend on the mesh, (n,): unit-variance values hashed from
+    ``seed`` and the integer corners of a cubic lattice of ``spacing``, trilinearly
+    interpolated at ``points`` (n,3). A coarse level, whose vertices are some of the fine
+    ones, reads the same values there, so both levels' templates are one pattern."""
+    q = np.asarray(points, dtype=np.float64) / float(spacing)
+    base = np.floor(q)
+    frac = q - base
+    corner0 = base.astype(np.int64)
+    out = np.zeros(len(q))
+    seed_word = np.uint64((int(seed) * _HASH_PRIMES[3]) & 0xFFFFFFFFFFFFFFFF)
+    with np.errstate(over="ignore"):
+        for corner in np.ndindex(2, 2, 2):
+            c = (corner0 + np.asarray(corner)).astype(np.uint64)
+            key = (c[:, 0] * np.uint64(_HASH_PRIMES[0]) ^ c[:, 1] * np.uint64(_HASH_PRIMES[1])
+                   ^ c[:, 2] * np.uint64(_HASH_PRIMES[2]) ^ seed_word)
+            value = (_splitmix(key) >> np.uint64(11)).astype(np.float64) / 2.0 ** 53
+            weight = np.prod(np.where(np.asarray(corner, bool), frac, 1.0 - frac), axis=1)
+            out += weight * (value - 0.5) * np.sqrt(12.0)
+    return out
+
+
+class RegularityDrive:
+    """What makes Λ a control: a frozen fold template of coherence Λ, blended into κ*.
+
+    The filter alone can only damp (docs/regularity.md): the ridge term removes bends, it
+    never asks for them, so the coherence is whatever the relaxation froze in from its random
+    start (~2λ on the tarp) until Λ is large enough to straighten everything. The drive asks
+    for the pattern Λ describes. At construction, seeded white noise (:func:`lattice_noise`)
+    is filtered by the same band around 1/ν with a ridge low-pass of length ℓ = TEMPLATE_RIDGE
+    Λ,
+
+        (1 + T (1 − ν² |k|²)² + a ℓ² k_r²) τ̂ = noise,
+
+    which gives random folds at λ whose correlation along the ridges falls to 1/e at about Λ
+    (isotropic ring noise, the paper's near-random pattern, when Λ ≪ λ; straight ridges when
+    Λ is the sheet), then divided by its local rms amplitude (a mean of τ² over
+    r = ENVELOPE_RADIUS λ) so that only its phase is kept. Each filter output g becomes
+
+        κ* = g + w (ā τ̂ − g),    ā = sqrt(mean of g² over r),    w = DRIVE_WEIGHT · a
+
+    where a is the anisotropy: the sheet's pattern mixed with the template at the sheet's own
+    local fold amplitude (w = 1: the template alone; with w < 1 the mix is weaker, by 1 − 2w,
+    where the sheet is out of phase with the template, until it follows it). The
+    pressure's sign S(κ*) and the curvature force's target κ* follow the template, the
+    amplitude is the sheet's (so nothing folds where nothing grows), and the settle phase's
+    frozen bending keeps it (its reference curvature is κ0 + κ*). Isotropic growth (a = 0)
+    is left as it was.
+
+    Parameters
+    ----------
+    vertices : (n,3) float64
+    faces : (m,3) int
+    pieces : FilterPieces
+        Of the filter this drive belongs to.
+    vertex_regularity, vertex_anisotropy : (n,) float64
+        Λ (m) and a per vertex.
+    seed : int
+    strength : float
+        T of the band.
+    """
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray, pieces: FilterPieces,
+                 vertex_regularity: np.ndarray, vertex_anisotropy: np.ndarray, seed: int,
+                 strength: float) -> None:
+        normal, dirf, aniso_f, area = (pieces.normal, pieces.direction, pieces.anisotropy,
+                                       pieces.area)
+        mass = pieces.mass
+        tangent = np.eye(3)[None] - np.einsum("ma,mb->mab", normal, normal)
+        q = np.einsum("ma,mb->mab", dirf, dirf)
+        ell2 = (TEMPLATE_RIDGE * np.asarray(vertex_regularity)[faces].mean(axis=1)) ** 2
+        M = sp.diags(mass)
+        ridge = _stiffness(vertices, faces, normal, area,
+                           lambda: (ell2 * aniso_f)[:, None, None] * (tangent - q))
+        P = pieces.band
+        shaping = M + TEMPLATE_BAND * strength * (P @ sp.diags(1.0 / mass) @ P) + ridge
+        spacing = NOISE_SPACING * 2 * np.pi * float(np.sqrt(pieces.nu2.min()))
+        noise = lattice_noise(vertices, spacing, seed)
+        shape = spla.splu(shaping.tocsc(), permc_spec="MMD_ATA")
+        template = shape.solve(mass * noise)
+        # A few rounds of saturate-and-refilter (Swift-Hohenberg-like): a filtered random field
+        # has amplitude nodes where whatever is left (tilted, isotropic) shows once it is
+        # normalised; saturated and filtered again, the stripes fill them in.
+        for _ in range(TEMPLATE_ROUNDS):
+            rms = float(np.sqrt(np.dot(mass, template ** 2) / mass.sum()))
+            template = shape.solve(mass * np.tanh(template / (0.5 * rms)))
+        r2 = (ENVELOPE_RADIUS * 2 * np.pi) ** 2 * pieces.nu2
+        smooth = M + _stiffness(vertices, faces, normal, area,
+                                lambda: r2[:, None, None] * tangent)
+        self._mean = spla.splu(smooth.tocsc(), permc_spec="MMD_ATA")
+        self.mass = mass
+        envelope = np.sqrt(np.maximum(self.local_mean(template ** 2), 1e-300))
+        self.template = template / envelope
+        self.weight = DRIVE_WEIGHT * np.asarray(vertex_anisotropy, dtype=np.float64)
+
+    def local_mean(self, u: np.ndarray) -> np.ndarray:
+        """Mean of ``u`` (n,) over about ENVELOPE_RADIUS λ (a mass-weighted resolvent)."""
+        return self._mean.solve(self.mass * u)
+
+    def blend(self, g: np.ndarray) -> np.ndarray:
+        """κ* (n,) from the plain filter's output ``g`` (n,) (class docstring)."""
+        amplitude = np.sqrt(np.maximum(self.local_mean(g * g), 0.0))
+        return g + self.weight * (amplitude * self.template - g)
 
 
 def band_pass_1d(u: npt.ArrayLike, dx: float, nu: float, strength: float = BAND_STRENGTH
