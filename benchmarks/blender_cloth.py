@@ -152,7 +152,7 @@ def run(cells, *, frames=10, warmup=1, growth=1.5, self_collision=False, quality
         "warmup_s": warm, "frames": frames, "seconds": seconds,
         "s_per_frame": float(np.mean(seconds)), "s_per_frame_median": float(np.median(seconds)),
         "cpu_s_per_frame": float(np.mean(cpu)),
-        "max_move_last": moved[-1], "max_move_first": moved[0],
+        "max_move_last": moved[-1], "max_move_first": moved[0], "max_move": moved,
         "area_gain": area(previous, faces) / area0, "settle_tol": settle_tol,
         "settled": moved[-1] < settle_tol,
     }
