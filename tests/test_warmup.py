@@ -39,7 +39,7 @@ def test_a_successful_warmup_reports_its_time_and_cache(monkeypatch, capsys):
 
 def test_the_warmup_takes_the_demos_code_paths_at_a_smaller_size():
     """numba specialises on types and Dr.Jit keys its kernels on the traced code (the sampler
-    and the film and map sizes among it): every key that picks a code path or one of those
+    and the film size among it): every key that picks a code path or one of those
     sizes must be the demo's; only the surface, the LOD and the frame count may shrink."""
     demo = load_recipe(warmup.demo_recipe()).model.model_dump()
     toy = load_recipe(warmup.demo_recipe(), list(warmup.WARMUP_SET)).model.model_dump()

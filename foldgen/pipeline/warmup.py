@@ -14,13 +14,15 @@ Why a toy run compiles the demo's kernels:
   overrides it). The toy tarp takes the demo's code paths (same growth, so self-contact is
   switched on the same way; same constraints; bake and render on), hence the same types.
 * Dr.Jit's kernels (in ``~/.drjit``) are keyed by their traced code, which holds the scene's
-  structure, the sampler Mitsuba is given and some sizes as constants: the render kernel of a
-  384² film is not the one of a 64² film, nor the bake's ray cast at 1024² the one at 64²
-  (measured: a warm-up at 64² left the demo 20 kernels to build, 2.3 s for its turntable
-  kernel alone). So the warm-up keeps the recipe's ``render.resolution``, ``render.spp`` (the
-  sampler is chosen from the count, ``foldgen.render.preview._sampler_for``) and
-  ``bake.resolution``, and renders one turntable frame instead of eight. What still differs
-  are a dozen small kernels sized by the mesh (vertex and face counts), 20-40 ms each.
+  structure, the sampler Mitsuba is given and some sizes as constants: the turntable kernel of
+  a 384² film is not the one of a 64² film (measured: a warm-up with 64² renders left the demo
+  20 kernels to build, 2.3 s for its turntable kernel alone; with the demo's resolution, 18
+  and 2.9 s). So the warm-up keeps the recipe's ``render.resolution`` and ``render.spp`` (the
+  sampler is chosen from the count, ``foldgen.render.preview._sampler_for``), and renders one
+  turntable frame instead of eight. ``bake.resolution`` is kept too, as measured (no bake
+  kernel was missing after the 64² warm-up either; the full-size bake costs the install a
+  couple of seconds). What still differs are a dozen small kernels sized by the mesh (20-40
+  ms each) and the folded preview's, which depends on the asset's position.
 
 The warm-up never raises for the install's sake: :func:`main` prints what went wrong and
 returns 0 (``--strict`` returns 1), so a machine where, say, Mitsuba cannot load still
@@ -40,7 +42,8 @@ from typing import Any
 #: The demo recipe on a toy surface: a 41 x 41 grid instead of 81 x 81 (λ and Λ scaled with
 #: the edges), one turntable frame, a 200-face LOD. Keys that choose a code path (growth,
 #: constraints, self-contact, denoising, the comparison sheet) or a size Dr.Jit compiles into
-#: its kernels (render resolution, spp, bake resolution) are left as the recipe has them.
+#: its kernels (render resolution and spp; bake resolution, kept as measured) are left as the
+#: recipe has them.
 WARMUP_SET = ("surface.edge_length=0.025", "folds.wavelength=0.2", "folds.regularity=0.1",
               "render.turntable_frames=1", "bake.lod_faces=200")
 
