@@ -112,12 +112,14 @@ HISTORY_KEYS = ("stage", "level", "phase", "iterations", "residual", "converged"
 def solver_history(result) -> list:
     """One compact JSON-ready entry per ``result.history`` element: stage, level, phase,
     iterations, residual, converged, seconds (None where the entry lacks one), and
-    ``method`` where the entry has it (the residual curves are left out)."""
+    ``method`` and ``backend`` where the entry has them (the residual curves are left out)."""
     out = []
     for entry in getattr(result, "history", None) or []:
         row = {k: _plain(entry.get(k)) for k in HISTORY_KEYS}
         if entry.get("method") is not None:
             row["method"] = str(entry["method"])
+        if entry.get("backend") is not None:
+            row["backend"] = str(entry["backend"])
         out.append(row)
     return out
 

@@ -38,6 +38,10 @@ class SolverSettings(Table):
                                            "relax membrane + bending to equilibrium "
                                            "(docs/solver.md)")
     settle_rounds: int = Field(3, ge=0, description="rounds of the pressure fade-out")
+    fold_handover: float = Field(1.0, ge=1, description="the last stage's fold phase hands over "
+                                                        "to the settle phase at this multiple "
+                                                        "of tolerance (10: 23-45 % faster on the "
+                                                        "tarp, same λ; docs/solver.md)")
     settle_decay: float = Field(0.3, ge=0, lt=1, description="pressure factor per settle round")
     settle_bending: float = Field(0.1, ge=0, description="bending stiffness of the settle phase, "
                                                          "relative to μ ν²")

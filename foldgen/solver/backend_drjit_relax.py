@@ -9,8 +9,8 @@ filter, whose LU solve stays on the host (scipy). Same constants, same branches,
 divergence and convergence rules as relax.py; the sums run in drjit's order, not numba's, so
 the path agrees with the numba one to round-off per step, not bit for bit.
 
-:func:`relax_stage` is lbfgs.relax_stage with that dispatch: the schedule calls
-lbfgs.relax_stage, which needs a two-line change to use it (docs/backends.md).
+lbfgs.relax_stage (what the schedule calls) dispatches drjit stages to :func:`relax_device`;
+:func:`relax_stage` here is the same dispatch, which the benchmark's host-API rows bypass.
 """
 from __future__ import annotations
 

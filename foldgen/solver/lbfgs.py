@@ -198,6 +198,12 @@ def relax_stage(problem: StageProblem, x: np.ndarray, *, method: str, lagged: bo
         # converge the fold phases (docs/solver.md, "Equilibrium by minimisation"): they stay
         # FIRE relaxations of the force field.
         method = "fire"
+    if method != "lbfgs" and getattr(problem.model, "backend", None) == "drjit":
+        # The whole relaxation on the drjit device (docs/backends.md), not drjit forces under
+        # the host loop, which copies the state every iteration.
+        from foldgen.solver.backend_drjit_relax import relax_device
+
+        return relax_device(problem, x, method=method, stall_window=stall_window, **kw)
     if method != "lbfgs":
         out = relax(problem, x, method=method, stall_window=stall_window, **kw)
         cast(Any, out).method = method

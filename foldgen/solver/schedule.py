@@ -137,6 +137,8 @@ def run_schedule(levels: Sequence[Level], params: Any, *, n_stages: int, loads: 
                 # A balanced solve's first fold phase only forms the folds whose stretch the
                 # filter is re-tuned to; its second is a warm start's (world_frame.py).
                 tol = p.tolerance * WARM_FOLD_TOLERANCE_FACTOR
+            elif last and fine and settle:
+                tol = p.tolerance * getattr(p, "fold_handover", 1.0)
             # A coarse level only prepares a start: if it does not settle within a quarter
             # of the budget the finer level goes on from where it stopped. With the settle
             # phase, a fold phase that stalls (no equilibrium under the pressure, see
@@ -288,6 +290,8 @@ def _record(outcome: RelaxOutcome, *, stage: int, index: int, level: Level, rest
             "converged": outcome.converged, "stalled": outcome.stalled,
             "best_iteration": outcome.best_iteration,
             "method": getattr(outcome, "method", method),
+            # "numba", or the drjit device that ran ("drjit-llvm", "drjit-cuda")
+            "backend": getattr(outcome, "backend", None) or "numba",
             "evaluations": getattr(outcome, "evaluations", outcome.iterations),
             "seconds": outcome.seconds, "curve": outcome.history,
             "repaired_triangles": rest.n_repaired}
