@@ -1,32 +1,38 @@
 """Λ against the ridge coherence length on the tarp (issue #12: "Λ is a switch, not a control").
 
     .venv/bin/python benchmarks/regularity.py [--wavelength 0.1] [--ratios 0.5,1,2,5,10]
-                                              [--seeds 0,1] [--filter current] [--gains]
-                                              [--side-field white] [--set KEY=VALUE]
-                                              [--out table.md]
+                                              [--seeds 0,1] [--drive] [--png DIR]
+                                              [--drive-set NAME=VALUE] [--filter current]
+                                              [--gains] [--side-field white]
+                                              [--set KEY=VALUE] [--no-warmup] [--out table.md]
 
 Runs recipes/robustness/sheet.toml (the 1 m tarp, ×1.5 along x, left/right edges pinned, the
-grid at λ/8, remesh off: at λ = 0.1 the robustness matrix's ``angle00-lr-refoff`` case) in
-this process, one solve at a time, at λ = --wavelength and Λ = ratio × λ for each ratio and
-seed (after one discarded warm-up solve: numba compiles), and prints:
+grid at λ/8, remesh off: at λ = 0.1 the robustness matrix's ``angle00-lr-refoff`` case, and
+recipes/tarp.toml at Λ = 0.5 λ) in this process, one solve at a time, at λ = --wavelength and
+Λ = ratio × λ for each ratio and seed (after one discarded warm-up solve, numba's compilation,
+unless --no-warmup), and prints:
 
 - per run: Λ/λ, seed, iterations, seconds, residual, the material-frame λ, the ridge
-  coherence length (foldgen.analysis_coherence, along the ridges = perpendicular to the
+  coherence length (foldgen.analysis.coherence, along the ridges = perpendicular to the
   growth; "≥" when it reaches the measuring window, a lower bound), its correlation at the
-  window, coherence / Λ, the old ``regularity`` with its ``saturated`` flag, and the Pearson
-  correlation of the per-vertex heights with the previous Λ at the same seed (same mesh);
+  window, coherence / Λ, the area gain, the old ``regularity`` with its ``saturated`` flag,
+  and the Pearson correlation of the per-vertex heights with the previous Λ at the same seed;
 - per Λ, the seed means, and whether the coherence grows with Λ at every step;
 - with --gains, the fold filter's gains along the ridges (analytic symbol and measured by
   applying the filter to plane waves on the tarp mesh), for docs/regularity.md.
 
---filter picks the fold filter: ``current`` (foldgen.solver.diffusion.BandPassFilter as it
-is) or one of the proposals of docs/regularity.md (``FILTERS``; ``rebuilt`` is the current
-filter rebuilt here, the same matrix to the last bit), swapped in for the solver's filter by
-monkeypatching ``foldgen.solver.solve.BandPassFilter`` in this process only (the solver's
-files are not changed). --side-field replaces the recipe's random side bias (k_pi's sign)
-by a frozen field: ``ridge-correlated`` or ``target`` (see their functions). Takes about
-1.5 min at λ = 0.1 with two seeds, 3 min at λ = 0.05 with one (26k vertices), on the 2-core
-development machine.
+--drive turns the fold filter's Λ drive on (``BandPassFilter.with_drive(seed)``, seeded like
+the side bias: what ``Solver`` builds once solve.py passes it its seed); --drive-set changes
+one of its constants (DRIVE_WEIGHT, TEMPLATE_RIDGE, TEMPLATE_BAND, TEMPLATE_ROUNDS,
+ENVELOPE_RADIUS) in this process. --png writes each run's height map (foldgen's diverging
+colours, ±3 rms of the detrended heights). --filter picks the fold filter: ``current``
+(foldgen.solver.diffusion.BandPassFilter as it is) or one of the earlier proposals of
+docs/regularity.md (``FILTERS``; ``rebuilt`` is the current filter rebuilt here, the same
+matrix to the last bit); the filter is swapped in by assigning
+``foldgen.solver.solve.BandPassFilter`` in this process only. --side-field replaces the
+recipe's random side bias (k_pi's sign) by a frozen field: ``ridge-correlated`` or ``target``
+(see their functions). A solve takes 10-30 s at λ = 0.1 and 1-5 min at λ = 0.05 (26k
+vertices) on the 2-core development machine, depending on its load.
 """
 from __future__ import annotations
 
@@ -403,6 +409,42 @@ def gain_tables(wavelength, ratios, strength=D.BAND_STRENGTH, edges_per_lambda=8
     return "\n".join(lines)
 
 
+# --------------------------------------------------------------------------- template
+def template_table(wavelength, ratios, seeds):
+    """The Λ drive's template alone (no solve): its ridge coherence / Λ and the λ read along
+    the growth, on the tarp grid (h = λ/8), for docs/regularity.md."""
+    from foldgen.analysis import FoldSpectrum, height_field, ridge_coherence
+    from foldgen.pipeline.stages import build_surface
+    from foldgen.recipe import load_recipe
+
+    recipe = load_recipe(RECIPE, [f"folds.wavelength={wavelength}", "remesh.enabled=false",
+                                  f"surface.edge_length={wavelength / 8:g}"])
+    surface, _ = build_surface(recipe.model.surface)
+    v, f = surface.vertices, surface.faces
+    d = np.tile([1.0, 0.0, 0.0], (len(v), 1))
+    lines = [f"Template of the Λ drive alone, tarp grid at λ = {wavelength} ({len(v):,} "
+             f"vertices), seeds {seeds} (\"s\": saturated, a lower bound):", "",
+             "| Λ/λ | coherence / Λ per seed | mean | λ read along d (m) per seed |",
+             "|---|---|---|---|"]
+    for ratio in ratios:
+        cells, lams = [], []
+        for seed in seeds:
+            filt = D.BandPassFilter(v, f, d, wavelength, ratio * wavelength, np.ones(len(v)),
+                                    drive_seed=seed)
+            x = v.copy()
+            x[:, 2] += 1e-3 * filt.drive.template
+            field = height_field(v, f, x)
+            spec = FoldSpectrum(field)
+            coh = ridge_coherence(field, [1.0, 0.0, 0.0], spectrum=spec)
+            cells.append((coh.length / (ratio * wavelength), coh.saturated))
+            lams.append(spec.dominant_wavelength([1.0, 0.0, 0.0]))
+        lines.append(f"| {ratio:g} | " + ", ".join(("≥ " if sat else "") + f"{c:.2f}"
+                                                  for c, sat in cells)
+                     + f" | {np.mean([c for c, _ in cells]):.2f} | "
+                     + ", ".join(f"{x:.4f}" for x in lams) + " |")
+    return "\n".join(lines)
+
+
 # --------------------------------------------------------------------------- main
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -427,6 +469,8 @@ def main(argv=None):
     ap.add_argument("--no-warmup", action="store_true",
                     help="skip the discarded first solve (timings then include compilation)")
     ap.add_argument("--gains", action="store_true", help="print the filter gain tables")
+    ap.add_argument("--template", action="store_true",
+                    help="print the Λ drive's template table (no solve)")
     ap.add_argument("--no-runs", action="store_true", help="only the gain tables")
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
@@ -434,12 +478,15 @@ def main(argv=None):
         name, value = item.split("=", 1)
         if not hasattr(D, name):
             ap.error(f"--drive-set: foldgen.solver.diffusion has no {name!r}")
-        setattr(D, name, float(value))
+        setattr(D, name, type(getattr(D, name))(float(value)))
     ratios = [float(x) for x in args.ratios.split(",")]
     seeds = [int(x) for x in args.seeds.split(",")]
     text = []
     if args.gains:
         text.append(gain_tables(args.wavelength, ratios))
+        print(text[-1], flush=True)
+    if args.template:
+        text.append(template_table(args.wavelength, ratios, seeds))
         print(text[-1], flush=True)
     if not args.no_runs:
         label = (f"filter {args.filter}{' + drive' if args.drive else ''}, "
