@@ -61,8 +61,9 @@ def numba_cache_dir() -> str:
     when the source tree is writable, a per-user cache folder when it is not)."""
     from foldgen.solver import kernels
 
-    locator = kernels.fire_update._cache._cache_path  # numba's resolved cache folder
-    return os.environ.get("NUMBA_CACHE_DIR") or str(locator)
+    # numba's resolved cache folder; a private attribute, so read defensively
+    cache = getattr(kernels.fire_update, "_cache", None)
+    return os.environ.get("NUMBA_CACHE_DIR") or str(getattr(cache, "_cache_path", "unknown"))
 
 
 def warm_up(recipe: Path | None = None, overrides: Sequence[str] = WARMUP_SET) -> dict[str, Any]:
