@@ -123,6 +123,24 @@ def test_segments_of_one_length_give_the_triangle_1_over_e_point(length):
         (1 - INV_E) * length, rel=0.12)
 
 
+def gaussian_waves(length, count=200):
+    """Random-phase waves at λ whose wavenumber along the ridges spreads by σ = 1/(√2 π L)
+    cycles/m: correlation exp(−(s/L)²) along the ridges, the shape of the Λ drive's template."""
+    def make(rng):
+        kr = rng.normal(0.0, 1.0 / (math.sqrt(2.0) * math.pi * length), count)
+        kd = np.sqrt(np.maximum(1.0 / LAM ** 2 - kr ** 2, 0.0))
+        phase = rng.uniform(0, 2 * np.pi, count)
+        return sum(np.cos(2 * np.pi * (X * a + Y * b) + p) for a, b, p in zip(kd, kr, phase))
+    return make
+
+
+def test_gaussian_spread_along_the_ridges_gives_its_length():
+    # measured: 6 seeds 0.76-1.38 L, mean 1.08 L at L = λ. At L = 2λ and 4λ a 1 m sheet holds
+    # about one independent wavenumber along the ridges and one seed in three reads > 4 L:
+    # the realisation, not the metric (its correlation is exp(−(s/L)²) only on average).
+    assert mean_length(gaussian_waves(LAM), seeds=range(6)) == pytest.approx(LAM, rel=0.2)
+
+
 def test_random_isotropic_pattern_is_a_fraction_of_the_wavelength():
     rng = np.random.default_rng(1)
     angle, phase = rng.uniform(0, np.pi, 300), rng.uniform(0, 2 * np.pi, 300)
