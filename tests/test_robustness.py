@@ -75,6 +75,13 @@ FULL_FAIL = {
                          "0.096/0.260/0.380 m, k̄ 0.142 for 0.1)",
     "woody-spots": "λ +191 % by the radial spectrum",
     "woody-gradient": "λ +191 % by the radial spectrum, area −6.1 %",
+    # converged after relax.RESTART_LIMIT (2ace88a; before: 26,283 / 26,304 iterations,
+    # unconverged), benchmarks/robustness.py --clock cpu, 2026-12-18: the spots (radius 0.12 m
+    # ≈ 0.75 λ) bulge into blisters and cannot fold at λ; contact is off ("auto": area gain 1.08)
+    "teapot-spots": "converged (9,845 iterations, 32.7 CPU-s) with λ −93 % by the k̄ estimator "
+                    "(the spots bulge, no folds) and 197 self-intersecting pairs",
+    "teapot-fixed-spots": "converged (10,353 iterations, 29.0 CPU-s) with λ −93 % by the k̄ "
+                          "estimator and 198 self-intersecting pairs",
 }
 # Stopped by the 90 s wall cap on the shared machine (load 2–4): whether they converge at the
 # iteration cap was not measured, so not strict. The seven sheet cases that were here
@@ -82,10 +89,14 @@ FULL_FAIL = {
 # factor4, ellipse: self-contact rebuilds 68–87 % of the solve) converged within the rule
 # after the partial pair-list updates: 25–52 s at load 2–3 (docs/benchmarks.md, "Self-contact
 # cost"). Self-contact is off ("auto") on the spots cases below, on for the gradient ones.
-FULL_STALLED = {k: "stalled at the 90 s wall cap (docs/benchmarks.md, full matrix at 10e84b8)"
-                for k in ("teapot-spots", "teapot-fixed-spots", "teapot-gradient",
-                          "teapot-fixed-gradient", "suzanne-spots", "suzanne-fixed-spots",
-                          "suzanne-gradient", "suzanne-fixed-gradient")}
+# The teapot spots cases left for FULL_FAIL after the restart-storm fix (2ace88a). Suzanne's
+# spots cases still stop at 90 s of CPU (5,800–7,000 iterations, 11–15 ms each at 27k
+# vertices: the schedule's fold phases, settle rounds and final settle need more); the
+# gradient cases spend it in the contact layer of the uneven mesh (docs/benchmarks.md, "Why
+# the mesh cases stall").
+FULL_STALLED = {k: "stalled at the 90 s cap (docs/benchmarks.md, 'Why the mesh cases stall')"
+                for k in ("teapot-gradient", "teapot-fixed-gradient", "suzanne-spots",
+                          "suzanne-fixed-spots", "suzanne-gradient", "suzanne-fixed-gradient")}
 
 
 def _full_marks(case_id):
