@@ -103,7 +103,9 @@ def main(argv=None) -> int:
              "Every recipe in `recipes/`, rendered by `scripts/gallery.py` (studio scene, one "
              "turntable frame at 320², 16 spp denoised; the variant shown is each recipe's "
              "first). Each line names the paper figure the recipe reproduces, what its solve "
-             "measured on this 2-core machine and the commit it was rendered from.", ""]
+             "measured on this 2-core machine and the commit it was rendered from. The "
+             "seconds are the wall time of the whole variant (solve, preview, render) on a "
+             "machine shared with other jobs, first-use compilation included.", ""]
     for name, head, image, figures, *rest in rows:
         lines += [f"## {name}", "", head, ""]
         if image is not None:
