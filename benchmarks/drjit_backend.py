@@ -15,8 +15,8 @@ Rows, for each size of benchmarks/solve.py's tarp (cells per side; 100 → 10,20
 * ``filter``: one fold-filter application: scipy's LU on the host (what both backends use)
   against a warm-started Jacobi-preconditioned CG on drjit to rtol 1e-4;
 * ``solve``: the tarp of ``--solve`` cells to the default tolerance (self-contact off),
-  numba against drjit with the whole relaxation on the device (schedule.relax_stage pointed
-  at backend_drjit_relax.relax_stage, the dispatch lbfgs.relax_stage is to get), with
+  numba against drjit with the whole relaxation on the device (lbfgs.relax_stage's dispatch
+  to backend_drjit_relax.relax_device), with
   seconds, iterations, λ error and residual.
 
 Prints the device, drjit's thread count, the CPU and the load. Figures: docs/backends.md.
@@ -24,10 +24,10 @@ Prints the device, drjit's thread count, the CPU and the load. Figures: docs/bac
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
 import time
-from unittest import mock
 
 import numpy as np
 
@@ -169,9 +169,6 @@ def bench_filter(cells, reps):
 
 def bench_fire_step(cells, iterations=200):
     """Seconds per FIRE iteration, relax.py (numba) against relax_device, from the same start."""
-    import foldgen.solver.schedule as schedule
-    from foldgen.solver.backend_drjit_relax import relax_stage
-
     v, f, rest, pins, lam = tarp(cells)
     cons = Constraints(v, [ConstraintSpec("pin", pins)])
     out = {}
@@ -182,11 +179,9 @@ def bench_fire_step(cells, iterations=200):
         params = SolverParams(backend=backend, self_contact=False, multilevel=0, settle=False,
                               stages=1, max_iterations=count, allow_unconverged=True)
         c0 = time.process_time()
-        with mock.patch.object(schedule, "relax_stage", relax_stage):
-            res = solve(v, f, rest, vertex_direction=np.tile([1.0, 0.0, 0.0], (len(v), 1)),
-                        vertex_wavelength=lam,
-                        vertex_regularity=0.1, vertex_side=0.0, params=params,
-                        constraints=cons)
+        res = solve(v, f, rest, vertex_direction=np.tile([1.0, 0.0, 0.0], (len(v), 1)),
+                    vertex_wavelength=lam, vertex_regularity=0.1, vertex_side=0.0,
+                    params=params, constraints=cons)
         cpu = time.process_time() - c0
         h = res.history[-1]
         if backend not in out:
@@ -200,16 +195,11 @@ def bench_fire_step(cells, iterations=200):
 
 
 def bench_solve(cells):
-    import foldgen.solver.schedule as schedule
-    from foldgen.solver.backend_drjit_relax import relax_stage
-
     v, f, rest, pins, lam = tarp(cells)
     cons = Constraints(v, [ConstraintSpec("pin", pins)])
     for backend in ("numba", "drjit"):
-        ctx = (mock.patch.object(schedule, "relax_stage", relax_stage) if backend == "drjit"
-               else mock.MagicMock())
         t0, c0 = time.perf_counter(), time.process_time()
-        with ctx:
+        with contextlib.nullcontext():
             res = solve(v, f, rest, vertex_direction=np.tile([1.0, 0.0, 0.0], (len(v), 1)),
                         vertex_wavelength=lam,
                         vertex_regularity=0.1, vertex_side=0.0, constraints=cons,

@@ -147,7 +147,7 @@ def test_whole_tarp_solve_matches_numba():
 
     import foldgen.solver.schedule as schedule
     from foldgen import metrics
-    from foldgen.solver.backend_drjit_relax import relax_stage
+    from foldgen.solver.backend_drjit_relax import relax_stage_on_host
 
     v, f, rest, d, pins = tarp_problem(wavelength=0.1, size=0.5)     # 1,681 vertices
     cons = Constraints(v, [ConstraintSpec("pin", pins)])
@@ -158,10 +158,12 @@ def test_whole_tarp_solve_matches_numba():
                      params=SolverParams(backend=backend, self_contact=False))
 
     ref = run("numba")
-    host_fire = run("drjit")                  # drjit forces, relax.py's FIRE on the host
-    # The whole relaxation on the device: what lbfgs.relax_stage's dispatch would call.
-    with mock.patch.object(schedule, "relax_stage", relax_stage):
-        device = run("drjit")
+    device = run("drjit")                     # the whole relaxation on the device
+    assert {h["backend"] for h in device.history} <= {"drjit-llvm", "drjit-cuda"}
+    assert {h["backend"] for h in ref.history} == {"numba"}
+    # drjit forces under relax.py's FIRE on the host
+    with mock.patch.object(schedule, "relax_stage", relax_stage_on_host):
+        host_fire = run("drjit")
     lam = metrics.dominant_wavelength(v, f, ref.vertex_position, direction=(1.0, 0.0, 0.0))
     assert lam == pytest.approx(0.1, rel=0.05)
     for res in (host_fire, device):

@@ -10,7 +10,7 @@ divergence and convergence rules as relax.py; the sums run in drjit's order, not
 the path agrees with the numba one to round-off per step, not bit for bit.
 
 lbfgs.relax_stage (what the schedule calls) dispatches drjit stages to :func:`relax_device`;
-:func:`relax_stage` here is the same dispatch, which the benchmark's host-API rows bypass.
+:func:`relax_stage_on_host` is the host loop the benchmark's and test's "host API" rows use.
 """
 from __future__ import annotations
 
@@ -361,13 +361,12 @@ def _relax_device(ds: DeviceStage, problem: StageProblem, x0: npt.ArrayLike, *,
     return out
 
 
-def relax_stage(problem: StageProblem, x: np.ndarray, *, method: str, lagged: bool,
-                proximal: float, stall_window: int | None = None, **kw: Any) -> RelaxOutcome:
-    """lbfgs.relax_stage, with the FIRE / explicit relaxations of a drjit stage kept on the
-    device (:func:`relax_device`); anything else goes to lbfgs.relax_stage."""
-    if isinstance(problem.model, DrjitForceModel) and method in ("fire", "explicit"):
-        return relax_device(problem, x, method=method, stall_window=stall_window, **kw)
-    from foldgen.solver.lbfgs import relax_stage as host_relax_stage
-
-    return host_relax_stage(problem, x, method=method, lagged=lagged, proximal=proximal,
-                            stall_window=stall_window, **kw)
+def relax_stage_on_host(problem: StageProblem, x: np.ndarray, *, method: str, lagged: bool,
+                        proximal: float, stall_window: int | None = None,
+                        **kw: Any) -> RelaxOutcome:
+    """A stage relaxed by relax.py's host loop whatever its backend: for a drjit stage, the
+    drjit forces with positions and forces copied every iteration (the benchmark's and the
+    test's "host API" path; lbfgs.relax_stage keeps a drjit stage on the device)."""
+    out = host_relax.relax(problem, x, method=method, stall_window=stall_window, **kw)
+    cast(Any, out).method = method
+    return out
