@@ -63,11 +63,6 @@ def main(argv=None):
                          "shared with other jobs its CPU time is what the wall time would be "
                          "alone)")
     args = ap.parse_args(argv)
-    if args.clock == "cpu":
-        import types
-
-        # foldgen.robustness times and caps a case with time.perf_counter
-        R.time = types.SimpleNamespace(perf_counter=time.process_time)  # type: ignore[assignment]
     if args.restart_limit is not None:
         from foldgen.solver import relax
 
@@ -92,7 +87,7 @@ def main(argv=None):
     start = time.perf_counter()
     print(R.table([]), flush=True)
     for case in cases:
-        r = R.run_case(case, quick=args.quick, wall_s=args.wall,
+        r = R.run_case(case, quick=args.quick, wall_s=args.wall, clock=args.clock,
                        max_iterations=args.max_iterations)
         results.append(r)
         print(R.table_row(r), flush=True)
