@@ -289,6 +289,9 @@ def _record(outcome: RelaxOutcome, *, stage: int, index: int, level: Level, rest
             "iterations": outcome.iterations, "residual": outcome.residual,
             "converged": outcome.converged, "stalled": outcome.stalled,
             "best_iteration": outcome.best_iteration,
+            # FIRE restarts and the step limit they left (relax.RESTART_LIMIT, #12)
+            "restarts": getattr(outcome, "restarts", 0),
+            "dt_max": getattr(outcome, "dt_max", None),
             "method": getattr(outcome, "method", method),
             # "numba", or the drjit device that ran ("drjit-llvm", "drjit-cuda")
             "backend": getattr(outcome, "backend", None) or "numba",

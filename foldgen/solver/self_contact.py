@@ -198,7 +198,10 @@ class SelfContact:
                                               self._vertex_pair_thickness(pv, pt)])
         if self.edges:
             pe = self.pair_edge
-            keep = _kept(pe[:, 0], pe[:, 1], near, near)
+            # contiguous columns: one numba specialisation of _kept (and of _edge_contact
+            # below), not a second one for strided arrays (1.2 s of first-run compilation)
+            keep = _kept(np.ascontiguousarray(pe[:, 0]), np.ascontiguousarray(pe[:, 1]),
+                         near, near)
             p1, p2, ph, w = _edge_candidates_of(y, self.rest_vertices, self.mesh_edges,
                                                 self.edge_apex, self.vertex_thickness,
                                                 MARGIN_FACTOR, SAME_TRIANGLE_THICKNESS,
@@ -284,8 +287,9 @@ class SelfContact:
         self.active_edges = 0
         if self.edges:
             ee, self.active_edges = _edge_contact(
-                x, self.mesh_edges, self.pair_edge[:, 0], self.pair_edge[:, 1],
-                self.pair_edge_thickness, self.stiffness, out, add)
+                x, self.mesh_edges, np.ascontiguousarray(self.pair_edge[:, 0]),
+                np.ascontiguousarray(self.pair_edge[:, 1]), self.pair_edge_thickness,
+                self.stiffness, out, add)
             e += ee
             self.active += self.active_edges
         return float(e)
