@@ -131,3 +131,31 @@ def test_reduced_tarp_ridges_lengthen_with_regularity(monkeypatch):
     # measured (seed 0): 0.18 m at Λ = 0.1, straight across (0.76 m window) at Λ = 1
     assert not lengths[0].saturated and lengths[0].length < 0.4, lengths[0].length
     assert lengths[1].length > 2.5 * lengths[0].length, [c.length for c in lengths]
+
+
+def test_the_recipe_key_turns_the_drive_on_and_off_leaves_the_filter_plain():
+    from foldgen.solver import SolverParams
+    from foldgen.solver.solve import Solver
+
+    from foldgen.surface.topology import mesh_edges
+
+    v, f = grid_mesh(33, 33)
+    n = len(v)
+    edges, _ = mesh_edges(f)
+    length = np.linalg.norm(v[edges[:, 1]] - v[edges[:, 0]], axis=1) * 1.2
+
+    def build(**params):
+        return Solver(v, f, length,
+                      vertex_direction=np.tile([1.0, 0.0, 0.0], (n, 1)),
+                      vertex_wavelength=0.25, vertex_regularity=0.25, vertex_side=0.0,
+                      params=SolverParams(multilevel=0, **params), seed=3)
+
+    plain, driven = build(), build(regularity_drive=True)
+    assert plain.levels[-1].filter.drive is None
+    assert driven.levels[-1].filter.drive is not None
+    # the same curvature excess, filtered: the drive changes it, the plain filter does not
+    u = np.cos(2 * np.pi * v[:, 0] / 0.25) + 0.1 * lattice_noise(v, 0.05, 1)
+    ref = BandPassFilter(v, f, np.tile([1.0, 0.0, 0.0], (n, 1)), np.full(n, 0.25),
+                         np.full(n, 0.25)).apply(u)
+    np.testing.assert_array_equal(plain.levels[-1].filter.apply(u), ref)
+    assert np.abs(driven.levels[-1].filter.apply(u) - ref).max() > 1e-3 * np.abs(ref).max()

@@ -134,7 +134,8 @@ def solver_params(model):
     from foldgen.settings.solver import SolverParams
 
     return SolverParams.from_settings(model.solver, side_bias=model.folds.side_bias,
-                                      wavelength_frame=model.folds.frame)
+                                      wavelength_frame=model.folds.frame,
+                                      regularity_drive=model.folds.regularity_drive)
 
 
 def forces_of(model) -> dict:

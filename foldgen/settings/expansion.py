@@ -66,6 +66,10 @@ class FoldSettings(Table):
     side: Literal["random", "out", "in"] = Field("random", description="preferred side along "
                                                                        "the oriented normal")
     side_bias: float = Field(0.02, ge=0, description="magnitude of k_pi (relative)")
+    regularity_drive: bool = Field(
+        False, description="impose Λ: the fold filter blends in a seeded fold template whose "
+                           "ridge coherence is about Λ (docs/regularity.md); off, Λ only damps "
+                           "ridge bends and acts as a switch between bent and straight ridges")
     frame: Literal["material", "balanced"] = Field(
         "material", description="where λ holds: material (on the base surface, the paper's) or "
                                 "balanced (the fold filter is re-tuned to the sheet's in-plane "

@@ -66,8 +66,8 @@ class SolverSettings(Table):
 
 
 class SolverParams(SolverSettings):
-    """What the solver core receives: the ``[solver]`` table plus ``folds.side_bias`` and
-    ``folds.frame`` (as ``wavelength_frame``): they live with the folds in the recipe, the
+    """What the solver core receives: the ``[solver]`` table plus ``folds.side_bias``,
+    ``folds.frame`` (as ``wavelength_frame``) and ``folds.regularity_drive``: they live with the folds in the recipe, the
     solver applies them.
 
     Python callers may build it directly (``SolverParams(tolerance=1e-4)``); the rules are the
@@ -78,6 +78,8 @@ class SolverParams(SolverSettings):
     side_bias: float = FoldSettings.model_fields["side_bias"]
     # ... and folds.frame's, which the solver carries out (solver/world_frame.py).
     wavelength_frame: Literal["material", "balanced"] = FoldSettings.model_fields["frame"]
+    # ... and folds.regularity_drive's (solver/diffusion.py, RegularityDrive).
+    regularity_drive: bool = FoldSettings.model_fields["regularity_drive"]
 
     @classmethod
     def from_settings(cls, settings: SolverSettings | dict | None = None,

@@ -49,6 +49,8 @@ class Solver:
         mesh is a subdivision and ``params.multilevel`` allows coarse levels; see level.py).
     n_stages : int
     loads : Loads
+    seed : int
+        Of the side bias and of the fold filter's Λ drive (``params.regularity_drive``).
     self_contact_decision : dict
         ``{"self_contact": bool, "reason": str}`` (contact_policy.py).
     setup_seconds : float
@@ -64,6 +66,7 @@ class Solver:
         self.params = params if params is not None else SolverParams()
         p = self.params
         self.vertices = np.array(vertices, dtype=np.float64, copy=True)
+        self.seed = int(seed)
         n = len(self.vertices)
         wavelength = np.broadcast_to(np.asarray(vertex_wavelength, np.float64), (n,)).copy()
         side = np.broadcast_to(np.asarray(vertex_side, np.float64), (n,))
@@ -96,7 +99,9 @@ class Solver:
             foundation=p.foundation, stretch_stiffness=p.stretch_stiffness,
             self_contact=contact if self.self_contact_decision["self_contact"] else None,
             cushion_stiffness=contact.stiffness if p.collider_cushion else None,
-            filter_type=BandPassFilter)
+            # folds.regularity_drive: the Λ drive, seeded like the side bias (docs/regularity.md)
+            filter_type=(BandPassFilter.with_drive(self.seed) if p.regularity_drive
+                         else BandPassFilter))
 
     def run(self, progress: Progress | None = None, *,
             initial_position: np.ndarray | None = None,
