@@ -3,8 +3,9 @@
 A case passes when its solve converges (residual below the tolerance) with |λ error| ≤ 10 %
 (material frame), |area error| ≤ 3 % (against the rest lengths' area) and no self-intersecting
 triangle pair. Time is not asserted here (the budget, 30 s per 20k vertices, is the benchmark's:
-benchmarks/robustness.py); a case is capped at a wall time and counts as failed ("stalled")
-beyond it.
+benchmarks/robustness.py); a case is capped at a time, process CPU time since run_case's
+``clock="cpu"`` (so other jobs on the machine do not make a case fail), and counts as failed
+("stalled") beyond it.
 
 The default suite runs a few reduced cases (quick sizes, ~1,700 vertices); cases that fail today
 are ``xfail(strict=True)`` with the failure measured (docs/benchmarks.md, "Robustness matrix
