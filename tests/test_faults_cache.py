@@ -55,6 +55,14 @@ def _variants(out: Path) -> list[Path]:
                   and p.name != "logs")
 
 
+def _spp2_variants(out: Path) -> list[Path]:
+    """The variant folders of the ``--set render.spp=2`` re-runs. (Picking "the variant that
+    ran stages" instead chose the copied first run's folder whenever its id sorted first: its
+    manifest lists the stages it ran too.)"""
+    return [v for v in _variants(out)
+            if json.loads((v / "manifest.json").read_text())["resolved_recipe"]["render"]["spp"] == 2]
+
+
 def _stage(out: Path, stage: str) -> Path:
     (folder,) = [p for p in (Path(out) / "tiny" / ".stages" / stage).iterdir()
                  if not p.name.startswith(".")]
@@ -192,8 +200,7 @@ def test_a_run_waits_for_the_stage_owner_then_reuses_its_stage(out):
     finally:
         proc.wait()
     assert time.monotonic() - start >= 2.5
-    new = [v for v in _variants(out)
-           if json.loads((v / "manifest.json").read_text())["resolved_recipe"]["render"]["spp"] == 2]
+    new = _spp2_variants(out)
     manifest = _assert_consistent(new[0])
     assert manifest["stages_reused"] == ["solve", "bake"] and manifest["stages_run"] == ["render"]
 
@@ -287,8 +294,7 @@ def test_a_deleted_stage_file_makes_the_stage_run_again(out, caplog):
         assert main(["-q", "run", str(recipe), "-o", str(out), "--set", "render.spp=2"]) == 0
     assert "fails verification" in caplog.text and "lod.glb: missing" in caplog.text
     assert (bake / "lod.glb").is_file()
-    new = [v for v in _variants(out)
-           if json.loads((v / "manifest.json").read_text())["stages_run"]]
+    new = _spp2_variants(out)
     manifest = _assert_consistent(new[0])
     assert "lod.glb" in manifest["files"]
     assert manifest["stages_run"] == ["bake", "render"]
@@ -305,8 +311,7 @@ def test_a_corrupt_stage_json_is_not_cached_and_gives_no_traceback(out, caplog):
     assert "stage.json unreadable" in caplog.text
     record = json.loads(done.read_text())
     assert "rest.ply" in record["files"]
-    new = [v for v in _variants(out)
-           if json.loads((v / "manifest.json").read_text())["stages_run"]]
+    new = _spp2_variants(out)
     assert json.loads((new[0] / "manifest.json").read_text())["stages_run"] == ["solve", "render"]
 
 
