@@ -96,3 +96,18 @@ def test_a_balanced_solve_re_tunes_the_filter_once_and_converges(tmp_path):
     assert phases.index("fold-balanced") < phases.index("settle")
     assert balanced["solver"]["converged"] and balanced["solver"]["residual"] < 1e-3
     assert balanced["stage_keys"]["solve"] != material["stage_keys"]["solve"]
+
+
+def test_a_sheet_pinned_all_round_still_folds_when_balanced():
+    """Flat, a sheet pinned all round is force-free, and a fold phase with a looser tolerance
+    ended there at iteration 0 (area −33 %): the balanced solve's first fold phase keeps the
+    stage's own tolerance."""
+    import dataclasses
+
+    from foldgen import robustness as R
+
+    case = R.select(R.matrix(), "^angle00-bnd-refoff$")[0]
+    r = R.run_case(dataclasses.replace(case, overrides=case.overrides + ("folds.frame=balanced",)),
+                   quick=True, measure_world=False)
+    assert r.status == "converged" and r.iterations > 100
+    assert abs(r.area_error) < 0.03 and abs(r.lambda_error) < 0.1

@@ -41,7 +41,8 @@ class SolverSettings(Table):
     fold_handover: float = Field(1.0, ge=1, description="the last stage's fold phase hands over "
                                                         "to the settle phase at this multiple "
                                                         "of tolerance (10: 23-45 % faster on the "
-                                                        "tarp, same λ; docs/solver.md)")
+                                                        "tarp, same λ, but a sheet pinned all "
+                                                        "round then stays flat; docs/solver.md)")
     settle_decay: float = Field(0.3, ge=0, lt=1, description="pressure factor per settle round")
     settle_bending: float = Field(0.1, ge=0, description="bending stiffness of the settle phase, "
                                                          "relative to μ ν²")

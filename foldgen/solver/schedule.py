@@ -133,11 +133,14 @@ def run_schedule(levels: Sequence[Level], params: Any, *, n_stages: int, loads: 
             if last and not fine:
                 tol = p.tolerance * COARSE_TOLERANCE_FACTOR
             balanced = last and fine and getattr(p, "wavelength_frame", "material") == "balanced"
-            if (warm or balanced) and settle:
-                # A balanced solve's first fold phase only forms the folds whose stretch the
-                # filter is re-tuned to; its second is a warm start's (world_frame.py).
+            if warm and settle:
                 tol = p.tolerance * WARM_FOLD_TOLERANCE_FACTOR
-            elif last and fine and settle:
+            elif last and fine and settle and not balanced:
+                # (Not for a balanced solve's first fold phase: from a flat start a looser
+                # tolerance can be met before anything buckles — a sheet pinned all round is
+                # force-free flat — and the re-tune would then read no folds: measured, the
+                # quick boundary-pinned matrix cases stayed flat, area −33 %. fold_handover > 1
+                # has the same trap, which is why it is not the default.)
                 tol = p.tolerance * getattr(p, "fold_handover", 1.0)
             # A coarse level only prepares a start: if it does not settle within a quarter
             # of the budget the finer level goes on from where it stopped. With the settle
@@ -155,7 +158,9 @@ def run_schedule(levels: Sequence[Level], params: Any, *, n_stages: int, loads: 
             history.append(_record(outcome, stage=stage, index=index, level=level, rest=rest,
                                    phase="fold", scale=1.0, method=p.method))
             if balanced:
-                x, outcome = _balanced_fold_phase(problem, x, p, tol, stage=stage,
+                # the second fold phase starts folded, like a warm start's
+                second = p.tolerance * WARM_FOLD_TOLERANCE_FACTOR if settle else tol
+                x, outcome = _balanced_fold_phase(problem, x, p, second, stage=stage,
                                                   progress=progress, settle=settle)
                 total_it += outcome.iterations
                 history.append(_record(outcome, stage=stage, index=index, level=level,
