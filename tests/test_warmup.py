@@ -78,7 +78,8 @@ class Compiles(event.Listener):
         py = ev.data["dispatcher"].py_func
         compiled.append(f"{py.__module__}.{py.__qualname__}")
     def on_end(self, ev):
-        pass
+        # numba's Listener requires both hooks; a compilation is counted when it starts
+        return None
 
 event.register("numba:compile", Compiles())
 from foldgen import cli
