@@ -70,6 +70,8 @@ def unwrap(vertices: npt.ArrayLike, faces: npt.ArrayLike, *, resolution: int, pa
     """
     import xatlas
 
+    from foldgen.bake._xatlas_safe import generate
+
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
     if len(f) > 200_000:
@@ -87,30 +89,30 @@ def unwrap(vertices: npt.ArrayLike, faces: npt.ArrayLike, *, resolution: int, pa
     # Aim at an atlas ~85 % of the texture (about 62 % of the square ends up in charts with
     # padding 8 at 2048², measured), then scale the UVs up to fill it: that only widens the
     # padding. Re-pack only when the atlas overflows, since shrinking would narrow the padding.
+    v32, f32 = v.astype(np.float32), f.astype(np.uint32)
     density = 0.85 * np.sqrt(0.5 * res * res / total)
     for attempt in range(tries):
         pack = xatlas.PackOptions()
         pack.padding = int(padding)
         pack.bilinear = True
         pack.texels_per_unit = float(density)
-        atlas = xatlas.Atlas()
-        atlas.add_mesh(v.astype(np.float32), f.astype(np.uint32))
-        atlas.generate(chart_options=chart, pack_options=pack)
-        size = max(atlas.width, atlas.height)
+        # not xatlas.Atlas() directly: its teardown can deadlock (see _xatlas_safe)
+        width, height, chart_count, mesh = generate(v32, f32, chart, pack)
+        size = max(width, height)
         if size <= res or attempt == tries - 1:
             break
         # Padding is fixed in texels, so size is not proportional to density: aim a bit low.
         density *= 0.9 * res / size
-    vmap, idx, uv = atlas.get_mesh(0)
+    vmap, idx, uv = mesh
     # xatlas normalises by its own (possibly oblong) atlas size; go back to its texels, then
     # scale the atlas's longer side to the texture's.
-    pix = uv.astype(np.float64) * np.array([atlas.width, atlas.height], dtype=np.float64)
+    pix = uv.astype(np.float64) * np.array([width, height], dtype=np.float64)
     scale = 1.0 / size
     out_faces = idx.reshape(-1, 3).astype(np.int32)
     vertex_index = vmap.astype(np.int32)
     if not np.array_equal(vertex_index[out_faces], f):
         raise MeshError("bake: xatlas changed the LOD's face order; cannot keep per-face data aligned")
-    return Unwrap(vertex_index, out_faces, pix * scale, int(atlas.chart_count), float(padding) * res / size)
+    return Unwrap(vertex_index, out_faces, pix * scale, chart_count, float(padding) * res / size)
 
 
 def split_corner_uv(faces: np.ndarray, corner_uv: np.ndarray) -> Unwrap:
