@@ -40,7 +40,7 @@ test: $(STAMP) browser
 	$(PY) -m pytest -n 2 -q
 
 test-slow: $(STAMP)
-	$(PY) -m pytest -n 2 -q -m slow
+	$(PY) -m pytest -n 2 -q -m slow --timeout=3600
 
 # The suite against the newest versions pyproject.toml allows (no lock), in its own venv, so a
 # release of numpy, scipy, numba or trimesh that breaks foldgen is seen before the lock moves.
