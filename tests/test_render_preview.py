@@ -228,3 +228,47 @@ def test_sample_count_is_kept_exactly(spp):
     v, f = unit_grid(3)
     scene = PreviewScene(v, f, resolution=(8, 8), spp=spp)
     assert scene._scene.sensors()[0].sampler().sample_count() == spp
+
+
+def drjit_builds(render):
+    """Seconds of each Dr.Jit kernel ``render()`` compiled (a cache miss in Dr.Jit's Info log,
+    which its Python binding writes through sys.stdout); kernels found on disk or in memory
+    are not counted."""
+    import contextlib
+    import io
+    import re
+
+    import drjit as dr
+
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        dr.set_log_level(dr.LogLevel.Info)
+        try:
+            render()
+        finally:
+            dr.set_log_level(dr.LogLevel.Warn)
+    return re.findall(r"cache miss, build: ([0-9.]+ \w+)", buf.getvalue())
+
+
+def test_moved_or_scaled_surface_reuses_the_render_kernels():
+    # The scene is framed in unit-sphere units, so nothing of the asset's placement is a
+    # kernel constant: before, the same mesh moved by 1 cm built its render kernel again
+    # (0.5-0.7 s of LLVM at any film size), every new surface two kernels.
+    llvm_or_skip()
+    v, f = unit_grid(9)
+    v[:, 2] = 0.2 * np.sin(3.0 * v[:, 0])
+
+    def render(vertices):
+        scene = PreviewScene(vertices, f, resolution=(26, 22), spp=4, variant="llvm_ad_rgb")
+        return scene.render_linear()
+
+    first = [None]
+    drjit_builds(lambda: first.__setitem__(0, render(v)))  # built or loaded: either is fine
+    # Once more, so that any kernel Dr.Jit forms from work left pending across two scene
+    # builds is in its cache too (only a first run in a fresh cache would build it here).
+    drjit_builds(lambda: render(v))
+    moved = [None]
+    assert drjit_builds(lambda: moved.__setitem__(0, render(v + [0.0, 0.0, 0.01]))) == []
+    assert drjit_builds(lambda: render(1.1 * v + [3.0, -2.0, 0.5])) == []
+    # Moving the whole surface moves the camera and the lights with it: the same picture.
+    np.testing.assert_allclose(moved[0], first[0], atol=1e-4)

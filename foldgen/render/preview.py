@@ -32,6 +32,8 @@ from foldgen.render.colormap import DIVERGING_NAMES, colormap, linear_to_srgb, s
 from foldgen.render.denoise import render_denoised
 
 CLAY_COLOR = (0.72, 0.72, 0.70)  # sRGB; a warm light grey that keeps highlights off the clip
+#: The bounds of a unit-framed asset (bounding sphere of radius 1 about the origin) as a box.
+UNIT_BOUNDS = (np.full(3, -1.0 / math.sqrt(3.0)), np.full(3, 1.0 / math.sqrt(3.0)))
 
 
 @dataclass(frozen=True)
@@ -185,6 +187,15 @@ class PreviewScene:
         self.bbox_min = self.vertices.min(axis=0)
         self.bbox_max = self.vertices.max(axis=0)
         frame_camera(self.bbox_min, self.bbox_max, fov=self.fov)  # fail early on bad extent/fov
+        # The scene is built in a unit frame (bounding box centred on the origin, bounding
+        # sphere radius 1), as the look-dev scenes are: Mitsuba compiles the scene's placement
+        # (its bounding sphere, which the environment and the directional key sample with, and
+        # the camera's clip planes) into the render kernel as constants, so a surface framed in
+        # its own units built new kernels (0.5-0.7 s each, measured) whenever it moved by 1 cm
+        # or changed size. The picture is the same up to rounding: camera, lights and asset
+        # move and scale together.
+        self.centre = 0.5 * (self.bbox_min + self.bbox_max)
+        self.scale = 1.0 / (0.5 * float(np.linalg.norm(self.bbox_max - self.bbox_min)))
         if vertex_color is not None:
             vc = np.asarray(vertex_color, dtype=np.float64)
             if vc.shape != (len(self.vertices), 3) or not np.all(np.isfinite(vc)):
@@ -209,9 +220,10 @@ class PreviewScene:
             reflectance = {"type": "rgb", "value": srgb_to_linear(CLAY_COLOR).tolist()}
         bsdf = mi.load_dict({"type": "twosided",
                              "material": {"type": "diffuse", "reflectance": reflectance}})
-        mesh = to_mitsuba_mesh(self.vertices, self.faces, vertex_color=self.vertex_albedo,
+        unit = (self.vertices - self.centre) * self.scale
+        mesh = to_mitsuba_mesh(unit, self.faces, vertex_color=self.vertex_albedo,
                                name="asset", bsdf=bsdf)
-        pose = frame_camera(self.bbox_min, self.bbox_max, fov=self.fov)
+        pose = frame_camera(*UNIT_BOUNDS, fov=self.fov)
         light = self.lighting
         return mi.load_dict({
             "type": "scene",
@@ -242,8 +254,7 @@ class PreviewScene:
 
         if self._params is None:
             self._params = mi.traverse(self._scene)
-        pose = frame_camera(self.bbox_min, self.bbox_max, elevation=elevation, azimuth=azimuth,
-                            fov=self.fov)
+        pose = frame_camera(*UNIT_BOUNDS, elevation=elevation, azimuth=azimuth, fov=self.fov)
         key = _key_direction(elevation, azimuth, self.lighting)
         self._params["sensor.to_world"] = mi.ScalarTransform4f().look_at(
             origin=pose.origin, target=pose.target, up=pose.up)
