@@ -145,3 +145,47 @@ def test_lod_without_tangents_is_refused(tmp_path):
     del lod["tangents"]
     with pytest.raises(RenderError, match="tangents"):
         render_comparison((bv, hf), (hv, hf), lod, tmp_path / "c.png")
+
+
+def test_differences_from_the_panels_agree_with_renders_at_a_distance(tmp_path):
+    # difference_spp=0 (the pipeline's default): the difference images are the panels' plain
+    # renders averaged over distance x distance pixels, i.e. the far film at 9 x 16 spp.
+    hv, bv, hf = folded_highres(121)
+    lod = synthetic_lod(cells=8, resolution=128)
+    kw = dict(resolution=(96, 96), spp=16, elevation=60.0, distance=3, material="clay",
+              variant="llvm_ad_rgb")
+    res = render_comparison((bv, hf), (hv, hf), lod, tmp_path / "p" / "compare.png",
+                            difference_spp=0, **kw)
+    d = res["difference"]
+    assert d["source"] == "panels" and d["spp"] == 144 and d["resolution"] == [32, 32], d
+    # The noise floor bounds the LOD figures from below and stays well under the bare LOD's.
+    assert d["noise_floor"]["rms"] < 0.6 * d["lod_bare"]["rms"], d
+    assert d["noise_floor"]["rms"] < d["lod_normal_map"]["rms"] < 0.8 * d["lod_bare"]["rms"], d
+    assert d["lod_displaced"]["rms"] < d["lod_bare"]["rms"], d
+    ref = render_comparison((bv, hf), (hv, hf), lod, tmp_path / "r" / "compare.png",
+                            difference_spp=256, **kw)
+    assert ref["difference"]["source"] == "renders" and ref["difference"]["spp"] == 256
+    for key in ("folded", "lod_normal_map"):
+        a = np.asarray(Image.open(tmp_path / "p" / "compare_panels" / f"far_{key}.png"), float)
+        b = np.asarray(Image.open(tmp_path / "r" / "compare_panels" / f"far_{key}.png"), float)
+        # The same film up to sampling noise: within about one noise floor of each other.
+        rms = np.sqrt(np.mean(((a - b) / 255.0) ** 2))
+        assert rms < 1.5 * max(d["noise_floor"]["rms"], ref["difference"]["noise_floor"]["rms"]), (key, rms)
+    with pytest.raises(RenderError, match="integer dividing"):
+        render_comparison((bv, hf), (hv, hf), lod, tmp_path / "x.png", difference_spp=0,
+                          **dict(kw, distance=2.5))
+
+
+def test_downsampled_srgb_averages_premultiplied_blocks():
+    from foldgen.render.compare import _downsampled_srgb
+    from foldgen.render.preview import composite_srgb
+
+    rgba = np.zeros((4, 6, 4), np.float32)
+    rgba[:2, :3] = [0.2, 0.4, 0.6, 1.0]  # one block fully covered
+    rgba[2:, 3:][::2] = [0.5, 0.5, 0.5, 1.0]  # another half covered (premultiplied)
+    out = _downsampled_srgb(rgba, 2, (1.0, 1.0, 1.0))
+    assert out.shape == (2, 3, 3)
+    mean = rgba.reshape(2, 2, 3, 2, 4).mean(axis=(1, 3))
+    np.testing.assert_array_equal(out, composite_srgb(mean, (1.0, 1.0, 1.0)))
+    assert tuple(out[1, 2]) == tuple(composite_srgb(np.array([[[0.25] * 3 + [0.5]]]),
+                                                    (1.0, 1.0, 1.0))[0, 0])

@@ -244,10 +244,11 @@ def render_stage(inp: RenderInput, tmp: Path, upstream: Outputs, *, progress: bo
         comp = timer.run("compare", render_comparison, (surface.vertices, surface.faces),
                          (solved.folded, surface.faces), lod.as_compare_lod(),
                          tmp / "renders" / "compare.png",
-                         resolution=(384, 384), spp=max(32, look["spp"]),
+                         resolution=COMPARE_RESOLUTION, spp=compare_spp(settings),
                          scene=look["scene"], material=look["material"],
                          elevation=look["elevation"], fov=look["fov"], variant=mi_variant,
-                         denoise=settings.denoise)
+                         denoise=settings.denoise, distance=COMPARE_DISTANCE,
+                         difference_spp=settings.difference_spp)
         info["compare"] = _relative(comp, tmp)
         diff = comp.get("difference") or {}
         for key in ("lod_normal_map", "lod_bare", "lod_displaced", "noise_floor"):
@@ -255,6 +256,21 @@ def render_stage(inp: RenderInput, tmp: Path, upstream: Outputs, *, progress: bo
                 metrics[f"render_difference_{key}"] = diff[key]["rms"]
     return {"render": info, "mitsuba_variant": mi_variant, "timings": timer.seconds,
             "metrics": metrics}
+
+
+#: The comparison sheet's panels, and how many times smaller the difference images' film is
+#: (an integer dividing the panels' size: render.difference_spp = 0 averages the panels).
+COMPARE_RESOLUTION = (384, 384)
+COMPARE_DISTANCE = 3
+
+
+def compare_spp(settings) -> int:
+    """Samples per pixel of the comparison panels: ``render.compare_spp``, else the recipe's
+    ``spp`` when denoised (its low-discrepancy sampler at 16 spp, denoised, is cleaner than
+    the independent sampler foldgen gives 32; docs/benchmarks.md), else at least 32."""
+    if settings.compare_spp is not None:
+        return int(settings.compare_spp)
+    return int(settings.spp) if settings.denoise else max(32, int(settings.spp))
 
 
 def _relative(value, root: Path):

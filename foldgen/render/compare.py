@@ -10,9 +10,12 @@ shader).
 The image-difference figures compare renders "at a distance": the panels' camera with the
 film ``distance`` times smaller in each direction, which is how the asset looks from
 ``distance`` times further away through the same lens and sensor (up to the slight change of
-perspective), as in a game or a wide shot. They are rendered with many samples per pixel
-(``difference_spp``, default 256), since at a few tens of samples the sampling noise of the
-studio lights is as large as the differences being measured. The figure is the RMS difference
+perspective), as in a game or a wide shot. They need many samples per pixel, since at a few
+tens of samples the sampling noise of the studio lights is as large as the differences being
+measured: either renders of their own at ``difference_spp`` (the function's default, 256), or
+(``difference_spp=0``, what the pipeline does by default) the panels' own plain renders
+averaged over ``distance`` x ``distance`` pixels, which with the studio's box pixel filter is
+the same film with ``distance²`` times the panels' samples per pixel, at no render cost. The figure is the RMS difference
 of sRGB values in [0, 1] over the pixels that either render's asset covers, between the
 high-res surface and, in turn, the LOD with its normal map, the bare LOD (no map) and the
 displaced LOD; ``noise_floor`` is the same figure between two renders of the high-res surface
@@ -34,9 +37,9 @@ import numpy as np
 
 from foldgen.errors import MeshError, RenderError
 from foldgen.io.arrays import check_mesh as check_mesh_arrays
-from foldgen.render.denoise import render_denoised
+from foldgen.render.denoise import render_view
 from foldgen.render.normalmap import load_normal_map, mikk_to_mitsuba
-from foldgen.render.preview import atomic_save_png, contact_sheet
+from foldgen.render.preview import atomic_save_png, composite_srgb, contact_sheet
 from foldgen.render.scenes import Asset, LookdevScene
 from foldgen.surface.topology import vertex_normals
 
@@ -181,6 +184,30 @@ def _displacement(lod):
     return lambda uv: sample_texture(tex, uv, channel="r", wrap="clamp")
 
 
+def _panel_factor(width, height, distance, difference_spp):
+    """The integer ``f`` by which the panels are averaged into the difference images, or 0
+    where the differences need renders of their own (``difference_spp`` given, or a
+    ``distance`` that is not an integer dividing both film sides)."""
+    if difference_spp:
+        return 0
+    f = int(round(float(distance)))
+    if f < 1 or abs(f - float(distance)) > 1e-9 or width % f or height % f:
+        raise RenderError(f"the difference images are the panels averaged over distance x "
+                          f"distance pixels, so distance must be an integer dividing the panel "
+                          f"size {width}x{height}; got distance {distance!r} (or pass "
+                          f"difference_spp for renders of their own)")
+    return f
+
+
+def _downsampled_srgb(rgba, factor, background):
+    """(h, w, 4) linear premultiplied render → (h/f, w/f, 3) uint8 sRGB: the mean of each
+    f x f block (what a box-filtered film f times smaller records), over ``background``."""
+    h, w = rgba.shape[0] // factor, rgba.shape[1] // factor
+    block = np.asarray(rgba, np.float64)[:h * factor, :w * factor]
+    mean = block.reshape(h, factor, w, factor, -1).mean(axis=(1, 3))
+    return composite_srgb(mean, background)
+
+
 def render_comparison(base, folded, lod, out_png, *, resolution=(384, 384), spp=32,
                       scene="studio", material="cloth", elevation=25.0, fov=35.0, variant=None,
                       overrides=None, tessellation=None, distance=3.0, difference_spp=256,
@@ -204,9 +231,16 @@ def render_comparison(base, folded, lod, out_png, *, resolution=(384, 384), spp=
         Subdivisions per LOD edge for the displaced panel (default: enough to match the
         high-res face count, at most 16).
     distance : float
-        The difference renders' film is ``resolution / distance``.
-    difference_spp : int
-        Samples per pixel of the difference renders.
+        The difference images' film is ``resolution / distance``.
+    difference_spp : int or None
+        Samples per pixel of separate difference renders; 0 or None: no separate renders,
+        the difference images are the panels' own plain (not denoised) renders averaged over
+        ``distance`` x ``distance`` pixels (``distance`` must then be an integer dividing
+        both film sides), i.e. ``spp * distance²`` samples per difference pixel, for one
+        extra render (the bare LOD) and the noise floor's second seed. With a box pixel
+        filter (the studio's) the average is exactly what a film ``distance`` times smaller
+        records; with the clay and backlit scenes' Gaussian it is a little sharper than such
+        a film (every image of the figures is made alike, so they compare like with like).
     seed : int
     panels_dir : str or Path, optional
         Where the single panels go (default ``<out_png stem>_panels/`` beside the sheet).
@@ -217,7 +251,8 @@ def render_comparison(base, folded, lod, out_png, *, resolution=(384, 384), spp=
     -------
     dict
         ``path`` (sheet), ``panels`` (list of str), ``labels``, ``variant``, ``seconds``,
-        ``tessellation``, ``difference``: ``{"distance": d, "spp": s, "metric": ...,
+        ``tessellation``, ``difference``: ``{"distance": d, "spp": s (samples per pixel of
+        the difference images), "source": "panels" or "renders", "metric": ...,
         "lod_normal_map": {rms, mean_abs, pixels}, "lod_bare": {...}, "lod_displaced": {...} or
         None, "noise_floor": {...}}``; ``noise_floor`` compares two renders of the high-res
         surface that differ only in their sampler seed (the smallest difference to expect);
@@ -254,33 +289,56 @@ def render_comparison(base, folded, lod, out_png, *, resolution=(384, 384), spp=
 
     out = Path(out_png)
     folder = Path(panels_dir) if panels_dir is not None else out.parent / f"{out.stem}_panels"
+    if not float(distance) >= 1.0:
+        raise RenderError(f"distance must be at least 1 (a film that many times smaller); "
+                          f"got {distance!r}")
+    far_size = [max(8, int(round(n / float(distance)))) for n in (scenes["folded"].width,
+                                                                  scenes["folded"].height)]
+    factor = _panel_factor(scenes["folded"].width, scenes["folded"].height, distance,
+                           difference_spp)
     order = ["base", "folded", "lod_normal_map", "lod_displaced"]
-    panel_paths, labels, records = [], [], []
+    panel_paths, labels, records, plain = [], [], [], {}
     for key, label in zip(order, PANEL_LABELS):
         if key not in scenes:
             continue
-        pixels, record = render_denoised(scenes[key], seed=seed, denoise=denoise)
+        pixels, record, plain[key] = render_view(scenes[key], seed=seed, denoise=denoise)
         records.append(record)
         panel_paths.append(str(atomic_save_png(pixels, folder / f"{key}.png")))
         labels.append(label)
     sheet = contact_sheet(panel_paths, out, labels, columns=len(panel_paths))
 
-    if not float(distance) >= 1.0:
-        raise RenderError(f"distance must be at least 1 (a film that many times smaller); got {distance!r}")
-    far_spp = int(difference_spp)
-    far_size = [max(8, int(round(n / float(distance)))) for n in (scenes["folded"].width,
-                                                                  scenes["folded"].height)]
+    keys = [k for k in ("folded", "lod_normal_map", "lod_bare", "lod_displaced") if k in scenes]
     far = {}
-    for key in ("folded", "lod_normal_map", "lod_bare", "lod_displaced"):
-        if key in scenes:
+    if factor:
+        # The differences from the panels' own plain renders: with a box pixel filter a pixel
+        # of the film `factor` times smaller is the mean of the factor x factor panel pixels
+        # it covers (premultiplied linear RGB and alpha average), so this is the render at a
+        # distance with factor² times the panels' samples, for the cost of one render (the
+        # bare LOD, which has no panel) and the noise floor's second seed.
+        if "lod_bare" not in plain:
+            plain["lod_bare"] = scenes["lod_bare"].render_linear(seed=seed)
+        second = scenes["folded"].render_linear(seed=seed + 1)
+        images = {k: _downsampled_srgb(plain[k], factor, scenes[k].background) for k in keys}
+        second = _downsampled_srgb(second, factor, scenes["folded"].background)
+        far_spp = scenes["folded"].spp * factor * factor
+    else:
+        far_spp = int(difference_spp)
+        images = {}
+        for key in keys:
             sc = scenes[key]
             sc.set_resolution(*far_size)
             sc.spp = far_spp
-            far[key] = (sc.render_srgb(seed=seed), sc.asset_mask())
-            atomic_save_png(far[key][0], folder / f"far_{key}.png")
+            images[key] = sc.render_srgb(seed=seed)
+        second = scenes["folded"].render_srgb(seed=seed + 1)
+    for key in keys:
+        if factor:
+            scenes[key].set_resolution(*far_size)  # the masks: centre rays of the far film
+        far[key] = (images[key], scenes[key].asset_mask())
+        atomic_save_png(images[key], folder / f"far_{key}.png")
     hi_img, hi_mask = far["folded"]
     diff = {"distance": float(distance), "spp": far_spp,
             "resolution": far_size, "denoised": False,
+            "source": "panels" if factor else "renders",
             "metric": "RMS of sRGB [0,1] differences from the high-res render, over pixels "
                       "covered by either asset, film resolution / distance"}
     for key in ("lod_normal_map", "lod_bare", "lod_displaced"):
@@ -289,8 +347,7 @@ def render_comparison(base, folded, lod, out_png, *, resolution=(384, 384), spp=
             diff[key] = image_difference(hi_img, img, hi_mask | mask)
         else:
             diff[key] = None
-    diff["noise_floor"] = image_difference(hi_img, scenes["folded"].render_srgb(seed=seed + 1),
-                                           hi_mask)
+    diff["noise_floor"] = image_difference(hi_img, second, hi_mask)
     variant_used = scenes["folded"].variant
     return {"path": str(sheet), "panels": panel_paths, "labels": labels, "variant": variant_used,
             "seconds": time.perf_counter() - start, "tessellation": level, "difference": diff,

@@ -170,6 +170,8 @@ def denoise_rgba(rgba, aovs, background):
 def render_denoised(scene, *, seed=0, denoise=True, **view):
     """Render one view of a look-dev or preview scene, denoised when asked and possible.
 
+    :func:`render_view` without the plain render it returns as well.
+
     Parameters
     ----------
     scene : LookdevScene or PreviewScene
@@ -189,8 +191,22 @@ def render_denoised(scene, *, seed=0, denoise=True, **view):
         ``denoised`` (bool), ``spp``, and when denoised ``aov_spp``, ``quality``, ``denoiser``;
         ``reason`` when asked but not done.
     """
+    pixels, record, _ = render_view(scene, seed=seed, denoise=denoise, **view)
+    return pixels, record
+
+
+def render_view(scene, *, seed=0, denoise=True, **view):
+    """One view, denoised when asked and possible, with the plain render it was made from.
+
+    Parameters and the first two results as :func:`render_denoised`; the third is the plain
+    render, (h, w, 4) float32 linear premultiplied RGB and alpha (``scene.render_linear``), for
+    figures that must not see the denoiser (the comparison sheet's image differences).
+    """
+    from foldgen.render.preview import composite_srgb  # preview imports this module
+
     record = {"denoised": False, "spp": int(scene.spp)}
     reason = denoiser_problem() if denoise else None
+    rgba = None
     if denoise and reason is None:
         try:
             spp = aov_spp(scene.spp)
@@ -201,12 +217,13 @@ def render_denoised(scene, *, seed=0, denoise=True, **view):
             record.update(denoised=True, aov_spp=spp, quality=QUALITY,
                           denoiser=f"Open Image Denoise {_oidn().version.oidn_version}")
             # The background is in already (alpha 1): what is left is the sRGB encoding.
-            return np.round(linear_to_srgb(linear) * 255.0).astype(np.uint8), record
+            return np.round(linear_to_srgb(linear) * 255.0).astype(np.uint8), record, rgba
         except Exception as exc:  # noqa: BLE001 -- a denoiser failure must never cost the render
             reason = f"Open Image Denoise failed ({type(exc).__name__}: {exc})"
     if reason is not None:
         _warn_once(reason)
         record["reason"] = reason
-    # The plain render through the scene's own path (after a failure, rendered again: rare,
-    # and this module then needs nothing of preview.py, which imports it).
-    return scene.render_srgb(seed=seed, **view), record
+    if rgba is None:
+        rgba = scene.render_linear(seed=seed, **view)
+    # What the scenes' render_srgb does with the same render.
+    return composite_srgb(rgba, scene.background), record, rgba

@@ -39,6 +39,13 @@ class RenderSettings(Table):
                           "panels with Intel Open Image Denoise, guided by albedo and normal "
                           "AOVs (pyoidn; the plain render, with a warning, where it cannot "
                           "load; the comparison's difference figures are never denoised)")
+    compare_spp: int | None = Field(None, ge=1, le=65536, description="samples per pixel "
+                                    "of the comparison panels (default: spp when denoise is "
+                                    "on, else at least 32)")
+    difference_spp: int = Field(0, ge=0, le=65536, description="samples per pixel of separate "
+                                "renders for the comparison's image differences; 0: none, the "
+                                "differences are measured on the panels' own plain renders "
+                                "averaged over 3 x 3 pixels (compare_spp x 9 samples a pixel)")
     growth_frames: int = Field(0, ge=0, le=3600, description="frames of a turntable that shows "
                                "the folds forming through the solver's stages "
                                "(renders/growth/growth.webp; 0: none)")
