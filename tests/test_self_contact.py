@@ -6,7 +6,7 @@ from foldgen.solver import SolverParams, solve
 from foldgen.solver.colliders import build_colliders
 from foldgen.solver.constraints import Constraints, ConstraintSpec
 from foldgen.solver.cushion import ColliderCushion
-from foldgen.solver.self_contact import SelfContact, vertex_edge_length
+from foldgen.solver.self_contact import REST_CAP, SelfContact, vertex_edge_length
 from foldgen.solver.settle import MAX_COT, cotangent_laplacian
 from foldgen.surface.topology import mesh_edges
 
@@ -73,10 +73,12 @@ def test_vertex_over_a_triangle_exact_force_and_zero_net_force():
 
 
 def test_forces_are_minus_the_energy_gradient():
+    # the sheets 1 m apart at rest (no rest cap), pressed to 0.018 (thickness 0.025)
     v, f = _two_sheets(gap=0.018)
     rng = np.random.default_rng(3)
     x = v + rng.normal(scale=0.002, size=v.shape)
-    sc = SelfContact(v, f, stiffness=5.0, thickness=0.5, edges=False)   # vertex–triangle only
+    sc = SelfContact(_two_sheets(gap=1.0)[0], f, stiffness=5.0, thickness=0.5,
+                     edges=False)   # vertex–triangle only
     force = sc.force(x)
     pairs = list(zip(sc.pair_vertex, sc.pair_triangle))
     assert np.abs(force).max() > 1e-3          # the layer is engaged
@@ -93,14 +95,16 @@ def test_forces_are_minus_the_energy_gradient():
 
 def test_rigid_motion_rotates_the_forces():
     v, f = _two_sheets(gap=0.02)
-    sc = SelfContact(v, f, stiffness=1.0, thickness=0.5)
+    rest = _two_sheets(gap=1.0)[0]          # apart at rest: no rest cap
+    sc = SelfContact(rest, f, stiffness=1.0, thickness=0.5)
     f0 = sc.force(v)
     assert np.abs(f0).max() > 0
     th = 0.7
     rot = np.array([[np.cos(th), -np.sin(th), 0], [np.sin(th), np.cos(th), 0], [0, 0, 1.0]])
     rot = rot @ np.array([[1, 0, 0], [0, np.cos(0.4), -np.sin(0.4)], [0, np.sin(0.4), np.cos(0.4)]])
     moved = v @ rot.T + [0.3, -1.0, 2.0]
-    f1 = SelfContact(moved, f, stiffness=1.0, thickness=0.5).force(moved)
+    f1 = SelfContact(rest @ rot.T + [0.3, -1.0, 2.0], f, stiffness=1.0,
+                     thickness=0.5).force(moved)
     np.testing.assert_allclose(f1, f0 @ rot.T, atol=1e-12)
 
 
@@ -191,8 +195,9 @@ def test_settle_laplacian_weights_are_bounded_on_crumpled_triangles():
 
 
 def test_parts_touching_at_rest_are_not_pushed_apart():
-    # two parallel triangles 0.05 apart at rest, thickness 0.2 × edge ≈ 0.2: capped at the rest
-    # distance, the rest state carries no contact; pressed closer, the pair resists
+    # two parallel triangles 0.05 apart at rest, thickness 0.2 × edge ≈ 0.2: capped at
+    # REST_CAP (0.6) × the rest distance, the rest state carries no contact, nor does the cap's
+    # distance; pressed closer, the pair resists
     v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0.2, 0.2, 0.05], [1.2, 0.2, 0.05],
                   [0.2, 1.2, 0.05]], float)
     f = np.array([[0, 1, 2], [3, 4, 5]])
@@ -200,5 +205,8 @@ def test_parts_touching_at_rest_are_not_pushed_apart():
     assert sc.energy(v) == 0.0 and sc.active == 0
     assert len(sc.pair_vertex) > 0                      # listed, within reach
     closer = v.copy()
-    closer[3:, 2] = 0.03
+    closer[3:, 2] = REST_CAP * 0.05
+    assert sc.energy(closer) == 0.0
+    closer[3:, 2] = 0.02
     assert sc.energy(closer) > 0.0 and sc.active > 0
+    assert sc.pair_thickness.min() == pytest.approx(REST_CAP * 0.05)   # the nearest pair

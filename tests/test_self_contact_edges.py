@@ -2,7 +2,8 @@
 import numpy as np
 import pytest
 
-from foldgen.solver.self_contact import SAME_TRIANGLE_THICKNESS, SelfContact, _edge_contact
+from foldgen.solver.self_contact import (REST_CAP, SAME_TRIANGLE_THICKNESS, SelfContact,
+                                         _edge_contact)
 
 from reference_forces import grid_mesh
 
@@ -188,9 +189,11 @@ def test_edge_pairs_are_capped_at_their_rest_distance():
     sc = SelfContact(v, f, stiffness=2.0, thickness=0.2)
     assert sc.energy(v) == 0.0 and sc.active == 0 and np.all(sc.force(v) == 0.0)
     q = [tuple(sc.mesh_edges[p].ravel()) for p in sc.pair_edge].index((0, 1, 3, 4))
-    assert sc.pair_edge_thickness[q] == pytest.approx(0.1)
-    x = _crossed_edges(gap=0.06)[0]
-    assert sc.energy(x) == pytest.approx(0.5 * 2.0 * 0.04 ** 2, rel=1e-9)
+    # REST_CAP (0.6) × the rest distance: no contact at the cap's distance either
+    assert sc.pair_edge_thickness[q] == pytest.approx(REST_CAP * 0.1)
+    assert sc.energy(_crossed_edges(gap=REST_CAP * 0.1)[0]) == 0.0
+    x = _crossed_edges(gap=0.02)[0]
+    assert sc.energy(x) == pytest.approx(0.5 * 2.0 * (REST_CAP * 0.1 - 0.02) ** 2, rel=1e-9)
     assert sc.active_edges == 1
 
 

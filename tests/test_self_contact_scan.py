@@ -11,7 +11,8 @@ import numpy as np
 from numba import njit
 
 from foldgen.solver.contact_edges import _segment_gap, _segments, _spans_triangle
-from foldgen.solver.self_contact import (EXCLUDE_RING, MARGIN_FACTOR, SAME_TRIANGLE_THICKNESS,
+from foldgen.solver.self_contact import (EXCLUDE_RING, MARGIN_FACTOR, REST_CAP,
+                                         RING_MARGIN_FACTOR, SAME_TRIANGLE_THICKNESS,
                                          SelfContact, _closest)
 
 from reference_forces import grid_mesh
@@ -30,16 +31,26 @@ def uneven_crumpled_sheet(seed=0):
     for _ in range(6):
         k = rng.normal(size=2) * 18.0
         x[:, 2] += 0.02 * np.sin(rest[:, :2] @ k + rng.uniform(0, 2 * np.pi))
-    x[:, 0] *= 0.7                                   # squeezed: the folds lean into each other
+    # squeezed: the folds lean into each other (0.35: parts beyond each other's two-ring come
+    # within the layer, whose thickness is ½ a vertex's shortest edge)
+    x[:, 0] *= 0.35
     x += rng.normal(scale=0.002, size=x.shape)
     return rest, x, f.astype(np.int64)
 
 
 @njit(cache=False)
-def _brute_vertex_triangle(x, faces, reach, reach_ring, nbr_ptr, nbr_idx, ring):
+def _brute_vertex_triangle(x, x_rest, faces, hv, nbr_ptr, nbr_idx, ring, margin, ring_margin,
+                           rest_cap):
+    """Every (vertex, triangle) pair by its definition: thickness ½ (the vertex's + the
+    triangle's mean), capped at rest_cap × the rest distance; listed within the thickness
+    plus ½ margin × (the vertex's + the triangle's largest), or (two-ring) plus ring_margin ×
+    the thickness."""
     out = []
+    thickness = []
     for t in range(faces.shape[0]):
         a, b, c = faces[t, 0], faces[t, 1], faces[t, 2]
+        tri_h = (hv[a] + hv[b] + hv[c]) / 3.0
+        tri_max = max(hv[a], hv[b], hv[c])
         for v in range(x.shape[0]):
             if v == a or v == b or v == c:
                 continue
@@ -49,18 +60,28 @@ def _brute_vertex_triangle(x, faces, reach, reach_ring, nbr_ptr, nbr_idx, ring):
                     near = True
             if near and ring == 2:
                 continue
-            rv = reach_ring[v] if near else reach[v]
+            wa, wb, wc, _ = _closest(x_rest, v, a, b, c)
+            g2 = 0.0
+            for k in range(3):
+                g2 += (x_rest[v, k] - (wa * x_rest[a, k] + wb * x_rest[b, k]
+                                       + wc * x_rest[c, k])) ** 2
+            h = min(0.5 * (hv[v] + tri_h), rest_cap * np.sqrt(g2))
+            skin = ring_margin * h if near else 0.5 * margin * (hv[v] + tri_max)
             wa, wb, wc, _ = _closest(x, v, a, b, c)
             d2 = 0.0
             for k in range(3):
                 d2 += (x[v, k] - (wa * x[a, k] + wb * x[b, k] + wc * x[c, k])) ** 2
-            if d2 < rv * rv:
+            if d2 < (h + skin) ** 2:
                 out.append((v, t))
-    return out
+                thickness.append(h)
+    return out, thickness
 
 
 @njit(cache=False)
-def _brute_edge_edge(x, x_rest, edges, edge_apex, hv, margin, same_scale):
+def _brute_edge_edge(x, x_rest, edges, edge_apex, hv, margin, same_scale, rest_cap):
+    """Every edge pair by its definition: thickness the mean of the four vertices' (× same_scale
+    spanning a triangle), capped at rest_cap × the rest distance; listed within the thickness
+    plus ½ margin × (the larger thickness of each edge)."""
     out = []
     thickness = []
     for e1 in range(edges.shape[0]):
@@ -74,8 +95,8 @@ def _brute_edge_edge(x, x_rest, edges, edge_apex, hv, margin, same_scale):
                 h *= same_scale
             s, t = _segments(x_rest, a, b, c, d)
             r0, r1, r2 = _segment_gap(x_rest, a, b, c, d, s, t)
-            h = min(h, np.sqrt(r0 * r0 + r1 * r1 + r2 * r2))
-            skin = margin * max(max(hv[a], hv[b]), max(hv[c], hv[d]))
+            h = min(h, rest_cap * np.sqrt(r0 * r0 + r1 * r1 + r2 * r2))
+            skin = 0.5 * margin * (max(hv[a], hv[b]) + max(hv[c], hv[d]))
             s, t = _segments(x, a, b, c, d)
             r0, r1, r2 = _segment_gap(x, a, b, c, d, s, t)
             if r0 * r0 + r1 * r1 + r2 * r2 < (h + skin) * (h + skin):
@@ -90,18 +111,24 @@ def test_scans_list_exactly_the_pairs_brute_force_accepts():
     assert sc.vertex_thickness.max() > 3.0 * sc.vertex_thickness.min()   # uneven
     sc._rebuild(np.ascontiguousarray(x))
     pairs = set(zip(sc.pair_vertex.tolist(), sc.pair_triangle.tolist()))
-    brute = set(_brute_vertex_triangle(x, sc.faces, sc.reach, sc.reach_ring, sc.nbr_ptr,
-                                       sc.nbr_idx, EXCLUDE_RING))
+    brute_pairs, brute_h = _brute_vertex_triangle(x, sc.rest_vertices, sc.faces,
+                                                  sc.vertex_thickness, sc.nbr_ptr, sc.nbr_idx,
+                                                  EXCLUDE_RING, MARGIN_FACTOR,
+                                                  RING_MARGIN_FACTOR, REST_CAP)
+    brute = set(brute_pairs)
     # guard: pairs beyond the two-ring (parts of the sheet over one another) are there
     far = [p for p in brute if not np.isin(sc.faces[p[1]], sc.nbr_idx[
         sc.nbr_ptr[p[0]]:sc.nbr_ptr[p[0] + 1]]).any()]
     assert len(far) > 50
     assert pairs == brute and len(pairs) == len(sc.pair_vertex)
     assert np.all(np.diff(sc.pair_triangle) >= 0)       # by triangle, as the forces sum them
+    listed_vt = dict(zip(zip(sc.pair_vertex.tolist(), sc.pair_triangle.tolist()),
+                         sc.pair_thickness))
+    np.testing.assert_allclose([listed_vt[p] for p in brute_pairs], brute_h, rtol=1e-12)
 
     edge_pairs, thickness = _brute_edge_edge(x, sc.rest_vertices, sc.mesh_edges, sc.edge_apex,
                                              sc.vertex_thickness, MARGIN_FACTOR,
-                                             SAME_TRIANGLE_THICKNESS)
+                                             SAME_TRIANGLE_THICKNESS, REST_CAP)
     assert len(edge_pairs) > 100
     listed = dict(zip(map(tuple, sc.pair_edge.tolist()), sc.pair_edge_thickness))
     assert set(listed) == set(edge_pairs) and len(listed) == len(sc.pair_edge)
@@ -110,7 +137,8 @@ def test_scans_list_exactly_the_pairs_brute_force_accepts():
 
 def _lists(sc):
     """{(vertex, triangle): thickness}, {(e1, e2): (thickness, weights)} of ``sc``."""
-    vt = dict(zip(zip(sc.pair_vertex.tolist(), sc.pair_triangle.tolist()), sc.pair_thickness))
+    vt = dict(zip(zip(sc.pair_vertex.tolist(), sc.pair_triangle.tolist()),
+                  zip(sc.pair_thickness, sc.pair_weight)))
     ee = dict(zip(map(tuple, sc.pair_edge.tolist()),
                   zip(sc.pair_edge_thickness, map(tuple, sc.pair_edge_weight))))
     assert len(vt) == len(sc.pair_vertex) and len(ee) == len(sc.pair_edge)   # no duplicates
@@ -138,23 +166,23 @@ def test_partial_updates_list_what_a_full_scan_at_the_references_lists():
         vt_full, ee_full = _lists(full)
         assert set(vt) == set(vt_full) and set(ee) == set(ee_full)
         np.testing.assert_allclose([vt[p] for p in vt_full], list(vt_full.values()), rtol=1e-12)
+        assert {p for p, (h, w) in vt.items() if w} != set()   # some pairs weigh
         np.testing.assert_allclose([ee[p][0] for p in ee_full],
                                    [v[0] for v in ee_full.values()], rtol=1e-12)
         np.testing.assert_allclose([ee[p][1] for p in ee_full],
                                    [v[1] for v in ee_full.values()], atol=1e-9)
         np.testing.assert_allclose(sc.diag, full.diag, rtol=1e-12)
-        # every pair within its thickness at x that the skin covers is listed: all edge
-        # pairs (skin 0.5 × the largest of four thicknesses, each end moved < 0.25 × its
-        # own), and the vertex-triangle ones beyond the two-ring (whose thin skin leaves some
-        # out for a while, by design) where the vertex is not much thinner than the corners
+        # every pair within its thickness at x is listed: all edge pairs (skin ½ margin ×
+        # the larger thickness of each edge, each end moved < ½ margin × its own), and every
+        # vertex-triangle one beyond the two-ring (skin ½ margin × the vertex's + the
+        # corners' largest; the two-ring's thin skin leaves some out for a while, by design),
+        # however thin the vertex is against the triangle
         now = SelfContact(rest, f, stiffness=3.0)
         now.force(x)
         active = _active_pairs(now, x)
         assert active[1] <= set(ee)
-        t = sc.vertex_thickness
         covered = {(v, tri) for v, tri in active[0]
-                   if not np.isin(sc.faces[tri], sc.nbr_idx[sc.nbr_ptr[v]:sc.nbr_ptr[v + 1]]).any()
-                   and 0.75 * t[v] >= 0.5 * sc._tri_h[tri] + 0.25 * t[sc.faces[tri]].max()}
+                   if not np.isin(sc.faces[tri], sc.nbr_idx[sc.nbr_ptr[v]:sc.nbr_ptr[v + 1]]).any()}
         assert covered <= set(vt)
         seen += len(covered) + len(active[1])
     assert sc.builds == sc.partial_builds + 1 and len(vt) > 200 and len(ee) > 500

@@ -168,31 +168,37 @@ def _spans_triangle(a, b, c, d, e1, e2, apex):
 
 
 @njit(cache=True, fastmath=False)
-def _edge_candidates(x, x_rest, edges, edge_apex, hv, margin, same_scale):
+def _edge_candidates(x, x_rest, edges, edge_apex, hv, margin, same_scale, rest_cap,
+                     mass_reach):
     """Pairs (e1 < e2) of edges sharing no vertex closer than their reach; returns
     (e1, e2, thickness, weights (P,4)).
 
     A pair's thickness is the mean of its four vertex thicknesses ``hv``, × ``same_scale``
-    where it spans one triangle (:func:`_spans_triangle`), capped at the pair's distance in
-    ``x_rest``; its reach is that plus ``margin`` × the largest of the four, so a pair
-    cannot come within its thickness before a vertex has moved margin/2 of its own
-    thickness. The weights are (1 − s)², s², (1 − t)², t² of the closest points at ``x``:
-    the pair's stiffness on each of its vertices.
+    where it spans one triangle (:func:`_spans_triangle`), capped at ``rest_cap`` × the
+    pair's distance in ``x_rest``; its reach is that plus ½ ``margin`` × (the larger
+    thickness of each edge), so a pair cannot come within its thickness before one of its
+    vertices has moved margin/2 of its own thickness (before #12's contact-cost change:
+    ``margin`` × the largest of the four, which listed more idle pairs on uneven meshes).
+    The weights are (1 − s)², s², (1 − t)², t² of the closest points at ``x``: the pair's
+    stiffness on each of its vertices, where the pair is within ``mass_reach`` × its
+    thickness at ``x``, else 0 (a pair listed farther away adds nothing to the masses).
 
     Edges are binned by their midpoint in a uniform grid of cells one (reach + half the
     longest edge) wide; every edge visits the cells its box, grown by as much, touches, and
     tests the segment distance of those whose box comes within the reach of its own.
     """
     ne = edges.shape[0]
-    return _edge_candidates_of(x, x_rest, edges, edge_apex, hv, margin, same_scale,
-                               np.empty(0, np.int64), np.ones(ne, np.bool_), True)
+    return _edge_candidates_of(x, x_rest, edges, edge_apex, hv, margin, same_scale, rest_cap,
+                               mass_reach, np.empty(0, np.int64), np.ones(ne, np.bool_), True)
 
 
 @njit(cache=True, fastmath=False)
-def _edge_candidates_of(x, x_rest, edges, edge_apex, hv, margin, same_scale, queries, is_query,
-                        every):
-    """:func:`_edge_candidates` with ``every`` (the whole scan, in grid order); else the pairs
-    of the edges ``queries`` with every edge (a pair of two edges marked in ``is_query`` once)."""
+def _edge_grid(x, edges, hv, margin):
+    """The edges of ``x`` binned by midpoint for the scans: (lo, cell, dims, start, order,
+    pm, rank, grow, rmax, slack); ``pm`` (ne,7) holds in grid order each edge's box centre,
+    box half widths and its part of a pair's reach (½ (1 + margin) × its larger thickness),
+    ``rank`` each edge's place in that order, ``grow`` the cells' width (the largest reach
+    plus half the longest edge), ``rmax`` the largest pair reach."""
     ne = edges.shape[0]
     hmax = hv.max()
     mid = np.empty((ne, 3))
@@ -208,28 +214,104 @@ def _edge_candidates_of(x, x_rest, edges, edge_apex, hv, margin, same_scale, que
     lmax = 2.0 * half.max()
     grow = hmax * (1.0 + margin) + 0.5 * lmax
     lo, cell, dims, start, order = _grid(mid, grow)
-    # the edges' data packed in cell order: the scans below read consecutive memory
+    # the edges' data packed in cell order: the scans read consecutive memory
     pm = np.empty((ne, 7))                  # box centre (the midpoint), box half widths, reach
     for q in range(ne):
         e = order[q]
         for k in range(3):
             pm[q, k] = mid[e, k]
             pm[q, 3 + k] = 0.5 * abs(x[edges[e, 1], k] - x[edges[e, 0], k])
-        pm[q, 6] = (1.0 + margin) * max(hv[edges[e, 0]], hv[edges[e, 1]])
+        pm[q, 6] = 0.5 * (1.0 + margin) * max(hv[edges[e, 0]], hv[edges[e, 1]])
     rmax = hmax * (1.0 + margin)
-    # (1 + margin) × the largest of its four vertex thicknesses bounds a pair's reach, so two
-    # edges whose boxes are that far apart are out; the bound is loosened by BOX_SLACK
+    # a pair's reach is at most the sum of its edges' pm[:, 6], so two edges whose boxes are
+    # that far apart are out; the bound is loosened by BOX_SLACK
     slack = BOX_SLACK * (rmax + np.abs(x).max())
+    rank = np.empty(ne, np.int64)
+    for q in range(ne):
+        rank[order[q]] = q
+    return lo, cell, dims, start, order, pm, rank, grow, rmax, slack
+
+
+@njit(cache=True, fastmath=False, inline="always")
+def _boxes_near(pm, q1, q2, slack):
+    """Whether the boxes of the edges in grid places ``q1`` and ``q2`` come within the bound
+    of their pair's reach (the sum of their parts, loosened by ``slack``)."""
+    gx = max(abs(pm[q1, 0] - pm[q2, 0]) - pm[q1, 3] - pm[q2, 3], 0.0)
+    gy = max(abs(pm[q1, 1] - pm[q2, 1]) - pm[q1, 4] - pm[q2, 4], 0.0)
+    gz = max(abs(pm[q1, 2] - pm[q2, 2]) - pm[q1, 5] - pm[q2, 5], 0.0)
+    rr = pm[q1, 6] + pm[q2, 6] + slack
+    return gx * gx + gy * gy + gz * gz < rr * rr
+
+
+@njit(cache=True, fastmath=False, inline="always")
+def _edge_pair(x, x_rest, edges, edge_apex, e1, e2, hv, margin, same_scale, rest_cap):
+    """The exact test of the edge pair (e1, e2) at ``x``: (listed, thickness, s, t, d²), s and
+    t the closest points' parameters on e1 and e2 (see :func:`_edge_candidates`)."""
+    a = edges[e1, 0]
+    b = edges[e1, 1]
+    c = edges[e2, 0]
+    d = edges[e2, 1]
+    if a == c or a == d or b == c or b == d:
+        return False, 0.0, 0.0, 0.0, 0.0
+    h = 0.25 * (hv[a] + hv[b] + hv[c] + hv[d])
+    # each end moves at most ½ margin × its own thickness before the pair is listed again:
+    # the distance changes by at most the larger move of each edge's ends
+    skin = 0.5 * margin * (max(hv[a], hv[b]) + max(hv[c], hv[d]))
+    s, t = _segments(x, a, b, c, d)
+    r0, r1, r2 = _segment_gap(x, a, b, c, d, s, t)
+    dd = r0 * r0 + r1 * r1 + r2 * r2
+    if dd >= (h + skin) * (h + skin):
+        return False, 0.0, 0.0, 0.0, 0.0
+    if _spans_triangle(a, b, c, d, e1, e2, edge_apex):
+        h *= same_scale
+        # the rest cap below can only lower h: out already (most such pairs on a flat
+        # sheet, 0.7 edges apart against 0.57)
+        if dd >= (h + skin) * (h + skin):
+            return False, 0.0, 0.0, 0.0, 0.0
+    sr, tr = _segments(x_rest, a, b, c, d)
+    r0, r1, r2 = _segment_gap(x_rest, a, b, c, d, sr, tr)
+    h = min(h, rest_cap * np.sqrt(r0 * r0 + r1 * r1 + r2 * r2))
+    return dd < (h + skin) * (h + skin), h, s, t, dd
+
+
+@njit(cache=True, fastmath=False)
+def _edge_pairs_out(out1, out2, out_h, out_s, out_t, out_m):
+    """The scans' lists as arrays: (e1, e2, thickness, weights (P,4)), the weights
+    (1 − s)², s², (1 − t)², t² where the pair adds to the masses (``out_m``), else 0."""
+    np_ = len(out1)
+    p1 = np.empty(np_, np.int64)
+    p2 = np.empty(np_, np.int64)
+    ph = np.empty(np_)
+    w = np.empty((np_, 4))
+    for q in range(np_):
+        p1[q] = out1[q]
+        p2[q] = out2[q]
+        ph[q] = out_h[q]
+        s = out_s[q]
+        t = out_t[q]
+        m = 1.0 if out_m[q] else 0.0
+        w[q, 0] = m * (1.0 - s) ** 2
+        w[q, 1] = m * s * s
+        w[q, 2] = m * (1.0 - t) ** 2
+        w[q, 3] = m * t * t
+    return p1, p2, ph, w
+
+
+@njit(cache=True, fastmath=False)
+def _edge_candidates_of(x, x_rest, edges, edge_apex, hv, margin, same_scale, rest_cap,
+                        mass_reach, queries, is_query, every):
+    """:func:`_edge_candidates` with ``every`` (the whole scan, in grid order); else the pairs
+    of the edges ``queries`` with every edge (a pair of two edges marked in ``is_query`` once)."""
+    ne = edges.shape[0]
+    lo, cell, dims, start, order, pm, rank, grow, rmax, slack = _edge_grid(x, edges, hv, margin)
     out1 = []
     out2 = []
     out_h = []
     out_s = []
     out_t = []
+    out_m = []
     bl = np.empty(3, np.int64)
     bh = np.empty(3, np.int64)
-    rank = np.empty(ne, np.int64)
-    for q in range(ne):
-        rank[order[q]] = q
     for i in range(ne if every else queries.shape[0]):
         q1 = i if every else rank[queries[i]]
         e1 = order[q1]
@@ -254,57 +336,21 @@ def _edge_candidates_of(x, x_rest, edges, edge_apex, hv, margin, same_scale, que
                     # nor can they be listed if the boxes are farther apart than the pair's
                     # reach bound (the test above with the largest reach of the mesh drops
                     # a third as many on the sheets of the robustness matrix)
-                    gx = max(abs(mx - pm[q2, 0]) - pm[q1, 3] - pm[q2, 3], 0.0)
-                    gy = max(abs(my - pm[q2, 1]) - pm[q1, 4] - pm[q2, 4], 0.0)
-                    gz = max(abs(mz - pm[q2, 2]) - pm[q1, 5] - pm[q2, 5], 0.0)
-                    rr = max(pm[q1, 6], pm[q2, 6]) + slack
-                    if gx * gx + gy * gy + gz * gz >= rr * rr:
+                    if not _boxes_near(pm, q1, q2, slack):
                         continue
                     e2 = order[q2]
                     if not every and (e2 == e1 or (is_query[e2] and e2 < e1)):
                         continue
-                    c = edges[e2, 0]
-                    d = edges[e2, 1]
-                    if a == c or a == d or b == c or b == d:
-                        continue
-                    h = 0.25 * (hv[a] + hv[b] + hv[c] + hv[d])
-                    skin = margin * max(max(hv[a], hv[b]), max(hv[c], hv[d]))
-                    s, t = _segments(x, a, b, c, d)
-                    r0, r1, r2 = _segment_gap(x, a, b, c, d, s, t)
-                    dd = r0 * r0 + r1 * r1 + r2 * r2
-                    if dd >= (h + skin) * (h + skin):
-                        continue
-                    if _spans_triangle(a, b, c, d, e1, e2, edge_apex):
-                        h *= same_scale
-                        # the rest cap below can only lower h: out already (most such pairs
-                        # on a flat sheet, 0.7 edges apart against 0.57)
-                        if dd >= (h + skin) * (h + skin):
-                            continue
-                    sr, tr = _segments(x_rest, a, b, c, d)
-                    r0, r1, r2 = _segment_gap(x_rest, a, b, c, d, sr, tr)
-                    h = min(h, np.sqrt(r0 * r0 + r1 * r1 + r2 * r2))
-                    if dd < (h + skin) * (h + skin):
+                    ok, h, s, t, dd = _edge_pair(x, x_rest, edges, edge_apex, e1, e2, hv,
+                                                 margin, same_scale, rest_cap)
+                    if ok:
                         out1.append(min(e1, e2))
                         out2.append(max(e1, e2))
                         out_h.append(h)
                         out_s.append(s if e1 < e2 else t)
                         out_t.append(t if e1 < e2 else s)
-    np_ = len(out1)
-    p1 = np.empty(np_, np.int64)
-    p2 = np.empty(np_, np.int64)
-    ph = np.empty(np_)
-    w = np.empty((np_, 4))
-    for q in range(np_):
-        p1[q] = out1[q]
-        p2[q] = out2[q]
-        ph[q] = out_h[q]
-        s = out_s[q]
-        t = out_t[q]
-        w[q, 0] = (1.0 - s) ** 2
-        w[q, 1] = s * s
-        w[q, 2] = (1.0 - t) ** 2
-        w[q, 3] = t * t
-    return p1, p2, ph, w
+                        out_m.append(dd < (mass_reach * h) ** 2)
+    return _edge_pairs_out(out1, out2, out_h, out_s, out_t, out_m)
 
 
 @njit(cache=True, fastmath=False)

@@ -55,33 +55,54 @@ def _closest(x, v, a, b, c):
 
 
 @njit(cache=True, fastmath=False)
-def _candidates(x, faces, reach, reach_ring, nbr_ptr, nbr_idx, ring):
-    """(vertex, triangle) pairs within ``reach`` (n,) of the vertex, outside its ``ring``;
-    triangles of its two-ring (ring 1) within ``reach_ring`` (n,).
+def _candidates(x, x_rest, faces, hv, tri_h, tri_skin, reach, nbr_ptr, nbr_idx, ring, margin,
+                ring_margin, rest_cap, mass_reach):
+    """(vertex, triangle, thickness, mass weight) of the pairs within their reach, outside the vertex's
+    ``ring``; triangles of its two-ring (ring 1) within (1 + ``ring_margin``) × the thickness
+    (a thin skin: at rest they are 0.7 edge lengths away, and by design a forming crease may
+    meet them unlisted for part of an update interval).
 
-    Vertices are binned in a uniform grid of cells one reach wide (one entry each); every
-    triangle visits the cells its box, grown by the reach, touches.
+    A pair's thickness is ½ (the vertex's thickness ``hv`` + the triangle's mean ``tri_h``),
+    capped at ``rest_cap`` × their distance in ``x_rest``; its reach is that plus ½ ``margin`` × (the vertex's
+    thickness + the triangle's largest) = the thickness + ``tri_skin`` (m,) + ½ margin hv: each
+    of the four vertices moves at most ½ margin × its own thickness before the pair is listed
+    again, so the pair cannot come within its thickness unlisted. ``reach`` (n,) bounds the
+    vertex's part of it (½ (1 + margin) hv) for the box tests. The mass weight is 1 where the
+    pair is within ``mass_reach`` × its thickness at ``x``, else 0: only those add to the
+    FIRE masses (SelfContact._set_diag). (Before #12's contact-cost
+    change: the vertex's (1 + margin) hv whatever the triangle's, which listed idle pairs on
+    uneven meshes and could miss a thin vertex facing a thick triangle.)
+
+    Vertices are binned in a uniform grid; every triangle visits the cells its box, grown by
+    the largest vertex reach and its own part, touches.
     """
-    return _candidates_among(x, faces, np.arange(faces.shape[0]), np.arange(x.shape[0]), reach,
-                             reach_ring, nbr_ptr, nbr_idx, ring)
+    return _candidates_among(x, x_rest, faces, hv, tri_h, tri_skin, np.arange(faces.shape[0]),
+                             np.arange(x.shape[0]), reach, nbr_ptr, nbr_idx, ring, margin,
+                             ring_margin, rest_cap, mass_reach)
 
 
 @njit(cache=True, fastmath=False)
-def _candidates_among(x, faces, tris, verts, reach, reach_ring, nbr_ptr, nbr_idx, ring):
+def _candidates_among(x, x_rest, faces, hv, tri_h, tri_skin, tris, verts, reach, nbr_ptr,
+                      nbr_idx, ring, margin, ring_margin, rest_cap, mass_reach):
     """:func:`_candidates` between the triangles ``tris`` and the vertices ``verts`` only
-    (the grid holds those vertices; the largest reach is the whole mesh's)."""
-    rmax = reach.max()
+    (the grid holds those vertices)."""
     n = verts.shape[0]
     if n == 0 or tris.shape[0] == 0:
-        return np.empty(0, np.int64), np.empty(0, np.int64)
+        return np.empty(0, np.int64), np.empty(0, np.int64), np.empty(0), np.empty(0)
+    rmax = 0.0
+    for i in range(n):
+        rmax = max(rmax, reach[verts[i]])
+    tmax = 0.0
+    for t in tris:
+        tmax = max(tmax, 0.5 * tri_h[t] + tri_skin[t])
     p = np.empty((n, 3))
     for i in range(n):
         p[i, 0], p[i, 1], p[i, 2] = x[verts[i], 0], x[verts[i], 1], x[verts[i], 2]
-    lo, cell, dims, start, order = _grid(p, rmax)
+    lo, cell, dims, start, order = _grid(p, rmax + tmax)
     # positions and reaches in grid order, for a box test that drops most candidates before
     # the ring and distance tests, reading consecutive memory (the pairs found are the same:
     # the box only drops vertices farther than their reach, loosened by BOX_SLACK)
-    slack = BOX_SLACK * (rmax + np.abs(x).max())
+    slack = BOX_SLACK * (rmax + tmax + np.abs(x).max())
     pk = np.empty((n, 4))
     vid = np.empty(n, np.int64)             # the vertex in grid order
     for s in range(n):
@@ -90,20 +111,24 @@ def _candidates_among(x, faces, tris, verts, reach, reach_ring, nbr_ptr, nbr_idx
         pk[s, 0], pk[s, 1], pk[s, 2], pk[s, 3] = x[v, 0], x[v, 1], x[v, 2], reach[v] + slack
     out_v = []
     out_t = []
+    out_h = []
+    out_w = []
     for t in tris:
         a = faces[t, 0]
         b = faces[t, 1]
         c = faces[t, 2]
-        x0, x1 = min(x[a, 0], x[b, 0], x[c, 0]), max(x[a, 0], x[b, 0], x[c, 0])
-        y0, y1 = min(x[a, 1], x[b, 1], x[c, 1]), max(x[a, 1], x[b, 1], x[c, 1])
-        z0, z1 = min(x[a, 2], x[b, 2], x[c, 2]), max(x[a, 2], x[b, 2], x[c, 2])
+        rt = 0.5 * tri_h[t] + tri_skin[t]
+        pad = rmax + rt
+        x0, x1 = min(x[a, 0], x[b, 0], x[c, 0]) - rt, max(x[a, 0], x[b, 0], x[c, 0]) + rt
+        y0, y1 = min(x[a, 1], x[b, 1], x[c, 1]) - rt, max(x[a, 1], x[b, 1], x[c, 1]) + rt
+        z0, z1 = min(x[a, 2], x[b, 2], x[c, 2]) - rt, max(x[a, 2], x[b, 2], x[c, 2]) + rt
         lo0 = max(int((x0 - rmax - lo[0]) / cell), 0)
         hi0 = min(int((x1 + rmax - lo[0]) / cell), dims[0] - 1)
         lo1 = max(int((y0 - rmax - lo[1]) / cell), 0)
         hi1 = min(int((y1 + rmax - lo[1]) / cell), dims[1] - 1)
         lo2 = max(int((z0 - rmax - lo[2]) / cell), 0)
         hi2 = min(int((z1 + rmax - lo[2]) / cell), dims[2] - 1)
-        if lo0 > hi0 or lo1 > hi1 or lo2 > hi2:
+        if lo0 > hi0 or lo1 > hi1 or lo2 > hi2 or pad <= 0.0:
             continue                        # beyond the grid of a few vertices
         for kk in range(lo2, hi2 + 1):
             for jj in range(lo1, hi1 + 1):
@@ -115,31 +140,72 @@ def _candidates_among(x, faces, tris, verts, reach, reach_ring, nbr_ptr, nbr_idx
                             or pk[s, 1] > y1 + rv or pk[s, 2] < z0 - rv or pk[s, 2] > z1 + rv):
                         continue
                     v = vid[s]
-                    if v == a or v == b or v == c:
+                    ok, h, dd = _vt_pair(x, x_rest, faces, v, t, hv, tri_h, tri_skin, nbr_ptr,
+                                         nbr_idx, ring, margin, ring_margin, rest_cap)
+                    if not ok:
                         continue
-                    near = False        # the triangle holds a neighbour of v: two-ring
-                    for q in range(nbr_ptr[v], nbr_ptr[v + 1]):
-                        u = nbr_idx[q]
-                        if u == a or u == b or u == c:
-                            near = True
-                            break
-                    if near and ring == 2:
-                        continue
-                    rv = reach_ring[v] if near else reach[v]
-                    wa, wb, wc, region = _closest(x, v, a, b, c)
-                    r0 = x[v, 0] - (wa * x[a, 0] + wb * x[b, 0] + wc * x[c, 0])
-                    r1 = x[v, 1] - (wa * x[a, 1] + wb * x[b, 1] + wc * x[c, 1])
-                    r2 = x[v, 2] - (wa * x[a, 2] + wb * x[b, 2] + wc * x[c, 2])
-                    if r0 * r0 + r1 * r1 + r2 * r2 < rv * rv:
-                        out_v.append(v)
-                        out_t.append(t)
+                    out_v.append(v)
+                    out_t.append(t)
+                    out_h.append(h)
+                    out_w.append(1.0 if dd < (mass_reach * h) ** 2 else 0.0)
+    return _vertex_pairs_out(out_v, out_t, out_h, out_w)
+
+
+@njit(cache=True, fastmath=False)
+def _vertex_pairs_out(out_v, out_t, out_h, out_w):
+    """The scans' lists as arrays (vertex, triangle, thickness, mass weight)."""
     nv = len(out_v)
     pv = np.empty(nv, np.int64)
     pt = np.empty(nv, np.int64)
+    ph = np.empty(nv)
+    pw = np.empty(nv)
     for q in range(nv):
         pv[q] = out_v[q]
         pt[q] = out_t[q]
-    return pv, pt
+        ph[q] = out_h[q]
+        pw[q] = out_w[q]
+    return pv, pt, ph, pw
+
+
+@njit(cache=True, fastmath=False, inline="always")
+def _vt_pair(x, x_rest, faces, v, t, hv, tri_h, tri_skin, nbr_ptr, nbr_idx, ring, margin,
+             ring_margin, rest_cap):
+    """The exact test of the pair (vertex ``v``, triangle ``t``) at ``x``: (listed,
+    thickness, d²) (see :func:`_candidates`)."""
+    a = faces[t, 0]
+    b = faces[t, 1]
+    c = faces[t, 2]
+    if v == a or v == b or v == c:
+        return False, 0.0, 0.0
+    near = False        # the triangle holds a neighbour of v: two-ring
+    for q in range(nbr_ptr[v], nbr_ptr[v + 1]):
+        u = nbr_idx[q]
+        if u == a or u == b or u == c:
+            near = True
+            break
+    if near and ring == 2:
+        return False, 0.0, 0.0
+    h = 0.5 * (hv[v] + tri_h[t])
+    skin = ring_margin * h if near else 0.5 * margin * hv[v] + tri_skin[t]
+    lim = h + skin
+    wa, wb, wc, region = _closest(x, v, a, b, c)
+    r0 = x[v, 0] - (wa * x[a, 0] + wb * x[b, 0] + wc * x[c, 0])
+    r1 = x[v, 1] - (wa * x[a, 1] + wb * x[b, 1] + wc * x[c, 1])
+    r2 = x[v, 2] - (wa * x[a, 2] + wb * x[b, 2] + wc * x[c, 2])
+    dd = r0 * r0 + r1 * r1 + r2 * r2
+    if dd >= lim * lim:
+        return False, 0.0, 0.0
+    # capped at ``rest_cap`` × the rest distance (parts near at rest); a pair the cap leaves
+    # a skin's width away is not listed (idle at rest)
+    wa, wb, wc, region = _closest(x_rest, v, a, b, c)
+    g2 = 0.0
+    for k in range(3):
+        r = x_rest[v, k] - (wa * x_rest[a, k] + wb * x_rest[b, k] + wc * x_rest[c, k])
+        g2 += r * r
+    h = min(h, rest_cap * np.sqrt(g2))
+    if near:
+        skin = ring_margin * h
+    return dd < (h + skin) * (h + skin), h, dd
 
 
 @njit(cache=True, fastmath=False)
@@ -225,15 +291,16 @@ def _kept(first, second, gone_first, gone_second):
 
 
 @njit(cache=True, fastmath=False)
-def _stiffness_diag(n, faces, pv, pt, edges, p1, p2, w, k):
-    """k × (the pairs each vertex is in + the edge pairs' w² on their four vertices) (n,),
-    summed as np.bincount sums them (the edge weights apart, pair by pair)."""
+def _stiffness_diag(n, faces, pv, pt, pw, edges, p1, p2, w, k):
+    """k × (the mass weights ``pw`` (P,) of the pairs each vertex is in + the edge pairs' w²
+    on their four vertices) (n,), summed as np.bincount sums them (the edge weights apart,
+    pair by pair)."""
     count = np.zeros(n)
     for q in range(pv.shape[0]):
-        count[pv[q]] += 1.0
+        count[pv[q]] += pw[q]
     for c in range(3):
         for q in range(pt.shape[0]):
-            count[faces[pt[q], c]] += 1.0
+            count[faces[pt[q], c]] += pw[q]
     weight = np.zeros(n)
     for q in range(p1.shape[0]):
         weight[edges[p1[q], 0]] += w[q, 0]

@@ -29,6 +29,19 @@ robustness matrix every 1.4–4.6 force evaluations, when a few dozen of the 6,5
 and those rebuilds took 68–87 % of the solve; docs/benchmarks.md, "Self-contact cost". The
 lists now are what a full scan at the references would give.)
 
+Thickness and skin (#12's contact-cost change). A vertex's thickness is ``thickness`` × its
+shortest edge (THICKNESS_SPACING), a vertex–triangle pair's the mean of the vertex's and the
+triangle's, an edge pair's the mean of its four; a pair is capped at REST_CAP × its distance
+in the base mesh; its skin is the sum of the largest moves its two sides make before they are
+listed again (½ margin × the vertex's thickness + ½ margin × the triangle's largest, or ½
+margin × the larger of each edge's), which is exactly what keeps it from coming within its
+thickness unlisted; and only the pairs within MASS_REACH thicknesses when listed add to the
+FIRE masses. On an even mesh these are the old lists and masses but for a thinner layer (the
+shortest edge against the mean: 0.88× on the grids); on uneven ones (the remeshed Suzanne and
+teapot of the robustness matrix, the remeshed sheets) the rest state lists few pairs and
+weighs none, where the mean-edge thickness, the rest cap at 1 and the widest side's skin
+listed tens of thousands of idle pairs there, each adding k to the masses.
+
 One-ring exclusion: the triangles that hold the vertex are left to the membrane and
 curvature forces. The two-ring's triangles are 0.7 edge lengths away at rest (more than the
 default thickness of 0.5 edge lengths), so they only touch in a crease sharper than the mesh,
@@ -40,9 +53,9 @@ every vertex stays a thickness away from the other's triangles; the self-interse
 with vertex–triangle pairs alone were all of that kind, between triangles one edge apart. So
 every two edges that share no vertex are kept apart too, by the same ½ k (h − d)², d the
 distance between the segments, h the mean of their four vertex thicknesses (half that where
-the two edges span one triangle, and never more than their rest distance: see
-contact_edges.SAME_TRIANGLE_THICKNESS, where the edge kernels live). The force k (h − d) n is spread on each edge's ends by the closest
-points' parameters (stationary, so again −∂E/∂x exactly). Measured on the reduced scrunchie:
+the two edges span one triangle, and never more than REST_CAP × their rest distance: see
+contact_edges.SAME_TRIANGLE_THICKNESS, where the edge kernels live). The force k (h − d) n is
+spread on each edge's ends by the closest points' parameters (stationary, so again −∂E/∂x exactly). Measured on the reduced scrunchie:
 63 self-intersecting pairs without them, 0 with them, both converged; the 10k tarp, where
 nothing touches, pays ~20 ms more per pair-list rebuild.
 
@@ -63,6 +76,26 @@ from foldgen.solver.contact_vertices import (_candidates, _candidates_among,  # 
 from foldgen.solver.rest import vertex_adjacency
 from foldgen.surface.topology import mesh_edges
 
+# What a vertex's thickness is a multiple of (vertex_spacing): "shortest", its shortest edge;
+# "mean", the mean of its edges (before #12's contact-cost change). On uneven, anisotropic
+# meshes the mean exceeds the spacing of the small neighbours: the remeshed Suzanne of the
+# robustness matrix (quick, 6,603 vertices) listed 23,412 vertex–triangle and 118,528 edge
+# pairs at rest with "mean", idle but each adding k to the FIRE masses (median 24× the
+# membrane's); see docs/solver.md, "Self-contact".
+THICKNESS_SPACING = "shortest"
+# A pair's thickness is at most this fraction of its distance in the base mesh. 1 (before
+# #12's contact-cost change) kept artist meshes whose parts touch at rest from being pushed
+# apart, but left every pair nearer than its thickness at rest exactly at it: listed and in
+# the FIRE masses (on the remeshed Suzanne 37 % of the vertex–triangle pairs, 15 % of the
+# edge pairs). At 0.6 such a pair rests 1.67 thicknesses apart, outside a skin of ½ thickness;
+# on the primitives and grids the cap does not bind (pairs joined by an edge are ≥ 1.69
+# thicknesses apart at rest, those spanning a triangle 2.4 halved thicknesses).
+REST_CAP = 0.6
+# Only the pairs within this multiple of their thickness when listed add their stiffness to
+# the FIRE masses (the others are listed because a side's skin is wide, not because they are
+# near: on uneven meshes, pairs of a thin and a thick side). 1.5 = 1 + MARGIN_FACTOR is what
+# every listed pair of an even mesh satisfies, so there the masses are the old ones.
+MASS_REACH = 1.5
 # Multiple of the thickness that pairs are listed within beyond it (Verlet skin): the list is
 # rebuilt after a move of half the skin. 1.0 instead of 0.5 rebuilt 221 instead of 349 times
 # on the 10k tarp, but each rebuild scans ~2× the cells: the same 4.3-4.6 s in all.
@@ -99,13 +132,28 @@ def vertex_edge_length(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return total / np.maximum(np.bincount(edges.ravel(), minlength=n), 1)
 
 
+def vertex_spacing(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """The contact layer's local spacing (n,) at each vertex of ``vertices`` (n,3), ``faces``
+    (m,3): its shortest edge (THICKNESS_SPACING "shortest"), or the mean of its edges
+    ("mean", before #12's contact-cost change)."""
+    if THICKNESS_SPACING == "mean":
+        return vertex_edge_length(vertices, faces)
+    edges, _ = mesh_edges(faces)
+    length = np.linalg.norm(vertices[edges[:, 0]] - vertices[edges[:, 1]], axis=1)
+    out = np.full(len(vertices), np.inf)
+    np.minimum.at(out, edges[:, 0], length)
+    np.minimum.at(out, edges[:, 1], length)
+    return np.where(np.isfinite(out), out, 0.0)
+
+
 class SelfContact:
     """Precomputed state of the self-contact layer of one mesh (see the module docstring).
 
     Parameters
     ----------
     vertices : (n,3) float64
-        Base surface: the thickness is ``thickness`` × the mean length of each vertex's edges.
+        Base surface: the thickness is ``thickness`` × each vertex's shortest edge
+        (:func:`vertex_spacing`).
     faces : (m,3) int
     stiffness : float
         Penalty stiffness k (N/m per pair).
@@ -122,8 +170,10 @@ class SelfContact:
         self.faces = np.ascontiguousarray(faces, dtype=np.int64)
         n = len(vertices)
         self.n = n
-        self.vertex_thickness = thickness * vertex_edge_length(vertices, self.faces)
-        self.reach = self.vertex_thickness * (1.0 + MARGIN_FACTOR)
+        self.vertex_thickness = thickness * vertex_spacing(vertices, self.faces)
+        # a vertex's part of its pairs' reach (the thickness is the mean of the two sides',
+        # the skin the sum of their moves): for the scans' box tests
+        self.reach = 0.5 * self.vertex_thickness * (1.0 + MARGIN_FACTOR)
         self.reach_ring = self.vertex_thickness * (1.0 + RING_MARGIN_FACTOR)
         self.stiffness = float(stiffness)
         mesh_e, face_edges = mesh_edges(self.faces)
@@ -145,6 +195,7 @@ class SelfContact:
         self.pair_vertex = np.empty(0, np.int64)
         self.pair_triangle = np.empty(0, np.int64)
         self.pair_thickness = np.empty(0)
+        self.pair_weight = np.empty(0)
         self.diag = np.zeros(n)
         self.pair_edge_weight = np.empty((0, 4))
         self.builds = 0
@@ -153,20 +204,26 @@ class SelfContact:
         self.rebuilt = False
         self._all_vertices = np.arange(n, dtype=np.int64)
         self._tri_h = self.vertex_thickness[self.faces].mean(axis=1)
+        # a triangle's part of its pairs' skin: its corners move up to ½ margin × their own
+        # thickness before they are listed again
+        self._tri_skin = 0.5 * MARGIN_FACTOR * self.vertex_thickness[self.faces].max(axis=1)
+        self._scan = (self.vertex_thickness, self._tri_h, self._tri_skin)
         self._move2 = (0.5 * MARGIN_FACTOR * self.vertex_thickness) ** 2
         self._calls = 0                     # updates since the last full rebuild
         self._interval = None               # of them until a vertex first moved past margin/2
 
     def _rebuild(self, x):
         """All pairs listed again at ``x``, which every vertex's reference becomes."""
-        pv, pt = _candidates(x, self.faces, self.reach, self.reach_ring, self.nbr_ptr,
-                             self.nbr_idx, EXCLUDE_RING)
-        self.pair_vertex, self.pair_triangle = pv, pt
-        self.pair_thickness = self._vertex_pair_thickness(pv, pt)
+        pv, pt, ph, pw = _candidates(x, self.rest_vertices, self.faces, *self._scan,
+                                     self.reach, self.nbr_ptr, self.nbr_idx, EXCLUDE_RING,
+                                     MARGIN_FACTOR, RING_MARGIN_FACTOR, REST_CAP, MASS_REACH)
+        self.pair_vertex, self.pair_triangle, self.pair_thickness = pv, pt, ph
+        self.pair_weight = pw
         if self.edges:
             p1, p2, ph, w = _edge_candidates(x, self.rest_vertices, self.mesh_edges,
                                              self.edge_apex, self.vertex_thickness,
-                                             MARGIN_FACTOR, SAME_TRIANGLE_THICKNESS)
+                                             MARGIN_FACTOR, SAME_TRIANGLE_THICKNESS, REST_CAP,
+                                             MASS_REACH)
             self.pair_edge = np.stack([p1, p2], axis=1)
             self.pair_edge_thickness = ph
             self.pair_edge_weight = w
@@ -183,19 +240,18 @@ class SelfContact:
         y[dirty] = x[dirty]
         corner, near = _moved_parts(dirty, self.faces, self.mesh_edges)
         keep = _kept(self.pair_vertex, self.pair_triangle, dirty, corner)
-        ring = (self.reach, self.reach_ring, self.nbr_ptr, self.nbr_idx, EXCLUDE_RING)
+        ring = (self.reach, self.nbr_ptr, self.nbr_idx, EXCLUDE_RING, MARGIN_FACTOR,
+                RING_MARGIN_FACTOR, REST_CAP, MASS_REACH)
         # the triangles with a dirty corner against every vertex, the others against the
         # dirty vertices
-        new = [_candidates_among(y, self.faces, np.flatnonzero(corner), self._all_vertices,
-                                 *ring),
-               _candidates_among(y, self.faces, np.flatnonzero(~corner),
-                                 np.flatnonzero(dirty), *ring)]
-        pv = np.concatenate([p[0] for p in new])
-        pt = np.concatenate([p[1] for p in new])
-        self.pair_vertex = np.concatenate([self.pair_vertex[keep], pv])
-        self.pair_triangle = np.concatenate([self.pair_triangle[keep], pt])
-        self.pair_thickness = np.concatenate([self.pair_thickness[keep],
-                                              self._vertex_pair_thickness(pv, pt)])
+        new = [_candidates_among(y, self.rest_vertices, self.faces, *self._scan,
+                                 np.flatnonzero(corner), self._all_vertices, *ring),
+               _candidates_among(y, self.rest_vertices, self.faces, *self._scan,
+                                 np.flatnonzero(~corner), np.flatnonzero(dirty), *ring)]
+        self.pair_vertex = np.concatenate([self.pair_vertex[keep]] + [p[0] for p in new])
+        self.pair_triangle = np.concatenate([self.pair_triangle[keep]] + [p[1] for p in new])
+        self.pair_thickness = np.concatenate([self.pair_thickness[keep]] + [p[2] for p in new])
+        self.pair_weight = np.concatenate([self.pair_weight[keep]] + [p[3] for p in new])
         if self.edges:
             pe = self.pair_edge
             # contiguous columns: one numba specialisation of _kept (and of _edge_contact
@@ -205,7 +261,8 @@ class SelfContact:
             p1, p2, ph, w = _edge_candidates_of(y, self.rest_vertices, self.mesh_edges,
                                                 self.edge_apex, self.vertex_thickness,
                                                 MARGIN_FACTOR, SAME_TRIANGLE_THICKNESS,
-                                                np.flatnonzero(near), near, False)
+                                                REST_CAP, MASS_REACH, np.flatnonzero(near),
+                                                near, False)
             self.pair_edge = np.concatenate([pe[keep], np.stack([p1, p2], axis=1)])
             self.pair_edge_thickness = np.concatenate([self.pair_edge_thickness[keep], ph])
             self.pair_edge_weight = np.concatenate([self.pair_edge_weight[keep], w])
@@ -214,13 +271,6 @@ class SelfContact:
         self.partial_builds += 1
         self.rebuilt = True
 
-    def _vertex_pair_thickness(self, pv, pt):
-        # Capped at the pair's rest distance, as the edge pairs are: artist meshes have parts
-        # that touch at rest (the repaired teapot and Suzanne: thousands of active pairs before
-        # any growth), which the layer would otherwise push apart as if they had crossed.
-        return np.minimum(0.5 * (self.vertex_thickness[pv] + self._tri_h[pt]),
-                          _rest_gap(self.rest_vertices, self.faces, pv, pt))
-
     def _set_diag(self):
         # Each edge pair's stiffness on its vertices is k w² (its Hessian's diagonal at the
         # closest points of its listing). k on all four, like the vertex–triangle pairs, made
@@ -228,7 +278,8 @@ class SelfContact:
         # (residual 1.6e-3, converged 6,789 with w²); none: residual 0.015.
         pe = self.pair_edge
         self.diag = _stiffness_diag(self.n, self.faces, self.pair_vertex, self.pair_triangle,
-                                    self.mesh_edges, np.ascontiguousarray(pe[:, 0]),
+                                    self.pair_weight, self.mesh_edges,
+                                    np.ascontiguousarray(pe[:, 0]),
                                     np.ascontiguousarray(pe[:, 1]), self.pair_edge_weight,
                                     self.stiffness)
 

@@ -1,0 +1,201 @@
+"""Where the self-contact layer's time goes, and how many of its pairs are idle (#12, #15).
+
+    .venv/bin/python benchmarks/contact.py --cases REGEX [--quick] [--wall 120]
+                                           [--profile 25] [--rest] [--set KEY=VALUE]
+
+Runs robustness-matrix cases (foldgen.robustness.run_case, CPU-time cap) with timers around
+every self-contact kernel and method (process CPU time, inclusive), and prints per case:
+the case's figures (iterations, CPU seconds, status, λ and area error, self-intersections),
+the CPU seconds and calls of each timed part, the pair-list updates (full and partial), and
+the mean listed / active pairs per force evaluation. ``--profile N`` also prints cProfile's
+top N functions by total time. An untimed quick case runs first (numba's compilation). ``--rest`` only
+builds the first stage's problem: the pairs listed at the base positions, how many are active
+there, and the contact part of the FIRE masses against the membrane's (the idle pairs'
+cost), then stops the solve.
+"""
+from __future__ import annotations
+
+import argparse
+import cProfile
+import dataclasses
+import functools
+import io
+import os
+import pstats
+import sys
+import time
+from collections import defaultdict
+
+import numpy as np
+
+from foldgen import robustness as R
+from foldgen.solver import problem as P
+from foldgen.solver import self_contact as SC
+
+KERNELS = ("_contact", "_edge_contact", "_candidates", "_candidates_among", "_edge_candidates",
+           "_edge_candidates_of", "_stiffness_diag", "_kept", "_moved_parts", "_rest_gap",
+           "_pair_stats")
+METHODS = ("update", "_rebuild", "_rebuild_near", "_evaluate", "_set_diag")
+
+
+class _Stop(Exception):
+    pass
+
+
+class Timers:
+    """CPU seconds and calls per name, and per-evaluation pair counts."""
+
+    def __init__(self):
+        self.seconds = defaultdict(float)
+        self.calls = defaultdict(int)
+        self.listed_vt = self.listed_ee = self.active = self.evals = self.dirty = 0
+        self.layers = []
+        self.rest = None
+
+    def wrap(self, owner, name):
+        fn = getattr(owner, name, None)
+        if fn is None:
+            return
+        timers = self
+
+        @functools.wraps(fn)
+        def timed(*a, **k):
+            t = time.process_time()
+            try:
+                return fn(*a, **k)
+            finally:
+                timers.seconds[name] += time.process_time() - t
+                timers.calls[name] += 1
+        setattr(owner, name, timed)
+        return fn
+
+
+def install(timers, rest_only):
+    """Wrap the kernels and methods; returns a function that restores them."""
+    saved = []
+    for name in KERNELS:
+        if hasattr(SC, name):
+            saved.append((SC, name, timers.wrap(SC, name)))
+    for name in METHODS:
+        saved.append((SC.SelfContact, name, timers.wrap(SC.SelfContact, name)))
+    init = SC.SelfContact.__init__
+    evaluate = SC.SelfContact._evaluate
+
+    def record_init(self, *a, **k):
+        init(self, *a, **k)
+        timers.layers.append(self)
+
+    def count(self, x, out, add):
+        e = evaluate(self, x, out, add)
+        timers.evals += 1
+        timers.listed_vt += len(self.pair_vertex)
+        timers.listed_ee += len(self.pair_edge)
+        timers.active += self.active
+        return e
+    near = SC.SelfContact._rebuild_near
+
+    def record_near(self, x, dirty):
+        timers.dirty += int(np.count_nonzero(dirty))
+        return near(self, x, dirty)
+    SC.SelfContact.__init__ = record_init
+    SC.SelfContact._rebuild_near = record_near
+    saved.append((SC.SelfContact, "_rebuild_near", near))
+    SC.SelfContact._evaluate = count
+    saved += [(SC.SelfContact, "__init__", init), (SC.SelfContact, "_evaluate", evaluate)]
+    update_mass = P.StageProblem._update_mass
+
+    def mass(self, geom):
+        update_mass(self, geom)
+        layer = self.level.self_contact
+        if (layer is not None and timers.rest is None and geom.weight_sum is not None
+                and layer._x_built is not None):
+            free = self.level.free
+            ratio = layer.diag[free] / self._membrane_diag[free]
+            x = layer._x_built
+            timers.rest = {
+                "vertices": layer.n, "vt listed": len(layer.pair_vertex),
+                "ee listed": len(layer.pair_edge),
+                "active": layer.active if hasattr(layer, "active") else None,
+                "contact/membrane mass median": float(np.median(ratio)),
+                "p90": float(np.percentile(ratio, 90)),
+                "max": float(ratio.max()),
+                "thickness min/median/max mm": tuple(
+                    1e3 * np.percentile(layer.vertex_thickness, [0, 50, 100])),
+                "at": "base" if x is not None and np.allclose(x, layer.rest_vertices) else "?"}
+            if rest_only:
+                raise _Stop()
+    P.StageProblem._update_mass = mass
+    saved.append((P.StageProblem, "_update_mass", update_mass))
+
+    def restore():
+        for owner, name, fn in reversed(saved):
+            if fn is not None:
+                setattr(owner, name, fn)
+    return restore
+
+
+def report(case, r, timers, total):
+    print(f"\n## {case.id}: {r.vertices} vertices, {r.iterations} iterations, "
+          f"{r.seconds:.1f} CPU s, {r.status}, λ err {R._f(r.lambda_error, '+.1%')}, "
+          f"area err {R._f(r.area_error, '+.1%')}, self-int. {r.self_intersections}")
+    print(f"   (this process: {total:.1f} CPU s; load {os.getloadavg()[0]:.1f})")
+    for name in METHODS + KERNELS:
+        if timers.calls.get(name):
+            s = timers.seconds[name]
+            print(f"   {name:22s} {s:7.2f} s  {timers.calls[name]:7d} calls  "
+                  f"{1e3 * s / timers.calls[name]:7.2f} ms")
+    for layer in timers.layers:
+        print(f"   layer n={layer.n}: updates {layer.builds} (partial {layer.partial_builds}, "
+              f"{timers.dirty / max(layer.partial_builds, 1):.0f} vertices moved each)")
+    if timers.evals:
+        print(f"   per evaluation: vt listed {timers.listed_vt / timers.evals:.0f}, ee listed "
+              f"{timers.listed_ee / timers.evals:.0f}, active {timers.active / timers.evals:.1f}"
+              f" ({timers.evals} evaluations)")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cases", required=True, help="regular expression on case ids")
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--wall", type=float, default=120.0, help="CPU-second cap per case")
+    ap.add_argument("--profile", type=int, default=0, help="print cProfile's top N")
+    ap.add_argument("--rest", action="store_true", help="pairs at the base positions only")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--no-warmup", action="store_true", help="skip the untimed warm-up case")
+    args = ap.parse_args(argv)
+    cases = [dataclasses.replace(c, overrides=c.overrides + tuple(args.set))
+             for c in R.select(R.matrix(), args.cases)]
+    if not args.no_warmup:
+        # numba compiles (or loads) the kernels on the first solve of a process: not timed
+        R.run_case(R.select(R.matrix(), "^angle45-bnd-refon$")[0], quick=True,
+                   measure_world=False)
+    for case in cases:
+        timers = Timers()
+        restore = install(timers, args.rest)
+        prof = cProfile.Profile() if args.profile else None
+        t = time.process_time()
+        try:
+            if prof:
+                prof.enable()
+            try:
+                r = R.run_case(case, quick=args.quick, wall_s=args.wall, clock="cpu",
+                               measure_world=False)
+            except _Stop:
+                r = None
+            if prof:
+                prof.disable()
+        finally:
+            restore()
+        if args.rest:
+            print(f"{case.id}: {timers.rest}")
+            continue
+        report(case, r, timers, time.process_time() - t)
+        if prof:
+            s = io.StringIO()
+            pstats.Stats(prof, stream=s).sort_stats("tottime").print_stats(args.profile)
+            print("\n".join(s.getvalue().splitlines()[6:6 + args.profile + 3]))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
