@@ -102,3 +102,29 @@ def test_variant_preference_list_and_unknown_variant():
     np.testing.assert_array_equal(sc.asset_mask(), llvm.asset_mask())
     with pytest.raises(RenderError, match="unknown Mitsuba variant 'gpu_rgb'"):
         LookdevScene([Asset(*TORUS)], resolution=(8, 8), spp=1, variant="gpu_rgb")
+
+
+def test_rig_shapes_come_in_a_fixed_order_whatever_the_loader_gives():
+    # Mitsuba's XML loader lists the shapes in an order that changes between processes; that
+    # order reaches the emitter table (the sampling noise) and the render kernels.
+    from foldgen.render.scenes import resolve_scene, rig_shapes
+
+    class Shape:
+        def __init__(self, name):
+            self.name = name
+
+        def id(self):
+            return self.name
+
+    class Rig:
+        def __init__(self, names):
+            self.list = [Shape(n) for n in names]
+
+        def shapes(self):
+            return self.list
+
+    path = resolve_scene("studio")
+    for names in (["key", "fill", "rim", "ground"], ["rim", "fill", "ground", "key"],
+                  ["ground", "fill", "", "rim", "key"]):
+        got = [s.id() for s in rig_shapes(Rig(names), path)]
+        assert got == ["ground", "rim", "fill", "key"] + ([""] if "" in names else []), got

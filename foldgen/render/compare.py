@@ -44,6 +44,9 @@ from foldgen.render.scenes import Asset, LookdevScene
 from foldgen.surface.topology import vertex_normals
 
 PANEL_LABELS = ("base surface", "folded high-res", "LOD + normal map", "LOD displaced (tessellated)")
+PANEL_KEYS = ("base", "folded", "lod_normal_map", "lod_displaced")
+#: The renders the image differences are measured on (the bare LOD has no panel).
+FAR_KEYS = ("folded", "lod_normal_map", "lod_bare", "lod_displaced")
 LOD_KEYS = ("vertices", "faces", "uv", "tangents")
 
 
@@ -208,6 +211,32 @@ def _downsampled_srgb(rgba, factor, background):
     return composite_srgb(mean, background)
 
 
+def _far_images(scene, rgba, factor, far_size, far_spp, seed, *, second=False):
+    """A scene's image at a distance, its asset mask there, and (``second``) the same image
+    with the next sampler seed (the noise floor's), or None.
+
+    ``factor``: the images are ``rgba`` (the panel's plain render; rendered here when None)
+    averaged over factor x factor pixels, the second one from a panel-size render; 0: renders
+    of their own at ``far_size`` and ``far_spp``. Leaves the scene's film at ``far_size``.
+    Returns ((h, w, 3) uint8, (h, w) bool, (h, w, 3) uint8 or None)."""
+    other = None
+    if factor:
+        if rgba is None:
+            rgba = scene.render_linear(seed=seed)
+        image = _downsampled_srgb(rgba, factor, scene.background)
+        if second:
+            other = _downsampled_srgb(scene.render_linear(seed=seed + 1), factor,
+                                      scene.background)
+        scene.set_resolution(*far_size)  # the mask: the far film's centre rays
+    else:
+        scene.set_resolution(*far_size)
+        scene.spp = far_spp
+        image = scene.render_srgb(seed=seed)
+        if second:
+            other = scene.render_srgb(seed=seed + 1)
+    return image, scene.asset_mask(), other
+
+
 def render_comparison(base, folded, lod, out_png, *, resolution=(384, 384), spp=32,
                       scene="studio", material="cloth", elevation=25.0, fov=35.0, variant=None,
                       overrides=None, tessellation=None, distance=3.0, difference_spp=256,
@@ -285,70 +314,54 @@ def render_comparison(base, folded, lod, out_png, *, resolution=(384, 384), spp=
     common = dict(scene=scene, material=material, resolution=resolution, spp=spp,
                   elevation=elevation, fov=fov, variant=variant, overrides=overrides,
                   frame_bounds=bounds, ground_z=ground)
-    scenes = {k: LookdevScene([a], **common) for k, a in assets.items()}
-
     out = Path(out_png)
     folder = Path(panels_dir) if panels_dir is not None else out.parent / f"{out.stem}_panels"
     if not float(distance) >= 1.0:
         raise RenderError(f"distance must be at least 1 (a film that many times smaller); "
                           f"got {distance!r}")
-    far_size = [max(8, int(round(n / float(distance)))) for n in (scenes["folded"].width,
-                                                                  scenes["folded"].height)]
-    factor = _panel_factor(scenes["folded"].width, scenes["folded"].height, distance,
-                           difference_spp)
-    order = ["base", "folded", "lod_normal_map", "lod_displaced"]
-    panel_paths, labels, records, plain = [], [], [], {}
-    for key, label in zip(order, PANEL_LABELS):
-        if key not in scenes:
+    try:
+        width, height = (int(n) for n in resolution)
+    except (TypeError, ValueError):
+        raise RenderError(f"resolution must be (width, height); got {resolution!r}") from None
+    factor = _panel_factor(width, height, distance, difference_spp)
+    far_size = [max(8, int(round(n / float(distance)))) for n in (width, height)]
+    far_spp = int(spp) * factor * factor if factor else int(difference_spp)
+    panel_labels = dict(zip(PANEL_KEYS, PANEL_LABELS))
+    panel_paths, labels, records, far, variant_used = [], [], [], {}, None
+    # One scene at a time, each dropped before the next is built: with all five alive the
+    # render kernels took 310 more operations in some processes and not in others (each such
+    # kernel a new 2-s LLVM build for a warm run).
+    for key in (*PANEL_KEYS, "lod_bare"):
+        if key not in assets:
             continue
-        pixels, record, plain[key] = render_view(scenes[key], seed=seed, denoise=denoise)
-        records.append(record)
-        panel_paths.append(str(atomic_save_png(pixels, folder / f"{key}.png")))
-        labels.append(label)
+        sc = LookdevScene([assets[key]], **common)
+        variant_used = variant_used or sc.variant
+        rgba = None
+        if key in panel_labels:
+            pixels, record, rgba = render_view(sc, seed=seed, denoise=denoise)
+            records.append(record)
+            panel_paths.append(str(atomic_save_png(pixels, folder / f"{key}.png")))
+            labels.append(panel_labels[key])
+        if key in FAR_KEYS:
+            far[key] = _far_images(sc, rgba, factor, far_size, far_spp, seed,
+                                   second=key == "folded")
+            atomic_save_png(far[key][0], folder / f"far_{key}.png")
+        del sc
     sheet = contact_sheet(panel_paths, out, labels, columns=len(panel_paths))
 
-    keys = [k for k in ("folded", "lod_normal_map", "lod_bare", "lod_displaced") if k in scenes]
-    far = {}
-    if factor:
-        # The differences from the panels' own plain renders: with a box pixel filter a pixel
-        # of the film `factor` times smaller is the mean of the factor x factor panel pixels
-        # it covers (premultiplied linear RGB and alpha average), so this is the render at a
-        # distance with factor² times the panels' samples, for the cost of one render (the
-        # bare LOD, which has no panel) and the noise floor's second seed.
-        if "lod_bare" not in plain:
-            plain["lod_bare"] = scenes["lod_bare"].render_linear(seed=seed)
-        second = scenes["folded"].render_linear(seed=seed + 1)
-        images = {k: _downsampled_srgb(plain[k], factor, scenes[k].background) for k in keys}
-        second = _downsampled_srgb(second, factor, scenes["folded"].background)
-        far_spp = scenes["folded"].spp * factor * factor
-    else:
-        far_spp = int(difference_spp)
-        images = {}
-        for key in keys:
-            sc = scenes[key]
-            sc.set_resolution(*far_size)
-            sc.spp = far_spp
-            images[key] = sc.render_srgb(seed=seed)
-        second = scenes["folded"].render_srgb(seed=seed + 1)
-    for key in keys:
-        if factor:
-            scenes[key].set_resolution(*far_size)  # the masks: centre rays of the far film
-        far[key] = (images[key], scenes[key].asset_mask())
-        atomic_save_png(images[key], folder / f"far_{key}.png")
-    hi_img, hi_mask = far["folded"]
     diff = {"distance": float(distance), "spp": far_spp,
             "resolution": far_size, "denoised": False,
             "source": "panels" if factor else "renders",
             "metric": "RMS of sRGB [0,1] differences from the high-res render, over pixels "
                       "covered by either asset, film resolution / distance"}
+    hi_img, hi_mask, second = far["folded"]
     for key in ("lod_normal_map", "lod_bare", "lod_displaced"):
         if key in far:
-            img, mask = far[key]
+            img, mask, _ = far[key]
             diff[key] = image_difference(hi_img, img, hi_mask | mask)
         else:
             diff[key] = None
     diff["noise_floor"] = image_difference(hi_img, second, hi_mask)
-    variant_used = scenes["folded"].variant
     return {"path": str(sheet), "panels": panel_paths, "labels": labels, "variant": variant_used,
             "seconds": time.perf_counter() - start, "tessellation": level, "difference": diff,
             "denoised": all(r["denoised"] for r in records), "denoise": records[0]}

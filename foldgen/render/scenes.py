@@ -314,7 +314,7 @@ class LookdevScene:
             raise RenderError(f"{self.scene_path} must define exactly one sensor; it has {len(sensors)}")
         parts = {"type": "scene", "integrator": rig.integrator(), "sensor": sensors[0]}
         rig_ids = []
-        for k, shape in enumerate(rig.shapes()):
+        for k, shape in enumerate(rig_shapes(rig, self.scene_path)):
             key = shape.id() or f"_shape{k}"
             parts[key] = shape
             rig_ids.append(key)
@@ -446,6 +446,25 @@ class LookdevScene:
             ray, _ = sensor.sample_ray(zero, zero, mi.Point2f(px, py), mi.Point2f(0.5, 0.5))
             hit = scene.ray_intersect_preliminary(ray).is_valid()
             return np.array(hit, dtype=bool).reshape(h, w)
+
+
+def rig_shapes(rig, path):
+    """The template's shapes in a fixed order: the reverse of the file's, shapes without an id
+    after those with one.
+
+    Mitsuba's XML loader lists a scene's shapes in an order that changes from one process to
+    the next (measured on the studio: 10 loads in 12 gave ground, rim, fill, key, two gave
+    another order, with ``parallel=False`` too), and that order becomes the new scene's shape
+    and emitter tables: the render kernels changed (a warm demo rebuilt its comparison panels'
+    kernels, 2 s each, 14 s in one run) and so did every pixel's sampling noise, which moved
+    the comparison's image differences between runs of the same inputs. The reverse file order
+    is the loader's usual one, so renders keep the noise most earlier runs had.
+    """
+    root = ET.parse(Path(path)).getroot()
+    order = [el.get("id") for el in root if el.tag == "shape" and el.get("id")]
+    rank = {name: len(order) - k for k, name in enumerate(order)}
+    shapes = list(rig.shapes())
+    return sorted(shapes, key=lambda s: (rank.get(s.id(), len(order) + 1), shapes.index(s)))
 
 
 def _vector_variant():
