@@ -1,0 +1,289 @@
+"""Measures of the paper figures' looks that the generic fold metrics do not read.
+
+Two of the paper's figures are judged by how the folds are laid out, not only by λ and area:
+
+- Fig. 1 right (recipes/floor-drape.toml): positive folds that grow from the top of the sheet
+  to the bottom. :func:`band_profile` gives, per horizontal band of the base, the spread of the
+  heights (p90 − p10), the ridges per row and the band's area gain, top band first.
+- Fig. 7 (recipes/annulus.toml): organised *radial* folds round an annulus.
+  :func:`crest_orientation` reads the crests' direction from the structure tensor of the height
+  field (the smoothed outer product of its gradient: its leading eigenvector points across the
+  crests) and gives the angle between crest and radius; :func:`ring_wavelength` reads λ along
+  circles about the centre (the spectral peak of the heights round each circle).
+
+Both take the base positions (the material frame) or the folded positions' projection on the
+base plane (the world frame, what a viewer sees from above) as the sample points. The heights
+are rasterised on the mesh's own triangles (:func:`raster_heights`, linear in each): scipy's
+Delaunay interpolation of the scattered points was tried first and its point location fell
+back to a search over every triangle across the annulus' hole (10-30 s for one 400² grid).
+scipy is used for the Gaussian smoothing of the tensor and the sampling of the grid
+(``ndimage``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+from scipy.ndimage import gaussian_filter, map_coordinates
+
+__all__ = ["BandProfile", "band_profile", "CrestOrientation", "crest_orientation",
+           "raster_heights", "ring_wavelength"]
+
+
+def raster_heights(points: npt.ArrayLike, faces: npt.ArrayLike, h: npt.ArrayLike,
+                   lo: npt.ArrayLike, hi: npt.ArrayLike, size: int) -> np.ndarray:
+    """Heights interpolated linearly in each triangle, on a square-pixel grid.
+
+    Parameters
+    ----------
+    points : (n, 2) float
+        Where the vertices lie in the plane.
+    faces : (m, 3) int
+    h : (n,) float
+        Height per vertex.
+    lo, hi : (2,) float
+        Corners of the grid; pixel (i, j) is at ``lo + (j, i) · step``.
+    size : int
+        Pixels along the longer side.
+
+    Returns
+    -------
+    (rows, cols) float64
+        NaN where no triangle covers a pixel; where several do (a fold leaning over, seen from
+        above) the last face in ``faces`` order wins.
+    """
+    p = np.asarray(points, np.float64)
+    f = np.asarray(faces, np.int64)
+    hv = np.asarray(h, np.float64)
+    lo, hi = np.asarray(lo, np.float64), np.asarray(hi, np.float64)
+    step = float(np.max(hi - lo)) / (size - 1)
+    cols, rows = (np.floor((hi - lo) / step).astype(int) + 1)
+    out = np.full((rows, cols), np.nan)
+    tri = (p[f] - lo) / step                                     # (m, 3, 2) in pixels
+    first = np.maximum(np.ceil(tri.min(axis=1)).astype(int), 0)
+    last = np.minimum(np.floor(tri.max(axis=1)).astype(int), [cols - 1, rows - 1])
+    span = int(np.max(last - first + 1, initial=1))
+    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
+    det = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (c[:, 0] - a[:, 0]) * (b[:, 1] - a[:, 1])
+    ok = np.abs(det) > 1e-12
+    for dj in range(span):                  # one pass per pixel offset in the triangles' boxes
+        for di in range(span):
+            j, i = first[:, 0] + dj, first[:, 1] + di
+            use = ok & (j <= last[:, 0]) & (i <= last[:, 1])
+            px, py = j - a[:, 0], i - a[:, 1]
+            u = (px * (c[:, 1] - a[:, 1]) - py * (c[:, 0] - a[:, 0])) / np.where(ok, det, 1.0)
+            w = (py * (b[:, 0] - a[:, 0]) - px * (b[:, 1] - a[:, 1])) / np.where(ok, det, 1.0)
+            use &= (u >= -1e-9) & (w >= -1e-9) & (u + w <= 1 + 1e-9)
+            k = np.flatnonzero(use)
+            hk = hv[f[k]]
+            out[i[k], j[k]] = (1 - u[k] - w[k]) * hk[:, 0] + u[k] * hk[:, 1] + w[k] * hk[:, 2]
+    return out
+
+
+@dataclass(frozen=True)
+class BandProfile:
+    """Per-band figures of :func:`band_profile`, each (k,) float64, top band first.
+
+    Attributes
+    ----------
+    y_top, y_bottom : band limits along y (m)
+    spread : p90 − p10 of the heights of the band's vertices (m)
+    ridges : mean number of runs of heights above ``ridge_height`` per row
+    area_gain : folded / rest area of the band's faces (rest from the base positions)
+    """
+
+    y_top: np.ndarray
+    y_bottom: np.ndarray
+    spread: np.ndarray
+    ridges: np.ndarray
+    area_gain: np.ndarray
+
+
+def _face_areas(x: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    a, b = x[faces[:, 1]] - x[faces[:, 0]], x[faces[:, 2]] - x[faces[:, 0]]
+    return 0.5 * np.linalg.norm(np.cross(a, b), axis=1)
+
+
+def band_profile(base: npt.ArrayLike, faces: npt.ArrayLike, folded: npt.ArrayLike, *,
+                 bands: int = 5, floor: float = 0.0, ridge_height: float = 0.01,
+                 x_margin: float = 0.1, rows: int = 7, size: int = 400) -> BandProfile:
+    """Heights of a flat sheet (base in z = const) per horizontal band, top (y max) first.
+
+    Parameters
+    ----------
+    base, folded : (n, 3) float
+        Base and folded positions; the heights are ``folded z − floor``, placed at the base
+        positions (the material frame).
+    faces : (m, 3) int
+    bands : int
+        Equal bands over the base's y extent.
+    floor : float
+        Height of the floor (m).
+    ridge_height : float
+        A ridge is a run of heights above ``floor + ridge_height`` along a row.
+    x_margin : float
+        Width (m) left out at each side in x, where pinned edges hold the sheet.
+    rows : int
+        Rows per band at which ridges are counted.
+    size : int
+        Pixels of the height grid along its longer side.
+
+    Returns
+    -------
+    BandProfile
+    """
+    v0 = np.asarray(base, np.float64)
+    v = np.asarray(folded, np.float64)
+    f = np.asarray(faces, np.int64)
+    if v0.shape != v.shape or v0.ndim != 2 or v0.shape[1] != 3:
+        raise ValueError(f"base and folded must be the same (n, 3) shape, got {v0.shape} "
+                         f"and {v.shape}")
+    h = v[:, 2] - floor
+    lo, hi = v0[:, :2].min(axis=0), v0[:, :2].max(axis=0)
+    grid = raster_heights(v0[:, :2], f, h, lo, hi, size)
+    step = float(np.max(hi - lo)) / (size - 1)
+    col = slice(int(np.ceil(x_margin / step)), grid.shape[1] - int(np.ceil(x_margin / step)))
+    edges = np.linspace(hi[1], lo[1], bands + 1)
+    centre_y = v0[f].mean(axis=1)[:, 1]
+    a0, a = _face_areas(v0, f), _face_areas(v, f)
+    inner = (v0[:, 0] > lo[0] + x_margin) & (v0[:, 0] < hi[0] - x_margin)
+    spread, ridges, gain = [], [], []
+    for top, bottom in zip(edges[:-1], edges[1:]):
+        sel = inner & (v0[:, 1] <= top) & (v0[:, 1] >= bottom)
+        p10, p90 = np.percentile(h[sel], [10, 90])
+        spread.append(p90 - p10)
+        counts = []
+        gap = (top - bottom) / (rows + 1)
+        for y in bottom + gap * np.arange(1, rows + 1):
+            up = grid[int(round((y - lo[1]) / step)), col] > ridge_height
+            counts.append(int(up[0]) + np.count_nonzero(up[1:] & ~up[:-1]))
+        ridges.append(np.mean(counts))
+        fs = (centre_y <= top) & (centre_y >= bottom)
+        gain.append(a[fs].sum() / a0[fs].sum())
+    return BandProfile(edges[:-1], edges[1:], np.array(spread), np.array(ridges),
+                       np.array(gain))
+
+
+@dataclass(frozen=True)
+class CrestOrientation:
+    """What :func:`crest_orientation` read.
+
+    Attributes
+    ----------
+    median_deg : weighted median angle between crest and radius (degrees, 0 = radial)
+    within_30 : weighted fraction of the annulus whose crests are within 30° of radial
+    coherence : weighted mean coherence of the structure tensor (0 isotropic ... 1 one
+        direction)
+    """
+
+    median_deg: float
+    within_30: float
+    coherence: float
+
+
+def _annulus_grid(points, faces, h, r_out, size):
+    """Heights on a grid over the disc of ``r_out`` about the origin: (grid, x, y, step)."""
+    grid = raster_heights(points, faces, h, (-r_out, -r_out), (r_out, r_out), size)
+    step = 2.0 * r_out / (size - 1)
+    g = -r_out + step * np.arange(grid.shape[0])
+    x, y = np.meshgrid(g, g)
+    return grid, x, y, step
+
+
+def crest_orientation(points: npt.ArrayLike, faces: npt.ArrayLike, h: npt.ArrayLike,
+                      r_in: float, r_out: float, wavelength: float, *,
+                      size: int = 400) -> CrestOrientation:
+    """Angle between fold crests and the radial direction, from the height field's structure
+    tensor, over an annulus about the origin.
+
+    Parameters
+    ----------
+    points : (n, 2) float
+        Where the heights are (base xy for the material frame, folded xy for the world one).
+    faces : (m, 3) int
+    h : (n,) float
+        Heights along the base normal.
+    r_in, r_out : float
+        The annulus; half a wavelength at each rim is left out (the rims bend the crests).
+    wavelength : float
+        λ: the tensor is smoothed over a Gaussian of σ = λ/2.
+    size : int
+        Grid points per side.
+
+    Returns
+    -------
+    CrestOrientation
+        Weights: tensor trace × coherence (strong, one-directional folds count most).
+    """
+    grid, x, y, step = _annulus_grid(points, faces, h, r_out, size)
+    r = np.hypot(x, y)
+    inside = np.isfinite(grid) & (r > r_in + 0.5 * wavelength) & (r < r_out - 0.5 * wavelength)
+    if not inside.any():
+        raise ValueError(f"no grid point between radii {r_in + 0.5 * wavelength:g} and "
+                         f"{r_out - 0.5 * wavelength:g}: the annulus is narrower than λ")
+    gy, gx = np.gradient(np.nan_to_num(grid, nan=0.0), step)
+    sigma = 0.5 * wavelength / step
+    jxx, jxy, jyy = (gaussian_filter(c, sigma) for c in (gx * gx, gx * gy, gy * gy))
+    trace = jxx + jyy
+    coherence = np.hypot(jxx - jyy, 2 * jxy) / np.maximum(trace, 1e-300)
+    across = 0.5 * np.arctan2(2 * jxy, jxx - jyy)       # direction across the crests
+    cos_across_radius = np.abs(np.cos(across) * x + np.sin(across) * y) / np.maximum(r, 1e-300)
+    # the crest is perpendicular to `across`: crest-to-radius angle = 90° − across-to-radius
+    angle = 90.0 - np.degrees(np.arccos(np.clip(cos_across_radius, 0.0, 1.0)))
+    w = (trace * coherence)[inside]
+    a = angle[inside]
+    order = np.argsort(a)
+    cumulative = np.cumsum(w[order]) / w.sum()
+    median = float(a[order][min(np.searchsorted(cumulative, 0.5), len(a) - 1)])
+    return CrestOrientation(median, float(w[a < 30.0].sum() / w.sum()),
+                            float(np.average(coherence[inside], weights=trace[inside])))
+
+
+def ring_wavelength(points: npt.ArrayLike, faces: npt.ArrayLike, h: npt.ArrayLike,
+                    r_in: float, r_out: float, *, rings: int = 9, samples: int = 4096,
+                    size: int = 800) -> tuple[float, np.ndarray]:
+    """λ along circles about the origin: 2πr / (the strongest number of waves round it).
+
+    Parameters
+    ----------
+    points : (n, 2) float
+        Where the heights are (as :func:`crest_orientation`).
+    faces : (m, 3) int
+    h : (n,) float
+    r_in, r_out : float
+        Circles are taken from 15 % to 90 % of the way across the annulus.
+    rings, samples : int
+        Circles, and points round each.
+    size : int
+        Pixels per side of the height grid the circles are sampled from (bilinear).
+
+    Returns
+    -------
+    (wavelength, per_ring)
+        The mean of the circles' λ weighted by their peak power, and (rings,) their λ (NaN for
+        a circle that leaves the covered region). Waves 0-2 round a circle (a tilt or a saddle
+        of the whole annulus) are not folds and are skipped.
+    """
+    grid, _, _, step = _annulus_grid(points, faces, h, r_out, size)
+    covered = np.isfinite(grid)
+    values = np.nan_to_num(grid, nan=0.0)
+    theta = np.linspace(-np.pi, np.pi, samples, endpoint=False)
+    radii = np.linspace(r_in + 0.15 * (r_out - r_in), r_out - 0.1 * (r_out - r_in), rings)
+    lam = np.full(rings, np.nan)
+    power = np.zeros(rings)
+    for k, r in enumerate(radii):
+        where = np.array([(r * np.sin(theta) + r_out) / step, (r * np.cos(theta) + r_out) / step])
+        hit = map_coordinates(covered.astype(np.float64), where, order=0) > 0.5
+        if hit.mean() < 0.99:
+            continue
+        ring = map_coordinates(values, where, order=1)
+        spectrum = np.abs(np.fft.rfft(ring - ring.mean())) ** 2
+        spectrum[:3] = 0.0
+        n = int(np.argmax(spectrum))
+        lam[k], power[k] = 2 * np.pi * r / n, spectrum[n]
+    ok = np.isfinite(lam)
+    if not ok.any():
+        raise ValueError(f"no circle between radii {radii[0]:g} and {radii[-1]:g} lies inside "
+                         f"the mesh")
+    return float(np.average(lam[ok], weights=power[ok])), lam
