@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/demo_render.py [--stages OUT/tarp/.stages] [--repeat 2]
         [--set render.spp=16 ...] [--out /tmp/foldgen-bench-demo-render] [--log drjit.log]
+        [--keep DIR] [--json results.json]
 
 Runs ``foldgen.pipeline.produce.render_stage`` of the demo recipe (``recipes/tarp.toml`` with
 ``--set`` overrides) on a solve and bake that are already on disk: ``--stages`` is an
@@ -27,6 +28,7 @@ import functools
 import json
 import os
 import re
+import shutil
 import sys
 import tempfile
 import time
@@ -188,6 +190,8 @@ def main(argv=None):
     ap.add_argument("--out", type=Path, default=Path("/tmp/foldgen-bench-demo-render"))
     ap.add_argument("--log", type=Path, help="Dr.Jit's log (default: under --out)")
     ap.add_argument("--json", type=Path)
+    ap.add_argument("--keep", type=Path, help="keep the last repeat's render folder here "
+                    "(replaced)")
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     from foldgen.pipeline.contracts import Outputs, stage_inputs
@@ -213,6 +217,9 @@ def main(argv=None):
                 record = render_stage(inp, Path(tmp), Outputs({"solve": solve, "bake": bake}),
                                       progress=False)
                 wall, cpu = time.perf_counter() - t, time.process_time() - cpu
+                if args.keep is not None:
+                    shutil.rmtree(args.keep, ignore_errors=True)
+                    shutil.copytree(tmp, args.keep)
             dr.set_log_level(dr.LogLevel.Warn)
         kernels = parse_log(log_path.read_text(errors="replace"))
         results.append(report(r, calls, kernels, record, wall, cpu, before))
