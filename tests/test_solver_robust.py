@@ -71,6 +71,43 @@ def test_a_relaxation_out_of_budget_hands_over_its_last_state():
     np.testing.assert_array_equal(out.positions, problem.seen[-1])
 
 
+def test_an_early_best_stalls_after_the_short_window_only_when_folded():
+    """relax.EarlyStall: best at iteration 2, then no progress. With a folded best the phase
+    stalls 20 iterations later instead of 200, and hands over the same best state; a best that
+    is not folded (a flat start) keeps the full window."""
+    from foldgen.solver.relax import EarlyStall
+
+    script = [1.0, 0.5, 0.2] + [0.6, 0.9] * 200
+    asked = []
+
+    def folded(answer):
+        def check(x):
+            asked.append(x.copy())
+            return answer
+        return check
+
+    full = relax(_Scripted(script), np.zeros((4, 3)), tolerance=1e-3, max_iterations=1000,
+                 allow_unconverged=True, stall_window=200)
+    problem = _Scripted(script)
+    early = relax(problem, np.zeros((4, 3)), tolerance=1e-3, max_iterations=1000,
+                  allow_unconverged=True, stall_window=200,
+                  early_stall=EarlyStall(best_within=10, window=20, folded=folded(True)))
+    assert full.stalled and full.iterations == 202
+    assert early.stalled and early.iterations == 22 and early.best_iteration == 2
+    np.testing.assert_array_equal(early.positions, full.positions)
+    np.testing.assert_array_equal(asked[-1], problem.seen[2])    # it asked about the best
+    flat = relax(_Scripted(script), np.zeros((4, 3)), tolerance=1e-3, max_iterations=1000,
+                 allow_unconverged=True, stall_window=200,
+                 early_stall=EarlyStall(best_within=10, window=20, folded=folded(False)))
+    assert flat.stalled and flat.iterations == 202
+    assert len(asked) == 2                 # asked once per best, not every iteration after
+    falling = [0.69 ** k for k in range(31)]           # a new best every iteration to 30
+    late = relax(_Scripted(falling + [3 * falling[-1]] * 300), np.zeros((4, 3)),
+                 tolerance=1e-9, max_iterations=1000, allow_unconverged=True, stall_window=200,
+                 early_stall=EarlyStall(best_within=10, window=20, folded=folded(True)))
+    assert late.iterations == 230          # best at 30: not early, the full window
+
+
 def _scrunchie_case(overrides):
     from foldgen.pipeline.contracts import SolveInput
     from foldgen.pipeline.stages import prepare_solve

@@ -203,13 +203,22 @@ def relax_stage(problem: StageProblem, x: np.ndarray, *, method: str, lagged: bo
         # the host loop, which copies the state every iteration.
         from foldgen.solver.backend_drjit_relax import relax_device
 
-        return relax_device(problem, x, method=method, stall_window=stall_window, **kw)
+        handover = kw.pop("handover", None)
+        kw.pop("early_stall", None)     # the device loop keeps the full stall window
+        if handover is None:
+            return relax_device(problem, x, method=method, stall_window=stall_window, **kw)
+        return _device_handover(relax_device, handover, problem, x, method=method,
+                                stall_window=stall_window, **kw)
     if method != "lbfgs":
         out = relax(problem, x, method=method, stall_window=stall_window, **kw)
         cast(Any, out).method = method
         return out
     level = problem.level
     kw.pop("filter_every", None)
+    # a loose hand-over and an early stall are a fold phase's, and fold phases are FIRE
+    # relaxations (above)
+    kw.pop("handover", None)
+    kw.pop("early_stall", None)
     # The FIRE step limiter of after_step measures from the last force evaluation, which
     # minimise does not make: its own step cap (below) does that job.
     problem._x_prev = None
@@ -221,3 +230,22 @@ def relax_stage(problem: StageProblem, x: np.ndarray, *, method: str, lagged: bo
                    after_step=problem.after_step, **kw)
     cast(Any, out).method = "lbfgs"
     return out
+
+
+def _device_handover(relax_device: Callable[..., RelaxOutcome], handover: Any,
+                     problem: StageProblem, x: np.ndarray, **kw: Any) -> RelaxOutcome:
+    """The guarded loose hand-over (staging.FoldHandover) of a drjit relaxation, whose loop
+    runs on the device and cannot ask the guard: relax to the loose tolerance, and when that
+    ended before the guard is armed (a flat start), go on to the stage's own tolerance."""
+    tolerance, budget = kw.pop("tolerance"), kw.pop("max_iterations")
+    first = relax_device(problem, x, tolerance=handover.tolerance, max_iterations=budget, **kw)
+    if (not first.converged or first.residual < tolerance
+            or handover.ready(first.positions, first.iterations)):
+        return first
+    rest = relax_device(problem, first.positions, tolerance=tolerance,
+                        max_iterations=max(1, budget - first.iterations), **kw)
+    rest.history = first.history + [(it + first.iterations, r) for it, r in rest.history]
+    rest.iterations += first.iterations
+    rest.seconds += first.seconds
+    rest.restarts += first.restarts
+    return rest

@@ -73,13 +73,34 @@ class RelaxOutcome:
     dt_max: float = FIRE_DT_MAX         # FIRE's step limit at the end (lowered by storms)
 
 
+@dataclass(frozen=True)
+class EarlyStall:
+    """A shorter stall window for a phase whose best came early (schedule.py, #12).
+
+    A fold phase with no equilibrium (remeshed Suzanne and teapot spots of the robustness
+    matrix) reaches its best residual in its first ~50–80 iterations and then wanders for the
+    whole window before it stalls, handing over that early state anyway. So when the best came
+    within ``best_within`` iterations, the phase stalls after ``window`` iterations without a
+    new best — provided the state it would hand over is ``folded``: a flat start (best at
+    iteration 0 while the residual rises as the sheet buckles) keeps the full window.
+    """
+
+    best_within: int
+    window: int
+    folded: Callable[[np.ndarray], bool]
+
+
 class StallTracker:
     """The stall test and the lowest-residual state of one relaxation (relax and
     lbfgs.minimise): stalled when the residual has not fallen below STALL_FACTOR × its best for
-    ``window`` iterations; a stalled search hands over its lowest-residual state."""
+    ``window`` iterations (or ``early.window`` after an early best, :class:`EarlyStall`); a
+    stalled search hands over its lowest-residual state."""
 
-    def __init__(self, x: np.ndarray, residual: float, window: int | None) -> None:
+    def __init__(self, x: np.ndarray, residual: float, window: int | None,
+                 early: EarlyStall | None = None) -> None:
         self.window = window
+        self.early = early if window is not None else None
+        self._early_refused = False       # the early test failed for the current best
         self.best, self.best_it = residual, 0
         keep = window is not None
         self.x: np.ndarray | None = x.copy() if keep else None
@@ -94,8 +115,21 @@ class StallTracker:
             self.residual, self.iteration = residual, it
         if residual < STALL_FACTOR * self.best:
             self.best, self.best_it = residual, it
+            self._early_refused = False
             return False
-        return self.window is not None and it - self.best_it >= self.window
+        if self.window is None:
+            return False
+        span = it - self.best_it
+        if span >= self.window:
+            return True
+        e = self.early
+        if (e is not None and not self._early_refused and self.best_it <= e.best_within
+                and span >= e.window):
+            # asked once per best: a state that is not folded keeps the full window
+            if e.folded(cast(np.ndarray, self.x)):
+                return True
+            self._early_refused = True
+        return False
 
     def hand_over(self, x: np.ndarray, residual: float, stalled: bool
                   ) -> tuple[np.ndarray, float, int | None]:
@@ -125,8 +159,15 @@ def _check(value, stage, iteration, residual, what):
 def relax(problem: StageProblem, x0: npt.ArrayLike, *, tolerance: float, max_iterations: int,
           allow_unconverged: bool = False, method: str = "fire", stage: int = 1,
           filter_every: int = 5, progress: Callable[..., Any] | None = None,
-          stall_window: int | None = None) -> RelaxOutcome:
+          stall_window: int | None = None, handover: Any = None,
+          early_stall: EarlyStall | None = None) -> RelaxOutcome:
     """Move ``x0`` (n,3) until the residual is below ``tolerance``.
+
+    ``handover`` (a staging.FoldHandover, or anything with ``tolerance`` and
+    ``ready(x, iteration) -> bool``): also stop, converged, below ``handover.tolerance`` once
+    ``ready`` says so — the guarded loose hand-over of a fold phase (schedule.py); None (the
+    default) changes nothing. ``early_stall`` (with ``stall_window``): the shorter window of
+    :class:`EarlyStall`.
 
     ``stall_window``: stop early (not converged, ``stalled`` set) when the residual has not
     fallen below STALL_FACTOR × its best value for that many iterations — the fold pressure
@@ -154,9 +195,15 @@ def relax(problem: StageProblem, x0: npt.ArrayLike, *, tolerance: float, max_ite
     dt, alpha, n_pos = FIRE_DT_START, FIRE_ALPHA0, 0
     storm = _RestartStorm()
     it = 0
-    converged = residual < tolerance
+    # the loose hand-over's tolerance; the stage's own one without a guard
+    loose = tolerance if handover is None else max(tolerance, handover.tolerance)
+
+    def met(res: float, at: int) -> bool:
+        return res < tolerance or (res < loose and handover.ready(x, at))
+
+    converged = met(residual, 0)
     stalled = False
-    tracker = StallTracker(x, residual, stall_window)
+    tracker = StallTracker(x, residual, stall_window, early_stall)
     while not converged and it < max_iterations:
         it += 1
         if method == "fire":
@@ -188,11 +235,11 @@ def relax(problem: StageProblem, x0: npt.ArrayLike, *, tolerance: float, max_ite
         if residual > DIVERGENCE_FACTOR * start and residual > 1.0:
             raise SolverError(f"solver diverged at stage {stage}, iteration {it}: residual "
                               f"{residual:.3g} grew from {start:.3g}")
-        if residual < tolerance:
+        if residual < loose and met(residual, it):
             # Confirm with a fresh fold filter: a stale κ* must not pass for equilibrium.
             force = problem.force(x, True)
             residual = kernels.max_norm_rows(force, fixed) / scale
-            converged = residual < tolerance
+            converged = met(residual, it)
         if tracker.update(x, residual, it):
             stalled = True
             break

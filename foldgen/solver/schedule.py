@@ -22,9 +22,10 @@ from foldgen.solver.forces import Loads
 from foldgen.solver.lbfgs import relax_stage
 from foldgen.solver.level import Level
 from foldgen.solver.problem import StageProblem, stage_force_model
-from foldgen.solver.relax import RelaxOutcome
+from foldgen.solver.relax import EarlyStall, RelaxOutcome
 from foldgen.solver.rest import RestModel
-from foldgen.solver.staging import apply_plasticity, edge_lengths, stage_ratio
+from foldgen.solver.staging import (FoldHandover, FoldTakeUp, apply_plasticity, edge_lengths,
+                                    stage_ratio)
 
 if TYPE_CHECKING:
     from foldgen.solver.hierarchy import Coarsening
@@ -39,6 +40,17 @@ COARSE_TOLERANCE_FACTOR = 3.0
 # The fold phase of a stage hands over to the settle phase when its residual has not fallen by
 # 30 % for this many iterations (relax.STALL_FACTOR).
 SETTLE_STALL_WINDOW = 1000
+# ... or, with EARLY_STALL_WINDOW set, when its best residual came within EARLY_STALL_BEST
+# iterations and the state it would hand over is folded, after EARLY_STALL_WINDOW
+# (relax.EarlyStall). Off (None): measured, the quick suzanne- and teapot-spots stall at
+# 1,027–1,066 iterations with their best at 47–82, and a window of 250 cut 750–1,500 of their
+# 5,222–8,338 iterations with the same results; but quick sheets stalled early too, and factor2
+# went from λ +4.5 % (4,359 iterations) to +19.1 % (9,905): a fold phase can sit 250
+# iterations without progress and still be folding (docs/solver.md, "Fixed costs").
+EARLY_STALL_BEST = 100
+EARLY_STALL_WINDOW: int | None = None
+# The settle rounds (pressure annealed, each to 10 × tolerance) stall by the same rule.
+SETTLE_ROUND_STALL_WINDOW = SETTLE_STALL_WINDOW
 # A warm start's fold phase only moves folds that exist to the new λ / amplitude; with the
 # settle phase after it (which must converge to the tolerance) it stops at this multiple, like
 # an intermediate stage. Measured on the tarp (6,561 vertices) from the λ = 0.1 equilibrium:
@@ -133,15 +145,16 @@ def run_schedule(levels: Sequence[Level], params: Any, *, n_stages: int, loads: 
             if last and not fine:
                 tol = p.tolerance * COARSE_TOLERANCE_FACTOR
             balanced = last and fine and getattr(p, "wavelength_frame", "material") == "balanced"
+            handover = None
             if warm and settle:
                 tol = p.tolerance * WARM_FOLD_TOLERANCE_FACTOR
             elif last and fine and settle and not balanced:
-                # (Not for a balanced solve's first fold phase: from a flat start a looser
-                # tolerance can be met before anything buckles — a sheet pinned all round is
-                # force-free flat — and the re-tune would then read no folds: measured, the
-                # quick boundary-pinned matrix cases stayed flat, area −33 %. fold_handover > 1
-                # has the same trap, which is why it is not the default.)
-                tol = p.tolerance * getattr(p, "fold_handover", 1.0)
+                # (Not for a balanced solve's first fold phase, which keeps the stage's
+                # tolerance: its re-tune reads the folds just formed.) A flat start can meet a
+                # looser tolerance before anything buckles — a sheet pinned all round is
+                # force-free flat: the quick boundary-pinned matrix cases stayed flat, area
+                # −33 % — so the loose hand-over is guarded (staging.FoldHandover).
+                handover = fold_handover(rest, p)
             # A coarse level only prepares a start: if it does not settle within a quarter
             # of the budget the finer level goes on from where it stopped. With the settle
             # phase, a fold phase that stalls (no equilibrium under the pressure, see
@@ -152,11 +165,16 @@ def run_schedule(levels: Sequence[Level], params: Any, *, n_stages: int, loads: 
                                                   else p.max_iterations),
                                   allow_unconverged=p.allow_unconverged or not fine or settle,
                                   method=p.method, stage=stage, progress=progress,
-                                  stall_window=SETTLE_STALL_WINDOW if settle else None)
+                                  stall_window=SETTLE_STALL_WINDOW if settle else None,
+                                  **_fold_options(rest, handover, settle))
             x = outcome.positions
             total_it += outcome.iterations
             history.append(_record(outcome, stage=stage, index=index, level=level, rest=rest,
                                    phase="fold", scale=1.0, method=p.method))
+            if handover is not None:
+                history[-1]["handover"] = {"tolerance": handover.tolerance,
+                                           "armed_at": handover.armed_at,
+                                           "compression_left": handover.compression_left}
             if balanced:
                 # the second fold phase starts folded, like a warm start's
                 second = p.tolerance * WARM_FOLD_TOLERANCE_FACTOR if settle else tol
@@ -190,6 +208,27 @@ def run_schedule(levels: Sequence[Level], params: Any, *, n_stages: int, loads: 
                        stage_positions=(_fine_stages(levels, kept, initial) if keep_stages
                                         else None),
                        warm_start=warm)
+
+
+def _fold_options(rest: RestModel, handover: FoldHandover | None, settle: bool) -> dict:
+    """relax_stage's keywords for a fold phase: its loose hand-over's guard, and with the
+    settle phase after it (a stall window) the early stall (EARLY_STALL_WINDOW)."""
+    out: dict[str, Any] = {}
+    if handover is not None:
+        out["handover"] = handover
+    if settle and EARLY_STALL_WINDOW is not None:
+        take_up = handover.take_up if handover is not None else FoldTakeUp(rest)
+        out["early_stall"] = EarlyStall(EARLY_STALL_BEST, EARLY_STALL_WINDOW, take_up.folded)
+    return out
+
+
+def fold_handover(rest: RestModel, params: Any) -> FoldHandover | None:
+    """The guard of the last fold phase's loose hand-over at ``solver.fold_handover`` ×
+    tolerance (staging.FoldHandover), or None at 1 (the stage's own tolerance, unguarded)."""
+    factor = float(getattr(params, "fold_handover", 1.0))
+    if factor <= 1.0:
+        return None
+    return FoldHandover(rest, params.tolerance * factor)
 
 
 def _balanced_fold_phase(problem: StageProblem, x: np.ndarray, params: Any, tolerance: float,
@@ -273,7 +312,7 @@ def settle_stage(problem: StageProblem, x: np.ndarray, params: Any, *, stage: in
                               tolerance=p.tolerance * INTERMEDIATE_TOLERANCE_FACTOR,
                               max_iterations=max(1, p.max_iterations // (4 * p.settle_rounds)),
                               allow_unconverged=True, method=p.method, stage=stage,
-                              progress=progress, stall_window=SETTLE_STALL_WINDOW)
+                              progress=progress, stall_window=SETTLE_ROUND_STALL_WINDOW)
         x = outcome.positions
         rounds.append((outcome, scale))
     problem.model.set_drive_scale(0.0, 0.0)
