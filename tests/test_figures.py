@@ -76,11 +76,12 @@ def test_crest_orientation_tells_radial_from_parallel():
 
 
 def test_floor_drape_folds_grow_downwards(tmp_path):
-    # 2,601 vertices, λ 0.16 (8 edges per λ). Measured: spread 0.031, 0.038, 0.051, 0.063,
-    # 0.067 m top to bottom, area −2.7 %, 0 self-intersections, 1,011 iterations. The first
-    # version (isotropic ×1.35 at density 0.2) fails here: spread 0.024, 0.039, 0.033, 0.039,
-    # 0.044, 1.3 ridges a row mid-sheet, area −9.5 %; isotropic at density 0.05 too: spread
-    # 0.047, 0.047, 0.064, 0.071, 0.085, area −6.5 %.
+    # 2,601 vertices, λ 0.16 (8 edges per λ). Measured (06:45 UTC, working tree of 4cacc19):
+    # fold amplitude 0.019, 0.038, 0.049, 0.059, 0.065 m top to bottom, 5 ridges a row
+    # mid-sheet, area −2.7 %, 0 self-intersections. The first version (isotropic ×1.35 at
+    # density 0.2) fails here: 0.0003, 0.0088, 0.014, 0.037, 0.033 m, 1.3 ridges a row
+    # mid-sheet, area −9.4 %; isotropic at density 0.05 grows downwards (0.014 ... 0.072 m)
+    # but misses the area by 6.5 % (at ad02c30).
     manifest, rest, folded = _run_first(tmp_path, "floor-drape", [
         "surface.edge_length=0.02", "folds.wavelength=0.16", "solver.max_iterations=4000"])
     b = band_profile(rest.vertices, folded.faces, folded.vertices, floor=-0.04)
@@ -93,9 +94,11 @@ def test_floor_drape_folds_grow_downwards(tmp_path):
 
 
 def test_annulus_folds_are_radial_at_lambda(tmp_path):
-    # The organised variant (λ 0.1, Λ 0.3) at 3,100 vertices (5 edges per λ). Measured: crests
-    # 7.6° / 8.5° from radial (median; material / world), 99 % / 96 % within 30°, ring λ
-    # +0.3 % / +3.6 %, area −2.5 %, 0 self-intersections.
+    # The organised variant (λ 0.1, Λ 0.3) at 1,760 vertices (5 edges per λ). Measured (06:50
+    # UTC, working tree of 4cacc19): crests 7.5° / 8.5° from radial (median; material /
+    # world), 99.5 % / 97.9 % within 30°, ring λ −1.1 % / −0.8 %, area −2.5 %, 0
+    # self-intersections. The first version's first variant (λ 0.06, Λ 0.01) reads ring λ
+    # 0.045 here (−26 %).
     manifest, rest, folded = _run_first(tmp_path, "annulus", ["surface.edge_length=0.02"])
     v0, v = rest.vertices, folded.vertices
     r0 = np.hypot(v0[:, 0], v0[:, 1])

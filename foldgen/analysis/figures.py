@@ -88,7 +88,9 @@ class BandProfile:
     Attributes
     ----------
     y_top, y_bottom : band limits along y (m)
-    spread : p90 − p10 of the heights of the band's vertices (m)
+    spread : fold amplitude: p90 − p10 of the heights along each pixel row of the band (x
+        only, so the slope of a sheet hanging from its pinned top or bottom edge, which runs
+        along y, does not count), averaged over the rows (m)
     ridges : mean number of runs of heights above ``ridge_height`` per row
     area_gain : folded / rest area of the band's faces (rest from the base positions)
     """
@@ -107,7 +109,7 @@ def _face_areas(x: np.ndarray, faces: np.ndarray) -> np.ndarray:
 
 def band_profile(base: npt.ArrayLike, faces: npt.ArrayLike, folded: npt.ArrayLike, *,
                  bands: int = 5, floor: float = 0.0, ridge_height: float = 0.01,
-                 x_margin: float = 0.1, rows: int = 7, size: int = 400) -> BandProfile:
+                 margin: float = 0.1, rows: int = 7, size: int = 400) -> BandProfile:
     """Heights of a flat sheet (base in z = const) per horizontal band, top (y max) first.
 
     Parameters
@@ -117,13 +119,14 @@ def band_profile(base: npt.ArrayLike, faces: npt.ArrayLike, folded: npt.ArrayLik
         positions (the material frame).
     faces : (m, 3) int
     bands : int
-        Equal bands over the base's y extent.
+        Equal bands over the base's y extent less ``margin`` at each end.
     floor : float
         Height of the floor (m).
     ridge_height : float
         A ridge is a run of heights above ``floor + ridge_height`` along a row.
-    x_margin : float
-        Width (m) left out at each side in x, where pinned edges hold the sheet.
+    margin : float
+        Width (m) left out at each of the four sides, where pinned edges hold the sheet
+        flat.
     rows : int
         Rows per band at which ridges are counted.
     size : int
@@ -143,16 +146,16 @@ def band_profile(base: npt.ArrayLike, faces: npt.ArrayLike, folded: npt.ArrayLik
     lo, hi = v0[:, :2].min(axis=0), v0[:, :2].max(axis=0)
     grid = raster_heights(v0[:, :2], f, h, lo, hi, size)
     step = float(np.max(hi - lo)) / (size - 1)
-    col = slice(int(np.ceil(x_margin / step)), grid.shape[1] - int(np.ceil(x_margin / step)))
-    edges = np.linspace(hi[1], lo[1], bands + 1)
+    col = slice(int(np.ceil(margin / step)), grid.shape[1] - int(np.ceil(margin / step)))
+    edges = np.linspace(hi[1] - margin, lo[1] + margin, bands + 1)
     centre_y = v0[f].mean(axis=1)[:, 1]
     a0, a = _face_areas(v0, f), _face_areas(v, f)
-    inner = (v0[:, 0] > lo[0] + x_margin) & (v0[:, 0] < hi[0] - x_margin)
+    row_y = lo[1] + step * np.arange(grid.shape[0])
+    row_p10, row_p90 = np.nanpercentile(grid[:, col], [10, 90], axis=1)
     spread, ridges, gain = [], [], []
     for top, bottom in zip(edges[:-1], edges[1:]):
-        sel = inner & (v0[:, 1] <= top) & (v0[:, 1] >= bottom)
-        p10, p90 = np.percentile(h[sel], [10, 90])
-        spread.append(p90 - p10)
+        in_band = (row_y <= top) & (row_y >= bottom)
+        spread.append(float(np.mean(row_p90[in_band] - row_p10[in_band])))
         counts = []
         gap = (top - bottom) / (rows + 1)
         for y in bottom + gap * np.arange(1, rows + 1):
