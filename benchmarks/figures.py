@@ -42,7 +42,7 @@ def report_floor(manifest: dict, rest, folded) -> list[str]:
     from foldgen.analysis.figures import band_profile
 
     b = band_profile(rest.vertices, folded.faces, folded.vertices, floor=_floor(manifest))
-    return [f"  band y {b.y_top[k]:+.1f}..{b.y_bottom[k]:+.1f}: spread {b.spread[k]:.4f} m, "
+    return [f"  band y {b.y_top[k]:+.2f}..{b.y_bottom[k]:+.2f}: spread {b.spread[k]:.4f} m, "
             f"{b.ridges[k]:.1f} ridges a row, area ×{b.area_gain[k]:.3f}"
             for k in range(len(b.spread))]
 
