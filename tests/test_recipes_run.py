@@ -159,7 +159,7 @@ CASES = [
     # iterations after settle rounds of 666 (at 3,000 the rounds get 250 each and the settle
     # stopped at residual 0.0076; measured at 42162e0)
     pytest.param("annulus", ["surface.edge_length=0.025", "remesh.enabled=false",
-                             "solver.max_iterations=8000"],
+                             "solver.max_iterations=12000"],
                  check_annulus, id="annulus"),
     pytest.param("scrunchie", ["surface.edge_length=0.02", "folds.wavelength=0.12",
                                "remesh.enabled=false", "solver.max_iterations=3000"],
