@@ -157,7 +157,8 @@ CASES = [
                  check_floor_drape, id="floor-drape"),
     # 8,000: with edge–edge contact the random variant's final settle needs 2,499 FIRE
     # iterations after settle rounds of 666 (at 3,000 the rounds get 250 each and the settle
-    # stopped at residual 0.0076; measured at 42162e0)
+    # stopped at residual 0.0076; measured at 42162e0). 12,000: the radial-folds recipe of
+    # 4cacc19 took 7,657 of 8,000.
     pytest.param("annulus", ["surface.edge_length=0.025", "remesh.enabled=false",
                              "solver.max_iterations=12000"],
                  check_annulus, id="annulus"),
