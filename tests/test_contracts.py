@@ -131,3 +131,38 @@ def test_a_bake_from_a_cached_solve_equals_a_bake_in_the_same_process(tmp_path):
     again = run_variant(variant, out, progress=False)
     assert "solve" in again.stages_reused and again.stages_run == ["bake"]
     assert _stage_files(bake_dir) == in_process
+
+
+def test_stage_keys_follow_the_code_each_stage_runs(tmp_path, monkeypatch):
+    """A cache filled by other code is not served: each stage's key holds a digest of its
+    sources (contracts.STAGE_CODE), and only the stages that run the edited code move."""
+    from pathlib import Path
+
+    import foldgen
+
+    package = Path(foldgen.__file__).resolve().parent
+    for entries in contracts.STAGE_CODE.values():
+        for entry in entries:
+            assert (package / entry).exists(), entry          # a renamed module must be listed anew
+    copy = tmp_path / "foldgen"
+    shutil.copytree(package, copy, ignore=shutil.ignore_patterns("__pycache__", "*.nbi", "*.nbc"))
+    before = {s: contracts.code_digest(s, copy) for s in contracts.STAGE_ORDER}
+    assert before == {s: contracts.code_digest(s) for s in contracts.STAGE_ORDER}
+    assert len(set(before.values())) == 3
+    with open(copy / "bake" / "uv.py", "a") as fh:
+        fh.write("\n# edited\n")
+    after = {s: contracts.code_digest(s, copy) for s in contracts.STAGE_ORDER}
+    assert after["solve"] == before["solve"] and after["render"] == before["render"]
+    assert after["bake"] != before["bake"]
+    with open(copy / "solver" / "relax.py", "a") as fh:
+        fh.write("\n# edited\n")
+    assert contracts.code_digest("solve", copy) != before["solve"]
+
+    recipe = _recipe(tmp_path, SHEET + BAKE_ONLY)
+    keys = _keys(recipe)
+    real = contracts.code_digest
+    monkeypatch.setattr(contracts, "code_digest",
+                        lambda stage, root=None: "other" if stage == "bake" else real(stage))
+    moved = _keys(recipe)
+    assert moved["solve"] == keys["solve"]
+    assert moved["bake"] != keys["bake"] and moved["render"] != keys["render"]   # chained

@@ -15,6 +15,7 @@ from __future__ import annotations
 import hashlib
 import json
 from dataclasses import dataclass, fields
+from functools import lru_cache
 from pathlib import Path
 from typing import Any, cast
 
@@ -26,6 +27,20 @@ from foldgen.settings import (BakeSettings, Constraint, ExpansionLayer, FoldSett
                               SolverSettings, SurfaceSettings)
 
 STAGE_ORDER = ("solve", "bake", "render")
+
+# The foldgen sources each stage's output depends on, relative to the package. Their content
+# joins the stage's key (:func:`code_digest`), so a cache filled by other code is not served:
+# the version string alone stayed 0.1.0 through many solver changes (a self-contact change
+# moved the tarp's solve from 1,572 to 1,583 iterations under the same key). Comments count
+# too, so an edit re-runs a stage that would have come out the same: correct, only slower.
+STAGE_CODE: dict[str, tuple[str, ...]] = {
+    "solve": ("__init__.py", "errors.py", "settings", "io", "surface", "textures.py",
+              "_heightfield.py", "_intersect.py", "expansion", "remesh", "solver", "analysis",
+              "pipeline/stages.py", "pipeline/adapt.py", "pipeline/warm.py",
+              "pipeline/produce.py", "pipeline/contracts.py"),
+    "bake": ("bake", "mitsuba", "io", "surface", "pipeline/produce.py"),
+    "render": ("render", "mitsuba", "io", "bake/raster.py", "pipeline/produce.py"),
+}
 
 
 class _Input:
@@ -124,10 +139,34 @@ def stage_inputs(model: RecipeModel) -> dict[str, _Input]:
     return {stage: INPUT_TYPES[stage].of(model) for stage in STAGE_ORDER}
 
 
+def code_digest(stage: str, root: Path | None = None) -> str:
+    """sha256 (16 hex digits) of the sources in ``STAGE_CODE[stage]``, paths and bytes, under
+    ``root`` (default: the installed foldgen package, read once per process)."""
+    if root is None:
+        return _installed_digest(stage)
+    return _digest(stage, Path(root))
+
+
+@lru_cache(maxsize=None)
+def _installed_digest(stage: str) -> str:
+    return _digest(stage, Path(foldgen.__file__).resolve().parent)
+
+
+def _digest(stage: str, root: Path) -> str:
+    digest = hashlib.sha256()
+    for entry in STAGE_CODE[stage]:
+        path = root / entry
+        for source in (sorted(path.rglob("*.py")) if path.is_dir() else [path]):
+            digest.update(source.relative_to(root).as_posix().encode() + b"\0")
+            digest.update(source.read_bytes() + b"\0")
+    return digest.hexdigest()[:16]
+
+
 def stage_keys(inputs: dict[str, _Input], files: dict[str, Path] | None = None, *,
                solve_key: str | None = None) -> dict:
-    """Key of every stage: sha256 of its input's content chained to the upstream key (the
-    first stage's upstream is the foldgen version), first 16 hex digits.
+    """Key of every stage: sha256 of its input's content and its code (:func:`code_digest`)
+    chained to the upstream key (the first stage's upstream is the foldgen version), first
+    16 hex digits.
 
     ``solve_key`` replaces the solve's own key (a warm-started solve's,
     :func:`foldgen.pipeline.warm.warm_key`), and the bake and render keys chain to it."""
@@ -135,7 +174,7 @@ def stage_keys(inputs: dict[str, _Input], files: dict[str, Path] | None = None, 
 
     keys, upstream = {}, foldgen.__version__
     for stage in STAGE_ORDER:
-        blob = json.dumps({"upstream": upstream, "stage": stage,
+        blob = json.dumps({"upstream": upstream, "stage": stage, "code": code_digest(stage),
                            "data": inputs[stage].key_data(files, file_digest)},
                           sort_keys=True, separators=(",", ":"), default=str)
         upstream = hashlib.sha256(blob.encode()).hexdigest()[:16]

@@ -343,6 +343,7 @@ def _manifest(variant, keys, records, ran, reused) -> dict:
         "packages": outputs.package_versions(),
         "mitsuba_variant": records["render"].get("mitsuba_variant") or records["bake"].get("mitsuba_variant"),
         "stage_keys": keys,
+        "stage_code": {stage: contracts.code_digest(stage) for stage in contracts.STAGE_ORDER},
         "warm_start": solve.get("warm_start"),
         "stages_run": ran,
         "stages_reused": reused,
