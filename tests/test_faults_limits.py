@@ -172,7 +172,8 @@ CASES = {
                  ["render.spp = 100000000000: too large; expected an integer <= 65536"], None),
     "render samples": (str(TARP), ["render.turntable_frames=3600", "render.resolution=[4096, 4096]"],
                        ["render.turntable_frames = 3600", "limits.max_render_samples = 10000000000"],
-                       ("samples", 4096 * 4096 * 16 * 3600 + 384 * 384 * 32
+                       # comparison sheet: 4 panels + 2 renders of a panel's samples (spp 16)
+                       ("samples", 4096 * 4096 * 16 * 3600 + 6 * 384 * 384 * 16
                         + 384 * 384 * 16 + 512 * 512 * 16)),
     "bake texels": (str(TARP), ["bake.resolution=16384", "bake.lod_faces=[2000, 500]"],
                     ["bake.resolution = 16384", "limits.max_texels = 67108864"],

@@ -25,3 +25,21 @@ def test_difference_defaults_to_the_panels():
         RenderSettings(difference_spp=-1)
     with pytest.raises(ValidationError):
         RenderSettings(compare_spp=0)
+
+
+def test_recipe_budget_counts_the_comparison_samples_the_render_stage_renders():
+    """foldgen.recipe.budget counts the sheet with the render stage's own spp rule: four panels
+    and two more panel-sized renders, or the separate difference renders at a third of the size."""
+    from foldgen.pipeline.produce import compare_spp
+    from foldgen.recipe.budget import _compare_samples
+    from foldgen.settings.render import RenderSettings
+
+    px = 384 * 384
+    denoised = RenderSettings(spp=16, denoise=True)
+    assert compare_spp(denoised) == 16
+    assert _compare_samples(denoised) == 6 * px * 16
+    plain = RenderSettings(spp=16, denoise=False)
+    assert compare_spp(plain) == 32 and _compare_samples(plain) == 6 * px * 32
+    separate = RenderSettings(spp=16, denoise=True, difference_spp=64)
+    assert _compare_samples(separate) == 4 * px * 16 + 5 * px / 9 * 64
+    assert _compare_samples(RenderSettings(spp=16, compare_spp=8)) == 6 * px * 8

@@ -265,12 +265,10 @@ COMPARE_DISTANCE = 3
 
 
 def compare_spp(settings) -> int:
-    """Samples per pixel of the comparison panels: ``render.compare_spp``, else the recipe's
-    ``spp`` when denoised (its low-discrepancy sampler at 16 spp, denoised, is cleaner than
-    the independent sampler foldgen gives 32; docs/benchmarks.md), else at least 32."""
-    if settings.compare_spp is not None:
-        return int(settings.compare_spp)
-    return int(settings.spp) if settings.denoise else max(32, int(settings.spp))
+    """Samples per pixel of the comparison panels (:func:`foldgen.settings.render.comparison_spp`)."""
+    from foldgen.settings.render import comparison_spp
+
+    return comparison_spp(settings)
 
 
 def _relative(value, root: Path):

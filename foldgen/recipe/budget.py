@@ -46,6 +46,10 @@ SCENE_KEY = "render.scene"
 # Look-dev renders besides the turntable (foldgen.pipeline.produce.render_stage).
 _PREVIEW_SAMPLES = 384 * 384 * 16 + 512 * 512 * 16
 _COMPARE_PIXELS = 384 * 384
+# The comparison sheet (foldgen.render.compare): four panels; the image differences either from
+# the panels (difference_spp 0: two more renders of a panel's samples, the bare LOD and the
+# noise floor's second seed) or from four renders and a second seed at a third of the size.
+_COMPARE_PANELS, _COMPARE_EXTRA, _COMPARE_FAR = 4, 2, 5
 
 # Smallest primitive dimension (below it the primitives' vertices weld into duplicates).
 MIN_DIMENSION = 1e-6
@@ -590,7 +594,7 @@ def budget_problems(model: Any, files: dict[str, Any] | None = None) -> list[str
         # The growth turntable renders at the turntable's look (pipeline/produce.render_stage).
         frames = render.turntable_frames + render.growth_frames
         samples = (float(w) * h * render.spp * frames
-                   + (_COMPARE_PIXELS * max(32, render.spp) if render.compare else 0)
+                   + (_compare_samples(render) if render.compare else 0)
                    + _PREVIEW_SAMPLES)
         limit = _limit(limits, "max_render_samples")
         if samples > limit:
@@ -633,3 +637,15 @@ def variant_count_problem(counts: list[int], tree: dict) -> str | None:
         return (f"  variants: the product of its lists ({sizes}) gives {count_text(total)} variants, "
                 f"over limits.max_variants = {limit:g}; expected fewer values or a zip group")
     return None
+
+
+def _compare_samples(render) -> float:
+    """Samples the comparison sheet renders (the render stage's rule, comparison_spp)."""
+    from foldgen.settings.render import comparison_spp
+
+    panel = float(_COMPARE_PIXELS) * comparison_spp(render)
+    if render.difference_spp:
+        far = _COMPARE_FAR * (_COMPARE_PIXELS / 9.0) * render.difference_spp
+    else:
+        far = _COMPARE_EXTRA * panel
+    return _COMPARE_PANELS * panel + far

@@ -202,7 +202,7 @@ def render_view(scene, *, seed=0, denoise=True, **view):
     render, (h, w, 4) float32 linear premultiplied RGB and alpha (``scene.render_linear``), for
     figures that must not see the denoiser (the comparison sheet's image differences).
     """
-    from foldgen.render.preview import composite_srgb  # preview imports this module
+    from foldgen.render.composite import composite_srgb
 
     record = {"denoised": False, "spp": int(scene.spp)}
     reason = denoiser_problem() if denoise else None

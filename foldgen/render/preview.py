@@ -28,7 +28,9 @@ from foldgen.errors import MeshError, RenderError
 from foldgen.io.arrays import check_mesh as check_mesh_arrays
 from foldgen.mitsuba.mesh import VERTEX_COLOR_ATTRIBUTE, to_mitsuba_mesh
 from foldgen.mitsuba.variants import variant_scope
-from foldgen.render.colormap import DIVERGING_NAMES, colormap, linear_to_srgb, srgb_to_linear
+from foldgen.render.colormap import DIVERGING_NAMES, colormap, srgb_to_linear
+from foldgen.render.composite import check_color as _check_color
+from foldgen.render.composite import composite_srgb  # re-export: moved to break a cycle with denoise
 from foldgen.render.denoise import render_denoised
 
 CLAY_COLOR = (0.72, 0.72, 0.70)  # sRGB; a warm light grey that keeps highlights off the clip
@@ -145,13 +147,6 @@ def _check_resolution(resolution, spp):
     if int(spp) < 1:
         raise RenderError(f"spp must be at least 1; got {spp!r}")
     return width, height
-
-
-def _check_color(name, color):
-    c = np.asarray(color, dtype=np.float64)
-    if c.shape != (3,) or not np.all((c >= 0.0) & (c <= 1.0)):
-        raise RenderError(f"{name} must be three sRGB values in [0, 1]; got {color!r}")
-    return c
 
 
 class PreviewScene:
@@ -311,16 +306,6 @@ def atomic_save_png(pixels, out_png):
             os.unlink(tmp)
         raise
     return path
-
-
-def composite_srgb(rgba, background=(1.0, 1.0, 1.0)):
-    """Linear premultiplied RGBA (h, w, 4) over an sRGB background → (h, w, 3) uint8 sRGB."""
-    rgba = np.asarray(rgba, dtype=np.float64)
-    alpha = np.clip(rgba[..., 3:4], 0.0, 1.0)
-    bg = srgb_to_linear(_check_color("background", background))
-    # The film averages zero radiance where rays miss, so its RGB is already premultiplied.
-    linear = rgba[..., :3] + (1.0 - alpha) * bg
-    return np.round(linear_to_srgb(linear) * 255.0).astype(np.uint8)
 
 
 def render_preview(vertices, faces, out_png, *, vertex_color=None, resolution=(512, 512), spp=16,

@@ -51,3 +51,11 @@ class RenderSettings(Table):
                                "(renders/growth/growth.webp; 0: none)")
 
 
+def comparison_spp(settings: RenderSettings) -> int:
+    """Samples per pixel of the comparison panels: ``compare_spp``, else ``spp`` when denoised
+    (its low-discrepancy sampler at 16 spp, denoised, is cleaner than the independent sampler
+    foldgen gives 32; docs/benchmarks.md), else at least 32. The render stage renders with it
+    and the recipe budget counts with it."""
+    if settings.compare_spp is not None:
+        return int(settings.compare_spp)
+    return int(settings.spp) if settings.denoise else max(32, int(settings.spp))
