@@ -38,11 +38,12 @@ class SolverSettings(Table):
                                            "relax membrane + bending to equilibrium "
                                            "(docs/solver.md)")
     settle_rounds: int = Field(3, ge=0, description="rounds of the pressure fade-out")
-    fold_handover: float = Field(1.0, ge=1, description="the last stage's fold phase hands over "
-                                                        "to the settle phase at this multiple "
-                                                        "of tolerance (10: 23-45 % faster on the "
-                                                        "tarp, same λ, but a sheet pinned all "
-                                                        "round then stays flat; docs/solver.md)")
+    fold_handover: float = Field(
+        10.0, ge=1, description="the last stage's fold phase hands over to the settle phase at "
+                                "this multiple of tolerance once its folds have taken up half "
+                                "the growth's area compression (a flat start runs to the "
+                                "tolerance; 1: always to the tolerance, the behaviour before "
+                                "#15; docs/solver.md)")
     settle_decay: float = Field(0.3, ge=0, lt=1, description="pressure factor per settle round")
     settle_bending: float = Field(0.1, ge=0, description="bending stiffness of the settle phase, "
                                                          "relative to μ ν²")
