@@ -12,12 +12,16 @@ folds have taken up the growth (docs/solver.md, "The flat-start trap").
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
 
 from foldgen.errors import SolverError
 from foldgen.surface.topology import face_normals_and_areas
+
+if TYPE_CHECKING:
+    from foldgen.solver.rest import RestModel
 
 # Largest growth ratio asked of one stage by stages = "auto".
 AUTO_STAGE_RATIO = 1.25
@@ -95,7 +99,7 @@ class FoldTakeUp:
         The compression of the flat base, :func:`area_compression` at ``rest.base_vertices``.
     """
 
-    def __init__(self, rest) -> None:
+    def __init__(self, rest: RestModel) -> None:
         self._faces = rest.faces
         self._rest_area = rest.tri_rest_area
         self.base_compression = area_compression(rest.base_vertices, rest.faces,
@@ -142,7 +146,7 @@ class FoldHandover:
         The fraction of the base's compression left at the last test.
     """
 
-    def __init__(self, rest, tolerance: float, take_up: FoldTakeUp | None = None) -> None:
+    def __init__(self, rest: RestModel, tolerance: float, take_up: FoldTakeUp | None = None) -> None:
         self.tolerance = float(tolerance)
         self.take_up = FoldTakeUp(rest) if take_up is None else take_up
         self.armed_at: int | None = None
