@@ -83,6 +83,9 @@ FULL_FAIL = {
                     "(the spots bulge, no folds) and 197 self-intersecting pairs",
     "teapot-fixed-spots": "converged (10,353 iterations, 29.0 CPU-s) with λ −93 % by the k̄ "
                           "estimator and 198 self-intersecting pairs",
+    # converged after the contact layer's idle pairs stopped weighing in the masses (4d78a13)
+    "teapot-gradient": "converged (7,811 iterations, 77.4 CPU-s: over budget) with λ −96 % by "
+                       "the k̄ estimator and 264 self-intersecting pairs (the base mesh has 171)",
 }
 # Stopped by the 90 s wall cap on the shared machine (load 2–4): whether they converge at the
 # iteration cap was not measured, so not strict. The seven sheet cases that were here
@@ -96,7 +99,7 @@ FULL_FAIL = {
 # gradient cases spend it in the contact layer of the uneven mesh (docs/benchmarks.md, "Why
 # the mesh cases stall").
 FULL_STALLED = {k: "stalled at the 90 s cap (docs/benchmarks.md, 'Why the mesh cases stall')"
-                for k in ("teapot-gradient", "teapot-fixed-gradient", "suzanne-spots",
+                for k in ("teapot-fixed-gradient", "suzanne-spots",
                           "suzanne-fixed-spots", "suzanne-gradient", "suzanne-fixed-gradient")}
 
 
