@@ -250,25 +250,46 @@ def drjit_builds(render):
     return re.findall(r"cache miss, build: ([0-9.]+ \w+)", buf.getvalue())
 
 
+_MOVED_SCRIPT = """
+import json
+import numpy as np
+from tests.test_render_preview import PreviewScene, drjit_builds, unit_grid
+v, f = unit_grid(9)
+v[:, 2] = 0.2 * np.sin(3.0 * v[:, 0])
+def render(vertices):
+    return PreviewScene(vertices, f, resolution=(26, 22), spp=4, variant="llvm_ad_rgb").render_linear()
+first = [None]
+drjit_builds(lambda: first.__setitem__(0, render(v)))  # built or loaded: either is fine
+# Once more, so that any kernel Dr.Jit forms from work left pending across two scene builds is
+# in its cache too (only a first run in a fresh cache would build it here).
+drjit_builds(lambda: render(v))
+moved = [None]
+out = {"moved": drjit_builds(lambda: moved.__setitem__(0, render(v + [0.0, 0.0, 0.01]))),
+       "scaled": drjit_builds(lambda: render(1.1 * v + [3.0, -2.0, 0.5]))}
+out["picture"] = float(np.abs(np.asarray(moved[0]) - np.asarray(first[0])).max())
+print("RESULT " + json.dumps(out))
+"""
+
+
 def test_moved_or_scaled_surface_reuses_the_render_kernels():
     # The scene is framed in unit-sphere units, so nothing of the asset's placement is a
     # kernel constant: before, the same mesh moved by 1 cm built its render kernel again
-    # (0.5-0.7 s of LLVM at any film size), every new surface two kernels.
+    # (0.5-0.7 s of LLVM at any film size), every new surface two kernels. In a process of
+    # its own: a kernel Dr.Jit forms also holds whatever earlier tests in the same worker left
+    # pending, so in a fresh ~/.drjit the count depended on the test order (a clean-clone CI
+    # run built one 0.3 s kernel here that no run of this file alone builds).
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
     llvm_or_skip()
-    v, f = unit_grid(9)
-    v[:, 2] = 0.2 * np.sin(3.0 * v[:, 0])
-
-    def render(vertices):
-        scene = PreviewScene(vertices, f, resolution=(26, 22), spp=4, variant="llvm_ad_rgb")
-        return scene.render_linear()
-
-    first = [None]
-    drjit_builds(lambda: first.__setitem__(0, render(v)))  # built or loaded: either is fine
-    # Once more, so that any kernel Dr.Jit forms from work left pending across two scene
-    # builds is in its cache too (only a first run in a fresh cache would build it here).
-    drjit_builds(lambda: render(v))
-    moved = [None]
-    assert drjit_builds(lambda: moved.__setitem__(0, render(v + [0.0, 0.0, 0.01]))) == []
-    assert drjit_builds(lambda: render(1.1 * v + [3.0, -2.0, 0.5])) == []
+    root = Path(__file__).resolve().parent.parent
+    run = subprocess.run([sys.executable, "-c", _MOVED_SCRIPT], cwd=root, capture_output=True,
+                         text=True, timeout=240)
+    lines = [l for l in run.stdout.splitlines() if l.startswith("RESULT ")]
+    assert run.returncode == 0 and lines, run.stderr[-2000:]
+    out = json.loads(lines[-1][len("RESULT "):])
+    assert out["moved"] == [] and out["scaled"] == []
     # Moving the whole surface moves the camera and the lights with it: the same picture.
-    np.testing.assert_allclose(moved[0], first[0], atol=1e-4)
+    assert out["picture"] <= 1e-4
