@@ -62,9 +62,9 @@ INTEROP_LOCK ?= requirements-interop.lock
 test-interop:
 	test -x $(INTEROP)/bin/python || $(PYTHON_INTEROP) -m venv $(INTEROP)
 	$(INTEROP)/bin/python -m pip install -q $(if $(INTEROP_LOCK),-c $(INTEROP_LOCK)) pip
-	$(INTEROP)/bin/python -m pip install -q $(if $(INTEROP_LOCK),-c $(INTEROP_LOCK)) -e '.[usd]' 'bpy>=4.5,<4.6' 'numpy==1.26.4' pytest
+	$(INTEROP)/bin/python -m pip install -q $(if $(INTEROP_LOCK),-c $(INTEROP_LOCK)) -e '.[usd]' 'bpy>=4.5,<4.6' 'numpy==1.26.4' pytest pytest-timeout
 	npm install -s --no-save --prefix $(INTEROP)/node gltf-validator@2.0.0-dev.3.10
-	$(INTEROP)/bin/python -m pytest -p no:cacheprovider -q -m interop tests/interop
+	$(INTEROP)/bin/python -m pytest -p no:cacheprovider -q -m interop --timeout=1800 tests/interop
 
 # Re-resolve requirements.lock to the newest allowed versions (then run `make test`, commit).
 lock:
