@@ -17,6 +17,9 @@ import numpy as np
 
 from foldgen.pipeline.contracts import BakeInput, Outputs, RenderInput, SolveInput, SolveOutput
 from foldgen.pipeline.stages import StageTimer, prepare_solve
+# the comparison sheet's size and samples (the recipe budget counts with the same)
+from foldgen.settings.render import COMPARE_DISTANCE, COMPARE_RESOLUTION
+from foldgen.settings.render import comparison_spp as compare_spp
 
 log = logging.getLogger("foldgen")
 
@@ -256,19 +259,6 @@ def render_stage(inp: RenderInput, tmp: Path, upstream: Outputs, *, progress: bo
                 metrics[f"render_difference_{key}"] = diff[key]["rms"]
     return {"render": info, "mitsuba_variant": mi_variant, "timings": timer.seconds,
             "metrics": metrics}
-
-
-#: The comparison sheet's panels, and how many times smaller the difference images' film is
-#: (an integer dividing the panels' size: render.difference_spp = 0 averages the panels).
-COMPARE_RESOLUTION = (384, 384)
-COMPARE_DISTANCE = 3
-
-
-def compare_spp(settings) -> int:
-    """Samples per pixel of the comparison panels (:func:`foldgen.settings.render.comparison_spp`)."""
-    from foldgen.settings.render import comparison_spp
-
-    return comparison_spp(settings)
 
 
 def _relative(value, root: Path):

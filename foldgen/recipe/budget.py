@@ -45,7 +45,6 @@ MESH_KEYS = ("surface.file",)
 SCENE_KEY = "render.scene"
 # Look-dev renders besides the turntable (foldgen.pipeline.produce.render_stage).
 _PREVIEW_SAMPLES = 384 * 384 * 16 + 512 * 512 * 16
-_COMPARE_PIXELS = 384 * 384
 # The comparison sheet (foldgen.render.compare): four panels; the image differences either from
 # the panels (difference_spp 0: two more renders of a panel's samples, the bare LOD and the
 # noise floor's second seed) or from four renders and a second seed at a third of the size.
@@ -641,11 +640,12 @@ def variant_count_problem(counts: list[int], tree: dict) -> str | None:
 
 def _compare_samples(render) -> float:
     """Samples the comparison sheet renders (the render stage's rule, comparison_spp)."""
-    from foldgen.settings.render import comparison_spp
+    from foldgen.settings.render import COMPARE_DISTANCE, COMPARE_RESOLUTION, comparison_spp
 
-    panel = float(_COMPARE_PIXELS) * comparison_spp(render)
+    pixels = float(COMPARE_RESOLUTION[0] * COMPARE_RESOLUTION[1])
+    panel = pixels * comparison_spp(render)
     if render.difference_spp:
-        far = _COMPARE_FAR * (_COMPARE_PIXELS / 9.0) * render.difference_spp
+        far = _COMPARE_FAR * (pixels / COMPARE_DISTANCE ** 2) * render.difference_spp
     else:
         far = _COMPARE_EXTRA * panel
     return _COMPARE_PANELS * panel + far

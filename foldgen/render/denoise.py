@@ -31,6 +31,7 @@ import numpy as np
 from foldgen.errors import RenderError
 from foldgen.mitsuba.variants import variant_scope
 from foldgen.render.colormap import linear_to_srgb, srgb_to_linear
+from foldgen.render.composite import composite_srgb
 
 log = logging.getLogger("foldgen.render")
 
@@ -202,8 +203,6 @@ def render_view(scene, *, seed=0, denoise=True, **view):
     render, (h, w, 4) float32 linear premultiplied RGB and alpha (``scene.render_linear``), for
     figures that must not see the denoiser (the comparison sheet's image differences).
     """
-    from foldgen.render.composite import composite_srgb
-
     record = {"denoised": False, "spp": int(scene.spp)}
     reason = denoiser_problem() if denoise else None
     rgba = None

@@ -51,6 +51,14 @@ class RenderSettings(Table):
                                "(renders/growth/growth.webp; 0: none)")
 
 
+#: The comparison sheet's panels, and how many times smaller the difference images' film is
+#: (an integer dividing the panels' size: render.difference_spp = 0 averages the panels). Here,
+#: beside comparison_spp, because the render stage renders with them and the recipe budget
+#: counts with them.
+COMPARE_RESOLUTION = (384, 384)
+COMPARE_DISTANCE = 3
+
+
 def comparison_spp(settings: RenderSettings) -> int:
     """Samples per pixel of the comparison panels: ``compare_spp``, else ``spp`` when denoised
     (its low-discrepancy sampler at 16 spp, denoised, is cleaner than the independent sampler
