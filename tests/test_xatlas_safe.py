@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import os
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -46,6 +47,11 @@ def test_thread_state_reads_sleeping_and_running_threads():
     finally:
         gate.set()
         t.join()
+    # join returns when the thread's exit is signalled; the kernel drops its /proc entry a
+    # moment later (seen once in a clean-clone run: state R right after the join)
+    deadline = time.monotonic() + 2.0
+    while xs.thread_state(tid) is not None and time.monotonic() < deadline:
+        time.sleep(0.001)
     assert xs.thread_state(tid) is None          # gone counts as safe
     assert xs.wait_asleep({tid}, timeout=0.0)
 
