@@ -25,7 +25,10 @@ error against the rest lengths' area, and self-intersecting triangle pairs.
 
 **Budget rule** (:func:`budget_s`): a case must converge within 30 s per 20,000 vertices
 (30 s at or below 20k, linear above), CPU time of the single-threaded solve on the 2-core
-development machine (what its wall time is when nothing else runs); plus |λ error| ≤ 10 % (material frame), |area error| ≤ 3 %, 0 self-intersections.
+development machine (what its wall time is when nothing else runs); plus |λ error| ≤ 10 % (material frame), |area error| ≤ 3 %, 0 self-intersections created by the solve
+(triangle pairs crossing in the folded surface that did not cross at rest: the teapot and
+Suzanne cross themselves before any growth, 171-271 pairs, and those are the input's; the
+table gives created / all (at rest)).
 The world-frame λ is reported, not gated (it is the issue's second figure).
 """
 from __future__ import annotations
@@ -178,12 +181,14 @@ class CaseResult:
     crest_world_p10: float | None = None
     crest_world_median: float | None = None
     crest_world_p90: float | None = None
-    wavenumber_base: float | None = None       # UV-free estimator, material frame
-    wavenumber_world: float | None = None      # UV-free estimator, world frame
+    band_base: float | None = None     # UV-free band-spectrum peak (analysis.bands), material
+    band_world: float | None = None    # the same in the world frame
     area_gain: float | None = None
     expected_area_gain: float | None = None
     area_error: float | None = None
-    self_intersections: int | None = None
+    self_intersections: int | None = None     # every crossing pair of the folded surface
+    self_intersections_base: int | None = None  # crossing at rest (the input mesh's own)
+    self_intersections_created: int | None = None  # crossing now, not at rest: the solve's
     budget_s: float = 0.0
     message: str = ""
     failures: list = field(default_factory=list)
@@ -206,8 +211,10 @@ def _verdict(r: CaseResult) -> list:
         out.append(f"λ {r.lambda_error:+.0%}")
     if r.area_error is None or abs(r.area_error) > AREA_TOL:
         out.append(f"area {r.area_error:+.1%}" if r.area_error is not None else "area n/a")
-    if r.self_intersections:
-        out.append(f"{r.self_intersections} self-int.")
+    created = (r.self_intersections_created if r.self_intersections_created is not None
+               else r.self_intersections)
+    if created:
+        out.append(f"{created} self-int. created")
     return out
 
 
@@ -284,6 +291,8 @@ def run_case(case: Case, *, quick: bool = False, wall_s: float = DEFAULT_WALL_S,
         if r.area_gain is not None and r.expected_area_gain:
             r.area_error = r.area_gain / r.expected_area_gain - 1.0
         r.self_intersections = m.get("self_intersections")
+        r.self_intersections_base = m.get("self_intersections_base")
+        r.self_intersections_created = m.get("self_intersections_created")
         if m.get("metrics_error"):
             r.message = "metrics: " + str(m["metrics_error"])[:80]
         if measure_world:
@@ -304,6 +313,7 @@ def run_case(case: Case, *, quick: bool = False, wall_s: float = DEFAULT_WALL_S,
 
 def _measure_world(r, surface, folded, direction, lam, constraints):
     from foldgen.analysis import world as aw
+    from foldgen.analysis.bands import band_wavelength
     from foldgen.analysis.variant import is_planar
     from foldgen.errors import FoldgenError
 
@@ -317,21 +327,23 @@ def _measure_world(r, surface, folded, direction, lam, constraints):
                 r.lambda_error_world = r.wavelength_world / lam - 1.0
             r.crest_world_p10, r.crest_world_p90 = w["crest_p10"], w["crest_p90"]
             r.crest_world_median = w["crest_median"]
-        r.wavenumber_base = aw.wavenumber_wavelength(surface.vertices, surface.faces, folded,
-                                                     frame="base", free_mask=free)
-        r.wavenumber_world = aw.wavenumber_wavelength(surface.vertices, surface.faces, folded,
-                                                      frame="world", wavelength=lam,
-                                                      free_mask=free)
+        r.band_base = band_wavelength(surface.vertices, surface.faces, folded, lam,
+                                      frame="base", free_mask=free)
+        r.band_world = band_wavelength(surface.vertices, surface.faces, folded, lam,
+                                       frame="world", free_mask=free)
         if not planar and surface.corner_uv is None:
-            # a curved base without UVs has no height field: the UV-free estimator gives
-            # both frames' figures (it reads ~5 % short at 8 edges per λ on a sinusoid)
-            if r.wavenumber_world is not None:
-                r.wavelength_world = r.wavenumber_world
-                r.lambda_error_world = r.wavenumber_world / lam - 1.0
-            if r.wavelength is None and r.wavenumber_base is not None:
-                r.wavelength = r.wavenumber_base
-                r.lambda_error = r.wavenumber_base / lam - 1.0
-                r.message = "λ by the k̄ estimator (no UVs)"
+            # a curved base without UVs has no height field: the band spectrum's peak gives
+            # both frames' figures (on the sheets it reads what their FFT peak reads)
+            if r.band_world is not None:
+                r.wavelength_world = r.band_world
+                r.lambda_error_world = r.band_world / lam - 1.0
+            if r.wavelength is None:
+                r.message = "λ by the band spectrum (no UVs)"
+                if r.band_base is not None:
+                    r.wavelength = r.band_base
+                    r.lambda_error = r.band_base / lam - 1.0
+                else:
+                    r.message += ": no fold band (a blister, or flat)"
     except (FoldgenError, ValueError) as exc:
         r.message = (r.message + "; " if r.message else "") + f"world λ: {_short(exc)}"
 
@@ -345,8 +357,8 @@ def _short(exc, n=110):
 
 # --------------------------------------------------------------------------- table
 COLUMNS = ("case", "vertices", "budget s", "iterations", "seconds", "status", "residual",
-           "λ asked", "λ mat. err", "λ world err", "world crests p10/50/90", "λ k̄ mat./world",
-           "area err", "self-int.", "verdict")
+           "λ asked", "λ mat. err", "λ world err", "world crests p10/50/90", "λ bands mat./world",
+           "area err", "self-int. created / all (rest)", "verdict")
 
 
 def _f(x, fmt):
@@ -356,14 +368,23 @@ def _f(x, fmt):
 def table_row(r: CaseResult) -> str:
     crests = ("—" if r.crest_world_p10 is None else
               f"{r.crest_world_p10:.3f}/{r.crest_world_median:.3f}/{r.crest_world_p90:.3f}")
-    kbar = f"{_f(r.wavenumber_base, '.3f')} / {_f(r.wavenumber_world, '.3f')}"
+    kbar = f"{_f(r.band_base, '.3f')} / {_f(r.band_world, '.3f')}"
     cells = [r.id, f"{r.vertices:,}", f"{r.budget_s:.0f}", f"{r.iterations:,}",
              f"{r.seconds:.1f}", r.status, _f(r.residual, ".2g"),
              _f(r.requested_wavelength, ".3f"), _f(r.lambda_error, "+.1%"),
              _f(r.lambda_error_world, "+.1%"), crests, kbar, _f(r.area_error, "+.1%"),
-             _f(r.self_intersections, "d"),
+             _self_int_cell(r),
              "pass" if r.passed else "FAIL: " + "; ".join(r.failures)]
     return "| " + " | ".join(c.replace("|", "/") for c in cells) + " |"
+
+
+def _self_int_cell(r: CaseResult) -> str:
+    if r.self_intersections is None:
+        return "—"
+    created = _f(r.self_intersections_created, "d")
+    if not r.self_intersections:
+        return "0"
+    return f"{created} / {r.self_intersections} ({_f(r.self_intersections_base, 'd')})"
 
 
 def table(results: Iterable[CaseResult]) -> str:

@@ -342,6 +342,38 @@ def test_self_intersections_of_triangle_pairs():
     assert M.self_intersections(*two(TRI, resting)) == 0
 
 
+def test_created_pairs_leave_out_crossings_of_the_rest_mesh():
+    from foldgen.analysis.intersect import created_intersecting_pairs
+    from foldgen.analysis.variant import measure_material
+
+    crossing = np.array([[0.2, 0.2, -0.5], [0.3, 0.2, 0.5], [0.25, 0.9, 0.5]])
+    # Two crossing pairs at rest (A–B, C–D), far apart; the "fold" pulls C–D apart and pushes
+    # E through F: one pair kept, one gone, one created.
+    parts = [TRI, crossing, TRI + [5, 0, 0], crossing + [5, 0, 0], TRI + [10, 0, 0],
+             crossing + [10, 0, 2.0]]
+    rest = np.concatenate(parts)
+    faces = np.arange(18, dtype=np.int64).reshape(6, 3)
+    moved = rest.copy()
+    moved[9:12] += [0.0, 0.0, 2.0]            # D leaves C
+    moved[15:18] -= [0.0, 0.0, 2.0]           # F comes through E
+    assert M.self_intersections(rest, faces) == 2 and M.self_intersections(moved, faces) == 2
+    pairs, base = created_intersecting_pairs(rest, moved, faces)
+    assert base == 2 and pairs.tolist() == [[4, 5]]
+    # nothing crossing after the move (every second part lifted): nothing created, and the
+    # rest is not searched
+    apart = rest + np.tile(np.repeat([[0, 0, 0], [0, 0, 3.0]], 3, axis=0), (3, 1))
+    assert M.self_intersections(apart, faces) == 0
+    assert created_intersecting_pairs(rest, apart, faces)[0].shape == (0, 2)
+    # the manifest's entries beside the total
+    from foldgen.surface.topology import mesh_edges
+
+    edges = mesh_edges(faces)[0]
+    rest_length = np.linalg.norm(rest[edges[:, 0]] - rest[edges[:, 1]], axis=1)
+    m = measure_material(rest, faces, moved, None, 0.1, rest_length)
+    assert (m["self_intersections"], m["self_intersections_base"],
+            m["self_intersections_created"]) == (2, 2, 1)
+
+
 def test_self_intersections_match_a_brute_force_segment_test():
     rng = np.random.default_rng(11)
     m = 250

@@ -30,7 +30,8 @@ def _assert_case(r):
     assert r.lambda_error is not None, r.message
     assert abs(r.lambda_error) <= R.LAMBDA_TOL, (r.wavelength, r.requested_wavelength)
     assert abs(r.area_error) <= R.AREA_TOL, (r.area_gain, r.expected_area_gain)
-    assert r.self_intersections == 0, r.self_intersections
+    assert r.self_intersections_created == 0, (r.self_intersections_created,
+                                               r.self_intersections, r.self_intersections_base)
 
 
 # Reduced cases that pass today (quick table of docs/benchmarks.md at c9f04a1: self_contact

@@ -12,7 +12,10 @@ Modules, in the order a measure is built:
   :func:`area_gain`, :func:`residual`, ...) and :func:`fold_metrics`, the manifest's summary;
 - :mod:`~foldgen.analysis.world`: the wavelength in the world (folded) frame, and the UV-free
   wavenumber estimator for curved bases;
-- :mod:`~foldgen.analysis.intersect`: self-intersecting triangle pairs;
+- :mod:`~foldgen.analysis.bands`: the wavelength of a curved surface without UVs, the peak of
+  its Laplace–Beltrami band spectrum;
+- :mod:`~foldgen.analysis.intersect`: self-intersecting triangle pairs (all, and those a solve
+  created);
 - :mod:`~foldgen.analysis.closest`: closest points on triangle meshes;
 - :mod:`~foldgen.analysis.variant`: what a variant's manifest reports (:func:`measure_material`,
   :func:`measure_world`, ...), called by the pipeline's solve stage;
@@ -45,10 +48,13 @@ _HOME = {
     "residual": "metrics", "dominant_axis": "metrics", "uv_growth_direction": "metrics",
     "fold_metrics": "metrics",
     "self_intersections": "intersect", "intersecting_pairs": "intersect",
+    "created_intersecting_pairs": "intersect",
     "closest_points_on_triangles": "closest", "closest_point_distances": "closest",
     "project_onto_base": "closest",
     "world_wavelength": "world", "crest_spacing": "world", "wavenumber_wavelength": "world",
-    "smoothed_world_positions": "world",
+    "smoothed_world_positions": "world", "world_metric": "world",
+    "frame_positions": "world",
+    "band_energy": "bands", "band_wavelength": "bands",
     "WORLD_KEYS": "variant", "is_planar": "variant", "measure_material": "variant",
     "measure_world": "variant", "mean_direction": "variant", "vertex_area_ratio": "variant",
     "vertex_mean": "variant",
@@ -57,11 +63,13 @@ _HOME = {
 __all__ = list(_HOME)
 
 if TYPE_CHECKING:
+    from foldgen.analysis.bands import band_energy, band_wavelength
     from foldgen.analysis.closest import (closest_point_distances, closest_points_on_triangles,
                                           project_onto_base)
     from foldgen.analysis.coherence import RidgeCoherence, coherence_metrics, ridge_coherence
     from foldgen.analysis.heightfield import HeightField, height_field
-    from foldgen.analysis.intersect import intersecting_pairs, self_intersections
+    from foldgen.analysis.intersect import (created_intersecting_pairs, intersecting_pairs,
+                                            self_intersections)
     from foldgen.analysis.metrics import (angle_difference, area_gain, dominant_axis,
                                           dominant_wavelength, expected_area_gain, fold_metrics,
                                           regularity, residual, ridge_direction,
@@ -71,7 +79,8 @@ if TYPE_CHECKING:
                                           measure_material, measure_world, vertex_area_ratio,
                                           vertex_mean)
     from foldgen.analysis.world import (crest_spacing, smoothed_world_positions,
-                                        wavenumber_wavelength, world_wavelength)
+                                        wavenumber_wavelength, world_metric, world_wavelength,
+                                        frame_positions)
 
 
 def __getattr__(name: str) -> Any:

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["intersecting_pairs", "self_intersections"]
+__all__ = ["intersecting_pairs", "self_intersections", "created_intersecting_pairs"]
 
 _EPS = 1e-9
 _MAX_ENTRIES = 40_000_000   # cell listings before the grid is coarsened
@@ -95,6 +95,41 @@ def self_intersections(vertices: npt.ArrayLike, faces: npt.ArrayLike) -> int:
         invisible to this count, a sheet passing through another part of itself is not.
     """
     return int(len(intersecting_pairs(vertices, faces)))
+
+
+def created_intersecting_pairs(base_vertices: npt.ArrayLike, vertices: npt.ArrayLike,
+                               faces: npt.ArrayLike) -> tuple[np.ndarray, int]:
+    """Intersecting pairs of ``vertices`` that do not intersect in ``base_vertices``.
+
+    An artist's mesh may cross itself before any growth (the teapot's lid and spout, Suzanne's
+    eyes: 171-271 pairs at rest); those crossings are the input's, and a solver can only be
+    held to the ones it makes. A pair that already crossed at rest and still does is not
+    counted; one that crossed at rest and came apart is not either.
+
+    Parameters
+    ----------
+    base_vertices : (n, 3) float array
+        The rest (input) positions.
+    vertices : (n, 3) float array
+        The moved positions, same ``faces``.
+    faces : (m, 3) int array
+
+    Returns
+    -------
+    pairs : (p, 2) int64
+        Face pairs ``i < j`` intersecting in ``vertices`` and not in ``base_vertices``.
+    base_count : int
+        Intersecting pairs at rest (0 skips the second search when the moved mesh has none).
+    """
+    moved = intersecting_pairs(vertices, faces)
+    if not len(moved):
+        return moved, 0
+    rest = intersecting_pairs(base_vertices, faces)
+    if not len(rest):
+        return moved, 0
+    n = np.int64(len(np.asarray(faces)))
+    new = ~np.isin(moved[:, 0] * n + moved[:, 1], rest[:, 0] * n + rest[:, 1])
+    return moved[new], int(len(rest))
 
 
 def _grid(lo, hi):

@@ -26,6 +26,7 @@ import numpy.typing as npt
 
 from foldgen.analysis.metrics import (area_gain, dominant_axis, expected_area_gain,
                                       fold_metrics, self_intersections, uv_growth_direction)
+from foldgen.analysis.intersect import created_intersecting_pairs
 from foldgen.analysis.world import world_wavelength
 from foldgen.errors import FoldgenError
 from foldgen.surface.topology import face_normals_and_areas, mesh_edges
@@ -101,7 +102,9 @@ def measure_material(base_vertices: np.ndarray, faces: np.ndarray, folded_vertic
         JSON-ready: the entries of :func:`foldgen.analysis.metrics.fold_metrics`, plus
         ``metrics_error`` when the measure along ``direction`` failed; or, when no spectrum
         could be read, only ``area_gain``, ``expected_area_gain``, ``self_intersections`` and
-        ``metrics_error``.
+        ``metrics_error``. Always with ``self_intersections_created`` (pairs crossing in the
+        folded surface that did not cross at rest) and ``self_intersections_base`` (pairs
+        crossing at rest; None when the folded surface has none, so nothing was subtracted).
     """
     planar = is_planar(base_vertices)
     uv = None if planar else corner_uv
@@ -125,17 +128,33 @@ def measure_material(base_vertices: np.ndarray, faces: np.ndarray, folded_vertic
                                edge_rest_length=edge_rest_length, uv=uv)
             if error is not None:
                 out["metrics_error"] = error
-            return out
+            return _with_created_pairs(out, base_vertices, folded_vertices, faces)
         except (FoldgenError, ValueError) as exc:
             # A spectrum that cannot be read (no fold band, a degenerate grid direction) is a
             # measurement that failed, not a variant that failed.
             log.warning("metrics: fold measurements%s skipped: %s",
                         " along the growth direction" if d is not None else "", exc)
             error = str(exc)
-    return {"area_gain": area_gain(base_vertices, folded_vertices, faces),
-            "expected_area_gain": expected_area_gain(base_vertices, faces, edge_rest_length),
-            "self_intersections": self_intersections(folded_vertices, faces),
-            "metrics_error": error}
+    out = {"area_gain": area_gain(base_vertices, folded_vertices, faces),
+           "expected_area_gain": expected_area_gain(base_vertices, faces, edge_rest_length),
+           "self_intersections": self_intersections(folded_vertices, faces),
+           "metrics_error": error}
+    return _with_created_pairs(out, base_vertices, folded_vertices, faces)
+
+
+def _with_created_pairs(out, base_vertices, folded_vertices, faces):
+    # ``self_intersections`` counts every crossing a viewer sees; an input mesh that crosses
+    # itself at rest (the teapot's lid, Suzanne's eyes) has crossings no solve made, so the
+    # rest count and the pairs the solve created are reported beside it.
+    # With none in the folded surface there is nothing to subtract: the rest count is then not
+    # searched (None), which saves a second pass on every clean variant.
+    if not out.get("self_intersections"):
+        out.update(self_intersections_base=None,
+                   self_intersections_created=out.get("self_intersections"))
+        return out
+    created, base = created_intersecting_pairs(base_vertices, folded_vertices, faces)
+    out.update(self_intersections_base=base, self_intersections_created=int(len(created)))
+    return out
 
 
 def measure_world(base_vertices: np.ndarray, faces: np.ndarray, folded_vertices: np.ndarray,

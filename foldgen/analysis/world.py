@@ -37,7 +37,7 @@ from foldgen.analysis.spectrum import FoldSpectrum
 from foldgen.surface.topology import face_normals_and_areas, vertex_normals
 
 __all__ = ["world_wavelength", "crest_spacing", "wavenumber_wavelength",
-           "smoothed_world_positions"]
+           "smoothed_world_positions", "world_metric", "frame_positions"]
 
 
 def world_wavelength(base_vertices: npt.ArrayLike, faces: npt.ArrayLike,
@@ -162,6 +162,31 @@ def smoothed_world_positions(base_vertices: np.ndarray, faces: np.ndarray,
     return base + us
 
 
+def world_metric(base_vertices: np.ndarray, faces: np.ndarray, folded_vertices: np.ndarray,
+                 wavelength: float) -> np.ndarray | None:
+    """:func:`smoothed_world_positions`, or None where they still fold over (a face turned
+    over or shrunk below a tenth of its base area): then there is no world metric to read."""
+    x = smoothed_world_positions(base_vertices, faces, folded_vertices, wavelength)
+    n0, a0 = face_normals_and_areas(base_vertices, faces)
+    n1, a1 = face_normals_and_areas(x, faces)
+    if np.any(np.einsum("ij,ij->i", n0, n1) <= 0) or np.any(a1 < 0.1 * a0):
+        return None
+    return x
+
+
+def frame_positions(base_vertices: np.ndarray, faces: np.ndarray, folded_vertices: np.ndarray,
+                    frame: str, wavelength: float | None) -> np.ndarray | None:
+    """The positions whose metric a measure is read in: the base ("base", material frame) or
+    :func:`world_metric` ("world"; None where it folds over)."""
+    if frame == "base":
+        return np.asarray(base_vertices, float)
+    if frame == "world":
+        if wavelength is None:
+            raise ValueError("frame='world' needs the wavelength (the smoothing scale)")
+        return world_metric(base_vertices, faces, folded_vertices, wavelength)
+    raise ValueError(f"frame: expected 'base' or 'world', got {frame!r}")
+
+
 def wavenumber_wavelength(base_vertices: npt.ArrayLike, faces: npt.ArrayLike,
                           folded_vertices: npt.ArrayLike, *, frame: str = "base",
                           wavelength: float | None = None, region: np.ndarray | None = None,
@@ -181,18 +206,9 @@ def wavenumber_wavelength(base_vertices: npt.ArrayLike, faces: npt.ArrayLike,
     folded = np.asarray(folded_vertices, float)
     normal = vertex_normals(base, f)
     h = np.einsum("ij,ij->i", folded - base, normal)
-    if frame == "world":
-        if wavelength is None:
-            raise ValueError("frame='world' needs the wavelength (the smoothing scale)")
-        x = smoothed_world_positions(base, f, folded, wavelength)
-        n0, a0 = face_normals_and_areas(base, f)
-        n1, a1 = face_normals_and_areas(x, f)
-        if np.any(np.einsum("ij,ij->i", n0, n1) <= 0) or np.any(a1 < 0.1 * a0):
-            return None        # the smoothed motion still folds over: no world metric
-    elif frame == "base":
-        x = base
-    else:
-        raise ValueError(f"frame: expected 'base' or 'world', got {frame!r}")
+    x = frame_positions(base, f, folded, frame, wavelength)
+    if x is None:
+        return None
     if not np.any(np.abs(h) > 0):
         return None
     lap, area = _cotan_laplacian(x, f)
