@@ -293,3 +293,19 @@ def test_moved_or_scaled_surface_reuses_the_render_kernels():
     assert out["moved"] == [] and out["scaled"] == []
     # Moving the whole surface moves the camera and the lights with it: the same picture.
     assert out["picture"] <= 1e-4
+
+
+def test_the_same_view_renders_bit_identical_float_images():
+    # The Gaussian pixel filter used before splatted each sample into 16 pixels by atomic adds
+    # whose order changes between runs: two renders of one scene and seed differed (in the
+    # float image almost everywhere, in 8-bit sRGB in a few pixels). The box filter gives
+    # every sample one pixel.
+    import foldgen.render.preview as preview
+
+    v, f = unit_grid(41)
+    v[:, 2] = 0.05 * np.sin(12.0 * v[:, 0])
+    scene = PreviewScene(v, f, resolution=(256, 256), spp=16)
+    first = scene.render_linear(seed=0)
+    assert preview.PIXEL_FILTER == "box"
+    for _ in range(2):
+        np.testing.assert_array_equal(first, scene.render_linear(seed=0))

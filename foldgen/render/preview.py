@@ -33,6 +33,15 @@ from foldgen.render.composite import check_color as _check_color
 from foldgen.render.composite import composite_srgb  # re-export: moved to break a cycle with denoise
 from foldgen.render.denoise import render_denoised
 
+#: The film's pixel filter. Box: each sample lands in its own pixel, so pixels are independent
+#: and the accumulation is deterministic. The Gaussian used before (radius 2 px) splats every
+#: sample into 16 pixels through atomic adds whose order changes from run to run (two renders
+#: of the same scene and seed differed in a few pixels by 1/255), cost 1.52 + 0.38 CPU-s
+#: (beauty + AOV pass, folded tarp, 512², 16 spp) against 0.92 + 0.08, and left its
+#: pixel-to-pixel correlated noise in the denoised image as grain OIDN keeps (it expects
+#: independent pixel noise): denoised RMS against a 256-spp render of the same filter 0.0072
+#: against 0.0068, and visibly grainy (docs/lookdev.md, "Previews").
+PIXEL_FILTER = "box"
 CLAY_COLOR = (0.72, 0.72, 0.70)  # sRGB; a warm light grey that keeps highlights off the clip
 #: The bounds of a unit-framed asset (bounding sphere of radius 1 about the origin) as a box.
 UNIT_BOUNDS = (np.full(3, -1.0 / math.sqrt(3.0)), np.full(3, 1.0 / math.sqrt(3.0)))
@@ -233,7 +242,7 @@ class PreviewScene:
                 "to_world": mi.ScalarTransform4f().look_at(
                     origin=pose.origin, target=pose.target, up=pose.up),
                 "film": {"type": "hdrfilm", "width": self.width, "height": self.height,
-                         "pixel_format": "rgba", "rfilter": {"type": "gaussian"}},
+                         "pixel_format": "rgba", "rfilter": {"type": PIXEL_FILTER}},
                 "sampler": {"type": _sampler_for(self.spp), "sample_count": self.spp},
             },
             "environment": {"type": "constant",
@@ -285,11 +294,13 @@ class PreviewScene:
                 "path": str(path), **record}
 
 
-def atomic_save_png(pixels, out_png):
+def atomic_save_png(pixels, out_png, *, compress_level=None):
     """Write (h, w, 3) or (h, w, 4) uint8 pixels as a PNG via a temp file renamed into place.
 
     A reader never sees a half-written file, and a failed write leaves nothing behind.
-    Missing parent folders are created. Returns the path as :class:`pathlib.Path`.
+    Missing parent folders are created. ``compress_level``: zlib's 0-9 (None: Pillow's
+    default, 6; the turntable frames use 1: the same pixels in a quarter more bytes, written
+    3.5 times faster). Returns the path as :class:`pathlib.Path`.
     """
     from PIL import Image
 
@@ -298,7 +309,9 @@ def atomic_save_png(pixels, out_png):
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as fh:
-            Image.fromarray(np.ascontiguousarray(pixels, dtype=np.uint8)).save(fh, format="PNG")
+            options = {} if compress_level is None else {"compress_level": int(compress_level)}
+            Image.fromarray(np.ascontiguousarray(pixels, dtype=np.uint8)).save(
+                fh, format="PNG", **options)
         os.chmod(tmp, 0o644)  # mkstemp makes it owner-only; a render is for everyone to read
         os.replace(tmp, path)
     except BaseException:
