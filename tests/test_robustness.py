@@ -309,3 +309,45 @@ def test_without_a_storm_the_relaxation_is_unchanged_bit_for_bit(monkeypatch):
     assert new.dt_max == 1.0 and new.restarts == old.restarts
     assert new.iterations == old.iterations
     assert np.array_equal(new.positions, old.positions)
+
+
+# --------------------------------------------------------------------------- divergence roll-back
+class _BlowsUpOnce(_ChainWithAStiffVertex):
+    """The chain, whose force at one evaluation is ``blow`` (NaN, or huge): the step that
+    out-stepped a stiff element between mass refreshes (the teapot's 0.5 mm rim triangles)."""
+
+    def __init__(self, at, blow, **kw):
+        super().__init__(**kw)
+        self.calls, self.at, self.blow = 0, at, blow
+
+    def force(self, x, refresh):
+        self.calls += 1
+        f = super().force(x, refresh)
+        return f * self.blow if self.calls == self.at else f
+
+
+@pytest.mark.parametrize("blow", [np.nan, np.inf, 1e7])
+def test_a_diverging_step_is_rolled_back(monkeypatch, blow):
+    from foldgen.errors import SolverError
+    from foldgen.solver import relax
+
+    x0 = np.zeros((61, 3))
+    x0[-1] = (0.3, 0.0, 1.0)
+    clean = relax.relax(_ChainWithAStiffVertex(stiff=1.0), x0, tolerance=1e-6,
+                        max_iterations=20000)
+    assert clean.converged and clean.rollbacks == 0
+    out = relax.relax(_BlowsUpOnce(120, blow, stiff=1.0), x0, tolerance=1e-6,
+                      max_iterations=20000)
+    assert out.converged and out.rollbacks == 1
+    assert out.dt_max == pytest.approx(clean.dt_max * relax.ROLLBACK_DT_SHRINK)
+    # the same equilibrium (the chain at x = 1, the stiff vertex at z = 1), to the accuracy a
+    # residual of 1e-6 gives a 60-spring chain
+    exact = np.zeros((61, 3))
+    exact[:60, 0] = 1.0
+    exact[60, 2] = 1.0
+    for got in (clean, out):
+        np.testing.assert_allclose(got.positions, exact, atol=2e-3)
+    monkeypatch.setattr(relax, "ROLLBACKS", 0)
+    with pytest.raises(SolverError, match="diverged"):
+        relax.relax(_BlowsUpOnce(120, blow, stiff=1.0), x0, tolerance=1e-6,
+                    max_iterations=20000)

@@ -236,12 +236,15 @@ def fire_update(x: np.ndarray, vel: np.ndarray, force: np.ndarray, inv_mass: np.
 
 @njit(cache=True, fastmath=False)
 def max_norm_rows(force: np.ndarray, mask: np.ndarray) -> float:
-    """Largest row norm over rows where ``mask`` is False."""
+    """Largest row norm over rows where ``mask`` is False; NaN if any such row is NaN (a
+    comparison with NaN is false, so a NaN force would otherwise pass for a small one)."""
     best = 0.0
     for i in range(force.shape[0]):
         if mask[i]:
             continue
         s = force[i, 0] ** 2 + force[i, 1] ** 2 + force[i, 2] ** 2
+        if s != s:
+            return math.nan
         if s > best:
             best = s
     return math.sqrt(best)

@@ -40,6 +40,15 @@ EXPLICIT_DT = 0.5
 EXPLICIT_DAMPING = 0.05
 # A residual this many times the stage's starting residual (or NaN) is a divergence.
 DIVERGENCE_FACTOR = 1e4
+# A FIRE step that diverges (a stiff small element out-stepped between mass refreshes: the
+# teapot's 0.5 mm rim triangles beside 9 mm ones, residual 0.14 → 2e4 in 40 iterations) is
+# rolled back to the last sane state with the step limit cut, this many times before the
+# divergence is an error; a checkpoint is taken every CHECKPOINT_EVERY iterations while the
+# residual is within CHECKPOINT_SANE × its best.
+ROLLBACKS = 4
+ROLLBACK_DT_SHRINK = 0.25
+CHECKPOINT_EVERY = 25
+CHECKPOINT_SANE = 2.0
 # A stall: the residual has not fallen below this fraction of its best value for a window.
 STALL_FACTOR = 0.7
 # Restart storms (#12). A mode whose stiffness over its mass is near the stability limit of the
@@ -71,6 +80,7 @@ class RelaxOutcome:
     best_iteration: int | None = None   # the state handed over after a stall
     restarts: int = 0                   # FIRE restarts (power F·v ≤ 0)
     dt_max: float = FIRE_DT_MAX         # FIRE's step limit at the end (lowered by storms)
+    rollbacks: int = 0                  # divergences rolled back (ROLLBACKS)
 
 
 @dataclass(frozen=True)
@@ -204,6 +214,7 @@ def relax(problem: StageProblem, x0: npt.ArrayLike, *, tolerance: float, max_ite
     converged = met(residual, 0)
     stalled = False
     tracker = StallTracker(x, residual, stall_window, early_stall)
+    rollback = _Rollback(x, residual)
     while not converged and it < max_iterations:
         it += 1
         if method == "fire":
@@ -228,13 +239,32 @@ def relax(problem: StageProblem, x0: npt.ArrayLike, *, tolerance: float, max_ite
             v *= 1.0 - EXPLICIT_DAMPING
             kernels.fire_update(x, v, force, inv_mass, EXPLICIT_DT, 0.0, 0.0)
         x = problem.after_step(x, v)
-        _check(float(np.sum(x)), stage, it, history[-1][1], "a vertex position")
-        force = problem.force(x, it % filter_every == 0)
-        residual = kernels.max_norm_rows(force, fixed) / scale
-        _check(residual, stage, it, history[-1][1], "the residual")
-        if residual > DIVERGENCE_FACTOR * start and residual > 1.0:
-            raise SolverError(f"solver diverged at stage {stage}, iteration {it}: residual "
-                              f"{residual:.3g} grew from {start:.3g}")
+        finite = math.isfinite(float(np.sum(x)))
+        if finite:
+            force = problem.force(x, it % filter_every == 0)
+            residual = kernels.max_norm_rows(force, fixed) / scale
+        if (not finite or not math.isfinite(residual)
+                or (residual > DIVERGENCE_FACTOR * start and residual > 1.0)):
+            if method == "fire" and rollback.left:
+                x, force, residual = rollback.restore(problem, fixed, scale, it)
+                v[:] = 0.0
+                storm.dt_max = storm.dt_max * ROLLBACK_DT_SHRINK
+                dt, alpha, n_pos = min(FIRE_DT_START, storm.dt_max), FIRE_ALPHA0, 0
+                continue
+            # named at the first divergence: the later ones are its retries
+            first = rollback.first or it
+            retried = (f" (rolled back {rollback.count} times to a checkpoint with a smaller "
+                       f"step, diverged again at iteration {it})" if rollback.count else "")
+            if not finite or not math.isfinite(residual):
+                what = "a vertex position" if not finite else "the residual"
+                raise SolverError(f"solver diverged at stage {stage}, iteration {first}: {what} "
+                                  f"is not finite (last residual {history[-1][1]:.3g}){retried}; "
+                                  "try a smaller growth per stage (solver.stages) or stiffer "
+                                  "curvature")
+            raise SolverError(f"solver diverged at stage {stage}, iteration {first}: residual "
+                              f"{residual:.3g} grew from {start:.3g}{retried}")
+        if it % CHECKPOINT_EVERY == 0:
+            rollback.offer(x, residual)
         if residual < loose and met(residual, it):
             # Confirm with a fresh fold filter: a stale κ* must not pass for equilibrium.
             force = problem.force(x, True)
@@ -255,7 +285,35 @@ def relax(problem: StageProblem, x0: npt.ArrayLike, *, tolerance: float, max_ite
                           f"> tolerance {tolerance:.3g} after {it} iterations "
                           "(raise solver.max_iterations, or set solver.allow_unconverged)")
     return RelaxOutcome(x, it, residual, converged, history, time.perf_counter() - t0,
-                        stalled, best_iteration, storm.count, storm.dt_max)
+                        stalled, best_iteration, storm.count, storm.dt_max, rollback.count)
+
+
+class _Rollback:
+    """The last sane state of a FIRE relaxation, to return to when a step diverges."""
+
+    def __init__(self, x: np.ndarray, residual: float) -> None:
+        self.x = x.copy()
+        self.best = residual
+        self.count = 0
+        self.first = 0      # the iteration of the first divergence
+
+    @property
+    def left(self) -> bool:
+        return self.count < ROLLBACKS
+
+    def offer(self, x: np.ndarray, residual: float) -> None:
+        self.best = min(self.best, residual)
+        if residual <= CHECKPOINT_SANE * self.best:
+            self.x[:] = x
+
+    def restore(self, problem: Any, fixed: np.ndarray, scale: float, it: int
+                ) -> tuple[np.ndarray, np.ndarray, float]:
+        """The checkpoint, its force with a fresh filter (and masses), and its residual."""
+        self.count += 1
+        self.first = self.first or it
+        x = self.x.copy()
+        force = problem.force(x, True)
+        return x, force, kernels.max_norm_rows(force, fixed) / scale
 
 
 class _RestartStorm:

@@ -336,6 +336,8 @@ def _record(outcome: RelaxOutcome, *, stage: int, index: int, level: Level, rest
             # FIRE restarts and the step limit they left (relax.RESTART_LIMIT, #12)
             "restarts": getattr(outcome, "restarts", 0),
             "dt_max": getattr(outcome, "dt_max", None),
+            # diverging FIRE steps rolled back to a checkpoint (relax.ROLLBACKS)
+            "rollbacks": getattr(outcome, "rollbacks", 0),
             "method": getattr(outcome, "method", method),
             # "numba", or the drjit device that ran ("drjit-llvm", "drjit-cuda")
             "backend": getattr(outcome, "backend", None) or "numba",
