@@ -111,3 +111,25 @@ def test_resolution_and_camera_overrides(tmp_path):
                             progress=False, animation=None)
     # Twice as far: about a quarter of the covered area.
     assert res["coverage"][0] == pytest.approx(near["coverage"][0] / 4, rel=0.35)
+
+
+@pytest.mark.parametrize("denoise", [False, True])
+def test_frames_rendered_beside_their_denoising_are_those_of_one_view_at_a_time(tmp_path,
+                                                                                denoise):
+    # render_turntable renders frame k + 1 while a worker thread denoises and writes frame k;
+    # each frame must still be exactly render_denoised of its own view, in its own file.
+    from foldgen.render.denoise import denoiser_problem, render_denoised
+
+    if denoise and denoiser_problem() is not None:
+        pytest.skip(denoiser_problem())
+    v, f = asymmetric_sheet()
+    res = render_turntable(v, f, tmp_path, frames=4, resolution=RES, spp=4, progress=False,
+                           animation=None, denoise=denoise)
+    sc = LookdevScene([Asset(v, f)], resolution=RES, spp=4)
+    for k, az in enumerate(res["azimuths"]):
+        want, record = render_denoised(sc, azimuth=az, seed=0, denoise=denoise)
+        got = np.asarray(Image.open(res["frames"][k]).convert("RGB"))
+        np.testing.assert_array_equal(got, want, err_msg=f"frame {k}")
+        assert record["denoised"] is denoise
+    assert res["denoised"] is denoise and len(res["frame_seconds"]) == 4
+    assert [p.rsplit("/", 1)[-1] for p in res["frames"]] == [f"frame_{k:03d}.png" for k in range(4)]

@@ -31,13 +31,15 @@ from __future__ import annotations
 
 import math
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
 
 from foldgen.errors import MeshError, RenderError
 from foldgen.io.arrays import check_mesh as check_mesh_arrays
-from foldgen.render.denoise import render_view
+from foldgen.render import reuse
+from foldgen.render.denoise import finish_view, render_passes
 from foldgen.render.normalmap import load_normal_map, mikk_to_mitsuba
 from foldgen.render.preview import atomic_save_png, composite_srgb, contact_sheet
 from foldgen.render.scenes import Asset, LookdevScene
@@ -293,7 +295,8 @@ def render_comparison(base, folded, lod, out_png, *, resolution=(384, 384), spp=
     hv, hf = check_mesh_arrays(*folded)
     lv, lf, luv, ltan, lnrm = _lod_arrays(lod)
     mikk = _normal_map(lod)
-    nm = mikk_to_mitsuba(mikk, lv, lf, luv, lnrm, ltan)
+    if mikk.ndim != 3 or mikk.shape[2] != 3:
+        raise RenderError(f"normal map must have shape (H, W, 3); got {mikk.shape}")
     disp = _displacement(lod)
     if tessellation is None:
         tessellation = int(np.clip(math.ceil(math.sqrt(len(hf) / max(len(lf), 1))), 1, 16))
@@ -303,14 +306,15 @@ def render_comparison(base, folded, lod, out_png, *, resolution=(384, 384), spp=
     assets = {
         "base": Asset(bv, bf),
         "folded": Asset(hv, hf),
-        "lod_normal_map": Asset(lv, lf, normals=lnrm, uv=luv, normal_map=nm),
+        "lod_normal_map": None,  # once its re-expressed normal map is ready
         "lod_bare": Asset(lv, lf, normals=lnrm),
     }
     if disp is not None:
         dv, df = displaced_lod(lv, lf, luv, lnrm, disp, level)
         assets["lod_displaced"] = Asset(dv, df)
     bounds = (hv.min(axis=0), hv.max(axis=0))
-    ground = min(float(a.vertices[:, 2].min()) for a in assets.values())
+    ground = min(float(v[:, 2].min()) for v in (bv, hv, lv, *(
+        [assets["lod_displaced"].vertices] if disp is not None else [])))
     common = dict(scene=scene, material=material, resolution=resolution, spp=spp,
                   elevation=elevation, fov=fov, variant=variant, overrides=overrides,
                   frame_bounds=bounds, ground_z=ground)
@@ -327,26 +331,43 @@ def render_comparison(base, folded, lod, out_png, *, resolution=(384, 384), spp=
     far_size = [max(8, int(round(n / float(distance)))) for n in (width, height)]
     far_spp = int(spp) * factor * factor if factor else int(difference_spp)
     panel_labels = dict(zip(PANEL_KEYS, PANEL_LABELS))
-    panel_paths, labels, records, far, variant_used = [], [], [], {}, None
-    # One scene at a time, each dropped before the next is built: with all five alive the
-    # render kernels took 310 more operations in some processes and not in others (each such
-    # kernel a new 2-s LLVM build for a warm run).
-    for key in (*PANEL_KEYS, "lod_bare"):
-        if key not in assets:
-            continue
-        sc = LookdevScene([assets[key]], **common)
-        variant_used = variant_used or sc.variant
-        rgba = None
-        if key in panel_labels:
-            pixels, record, rgba = render_view(sc, seed=seed, denoise=denoise)
-            records.append(record)
-            panel_paths.append(str(atomic_save_png(pixels, folder / f"{key}.png")))
-            labels.append(panel_labels[key])
-        if key in FAR_KEYS:
-            far[key] = _far_images(sc, rgba, factor, far_size, far_spp, seed,
-                                   second=key == "folded")
-            atomic_save_png(far[key][0], folder / f"far_{key}.png")
-        del sc
+    jobs, labels, far, variant_used = [], [], {}, None
+
+    def finish_panel(key, view):
+        # In the worker: OIDN, the sRGB encoding and the PNG, while the next panel renders.
+        pixels, record, _ = view if isinstance(view, tuple) else finish_view(view)
+        return record, str(atomic_save_png(pixels, folder / f"{key}.png"))
+
+    # One worker thread: first the normal map's re-expression (numpy, 0.4 s on the demo's
+    # 1024² map), which only the third panel needs, then each panel's denoising and PNG, so
+    # that this thread keeps Mitsuba busy (render_turntable's reasoning).
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="foldgen-compare") as pool:
+        normal_map = pool.submit(mikk_to_mitsuba, mikk, lv, lf, luv, lnrm, ltan)
+        # One scene at a time, each dropped before the next is built: with all five alive the
+        # render kernels took 310 more operations in some processes and not in others (each
+        # such kernel a new 2-s LLVM build for a warm run).
+        for key in (*PANEL_KEYS, "lod_bare"):
+            if key not in assets:
+                continue
+            asset = assets[key] or Asset(lv, lf, normals=lnrm, uv=luv,
+                                         normal_map=normal_map.result())
+            sc = LookdevScene([asset], **common)
+            variant_used = variant_used or sc.variant
+            rgba = None
+            if key in panel_labels:
+                # The folded panel is the turntable's frame 0 when the recipe's film, spp and
+                # ground are the sheet's (the demo): reuse.lookup finds it by the scene's digest.
+                view = reuse.lookup(sc, seed=seed, denoise=denoise) or render_passes(
+                    sc, seed=seed, denoise=denoise)
+                rgba = view[2] if isinstance(view, tuple) else view["rgba"]
+                jobs.append(pool.submit(finish_panel, key, view))
+                labels.append(panel_labels[key])
+            if key in FAR_KEYS:
+                far[key] = _far_images(sc, rgba, factor, far_size, far_spp, seed,
+                                       second=key == "folded")
+                atomic_save_png(far[key][0], folder / f"far_{key}.png")
+            del sc
+        records, panel_paths = (list(x) for x in zip(*(job.result() for job in jobs)))
     sheet = contact_sheet(panel_paths, out, labels, columns=len(panel_paths))
 
     diff = {"distance": float(distance), "spp": far_spp,

@@ -202,18 +202,50 @@ def render_view(scene, *, seed=0, denoise=True, **view):
     Parameters and the first two results as :func:`render_denoised`; the third is the plain
     render, (h, w, 4) float32 linear premultiplied RGB and alpha (``scene.render_linear``), for
     figures that must not see the denoiser (the comparison sheet's image differences).
+    :func:`render_passes` then :func:`finish_view`.
+    """
+    return finish_view(render_passes(scene, seed=seed, denoise=denoise, **view))
+
+
+def render_passes(scene, *, seed=0, denoise=True, **view):
+    """The Mitsuba part of :func:`render_view`: the plain render and, when denoising is asked
+    and OIDN loads, the AOV pass.
+
+    A turntable renders frame k + 1 with this while another thread runs :func:`finish_view`
+    (OIDN, sRGB) on frame k: Dr.Jit and OIDN each release the GIL and each use both cores, so
+    the single-threaded steps between renders no longer leave a core idle. Only this function
+    touches Mitsuba, so only one thread does.
+
+    Returns
+    -------
+    dict
+        ``rgba`` ((h, w, 4) float32), ``aovs`` ((h, w, 6) float32 or None), ``record`` (as
+        :func:`render_denoised`'s, without the denoiser's fields yet), ``reason`` (why not
+        denoised, or None), ``background`` (the scene's).
     """
     record = {"denoised": False, "spp": int(scene.spp)}
     reason = denoiser_problem() if denoise else None
-    rgba = None
+    rgba = scene.render_linear(seed=seed, **view)
+    aovs = None
     if denoise and reason is None:
         try:
-            spp = aov_spp(scene.spp)
-            rgba = scene.render_linear(seed=seed, **view)
             aovs = scene.render_linear(seed=seed, integrator=aov_integrator(scene.variant),
-                                       spp=spp, **view)
-            linear = denoise_rgba(rgba, aovs, scene.background)
-            record.update(denoised=True, aov_spp=spp, quality=QUALITY,
+                                       spp=aov_spp(scene.spp), **view)
+        except Exception as exc:  # noqa: BLE001 -- a denoiser failure must never cost the render
+            reason = f"Open Image Denoise failed ({type(exc).__name__}: {exc})"
+    return {"rgba": rgba, "aovs": aovs, "record": record, "reason": reason,
+            "background": scene.background}
+
+
+def finish_view(passes):
+    """:func:`render_view`'s three results from :func:`render_passes`'s: OIDN and the sRGB
+    encoding. Touches no Mitsuba object, so it may run in another thread than the renders."""
+    rgba, aovs, record = passes["rgba"], passes["aovs"], dict(passes["record"])
+    reason = passes["reason"]
+    if aovs is not None and reason is None:
+        try:
+            linear = denoise_rgba(rgba, aovs, passes["background"])
+            record.update(denoised=True, aov_spp=aov_spp(record["spp"]), quality=QUALITY,
                           denoiser=f"Open Image Denoise {_oidn().version.oidn_version}")
             # The background is in already (alpha 1): what is left is the sRGB encoding.
             return np.round(linear_to_srgb(linear) * 255.0).astype(np.uint8), record, rgba
@@ -222,7 +254,5 @@ def render_view(scene, *, seed=0, denoise=True, **view):
     if reason is not None:
         _warn_once(reason)
         record["reason"] = reason
-    if rgba is None:
-        rgba = scene.render_linear(seed=seed, **view)
     # What the scenes' render_srgb does with the same render.
-    return composite_srgb(rgba, scene.background), record, rgba
+    return composite_srgb(rgba, passes["background"]), record, rgba

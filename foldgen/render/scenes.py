@@ -17,6 +17,7 @@ a camera orbit with this rig is exactly the asset turning on a turntable under f
 """
 from __future__ import annotations
 
+import hashlib
 import math
 import os
 import xml.etree.ElementTree as ET
@@ -348,6 +349,7 @@ class LookdevScene:
             if name in self._params.keys():
                 self._rig_transforms[name] = _matrix(self._params[name])
         self._mask_scene = None
+        self._static_key = None
 
     def set_resolution(self, width, height):
         """Change the film size without reloading the scene."""
@@ -390,6 +392,44 @@ class LookdevScene:
             self._params[name] = mi.Transform4f(matrix)
         self._params.update()
         return pose
+
+    def view_key(self, azimuth=None, elevation=None, seed=0, **extra):
+        """A digest of everything a render of this view depends on (str, sha256 hex).
+
+        The rig and material files' bytes and parameters, the assets' arrays as the scene
+        holds them (normalised), the film size and spp (as they are now), the ground, the
+        background, the variant, the camera pose and the seed, and ``extra`` (e.g. the denoise
+        settings). Two scenes give the same key only if they render the same image, so a render
+        made for one may stand for the other (:mod:`foldgen.render.reuse`).
+        """
+        if self._static_key is None:
+            h = hashlib.sha256()
+            for path in (self.scene_path, self.material_path):
+                h.update(str(Path(path).resolve()).encode())
+                h.update(Path(path).read_bytes())
+            # The ground height as Mitsuba holds it (float32, in the rig's transforms), not as
+            # computed: the comparison's ground, the lowest point of all its meshes, is the
+            # folded surface's less 2e-9 (the LOD's float32 rounding), the same float32.
+            h.update(repr((sorted((k, format_param(k, v)) for k, v in self._scene_params.items()
+                                  if k not in FOLDGEN_PARAMS and k != "ground_z"),
+                           sorted((k, format_param(k, v))
+                                  for k, v in self.overrides["material"].items()),
+                           sorted((k, m.tolist()) for k, m in self._rig_transforms.items()),
+                           float(np.float32(self.ground_z)), self.variant,
+                           self.background.tolist(), self.centre.tolist(),
+                           float(self.scale))).encode())
+            for asset, (nv, f) in zip(self.assets, self._masks_meshes):
+                h.update(asset.name.encode())
+                for arr in (nv, f, asset.normals, asset.uv, asset.normal_map):
+                    h.update(b"-" if arr is None else
+                             repr((np.asarray(arr).dtype.str, np.shape(arr))).encode()
+                             + np.ascontiguousarray(arr).tobytes())
+            self._static_key = h.hexdigest()
+        pose = self.pose(azimuth, elevation)
+        az = self.azimuth if azimuth is None else float(azimuth)
+        view = (self._static_key, self.width, self.height, self.spp, az, pose, int(seed),
+                sorted(extra.items()))
+        return hashlib.sha256(repr(view).encode()).hexdigest()
 
     def render_linear(self, azimuth=None, elevation=None, seed=0, integrator=None, spp=None):
         """(height, width, 4) float32: linear RGB (premultiplied) and alpha, or the channels of

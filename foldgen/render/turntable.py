@@ -22,13 +22,21 @@ from pathlib import Path
 import numpy as np
 
 from foldgen.errors import RenderError
-from foldgen.render.denoise import render_denoised
+from foldgen.render import reuse
+from foldgen.render.denoise import finish_view, render_passes
 from foldgen.render.preview import atomic_save_png
 from foldgen.render.scenes import Asset, LookdevScene
 
 log = logging.getLogger("foldgen.render")
 
 ANIMATION_FORMATS = ("webp", "gif")
+#: Lossless WebP effort: method 0 at quality 50 encodes the demo's eight 384² frames in 0.10
+#: CPU-s against 0.82 s for the former method 3 at quality 80, for a file of 735 against 510 kB
+#: (the same pixels; docs/lookdev.md, "Timings").
+WEBP_METHOD, WEBP_QUALITY = 0, 50
+#: zlib level of the frame PNGs: 1 writes a 384² frame 3.5 times faster than Pillow's default 6,
+#: for a file a quarter larger (the same pixels).
+FRAME_PNG_LEVEL = 1
 
 
 def orbit_azimuths(frames, start=-60.0):
@@ -57,7 +65,8 @@ def write_animation(frame_paths, out_path, *, frame_seconds=0.25):
     duration = int(round(1000 * frame_seconds))
     if fmt == "webp":
         frames[0].save(tmp, format="WEBP", save_all=True, append_images=frames[1:],
-                       duration=duration, loop=0, lossless=True, method=3)
+                       duration=duration, loop=0, lossless=True, method=WEBP_METHOD,
+                       quality=WEBP_QUALITY)
     else:
         frames[0].save(tmp, format="GIF", save_all=True, append_images=frames[1:],
                        duration=duration, loop=0, optimize=False)
@@ -126,20 +135,26 @@ def render_turntable(vertices, faces, out_dir, *, frames=8, resolution=(512, 512
     azimuths = orbit_azimuths(count, az0)
     coverage, records = [], []
 
-    def frame(k):
-        pixels, record = render_denoised(lookdev, azimuth=azimuths[k], seed=seed, denoise=denoise)
-        records.append(record)
-        return pixels
+    reuse.clear()
 
-    def mask(k):
+    def frame(k):
         # The mask before the render: the first mask builds a second scene, and new shapes
         # change the render kernel, which frame 1 would then compile again (0.25 s).
         coverage.append(float(lookdev.asset_mask(azimuths[k]).mean()))
+        return render_passes(lookdev, azimuth=azimuths[k], seed=seed, denoise=denoise)
+
+    def finish(k, passes):
+        pixels, record, rgba = finish_view(passes)
+        records.append(record)
+        if k == 0:  # the comparison sheet's folded panel, when it is the same view
+            reuse.publish(reuse.key(lookdev, azimuth=azimuths[0], seed=seed, denoise=denoise),
+                          pixels, record, rgba)
+        return pixels
 
     paths, seconds, anim = _render_frames(
-        count, frame, out, "frame",
+        count, frame, finish, out, "frame",
         animation and f"turntable.{animation}", desc=f"turntable ({lookdev.variant})",
-        progress=progress, before=mask)
+        progress=progress)
     total = time.perf_counter() - start
     log.info("turntable: %d frames %dx%d at %d spp with %s in %.1f s", count, lookdev.width,
              lookdev.height, lookdev.spp, lookdev.variant, total)
@@ -219,11 +234,14 @@ def render_growth_turntable(frames_in, faces, out_dir, *, frames=16, resolution=
         az0 = lookdev.azimuth if start_azimuth is None else float(start_azimuth)
         azimuths.append(az0 - 360.0 * float(turns) * k / count)
         used.append(lookdev.variant)
-        pixels, record = render_denoised(lookdev, azimuth=azimuths[-1], seed=seed, denoise=denoise)
+        return render_passes(lookdev, azimuth=azimuths[-1], seed=seed, denoise=denoise)
+
+    def finish(k, passes):
+        pixels, record, _ = finish_view(passes)
         denoised.append(record["denoised"])
         return pixels
 
-    paths, seconds, anim = _render_frames(count, render, out, "growth",
+    paths, seconds, anim = _render_frames(count, render, finish, out, "growth",
                                           animation and f"growth.{animation}",
                                           desc="growth turntable", progress=progress)
     name = used[-1] if used else None
@@ -236,24 +254,49 @@ def render_growth_turntable(frames_in, faces, out_dir, *, frames=16, resolution=
             "denoised": all(denoised)}
 
 
-def _render_frames(count, render, out, stem, animation, *, desc, progress, before=None):
-    """Frames ``render(k)`` ((h, w, 3) uint8) saved as ``<stem>_<k>.png`` in ``out``, timed
-    (``before(k)`` runs first, untimed), then the animation file named ``animation`` (None:
-    none). Returns ``(paths, seconds, animation path or None)``."""
+def _render_frames(count, render, finish, out, stem, animation, *, desc, progress):
+    """Frames saved as ``<stem>_<k>.png`` in ``out``, then the animation file named
+    ``animation`` (None: none). Returns ``(paths, seconds, animation path or None)``.
+
+    ``render(k)`` (the Mitsuba passes, :func:`~foldgen.render.denoise.render_passes`) runs in
+    this thread, one frame after the other; ``finish(k, passes)`` ((h, w, 3) uint8: OIDN and
+    the sRGB encoding) and the PNG write run in one worker thread, frame k there while frame
+    k + 1 renders here. Both sides release the GIL for their heavy parts and each uses both
+    cores, so the steps that are single-threaded (the sRGB encoding, the PNG write, Python
+    between kernels) overlap the other side's work instead of leaving a core idle. The
+    results are those of the same steps one after the other (each frame's inputs are its own;
+    tests/test_lookdev_turntable.py). ``seconds[k]``: from frame k's render starting to its PNG
+    being written (the frames overlap, so they add up to more than the whole).
+    """
+    from concurrent.futures import ThreadPoolExecutor
+
     from tqdm import tqdm
 
-    paths, seconds = [], []
+    paths: list = [None] * count
+    seconds: list = [0.0] * count
     bar = tqdm(total=count, desc=desc, unit="frame", disable=not progress, leave=False,
                file=sys.stderr)
+
+    def done(k, passes, t):
+        pixels = finish(k, passes)
+        paths[k] = str(atomic_save_png(pixels, out / f"{stem}_{k:03d}.png",
+                                       compress_level=FRAME_PNG_LEVEL))
+        seconds[k] = time.perf_counter() - t
+        bar.update(1)
+
+    pending = []
     try:
-        for k in range(count):
-            if before is not None:
-                before(k)
-            t = time.perf_counter()
-            pixels = render(k)
-            paths.append(str(atomic_save_png(pixels, out / f"{stem}_{k:03d}.png")))
-            seconds.append(time.perf_counter() - t)
-            bar.update(1)
+        with ThreadPoolExecutor(max_workers=1, thread_name_prefix="foldgen-frames") as pool:
+            for k in range(count):
+                t = time.perf_counter()
+                passes = render(k)
+                # At most two frames' images wait or are in the worker (memory stays bounded
+                # when OIDN is slower than the renders).
+                while len(pending) >= 2:
+                    pending.pop(0).result()
+                pending.append(pool.submit(done, k, passes, t))
+            for fut in pending:
+                fut.result()  # raises what the worker raised
     finally:
         bar.close()
     anim = str(write_animation(paths, out / animation)) if animation else None
