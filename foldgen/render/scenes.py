@@ -350,6 +350,7 @@ class LookdevScene:
                 self._rig_transforms[name] = _matrix(self._params[name])
         self._mask_scene = None
         self._static_key = None
+        self._view_set = None  # (azimuth, pose) the sensor and rig were last set to
 
     def set_resolution(self, width, height):
         """Change the film size without reloading the scene."""
@@ -379,6 +380,11 @@ class LookdevScene:
 
         az = self.azimuth if azimuth is None else float(azimuth)
         pose = self.pose(az, elevation)
+        if self._view_set == (az, pose):
+            # The view is set already (the AOV pass after its beauty render, the noise floor's
+            # second seed): updating the four rig transforms again launched ~300 tiny kernels,
+            # 0.025 CPU-s a render.
+            return pose
         self._params["sensor.to_world"] = mi.ScalarTransform4f().look_at(
             origin=pose.origin, target=pose.target, up=pose.up)
         turn = _rot_z(az - RIG_AZIMUTH)
@@ -391,6 +397,7 @@ class LookdevScene:
                 dr.make_opaque(matrix)
             self._params[name] = mi.Transform4f(matrix)
         self._params.update()
+        self._view_set = (az, pose)
         return pose
 
     def view_key(self, azimuth=None, elevation=None, seed=0, **extra):
