@@ -91,7 +91,7 @@ class Case:
 
 SHEET_QUICK = ("surface.edge_length=0.025", "folds.wavelength=0.2")
 # meshes: λ 0.16 (full) / 0.25 (quick); the remesh refines to λ/8 where they grow
-MESH_QUICK = ("folds.wavelength=0.25",)
+MESH_QUICK = ("folds.wavelength=0.25",)     # MESH_LAMBDA_QUICK
 
 
 def _sheet(id_, group, *over):
@@ -129,14 +129,32 @@ def matrix() -> list:
     return cases
 
 
+# Spots on the curved meshes are SPOT_RADIUS_PER_LAMBDA wavelengths in radius, so folds at λ
+# fit in them: the first design (6 spots of 0.12 m at λ 0.16 / 0.25, a spot ≈ one λ across)
+# grew one blister per spot, with no fold band to measure (the teapot's band spectrum reads
+# none; its picture is six smooth bulges). At 1.5 λ the teapot folds at λ (quick, λ 0.2:
+# +4.1 %). Woody keeps the first design: its limbs are narrower than such spots.
+SPOT_RADIUS_PER_LAMBDA = 1.5
+SPOT_COUNT = 3
+MESH_LAMBDA = 0.16
+MESH_LAMBDA_QUICK = 0.25
+
+
+def _spots(lam):
+    r = SPOT_RADIUS_PER_LAMBDA * lam
+    return (f'expansion[0].magnitude={{type = "spots", count = {SPOT_COUNT}, radius = {r:g}, '
+            f'space = "world", min_distance = {2 * r:g}}}')
+
+
 def _mesh_case(name, spec, paint, folder):
-    """Spots: free sheet, 6 spots of radius 0.12 m grown ×1.3 isotropically. Gradient: ×1 →
-    ×1.3 along the mesh's ramp, every boundary vertex pinned (free, the sheet just bends)."""
+    """Spots: free sheet, spots grown ×1.3 isotropically (radius 1.5 λ on the teapot and
+    Suzanne; 6 of 0.12 m on woody). Gradient: ×1 → ×1.3 along the mesh's ramp, every boundary
+    vertex pinned (free, the sheet just bends)."""
     file, scale, edge, (start, end) = spec
     if folder == FIXED_MESH_DIR:
         file = file.replace(".obj", "-fixed.obj")
     over = [f"surface.file={(Path(folder) / file).as_posix()}", f"surface.scale={scale}",
-            f"surface.edge_length={edge}", "folds.wavelength=0.16",
+            f"surface.edge_length={edge}", f"folds.wavelength={MESH_LAMBDA}",
             # the default remesh.normal_angle (20°) refines these coarse artist meshes far
             # beyond λ/8: Suzanne 1,979 → 65,645 vertices, the teapot 3,242 → 20,616 (quick)
             "remesh.normal_angle=60"]
@@ -148,6 +166,9 @@ def _mesh_case(name, spec, paint, folder):
         over.append('constraint=[{type = "pin", select = {boundary = true}}]')
     quick = MESH_QUICK + ("remesh.normal_angle=90",) + (
         (f"surface.edge_length={2 * edge}",) if name.startswith("suzanne") else ())
+    if paint == "spots" and not name.startswith("woody"):
+        over.append(_spots(MESH_LAMBDA))
+        quick = quick + (_spots(MESH_LAMBDA_QUICK),)
     return Case(f"{name}-{paint}", "mesh", tuple(over), quick, "mesh")
 
 
@@ -327,23 +348,21 @@ def _measure_world(r, surface, folded, direction, lam, constraints):
                 r.lambda_error_world = r.wavelength_world / lam - 1.0
             r.crest_world_p10, r.crest_world_p90 = w["crest_p10"], w["crest_p90"]
             r.crest_world_median = w["crest_median"]
-        r.band_base = band_wavelength(surface.vertices, surface.faces, folded, lam,
-                                      frame="base", free_mask=free)
+        curved_no_uv = not planar and surface.corner_uv is None
+        # measure_material read a curved mesh without UVs by the band spectrum already
+        r.band_base = (r.wavelength if curved_no_uv else
+                       band_wavelength(surface.vertices, surface.faces, folded, lam,
+                                       frame="base", free_mask=free))
         r.band_world = band_wavelength(surface.vertices, surface.faces, folded, lam,
                                        frame="world", free_mask=free)
-        if not planar and surface.corner_uv is None:
+        if curved_no_uv:
             # a curved base without UVs has no height field: the band spectrum's peak gives
             # both frames' figures (on the sheets it reads what their FFT peak reads)
             if r.band_world is not None:
                 r.wavelength_world = r.band_world
                 r.lambda_error_world = r.band_world / lam - 1.0
-            if r.wavelength is None:
-                r.message = "λ by the band spectrum (no UVs)"
-                if r.band_base is not None:
-                    r.wavelength = r.band_base
-                    r.lambda_error = r.band_base / lam - 1.0
-                else:
-                    r.message += ": no fold band (a blister, or flat)"
+            r.message = "λ by the band spectrum (no UVs)" + (
+                "" if r.wavelength is not None else ": no fold band (a blister, or flat)")
     except (FoldgenError, ValueError) as exc:
         r.message = (r.message + "; " if r.message else "") + f"world λ: {_short(exc)}"
 

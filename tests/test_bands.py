@@ -115,3 +115,24 @@ def test_band_energy_is_a_log_symmetric_window(sheet):
         band_energy(x, sheet.faces, heights, [0.0])
     with pytest.raises(ValueError, match="values"):
         band_energy(x, sheet.faces, heights[:-1], [k0])
+
+
+def test_the_manifest_of_a_curved_mesh_without_uvs_reads_the_band_spectrum():
+    from foldgen.analysis.variant import measure_material, measure_world
+    from foldgen.surface.topology import mesh_edges
+
+    cyl = cylinder(edge_length=0.015, radius=0.25, height=1.0)
+    lam = 0.1
+    folded = _displaced(cyl, 0.008 * np.sin(2 * math.pi * cyl.vertices[:, 2] / lam))
+    edges = mesh_edges(cyl.faces)[0]
+    rest = np.linalg.norm(cyl.vertices[edges[:, 0]] - cyl.vertices[edges[:, 1]], axis=1)
+    m = measure_material(cyl.vertices, cyl.faces, folded, None, lam, rest, corner_uv=None)
+    assert m["wavelength_method"] == "band_spectrum"
+    assert m["wavelength"] == pytest.approx(lam, rel=0.04)
+    assert abs(m["wavelength_error"]) < 0.04 and m["metrics_error"] is None
+    w = measure_world(cyl.vertices, cyl.faces, folded, None, lam)
+    assert w["wavelength_world"] == pytest.approx(lam, rel=0.04)
+    assert w["wavelength_world_reason"] is None
+    # with UVs the world frame of a curved base is still not measured, and says so
+    assert measure_world(cyl.vertices, cyl.faces, folded, None, lam,
+                         corner_uv=cyl.corner_uv)["wavelength_world"] is None

@@ -41,8 +41,11 @@ QUICK_PASS = ["angle00-bnd-refoff", "angle45-lr-refoff", "angle60-lr-refon", "an
 
 # Reduced cases that fail today, with what was measured (quick table at c9f04a1).
 QUICK_FAIL = {
-    "teapot-spots": "λ −91 %: the six spots (radius 0.12 m) bulge rather than fold at λ 0.25 "
-                    "(the k̄ estimator reads 0.023 m, mesh-scale roughness)",
+    # three spots of 1.5 λ (a8c941c's design; the first one, six spots of ≈ one λ, grew
+    # blisters): benchmarks/robustness.py --quick --clock cpu, 2026-12-18 08:40 UTC
+    "teapot-spots": "converged (6,511 iterations, 9.7 CPU-s), λ −38 % by the band spectrum "
+                    "(0.155 m for 0.25) and 298 self-intersecting pairs created: self_contact "
+                    "'auto' reads the whole mesh's area gain and stays off",
 }
 
 

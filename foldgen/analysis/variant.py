@@ -26,6 +26,7 @@ import numpy.typing as npt
 
 from foldgen.analysis.metrics import (area_gain, dominant_axis, expected_area_gain,
                                       fold_metrics, self_intersections, uv_growth_direction)
+from foldgen.analysis.bands import band_wavelength
 from foldgen.analysis.intersect import created_intersecting_pairs
 from foldgen.analysis.world import world_wavelength
 from foldgen.errors import FoldgenError
@@ -118,10 +119,11 @@ def measure_material(base_vertices: np.ndarray, faces: np.ndarray, folded_vertic
         except (FoldgenError, ValueError) as exc:
             log.warning("metrics: no growth axis in the UV chart: %s", exc)
             direction = None
-    for d in ((direction, None) if direction is not None else (None,)):
+    # a curved surface without UVs has no height-field chart: straight to the band spectrum
+    tries = (() if uv is None and not planar else
+             (direction, None) if direction is not None else (None,))
+    for d in tries:
         try:
-            if uv is None and not planar:
-                raise FoldgenError("curved surface without UVs")
             out = fold_metrics(base_vertices, faces, folded_vertices, expected_direction=d,
                                requested_wavelength=wavelength,
                                requested_regularity=regularity,
@@ -139,6 +141,15 @@ def measure_material(base_vertices: np.ndarray, faces: np.ndarray, folded_vertic
            "expected_area_gain": expected_area_gain(base_vertices, faces, edge_rest_length),
            "self_intersections": self_intersections(folded_vertices, faces),
            "metrics_error": error}
+    if uv is None and not planar:
+        # a curved mesh without UVs has no height-field chart: its Laplace–Beltrami band
+        # spectrum gives the wavelength (analysis.bands; 1–8 s at 8k–31k vertices)
+        lam = band_wavelength(base_vertices, faces, folded_vertices, wavelength)
+        out.update(wavelength=lam, wavelength_method="band_spectrum",
+                   requested_wavelength=wavelength,
+                   wavelength_error=None if lam is None else lam / wavelength - 1.0)
+        if lam is not None:
+            out["metrics_error"] = None
     return _with_created_pairs(out, base_vertices, folded_vertices, faces)
 
 
@@ -158,13 +169,16 @@ def _with_created_pairs(out, base_vertices, folded_vertices, faces):
 
 
 def measure_world(base_vertices: np.ndarray, faces: np.ndarray, folded_vertices: np.ndarray,
-                  direction: np.ndarray | None, wavelength: float) -> dict:
+                  direction: np.ndarray | None, wavelength: float, *,
+                  corner_uv: np.ndarray | None = None) -> dict:
     """World-frame λ beside the material-frame ``wavelength`` of :func:`measure_material`.
 
     Flat bases: the spectral peak along the growth direction of the heights placed at the
     folded vertices' projections on the base plane (radial without a direction), and the
     local crest spacing along it (p10/p50/p90, up-crossings of the mean height; None without
-    a direction). Curved bases: None, with ``wavelength_world_reason`` saying why.
+    a direction). Curved bases without UVs (``corner_uv`` None): the peak of the band
+    spectrum in the world metric (:func:`foldgen.analysis.bands.band_wavelength`). Curved
+    bases with UVs: None, with ``wavelength_world_reason`` saying why.
 
     Parameters
     ----------
@@ -174,6 +188,8 @@ def measure_world(base_vertices: np.ndarray, faces: np.ndarray, folded_vertices:
         Growth axis (:func:`mean_direction`).
     wavelength : float
         The requested wavelength, for ``wavelength_world_error``.
+    corner_uv : array, optional
+        The base's UVs (whether a curved base has a chart).
 
     Returns
     -------
@@ -184,8 +200,17 @@ def measure_world(base_vertices: np.ndarray, faces: np.ndarray, folded_vertices:
     out = dict.fromkeys(WORLD_KEYS)
     out["crest_count_world"] = 0
     if not is_planar(base_vertices):
-        out["wavelength_world_reason"] = ("curved base: the world frame is measured on flat "
-                                          "bases only (analysis.world.world_wavelength)")
+        if corner_uv is None:
+            lam = band_wavelength(base_vertices, faces, folded_vertices, wavelength,
+                                  frame="world")
+            out.update(wavelength_world=lam, wavelength_world_error=(
+                None if lam is None else lam / wavelength - 1.0))
+            out["wavelength_world_reason"] = (
+                None if lam is not None else "curved base without UVs: no fold band in the "
+                "world-frame band spectrum, or the smoothed motion folds over")
+            return out
+        out["wavelength_world_reason"] = ("curved base with UVs: the world frame is measured "
+                                          "on flat bases and on curved ones without UVs only")
         return out
     try:
         w = world_wavelength(base_vertices, faces, folded_vertices, direction)

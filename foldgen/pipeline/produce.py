@@ -67,7 +67,7 @@ def solve_stage(inp: SolveInput, tmp: Path, upstream: Outputs, *, progress: bool
                   vertex_regularity=expansion.vertex_regularity)
     m["requested_wavelength"] = lam
     m.update(timer.run("metrics_world", measure_world, surface.vertices, surface.faces, folded,
-                       direction, lam))
+                       direction, lam, corner_uv=surface.corner_uv))
     m["residual"] = float(result.residual)
     m["iterations"] = int(result.iterations)
 
