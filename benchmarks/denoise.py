@@ -139,7 +139,10 @@ def turntable_rows(v, f, args):
         res = render_turntable(v, f, args.out / f"turntable_{spec}", **kw)
         total, cpu = time.perf_counter() - t, time.process_time() - cpu
         row = {"spp": spp, "denoised": res["denoised"], "total_s": total, "cpu_s": cpu,
-               "frame_mean_s": float(np.mean(res["frame_seconds"])),
+               # The whole divided by the frames: render_turntable overlaps frame k's
+               # denoising with frame k + 1's render, so its per-frame seconds (each frame's
+               # render start to PNG) add up to more than the whole.
+               "frame_mean_s": total / args.frames,
                "load_average_before": before, "load_average_after": load_average()}
         rows.append(row)
         print(f"turntable {args.frames} x {args.resolution}² at {spp} spp "

@@ -71,14 +71,17 @@ def time_turntable(v, f, scene, variant, known, args):
                            resolution=(args.resolution, args.resolution), spp=args.spp,
                            scene=scene, material=args.material, variant=variant, progress=True)
     total, cpu = time.perf_counter() - t, time.process_time() - cpu
+    # Each frame's seconds run from its render starting to its PNG written, and frame k's
+    # denoising and PNG overlap frame k + 1's render: the whole divided by the frames is the
+    # time a frame costs, min and max the latencies.
     per = np.asarray(res["frame_seconds"])
     row = {"scene": str(scene), "variant": variant, "total_s": total, "cpu_s": cpu,
-           "load_s": res["load_seconds"], "frame_mean_s": float(per.mean()),
+           "load_s": res["load_seconds"], "frame_mean_s": total / args.frames,
            "frame_min_s": float(per.min()), "frame_max_s": float(per.max()),
            "coverage": res["coverage"][0], "frames_dir": str(args.out / folder),
            "load_average_before": load_before, "load_average_after": load_average()}
     print(f"{label:>28}: total {total:6.1f} s  (scene load {res['load_seconds']:.2f} s, "
-          f"{per.mean():.2f} s/frame, min {per.min():.2f}, max {per.max():.2f}; "
+          f"{total / args.frames:.2f} s/frame, latency min {per.min():.2f}, max {per.max():.2f}; "
           f"CPU {cpu:.1f} s; load average {load_before} -> {row['load_average_after']})")
     return row
 
