@@ -114,7 +114,8 @@ def render_turntable(vertices, faces, out_dir, *, frames=8, resolution=(512, 512
     -------
     dict
         ``frames`` (list of str), ``animation`` (str or None), ``variant``, ``seconds`` (total),
-        ``load_seconds``, ``frame_seconds`` (list), ``azimuths``, ``coverage`` (fraction of
+        ``load_seconds``, ``frame_seconds`` (list: each frame's render start to its PNG;
+        frames overlap, see :func:`_render_frames`), ``azimuths``, ``coverage`` (fraction of
         pixels whose centre ray hits the asset, per frame), ``scene``, ``material``,
         ``resolution``, ``spp``, ``elevation``, ``fov``, ``denoised`` (every frame) and
         ``denoise`` (frame 0's denoiser record).
