@@ -113,15 +113,17 @@ def test_resolution_and_camera_overrides(tmp_path):
     assert res["coverage"][0] == pytest.approx(near["coverage"][0] / 4, rel=0.35)
 
 
-@pytest.mark.parametrize("denoise", [False, True])
-def test_frames_rendered_beside_their_denoising_are_those_of_one_view_at_a_time(tmp_path,
-                                                                                denoise):
-    # render_turntable renders frame k + 1 while a worker thread denoises and writes frame k;
-    # each frame must still be exactly render_denoised of its own view, in its own file.
+@pytest.mark.parametrize("denoise,overlap", [(False, "1"), (True, "1"), (True, "0")])
+def test_frames_rendered_beside_their_denoising_are_those_of_one_view_at_a_time(
+        tmp_path, monkeypatch, denoise, overlap):
+    # render_turntable renders frame k + 1 while a worker thread denoises and writes frame k
+    # (FOLDGEN_RENDER_OVERLAP=0: one after the other); each frame must still be exactly
+    # render_denoised of its own view, in its own file.
     from foldgen.render.denoise import denoiser_problem, render_denoised
 
     if denoise and denoiser_problem() is not None:
         pytest.skip(denoiser_problem())
+    monkeypatch.setenv("FOLDGEN_RENDER_OVERLAP", overlap)
     v, f = asymmetric_sheet()
     res = render_turntable(v, f, tmp_path, frames=4, resolution=RES, spp=4, progress=False,
                            animation=None, denoise=denoise)

@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import math
 import time
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -39,7 +38,7 @@ import numpy as np
 from foldgen.errors import MeshError, RenderError
 from foldgen.io.arrays import check_mesh as check_mesh_arrays
 from foldgen.render import reuse
-from foldgen.render.denoise import finish_view, render_passes
+from foldgen.render.denoise import finish_view, finishing_pool, render_passes
 from foldgen.render.normalmap import load_normal_map, mikk_to_mitsuba
 from foldgen.render.preview import atomic_save_png, composite_srgb, contact_sheet
 from foldgen.render.scenes import Asset, LookdevScene
@@ -341,7 +340,7 @@ def render_comparison(base, folded, lod, out_png, *, resolution=(384, 384), spp=
     # One worker thread: first the normal map's re-expression (numpy, 0.4 s on the demo's
     # 1024² map), which only the third panel needs, then each panel's denoising and PNG, so
     # that this thread keeps Mitsuba busy (render_turntable's reasoning).
-    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="foldgen-compare") as pool:
+    with finishing_pool("compare") as pool:
         normal_map = pool.submit(mikk_to_mitsuba, mikk, lv, lf, luv, lnrm, ltan)
         # One scene at a time, each dropped before the next is built: with all five alive the
         # render kernels took 310 more operations in some processes and not in others (each

@@ -24,7 +24,10 @@ denoised (:func:`render_denoised` returns the record that goes into the manifest
 """
 from __future__ import annotations
 
+import contextlib
 import logging
+import os
+from concurrent.futures import Future, ThreadPoolExecutor
 
 import numpy as np
 
@@ -256,3 +259,29 @@ def finish_view(passes):
         record["reason"] = reason
     # What the scenes' render_srgb does with the same render.
     return composite_srgb(rgba, passes["background"]), record, rgba
+
+
+class _Inline:
+    """An executor that runs each job at ``submit`` in the calling thread."""
+
+    def submit(self, fn, *args, **kwargs):
+        fut: Future = Future()
+        try:
+            fut.set_result(fn(*args, **kwargs))
+        except BaseException as exc:  # noqa: BLE001 -- handed to the caller by result()
+            fut.set_exception(exc)
+        return fut
+
+
+@contextlib.contextmanager
+def finishing_pool(name):
+    """Where the turntable and the comparison run :func:`finish_view` and their PNG writes:
+    one worker thread beside the renders, or, with ``FOLDGEN_RENDER_OVERLAP=0``, this thread
+    (each job at submit: the same results, one step after the other, so that a profiler can
+    charge every call its own seconds)."""
+    if os.environ.get("FOLDGEN_RENDER_OVERLAP", "1").strip().lower() in ("0", "false", "no",
+                                                                          "off"):
+        yield _Inline()
+        return
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix=f"foldgen-{name}") as pool:
+        yield pool

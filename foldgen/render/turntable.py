@@ -23,7 +23,7 @@ import numpy as np
 
 from foldgen.errors import RenderError
 from foldgen.render import reuse
-from foldgen.render.denoise import finish_view, render_passes
+from foldgen.render.denoise import finish_view, finishing_pool, render_passes
 from foldgen.render.preview import atomic_save_png
 from foldgen.render.scenes import Asset, LookdevScene
 
@@ -269,8 +269,6 @@ def _render_frames(count, render, finish, out, stem, animation, *, desc, progres
     tests/test_lookdev_turntable.py). ``seconds[k]``: from frame k's render starting to its PNG
     being written (the frames overlap, so they add up to more than the whole).
     """
-    from concurrent.futures import ThreadPoolExecutor
-
     from tqdm import tqdm
 
     paths: list = [None] * count
@@ -287,7 +285,7 @@ def _render_frames(count, render, finish, out, stem, animation, *, desc, progres
 
     pending = []
     try:
-        with ThreadPoolExecutor(max_workers=1, thread_name_prefix="foldgen-frames") as pool:
+        with finishing_pool("frames") as pool:
             for k in range(count):
                 t = time.perf_counter()
                 passes = render(k)
