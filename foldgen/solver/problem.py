@@ -69,6 +69,61 @@ def rest_inverse_mass(model: ForceModel) -> np.ndarray:
     return 1.0 / np.maximum(diag, 1e-300)
 
 
+def free_component_weights(level: Any, model: Any) -> tuple[np.ndarray, np.ndarray, int] | None:
+    """Vertex labels and weights of the pieces of a mesh that nothing holds, or None.
+
+    Suzanne's eyes are separate shells: with no pin, collider, foundation or load on them, the
+    fold drive's pressure along their normals (which, unlike the membrane, does not sum to
+    zero over a piece) pushed them off the head as the spots grew (quick suzanne-spots: both
+    eyes ended a head's height above it). A piece nothing holds has its equilibrium only up
+    to a rigid motion, so its net force is taken out (spread by rest area): it keeps its
+    place and still grows and folds. A mesh of one piece is left alone (no piece can drift
+    from another), as is every piece with a fixed vertex, and every mesh under gravity or
+    a load, or with colliders or a foundation, which do hold or move pieces.
+
+    Returns
+    -------
+    (label (n,) int64, weight (n,) float64, count) or None
+        ``label`` numbers the free pieces 0..count−1 (count for every other vertex);
+        ``weight`` each vertex's share of its piece's rest area (0 elsewhere).
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    if np.any(model.gravity) or np.any(model.load) or level.foundation is not None:
+        return None
+    colliders = level.colliders
+    if colliders is not None and len(getattr(colliders, "colliders", (colliders,))):
+        return None
+    faces = model.rest.faces
+    n = len(level.free)
+    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]]])
+    graph = coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n))
+    count, label = connected_components(graph, directed=False)
+    if count < 2:
+        return None
+    held = np.zeros(count, bool)
+    held[label[~level.free]] = True
+    if held.all():
+        return None
+    keep = np.cumsum(~held) - 1                  # new numbers of the free pieces
+    out = np.where(held[label], int((~held).sum()), keep[label]).astype(np.int64)
+    area = model.rest.vertex_rest_area
+    free_n = int((~held).sum())
+    total = np.bincount(out, weights=area, minlength=free_n + 1)
+    weight = np.where(out < free_n, area / np.maximum(total[out], 1e-300), 0.0)
+    return out, weight, free_n
+
+
+def remove_net_force(force: np.ndarray, label: np.ndarray, weight: np.ndarray,
+                     count: int) -> None:
+    """Subtract, in place, each free piece's net force from ``force`` (n,3), by ``weight``."""
+    for k in range(3):
+        net = np.bincount(label, weights=force[:, k], minlength=count + 1)
+        net[count] = 0.0
+        force[:, k] -= net[label] * weight
+
+
 class StageProblem:
     """The relax.RelaxProblem of one stage on one level.
 
@@ -106,6 +161,7 @@ class StageProblem:
         self.bending: SettleBending | None = None
         # positions of the last force evaluation (step limit)
         self._x_prev: np.ndarray | None = None
+        self._drift = free_component_weights(level, model)
 
     def make_bending(self, x: np.ndarray, geom: Any, beta: float) -> SettleBending:
         """The settle bending frozen at ``x`` (n,3) and its geometry, k_b = β μ ν²."""
@@ -129,6 +185,8 @@ class StageProblem:
         if self.drive is None:
             self.drive = self.model.fold_drive(s.kstar, geom.compression)
         f = self.model.total(geom, s.kstar, self.drive, out=self._out)
+        if self._drift is not None:
+            remove_net_force(f, *self._drift)
         if self.bending is not None:
             f += self.bending.force(x)
         if s.foundation is not None:
