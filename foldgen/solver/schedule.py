@@ -78,11 +78,16 @@ class SolveResult:
     # keep_stages: the base, then each stage's equilibrium, (n,3) on the fine mesh
     stage_positions: list | None = None
     warm_start: bool = False         # started from given positions (last stage, fine level)
+    # remesh.between_stages (pipeline/stage_remesh.py): the mesh the solve ended on (None:
+    # the input's) and one record per stage boundary
+    mesh: Any = None
+    stage_remesh: list = field(default_factory=list)
 
 
 def run_schedule(levels: Sequence[Level], params: Any, *, n_stages: int, loads: Loads,
                  progress: Progress | None = None, initial: np.ndarray | None = None,
-                 keep_stages: bool = False) -> SolveResult:
+                 keep_stages: bool = False, remesh_between: Callable | None = None
+                 ) -> SolveResult:
     """Relax every stage of every level (module docstring).
 
     Parameters
@@ -100,6 +105,10 @@ def run_schedule(levels: Sequence[Level], params: Any, *, n_stages: int, loads: 
     keep_stages : bool
         Hand out ``stage_positions``: the base, then every stage's equilibrium, each (n,3) on
         the fine mesh (coarse levels' prolonged).
+    remesh_between : callable, optional
+        ``(level, x, rest_length, stage) -> (level, x, rest_length, ratio)``, called after
+        every stage's equilibrium but the last (pipeline/stage_remesh.py); the next stages
+        run on the level it returns. None: the mesh stays.
 
     Returns
     -------
@@ -195,6 +204,8 @@ def run_schedule(levels: Sequence[Level], params: Any, *, n_stages: int, loads: 
                                                p.plasticity)
             if keep_stages:
                 kept[stage] = (depth, x.copy())      # a finer level's replaces a coarser one's
+            if remesh_between is not None and not last:
+                level, x, rest_length, ratio = remesh_between(level, x, rest_length, stage)
     timings = {"relax": time.perf_counter() - t0,
                "filter": sum(level.filter_seconds for level in levels)}
     final = history[-1]
