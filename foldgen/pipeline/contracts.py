@@ -36,8 +36,8 @@ STAGE_ORDER = ("solve", "bake", "render")
 STAGE_CODE: dict[str, tuple[str, ...]] = {
     "solve": ("__init__.py", "errors.py", "settings", "io", "surface", "textures.py",
               "_heightfield.py", "_intersect.py", "expansion", "remesh", "solver", "analysis",
-              "pipeline/stages.py", "pipeline/adapt.py", "pipeline/warm.py",
-              "pipeline/produce.py", "pipeline/contracts.py"),
+              "pipeline/stages.py", "pipeline/adapt.py", "pipeline/stage_remesh.py",
+              "pipeline/warm.py", "pipeline/produce.py", "pipeline/contracts.py"),
     "bake": ("bake", "mitsuba", "io", "surface", "pipeline/produce.py"),
     "render": ("render", "mitsuba", "io", "bake/raster.py", "pipeline/produce.py"),
 }

@@ -4,8 +4,13 @@ Absolute: every edge has one or two faces, no vertex is a bow-tie, neighbouring 
 oriented alike, no face repeats a vertex, no 3D face is degenerate, every rest triangle meets
 the triangle inequality with margin, rest lengths are finite and positive, carried arrays match
 the counts. Relative to the state before the operation: the Euler characteristic and the number
-of boundary loops are unchanged (all three operations preserve them), and the number of folded
-edges (neighbouring faces facing away from each other, normals at more than 90°) does not grow.
+of boundary loops are unchanged (all three operations preserve them), and the total 3D length
+of the folded-over edges (neighbouring faces facing away from each other, normals more than
+120° apart) does not grow. Length, not number: remeshing between solver stages splits the
+crests of folds that are already sharp, and a split fold-over edge is two fold-over halves of
+the same total length (counted, the tent test of tests/test_stage_remesh.py "rose from 10 to
+20" at its first split round), while a flip or collapse that turns faces back onto each other
+adds length.
 """
 from __future__ import annotations
 
@@ -36,6 +41,21 @@ def folded_edge_count(state: RemeshState) -> int:
     normals, _ = face_normals(state.vertex_position, state.faces)
     f0, f1 = topo.edge_faces[interior, 0], topo.edge_faces[interior, 1]
     return int(np.sum(np.einsum("ij,ij->i", normals[f0], normals[f1]) < FOLD_OVER_COS))
+
+
+def folded_edge_length(state: RemeshState) -> float:
+    """Total 3D length of the fold-over edges of :func:`folded_edge_count`."""
+    topo = state.topology
+    interior = np.flatnonzero(topo.edge_count == 2)
+    normals, _ = face_normals(state.vertex_position, state.faces)
+    f0, f1 = topo.edge_faces[interior, 0], topo.edge_faces[interior, 1]
+    over = interior[np.einsum("ij,ij->i", normals[f0], normals[f1]) < FOLD_OVER_COS]
+    x, e = state.vertex_position, topo.edges[over]
+    return float(np.linalg.norm(x[e[:, 0]] - x[e[:, 1]], axis=1).sum())
+
+
+# Round-off allowed in the fold-over length, relative to the mesh's total 3D edge length.
+FOLD_LENGTH_TOLERANCE = 1e-9
 
 
 def euler_and_loops(state: RemeshState) -> tuple[int, int]:
@@ -108,9 +128,12 @@ def check_invariants(state: RemeshState, reference: RemeshState | None = None) -
             out.append(f"Euler characteristic changed from {chi0} to {chi1}")
         if loops1 != loops0:
             out.append(f"boundary loops changed from {loops0} to {loops1}")
-        folds0, folds1 = folded_edge_count(reference), folded_edge_count(state)
-        if folds1 > folds0:
-            out.append(f"folded-over edges rose from {folds0} to {folds1}")
+        folds0, folds1 = folded_edge_length(reference), folded_edge_length(state)
+        x, e = reference.vertex_position, reference.topology.edges
+        total = float(np.linalg.norm(x[e[:, 0]] - x[e[:, 1]], axis=1).sum())
+        if folds1 > folds0 + FOLD_LENGTH_TOLERANCE * total:
+            out.append(f"folded-over edges rose from {folded_edge_count(reference)} "
+                       f"({folds0:.6g} m) to {folded_edge_count(state)} ({folds1:.6g} m)")
     return out
 
 

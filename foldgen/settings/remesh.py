@@ -12,7 +12,7 @@ from foldgen.settings.types import number_at, problem
 
 
 class RemeshSettings(Table):
-    """`[remesh]`: refinement of the base mesh where folds will form, once before the solve."""
+    """`[remesh]`: refinement of the mesh where folds form, before the solve and between stages."""
 
     enabled: bool = Field(True, description="refine the base mesh once, before the solve, "
                                              "where folds will form")
@@ -26,6 +26,12 @@ class RemeshSettings(Table):
                                                                 "that call for refinement")
     min_angle: float = Field(20.0, gt=0, lt=60, description="degrees: smallest triangle angle "
                                                             "aimed for")
+    between_stages: bool = Field(False, description="remesh again after each growth stage's "
+                                 "equilibrium but the last, refined where the forming folds "
+                                 "bend (foldgen/pipeline/stage_remesh.py; docs/remesh.md)")
+    stage_normal_angle: float = Field(40.0, gt=0, lt=180, description="between stages: "
+                                      "degrees of normal change along an edge of the folded "
+                                      "surface that call for refinement")
     strict: bool = Field(False, description="check the mesh invariants after every remesh "
                                             "operation and fail on the first violation "
                                             "(unchecked otherwise; FOLDGEN_STRICT=1 forces it)")

@@ -53,6 +53,9 @@ class Solver:
         Of the side bias and of the fold filter's Λ drive (``params.regularity_drive``).
     self_contact_decision : dict
         ``{"self_contact": bool, "reason": str}`` (contact_policy.py).
+    stage_remesh : foldgen.pipeline.stage_remesh.StageRemesh or None
+        Remeshing between stages (``remesh.between_stages``): anything with
+        ``between_stages(levels, ...) -> (hook or None, reason)``.
     setup_seconds : float
     """
 
@@ -61,7 +64,8 @@ class Solver:
                  vertex_regularity: np.ndarray | float, vertex_side: np.ndarray | float,
                  params: SolverParams | None = None, constraints: Any = None,
                  colliders: Any = None, forces: Any = None, seed: int = 0,
-                 vertex_anisotropy: np.ndarray | None = None, coarse_levels: bool = True):
+                 vertex_anisotropy: np.ndarray | None = None, coarse_levels: bool = True,
+                 stage_remesh: Any = None):
         t0 = time.perf_counter()
         self.params = params if params is not None else SolverParams()
         p = self.params
@@ -90,6 +94,8 @@ class Solver:
         self.levels = build_hierarchy(fine, limit=limit,
                                       direction=direction, regularity=regularity,
                                       anisotropy=anisotropy, options=options)
+        self.stage_remesh = stage_remesh
+        self._filter_fields = (regularity, anisotropy)
         self.setup_seconds = time.perf_counter() - t0
 
     def _level_options(self) -> LevelOptions:
@@ -121,13 +127,25 @@ class Solver:
                                   f"per vertex of the surface; got shape {initial.shape}"
                                   + ("" if initial.shape != (n, 3) else " with non-finite "
                                      "values"))
+        hook, reason = None, ""
+        if self.stage_remesh is not None:
+            hook, reason = self.stage_remesh.between_stages(
+                self.levels, warm=initial is not None, keep_stages=keep_stages,
+                regularity=self._filter_fields[0], anisotropy=self._filter_fields[1],
+                options=self._level_options(), n_stages=self.n_stages)
         with single_threaded_blas():
             out = run_schedule(self.levels, self.params, n_stages=self.n_stages,
                                loads=self.loads, progress=progress, initial=initial,
-                               keep_stages=keep_stages)
+                               keep_stages=keep_stages, remesh_between=hook)
         out.timings = {"setup": self.setup_seconds, **out.timings}
         out.timings["total"] = out.timings["setup"] + out.timings["relax"]
         out.self_contact = dict(self.self_contact_decision)
+        if hook is not None:
+            out.mesh = hook.mesh()
+            out.stage_remesh = hook.records
+            out.timings["filter"] = hook.filter_seconds
+        elif reason:
+            out.stage_remesh = [{"skipped": reason}]
         return out
 
 
@@ -138,7 +156,7 @@ def solve(vertices: np.ndarray, faces: np.ndarray, edge_rest_length: np.ndarray,
           forces: Any = None, seed: int = 0, progress: Progress | None = None,
           vertex_anisotropy: np.ndarray | None = None,
           initial_position: np.ndarray | None = None,
-          keep_stages: bool = False) -> SolveResult:
+          keep_stages: bool = False, stage_remesh: Any = None) -> SolveResult:
     """Fold a surface to the equilibrium of its grown rest lengths.
 
     Parameters
@@ -169,6 +187,10 @@ def solve(vertices: np.ndarray, faces: np.ndarray, edge_rest_length: np.ndarray,
         skipped and the last stage starts from it. None: from ``vertices``.
     keep_stages : bool
         Fill ``SolveResult.stage_positions`` (the start, then each stage's equilibrium).
+    stage_remesh : foldgen.pipeline.stage_remesh.StageRemesh or None
+        Remesh after every stage but the last where the folds bend
+        (``remesh.between_stages``); the result's ``mesh`` is then the mesh
+        it ended on (None when no pass changed it) and ``stage_remesh`` the passes' records.
 
     Returns
     -------
@@ -179,5 +201,5 @@ def solve(vertices: np.ndarray, faces: np.ndarray, edge_rest_length: np.ndarray,
                   vertex_side=vertex_side, params=params, constraints=constraints,
                   colliders=colliders, forces=forces, seed=seed,
                   vertex_anisotropy=vertex_anisotropy,
-                  coarse_levels=initial_position is None).run(
+                  coarse_levels=initial_position is None, stage_remesh=stage_remesh).run(
                       progress, initial_position=initial_position, keep_stages=keep_stages)
