@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/contact.py --cases REGEX [--quick] [--wall 120]
                                            [--profile 25] [--rest] [--set KEY=VALUE]
+                                           [--seeds 0-7] [--rule NAME=VALUE]
 
 Runs robustness-matrix cases (foldgen.robustness.run_case, CPU-time cap) with timers around
 every self-contact kernel and method (process CPU time, inclusive), and prints per case:
@@ -12,6 +13,16 @@ top N functions by total time. An untimed quick case runs first (numba's compila
 builds the first stage's problem: the pairs listed at the base positions, how many are active
 there, and the contact part of the FIRE masses against the membrane's (the idle pairs'
 cost), then stops the solve.
+
+``--seeds A-B`` (or ``A,B,…``) runs each case once per recipe seed (the random side bias) and
+prints one line per seed instead of the timers: the case's figures and verdict, each fold
+phase's outcome (converged, or stalled and the iteration whose state it handed over), and on
+a flat sheet the wavevector angle (degrees from the base x axis) of the height field's power at
+|k| = 2π/λ after FOLD_PROBE_STEPS steps. Quick angle45-lr-refon fails for some seeds under every
+contact rule and with contact off; the seeds whose first folds point at the pinned axis
+converge their fold phases, the others stall (docs/benchmarks.md, "one ridge"). ``--rule``
+sets a constant of foldgen.solver.self_contact for the run (THICKNESS_SPACING=mean,
+REST_CAP=1, MASS_REACH=inf: the rules before #12's contact-cost change).
 """
 from __future__ import annotations
 
@@ -36,6 +47,11 @@ KERNELS = ("_contact", "_edge_contact", "_candidates", "_candidates_among", "_ed
            "_edge_candidates_of", "_stiffness_diag", "_kept", "_moved_parts", "_rest_gap",
            "_pair_stats")
 METHODS = ("update", "_rebuild", "_rebuild_near", "_evaluate", "_set_diag")
+
+
+# FIRE steps of the solve (from its start, over its relaxations) after which --seeds reads the
+# first folds' orientation.
+FOLD_PROBE_STEPS = 100
 
 
 class _Stop(Exception):
@@ -153,6 +169,65 @@ def report(case, r, timers, total):
               f" ({timers.evals} evaluations)")
 
 
+def wavevector_angle(base, heights, wavelength, step_deg=5):
+    """Angle (degrees, [0, 180), from the x axis) of the wavevector of most power at |k| =
+    2π/``wavelength`` in the height field ``heights`` (n,) over the flat base ``base`` (n,3)."""
+    h = heights - heights.mean()
+    k = 2.0 * np.pi / wavelength
+    theta = np.radians(np.arange(0, 180, step_deg))
+    phase = k * (np.outer(np.cos(theta), base[:, 0]) + np.outer(np.sin(theta), base[:, 1]))
+    power = np.abs(np.exp(-1j * phase) @ h) ** 2
+    return float(np.degrees(theta[int(np.argmax(power))]))
+
+
+def run_seeds(case, seeds, args):
+    """One line per seed (see the module docstring)."""
+    from foldgen.solver import schedule
+
+    for seed in seeds:
+        records, probe = [], {}
+        record, after = schedule._record, P.StageProblem.after_step
+
+        def keep(outcome, **kw):
+            out = record(outcome, **kw)
+            records.append(out)
+            return out
+
+        def step(self, x, v):
+            x = after(self, x, v)
+            probe["steps"] = probe.get("steps", 0) + 1
+            base = self.level.vertices
+            if probe["steps"] == FOLD_PROBE_STEPS and np.ptp(base[:, 2]) < 1e-9:
+                probe["angle"] = wavevector_angle(base, x[:, 2] - base[:, 2],
+                                                  float(np.median(self.level.wavelength)))
+            return x
+        schedule._record, P.StageProblem.after_step = keep, step
+        try:
+            c = dataclasses.replace(case, overrides=case.overrides + (f"seed={seed}",))
+            r = R.run_case(c, quick=args.quick, wall_s=args.wall, clock="cpu")
+        finally:
+            schedule._record, P.StageProblem.after_step = record, after
+        folds = ", ".join(
+            f"stage {h['stage']} " + (f"converged in {h['iterations']}" if h["converged"] else
+                                     f"stalled at {h['iterations']} (handed over "
+                                     f"{h['best_iteration']})" if h["stalled"] else
+                                     f"unconverged at {h['iterations']}")
+            for h in records if h["phase"] == "fold" and h["level"] == 0)
+        angle = f"{probe['angle']:.0f}°" if "angle" in probe else "—"
+        print(f"{case.id} seed {seed}: {r.iterations:,} it., {r.seconds:.1f} CPU s, λ "
+              f"{R._f(r.lambda_error, '+.1%')}, area {R._f(r.area_error, '+.1%')}, "
+              f"{'pass' if r.passed else 'FAIL: ' + '; '.join(r.failures)}; fold phases: "
+              f"{folds}; first folds' wavevector {angle}", flush=True)
+
+
+def seed_list(text):
+    """'0-7' or '0,3,5' as a list of ints."""
+    if "-" in text:
+        a, b = text.split("-")
+        return list(range(int(a), int(b) + 1))
+    return [int(t) for t in text.split(",")]
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", required=True, help="regular expression on case ids")
@@ -162,7 +237,17 @@ def main(argv=None):
     ap.add_argument("--rest", action="store_true", help="pairs at the base positions only")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--no-warmup", action="store_true", help="skip the untimed warm-up case")
+    ap.add_argument("--seeds", default=None, metavar="A-B|A,B,...",
+                    help="one run per recipe seed, one line each (fold phases, orientation)")
+    ap.add_argument("--rule", action="append", default=[], metavar="NAME=VALUE",
+                    help="a foldgen.solver.self_contact constant for this run")
     args = ap.parse_args(argv)
+    for rule in args.rule:
+        name, value = rule.split("=", 1)
+        if not hasattr(SC, name):
+            raise SystemExit(f"--rule: expected a constant of foldgen.solver.self_contact "
+                             f"(e.g. THICKNESS_SPACING, REST_CAP, MASS_REACH), got {name!r}")
+        setattr(SC, name, value if isinstance(getattr(SC, name), str) else float(value))
     cases = [dataclasses.replace(c, overrides=c.overrides + tuple(args.set))
              for c in R.select(R.matrix(), args.cases)]
     if not args.no_warmup:
@@ -170,6 +255,9 @@ def main(argv=None):
         R.run_case(R.select(R.matrix(), "^angle45-bnd-refon$")[0], quick=True,
                    measure_world=False)
     for case in cases:
+        if args.seeds:
+            run_seeds(case, seed_list(args.seeds), args)
+            continue
         timers = Timers()
         restore = install(timers, args.rest)
         prof = cProfile.Profile() if args.profile else None
