@@ -25,7 +25,11 @@ error against the rest lengths' area, and self-intersecting triangle pairs.
 
 **Budget rule** (:func:`budget_s`): a case must converge within 30 s per 20,000 vertices
 (30 s at or below 20k, linear above), CPU time of the single-threaded solve on the 2-core
-development machine (what its wall time is when nothing else runs); plus |λ error| ≤ 10 % (material frame), |area error| ≤ 3 %, 0 self-intersections created by the solve
+development machine (what its wall time is when nothing else runs); plus |λ error| ≤ 10 % (material frame, read
+by the band spectrum of :mod:`foldgen.analysis.bands` for every case: on the 34 quick sheets that
+fold right it reads the FFT peak of the manifest within ±4 %; on the gingerbread outline the
+masked FFT read the whole sheet's bend, 0.465 m for folds 0.164 m apart; the manifest's
+figure is reported beside it), |area error| ≤ 3 %, 0 self-intersections created by the solve
 (triangle pairs crossing in the folded surface that did not cross at rest: the teapot and
 Suzanne cross themselves before any growth, 171-271 pairs, and those are the input's; the
 table gives created / all (at rest)).
@@ -204,6 +208,7 @@ class CaseResult:
     crest_world_p90: float | None = None
     band_base: float | None = None     # UV-free band-spectrum peak (analysis.bands), material
     band_world: float | None = None    # the same in the world frame
+    bands_measured: bool = False       # the band spectrum ran (None above: no fold band)
     area_gain: float | None = None
     expected_area_gain: float | None = None
     area_error: float | None = None
@@ -213,6 +218,16 @@ class CaseResult:
     budget_s: float = 0.0
     message: str = ""
     failures: list = field(default_factory=list)
+
+    @property
+    def gated_lambda_error(self) -> float | None:
+        """The λ error the rule reads: the band spectrum's, material frame (one estimator for
+        every case: it reads the sheets' FFT peak within 4 %, and is not biased by a
+        non-rectangular outline's mask or by a curved base); the manifest's figure where the
+        band spectrum was not run (``measure_world=False``)."""
+        if self.band_base is not None and self.requested_wavelength:
+            return self.band_base / self.requested_wavelength - 1.0
+        return None if self.bands_measured else self.lambda_error
 
     @property
     def passed(self) -> bool:
@@ -226,10 +241,11 @@ def _verdict(r: CaseResult) -> list:
         return out
     if r.seconds > r.budget_s:
         out.append(f"over budget {r.seconds:.0f}>{r.budget_s:.0f} s")
-    if r.lambda_error is None:
-        out.append("λ not measured")
-    elif abs(r.lambda_error) > LAMBDA_TOL:
-        out.append(f"λ {r.lambda_error:+.0%}")
+    err = r.gated_lambda_error
+    if err is None:
+        out.append("λ not measured (no fold band)" if r.bands_measured else "λ not measured")
+    elif abs(err) > LAMBDA_TOL:
+        out.append(f"λ {err:+.0%}")
     if r.area_error is None or abs(r.area_error) > AREA_TOL:
         out.append(f"area {r.area_error:+.1%}" if r.area_error is not None else "area n/a")
     created = (r.self_intersections_created if r.self_intersections_created is not None
@@ -353,6 +369,7 @@ def _measure_world(r, surface, folded, direction, lam, constraints):
         r.band_base = (r.wavelength if curved_no_uv else
                        band_wavelength(surface.vertices, surface.faces, folded, lam,
                                        frame="base", free_mask=free))
+        r.bands_measured = True
         r.band_world = band_wavelength(surface.vertices, surface.faces, folded, lam,
                                        frame="world", free_mask=free)
         if curved_no_uv:
@@ -376,7 +393,8 @@ def _short(exc, n=110):
 
 # --------------------------------------------------------------------------- table
 COLUMNS = ("case", "vertices", "budget s", "iterations", "seconds", "status", "residual",
-           "λ asked", "λ mat. err", "λ world err", "world crests p10/50/90", "λ bands mat./world",
+           "λ asked", "λ bands err mat. (gated) / world", "λ manifest err mat. / world",
+           "world crests p10/50/90",
            "area err", "self-int. created / all (rest)", "verdict")
 
 
@@ -387,11 +405,13 @@ def _f(x, fmt):
 def table_row(r: CaseResult) -> str:
     crests = ("—" if r.crest_world_p10 is None else
               f"{r.crest_world_p10:.3f}/{r.crest_world_median:.3f}/{r.crest_world_p90:.3f}")
-    kbar = f"{_f(r.band_base, '.3f')} / {_f(r.band_world, '.3f')}"
+    lam = r.requested_wavelength
+    bw = None if r.band_world is None or not lam else r.band_world / lam - 1.0
+    bands = f"{_f(r.gated_lambda_error, '+.1%')} / {_f(bw, '+.1%')}"
+    manifest = f"{_f(r.lambda_error, '+.1%')} / {_f(r.lambda_error_world, '+.1%')}"
     cells = [r.id, f"{r.vertices:,}", f"{r.budget_s:.0f}", f"{r.iterations:,}",
              f"{r.seconds:.1f}", r.status, _f(r.residual, ".2g"),
-             _f(r.requested_wavelength, ".3f"), _f(r.lambda_error, "+.1%"),
-             _f(r.lambda_error_world, "+.1%"), crests, kbar, _f(r.area_error, "+.1%"),
+             _f(lam, ".3f"), bands, manifest, crests, _f(r.area_error, "+.1%"),
              _self_int_cell(r),
              "pass" if r.passed else "FAIL: " + "; ".join(r.failures)]
     return "| " + " | ".join(c.replace("|", "/") for c in cells) + " |"

@@ -27,8 +27,9 @@ CASES = {c.id: c for c in R.matrix()}
 def _assert_case(r):
     assert r.status == "converged", (r.status, r.message, r.residual, r.iterations)
     assert r.residual < 1e-3, r.residual
-    assert r.lambda_error is not None, r.message
-    assert abs(r.lambda_error) <= R.LAMBDA_TOL, (r.wavelength, r.requested_wavelength)
+    err = r.gated_lambda_error
+    assert err is not None, r.message
+    assert abs(err) <= R.LAMBDA_TOL, (r.band_base, r.wavelength, r.requested_wavelength)
     assert abs(r.area_error) <= R.AREA_TOL, (r.area_gain, r.expected_area_gain)
     assert r.self_intersections_created == 0, (r.self_intersections_created,
                                                r.self_intersections, r.self_intersections_base)
@@ -72,24 +73,24 @@ def test_reduced_case_known_failure(case_id):
     _assert_case(R.run_case(CASES[case_id], quick=True, wall_s=60))
 
 
-# Full-size cases that fail today: benchmarks/robustness.py --wall 90 at 10e84b8 (FIRE,
-# self_contact "auto" with edge–edge pairs), 2026-12-17, docs/benchmarks.md. Deterministic
-# failures of the rule (not of time, which the tests do not assert) are strict.
+# Full-size cases that fail today: benchmarks/robustness.py --clock cpu --wall 120 at 683bcfc
+# (λ by the band spectrum, self-intersections counted when the solve created them, spots of
+# 1.5 λ on the teapot and Suzanne), 2026-12-18, docs/benchmarks.md ("Mesh cases measured
+# again"). Deterministic failures of the rule (not of time, which the tests do not assert)
+# are strict. angle75-lr-refoff and woody-spots left this list: the band spectrum reads
+# +0.9 % and +2.2 % where the FFT peak read the sheet's one diagonal defect (+222 %) and the
+# free outline's bend (+191 %).
 FULL_FAIL = {
-    "angle75-lr-refoff": "λ +256 % by the spectral peak (world crests p10/50/90 "
-                         "0.096/0.260/0.380 m, k̄ 0.142 for 0.1)",
-    "woody-spots": "λ +191 % by the radial spectrum",
-    "woody-gradient": "λ +191 % by the radial spectrum, area −6.1 %",
-    # converged after relax.RESTART_LIMIT (2ace88a; before: 26,283 / 26,304 iterations,
-    # unconverged), benchmarks/robustness.py --clock cpu, 2026-12-18: the spots (radius 0.12 m
-    # ≈ 0.75 λ) bulge into blisters and cannot fold at λ; contact is off ("auto": area gain 1.08)
-    "teapot-spots": "converged (9,845 iterations, 32.7 CPU-s) with λ −93 % by the k̄ estimator "
-                    "(the spots bulge, no folds) and 197 self-intersecting pairs",
-    "teapot-fixed-spots": "converged (10,353 iterations, 29.0 CPU-s) with λ −93 % by the k̄ "
-                          "estimator and 198 self-intersecting pairs",
-    # converged after the contact layer's idle pairs stopped weighing in the masses (4d78a13)
-    "teapot-gradient": "converged (7,811 iterations, 77.4 CPU-s: over budget) with λ −96 % by "
-                       "the k̄ estimator and 264 self-intersecting pairs (the base mesh has 171)",
+    "woody-gradient": "converged (761 iterations), λ +1.8 %, area −6.0 %",
+    # contact is off ("auto" reads the whole mesh's area gain, 1.08): the spots' folds cross
+    "teapot-spots": "converged (7,157 iterations, 17.0 CPU-s), λ +8.7 %, 387 crossing pairs "
+                    "created",
+    "teapot-fixed-spots": "converged (7,144 iterations, 16.3 CPU-s), λ +8.6 %, 389 crossing "
+                          "pairs created",
+    "teapot-gradient": "converged (7,811 iterations, 68.4 CPU-s: over budget), λ +14.4 %, "
+                       "area −3.1 %, 99 crossing pairs created (212 at rest)",
+    "teapot-fixed-gradient": "converged (6,195 iterations, 59.9 CPU-s), λ +14.3 %, area −3.1 %, "
+                             "134 crossing pairs created",
 }
 # Stopped by the 90 s wall cap on the shared machine (load 2–4): whether they converge at the
 # iteration cap was not measured, so not strict. The seven sheet cases that were here
@@ -103,8 +104,8 @@ FULL_FAIL = {
 # gradient cases spend it in the contact layer of the uneven mesh (docs/benchmarks.md, "Why
 # the mesh cases stall").
 FULL_STALLED = {k: "stalled at the 90 s cap (docs/benchmarks.md, 'Why the mesh cases stall')"
-                for k in ("teapot-fixed-gradient", "suzanne-spots",
-                          "suzanne-fixed-spots", "suzanne-gradient", "suzanne-fixed-gradient")}
+                for k in ("suzanne-spots", "suzanne-fixed-spots", "suzanne-gradient",
+                          "suzanne-fixed-gradient")}
 
 
 def _full_marks(case_id):
