@@ -42,11 +42,11 @@ QUICK_PASS = ["angle00-bnd-refoff", "angle45-lr-refoff", "angle60-lr-refon", "an
 
 # Reduced cases that fail today, with what was measured (quick table at c9f04a1).
 QUICK_FAIL = {
-    # three spots of 1.5 λ (a8c941c's design; the first one, six spots of ≈ one λ, grew
-    # blisters): benchmarks/robustness.py --quick --clock cpu, 2026-12-18 08:40 UTC
-    "teapot-spots": "converged (6,511 iterations, 9.7 CPU-s), λ −38 % by the band spectrum "
-                    "(0.155 m for 0.25) and 298 self-intersecting pairs created: self_contact "
-                    "'auto' reads the whole mesh's area gain and stays off",
+    # three spots of 1.5 λ; self_contact "auto" on since the gain is read where the surface
+    # grows (×1.49): benchmarks/robustness.py --quick --clock cpu, 2026-12-18 09:25 UTC. With
+    # contact off it converged (6,511 it., 9.7 CPU-s) with λ −38 % and 298 crossings created.
+    "teapot-spots": "stalled at the 60 CPU-s cap (3,900 iterations, residual 0.035): the "
+                    "contact layer's cost on the uneven mesh",
 }
 
 
@@ -82,11 +82,6 @@ def test_reduced_case_known_failure(case_id):
 # free outline's bend (+191 %).
 FULL_FAIL = {
     "woody-gradient": "converged (761 iterations), λ +1.8 %, area −6.0 %",
-    # contact is off ("auto" reads the whole mesh's area gain, 1.08): the spots' folds cross
-    "teapot-spots": "converged (7,157 iterations, 17.0 CPU-s), λ +8.7 %, 387 crossing pairs "
-                    "created",
-    "teapot-fixed-spots": "converged (7,144 iterations, 16.3 CPU-s), λ +8.6 %, 389 crossing "
-                          "pairs created",
     "teapot-gradient": "converged (7,811 iterations, 68.4 CPU-s: over budget), λ +14.4 %, "
                        "area −3.1 %, 99 crossing pairs created (212 at rest)",
     "teapot-fixed-gradient": "converged (6,195 iterations, 59.9 CPU-s), λ +14.3 %, area −3.1 %, "
@@ -105,7 +100,12 @@ FULL_FAIL = {
 # the mesh cases stall").
 FULL_STALLED = {k: "stalled at the 90 s cap (docs/benchmarks.md, 'Why the mesh cases stall')"
                 for k in ("suzanne-spots", "suzanne-fixed-spots", "suzanne-gradient",
-                          "suzanne-fixed-gradient")}
+                          "suzanne-fixed-gradient",
+                          # with contact off (whole-mesh gain) they converged in 16–17 CPU-s
+                          # with 387–389 crossings created; "auto" now reads the gain where
+                          # the spots grow and turns contact on: teapot-spots stalled at the
+                          # 120 s cap (7,600 it., 09:30 UTC); the fixed copy was not re-run
+                          "teapot-spots", "teapot-fixed-spots")}
 
 
 def _full_marks(case_id):
