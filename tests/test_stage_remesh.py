@@ -97,6 +97,22 @@ def test_stage_boundary_remesh_is_exact_where_nothing_was_split(monkeypatch):
     assert np.all(new_level.rest.vertex_kappa0 == 0.0)
 
 
+def test_a_pass_bisects_at_most_once():
+    # A sharper ridge asks for finer edges, but one pass halves the crest's edges once (the
+    # sizing's floor at half the local edge, bending splits above 2 · λ/16): measured, height
+    # 0.05 asks for 154 splits unfloored and gets the 62 of height 0.04.
+    counts = []
+    for height in (0.04, 0.05):
+        level, _ = _tiny_level()
+        hook = BetweenStages(StageRemesh(RemeshParams(between_stages=True)), level,
+                             regularity=np.full(len(level.vertices), 0.05), anisotropy=None,
+                             options=LevelOptions(), n_stages=2)
+        stage_rest = level.base_length * (level.target_length / level.base_length) ** 0.5
+        hook(level, level.constraints.apply(_ridge(level.vertices, height)), stage_rest, 1)
+        counts.append(hook.records[0]["splits"])
+    assert counts[0] == counts[1] > 0
+
+
 def test_a_pass_with_nothing_to_do_keeps_the_level():
     level, _ = _tiny_level()
     hook = BetweenStages(StageRemesh(RemeshParams(between_stages=True)), level,

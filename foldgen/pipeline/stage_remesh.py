@@ -206,9 +206,7 @@ class BetweenStages:
                                  "foldgen Constraints (cannot be rebuilt on a new mesh)"})
             return level, x, rest_length, ratio
         t0 = time.perf_counter()
-        # the folded surface's own threshold (a λ/8 mesh folds with 20-70° per edge)
-        p = self.spec.params.model_copy(update={"normal_angle":
-                                                self.spec.params.stage_normal_angle})
+        p = stage_params(self.spec.params, self._data["wavelength"])
         strict = bool(p.strict) or strict_from_env()
         state = RemeshState(x, level.rest.faces, rest_length,
                             edge_metric={"target": self._target, "base": self._base},
@@ -306,6 +304,19 @@ def _direction(level: Level, n: int) -> np.ndarray:
     return np.broadcast_to(level.direction, (n, 3))
 
 
+def stage_params(params: RemeshParams, vertex_wavelength: np.ndarray) -> RemeshParams:
+    """The pass's settings between stages: ``normal_angle`` = ``stage_normal_angle`` (the
+    folded surface's own threshold: a λ/8 mesh folds with 12-70° per edge) and, unless set,
+    ``min_length`` = λ_min / (2 N), so bending splits stop at λ/16 (at the default λ / (4 N)
+    the ×2 quick tarp went from 1,991 to 20,730 vertices after its second stage, 18,809
+    splits, and its third stage stalled)."""
+    update: dict = {"normal_angle": params.stage_normal_angle}
+    if params.min_length is None:
+        update["min_length"] = (float(np.min(vertex_wavelength))
+                                / (2 * params.edges_per_wavelength))
+    return params.model_copy(update=update)
+
+
 def stage_sizing(state: RemeshState, params: RemeshParams) -> tuple[np.ndarray, np.ndarray]:
     """Target edge length h (n,) between stages and the per-vertex growth (n,).
 
@@ -315,7 +326,10 @@ def stage_sizing(state: RemeshState, params: RemeshParams) -> tuple[np.ndarray, 
     pass from coarsening anything (the pre-solve refinement and the input resolution stay);
     the second refines a mesh coarser than λ/N (``remesh.enabled = false``); the last is what
     refines the folds: along forming crests whose normals turn faster than ``normal_angle``
-    per edge (the pass is given ``stage_normal_angle`` as its ``normal_angle``).
+    per edge (the pass is given ``stage_normal_angle`` as its ``normal_angle``). Floored at
+    half the local edge (one bisection a pass) and at 2 · min_length / split_ratio (where
+    the bending splits stop): unfloored, the ×2 quick tarp refined 1,681 → 1,991 → 5,296 →
+    11,550 vertices over its stages and its last stage did not converge.
 
     Parameters
     ----------
@@ -349,4 +363,7 @@ def stage_sizing(state: RemeshState, params: RemeshParams) -> tuple[np.ndarray, 
                      growth_step=params.growth_step, normal_angle=params.normal_angle,
                      max_length=float(length.max()), min_length=params.min_length,
                      edge_rest_length=state.edge_rest_length)
-    return np.minimum(h, local), growth
+    # at most one bisection per pass, and length splits stop where bending splits do
+    # (2 · min_length; remesh_pass splits above split_ratio · h)
+    floor = np.maximum(0.5 * local, 2.0 * float(params.min_length or 0.0) / params.split_ratio)
+    return np.maximum(np.minimum(h, local), np.minimum(floor, local)), growth
