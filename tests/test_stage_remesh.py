@@ -209,3 +209,62 @@ def test_non_rebuildable_constraints_skip_the_pass():
     x = _ridge(level.vertices)
     out = hook(level, x, level.base_length.copy(), 1)
     assert out[0] is level and "cannot be rebuilt" in hook.records[0]["skipped"]
+
+
+SHEET = """
+name = "stage-remesh"
+seed = 3
+[surface]
+primitive = "grid"
+size = [0.5, 0.5]
+edge_length = 0.0125
+[[expansion]]
+factor = 1.5
+[folds]
+wavelength = 0.1
+regularity = 0.1
+[[constraint]]
+select = { groups = ["left", "right"] }
+[remesh]
+between_stages = true
+"""
+
+
+def test_the_pipeline_adopts_the_mesh_the_solve_ended_on(tmp_path):
+    from foldgen.pipeline.adapt import adopt_remeshed, stage_remesh_of
+    from foldgen.pipeline.contracts import SolveInput
+    from foldgen.pipeline.stages import prepare_solve
+    from foldgen.recipe import load_recipe
+
+    path = tmp_path / "sheet.toml"
+    path.write_text(SHEET)
+    model = load_recipe(path).model
+    prep = prepare_solve(SolveInput.of(model))
+    spec = stage_remesh_of(prep.surface, prep.expansion, model.remesh)
+    assert spec is not None and stage_remesh_of(prep.surface, prep.expansion, {}) is None
+    res = solve(prep.surface.vertices, prep.surface.faces, prep.edge_rest_length,
+                stage_remesh=spec, **prep.solve_kwargs())
+    assert res.converged and res.mesh is not None
+    new = adopt_remeshed(prep, res)
+    s, e = new.surface, new.expansion
+    n = s.n_vertices
+    assert n == len(res.vertex_position) > prep.surface.n_vertices
+    assert len(new.edges) == len(new.edge_rest_length) == len(e.edge_growth)
+    for name in ("vertex_direction", "vertex_wavelength", "vertex_side", "vertex_factor",
+                 "vertex_stretch"):
+        assert len(getattr(e, name)) == n
+    assert e.vertex_side.dtype == prep.expansion.vertex_side.dtype
+    # the pinned groups, carried, select exactly the fixed vertices of the new mesh
+    assert np.array_equal(s.vertex_groups["left"] | s.vertex_groups["right"], res.mesh.fixed)
+    assert np.array_equal(new.constraints.fixed_mask, res.mesh.fixed)
+    # growth ×1.5 along x: the carried target / base of every edge stays within 1 .. 1.5
+    assert e.edge_growth.min() > 1 - 1e-9 and e.edge_growth.max() < 1.5 + 1e-9
+    assert s.corner_uv is not None and s.corner_uv.shape == (s.n_faces, 3, 2)
+    assert new.remesh_stats["between_stages"][0]["splits"] == res.stage_remesh[0]["splits"]
+    m = measure_material(s.vertices, s.faces, res.vertex_position, np.array([1.0, 0, 0]), 0.1,
+                         new.edge_rest_length, corner_uv=s.corner_uv)
+    assert abs(m["wavelength"] / 0.1 - 1) < 0.10 and m["self_intersections"] == 0
+    # a solve that kept its mesh leaves the prepared solve's arrays as they were
+    same = adopt_remeshed(prep, solve(prep.surface.vertices, prep.surface.faces,
+                                      prep.edge_rest_length, **prep.solve_kwargs()))
+    assert same.surface is prep.surface and same.edge_rest_length is prep.edge_rest_length
