@@ -1,10 +1,10 @@
 """Adaptive remeshing (paper §4.2, §4.6): arrays in, arrays out.
 
-The pipeline runs :func:`remesh_pass` once, before the solve
+The pipeline runs :func:`remesh_pass` before the solve
 (:func:`foldgen.pipeline.adapt.adapt_surface`), to refine the base surface where folds will
-form; nothing remeshes between solver stages. See docs/remesh.md for the state, the
-operations, the sizing field, strict mode (``FOLDGEN_STRICT``) and what remeshing during the
-solve would take.
+form, and, with ``remesh.between_stages``, between the solver's growth stages where the
+forming folds bend (foldgen/pipeline/stage_remesh.py). See docs/remesh.md for the state, the
+operations, the sizing field, strict mode (``FOLDGEN_STRICT``) and the between-stage pass.
 """
 from foldgen.remesh.invariants import assert_invariants, check_invariants
 from foldgen.remesh.ops import (collapse_edges, face_quality, flip_edges, split_edges)
