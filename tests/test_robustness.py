@@ -355,3 +355,31 @@ def test_a_diverging_step_is_rolled_back(monkeypatch, blow):
     with pytest.raises(SolverError, match="diverged"):
         relax.relax(_BlowsUpOnce(120, blow, stiff=1.0), x0, tolerance=1e-6,
                     max_iterations=20000)
+
+
+def test_a_stalled_phase_hands_over_its_best_folded_state():
+    # relax.StallTracker with ``folded``: the lowest residual came at iteration 10, before the
+    # folds had taken up the growth (the quick angle45-lr-refon seed 0: iteration 68, whose
+    # settle made one ridge); the state handed over is the best one from the first folded on
+    from foldgen.solver import relax
+
+    x = np.zeros((4, 3))
+    folded_from = 100
+    tracker = relax.StallTracker(x, 1.0, window=200,
+                                 folded=lambda s: bool(s[0, 0] >= folded_from))
+    residuals = {10: 0.1, 120: 0.3, 150: 0.25, 200: 0.4}
+    stalled = False
+    for it in range(1, 400):
+        x[0, 0] = it
+        stalled = tracker.update(x, residuals.get(it, 0.5), it)
+        if stalled:
+            break
+    assert stalled
+    got, residual, best = tracker.hand_over(x, 0.5, True)
+    assert (best, residual, got[0, 0]) == (150, 0.25, 150)
+    # without ``folded``: the lowest overall, as before
+    plain = relax.StallTracker(np.zeros((4, 3)), 1.0, window=200)
+    for it in range(1, 400):
+        if plain.update(np.full((4, 3), float(it)), residuals.get(it, 0.5), it):
+            break
+    assert plain.hand_over(np.zeros((4, 3)), 0.5, True)[2] == 10

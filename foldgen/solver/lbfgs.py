@@ -205,6 +205,7 @@ def relax_stage(problem: StageProblem, x: np.ndarray, *, method: str, lagged: bo
 
         handover = kw.pop("handover", None)
         kw.pop("early_stall", None)     # the device loop keeps the full stall window
+        kw.pop("stall_folded", None)    # ... and hands over its lowest-residual state
         if handover is None:
             return relax_device(problem, x, method=method, stall_window=stall_window, **kw)
         return _device_handover(relax_device, handover, problem, x, method=method,
@@ -219,6 +220,7 @@ def relax_stage(problem: StageProblem, x: np.ndarray, *, method: str, lagged: bo
     # relaxations (above)
     kw.pop("handover", None)
     kw.pop("early_stall", None)
+    kw.pop("stall_folded", None)
     # The FIRE step limiter of after_step measures from the last force evaluation, which
     # minimise does not make: its own step cap (below) does that job.
     problem._x_prev = None

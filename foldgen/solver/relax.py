@@ -46,6 +46,11 @@ DIVERGENCE_FACTOR = 1e4
 # divergence is an error; a checkpoint is taken every CHECKPOINT_EVERY iterations while the
 # residual is within CHECKPOINT_SANE × its best.
 ROLLBACKS = 4
+# A stalled fold phase hands over its lowest-residual state since it first was folded, tested
+# every FOLDED_EVERY iterations (StallTracker ``folded``). The lowest overall came in the first
+# 47–117 iterations in the quick angle45-lr-refon seeds that failed (an egg-crate of bumps),
+# and the settle merged that unfinished pattern into one diagonal ridge (λ +197 %, +234 %).
+FOLDED_EVERY = 10
 ROLLBACK_DT_SHRINK = 0.25
 CHECKPOINT_EVERY = 25
 CHECKPOINT_SANE = 2.0
@@ -107,7 +112,8 @@ class StallTracker:
     stalled search hands over its lowest-residual state."""
 
     def __init__(self, x: np.ndarray, residual: float, window: int | None,
-                 early: EarlyStall | None = None) -> None:
+                 early: EarlyStall | None = None,
+                 folded: Callable[[np.ndarray], bool] | None = None) -> None:
         self.window = window
         self.early = early if window is not None else None
         self._early_refused = False       # the early test failed for the current best
@@ -117,9 +123,19 @@ class StallTracker:
         self.residual: float
         self.iteration: int | None
         self.residual, self.iteration = (residual, 0) if keep else (math.inf, None)
+        # With ``folded``, the state handed over after a stall is the lowest-residual one
+        # since the first folded state (FOLDED_EVERY); before that, the lowest overall.
+        self.folded = folded if keep else None
+        self.folded_at: int | None = None
 
     def update(self, x: np.ndarray, residual: float, it: int) -> bool:
         """Record iteration ``it``; True when the search has stalled."""
+        if (self.folded is not None and self.folded_at is None and it % FOLDED_EVERY == 0
+                and self.folded(x)):
+            # from the first folded state on, only folded states are handed over (a folded
+            # sheet does not flatten: later states are not tested)
+            self.folded_at = it
+            self.residual = math.inf
         if self.x is not None and residual < self.residual:
             self.x[:] = x
             self.residual, self.iteration = residual, it
@@ -170,14 +186,17 @@ def relax(problem: StageProblem, x0: npt.ArrayLike, *, tolerance: float, max_ite
           allow_unconverged: bool = False, method: str = "fire", stage: int = 1,
           filter_every: int = 5, progress: Callable[..., Any] | None = None,
           stall_window: int | None = None, handover: Any = None,
-          early_stall: EarlyStall | None = None) -> RelaxOutcome:
+          early_stall: EarlyStall | None = None,
+          stall_folded: Callable[[np.ndarray], bool] | None = None) -> RelaxOutcome:
     """Move ``x0`` (n,3) until the residual is below ``tolerance``.
 
     ``handover`` (a staging.FoldHandover, or anything with ``tolerance`` and
     ``ready(x, iteration) -> bool``): also stop, converged, below ``handover.tolerance`` once
     ``ready`` says so — the guarded loose hand-over of a fold phase (schedule.py); None (the
     default) changes nothing. ``early_stall`` (with ``stall_window``): the shorter window of
-    :class:`EarlyStall`.
+    :class:`EarlyStall`. ``stall_folded`` (with ``stall_window``): ``folded(x) -> bool``; a
+    stalled search then hands over its lowest-residual state since it was first folded
+    (tested every FOLDED_EVERY iterations; :class:`StallTracker`).
 
     ``stall_window``: stop early (not converged, ``stalled`` set) when the residual has not
     fallen below STALL_FACTOR × its best value for that many iterations — the fold pressure
@@ -213,7 +232,7 @@ def relax(problem: StageProblem, x0: npt.ArrayLike, *, tolerance: float, max_ite
 
     converged = met(residual, 0)
     stalled = False
-    tracker = StallTracker(x, residual, stall_window, early_stall)
+    tracker = StallTracker(x, residual, stall_window, early_stall, stall_folded)
     rollback = _Rollback(x, residual)
     while not converged and it < max_iterations:
         it += 1

@@ -48,6 +48,10 @@ SETTLE_STALL_WINDOW = 1000
 # went from λ +4.5 % (4,359 iterations) to +19.1 % (9,905): a fold phase can sit 250
 # iterations without progress and still be folding (docs/solver.md, "Fixed costs").
 EARLY_STALL_BEST = 100
+# A stalled fold phase hands its lowest-residual state since the folds took up all but this
+# fraction of the base's compression to the settle phase (relax.FOLDED_EVERY), not its lowest
+# overall; None: the lowest overall.
+FOLDED_STALL_LEFT: float | None = 0.3
 EARLY_STALL_WINDOW: int | None = None
 # The settle rounds (pressure annealed, each to 10 × tolerance) stall by the same rule.
 SETTLE_ROUND_STALL_WINDOW = SETTLE_STALL_WINDOW
@@ -227,9 +231,13 @@ def _fold_options(rest: RestModel, handover: FoldHandover | None, settle: bool) 
     out: dict[str, Any] = {}
     if handover is not None:
         out["handover"] = handover
-    if settle and EARLY_STALL_WINDOW is not None:
+    if settle:
         take_up = handover.take_up if handover is not None else FoldTakeUp(rest)
-        out["early_stall"] = EarlyStall(EARLY_STALL_BEST, EARLY_STALL_WINDOW, take_up.folded)
+        if FOLDED_STALL_LEFT is not None:
+            out["stall_folded"] = lambda x: take_up.left(x) <= FOLDED_STALL_LEFT
+        if EARLY_STALL_WINDOW is not None:
+            out["early_stall"] = EarlyStall(EARLY_STALL_BEST, EARLY_STALL_WINDOW,
+                                            take_up.folded)
     return out
 
 
