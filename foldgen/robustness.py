@@ -306,6 +306,13 @@ def run_case(case: Case, *, quick: bool = False, wall_s: float = DEFAULT_WALL_S,
         res = solve(surface.vertices, surface.faces, rest, progress=progress,
                     **prep.solve_kwargs())
         r.solve_seconds = now() - t_solve
+        if getattr(res, "mesh", None) is not None:
+            # remesh.between_stages: measure on the mesh the solve ended on
+            from foldgen.pipeline.adapt import adopt_remeshed
+
+            prep = adopt_remeshed(prep, res)
+            surface, expansion, rest = prep.surface, prep.expansion, prep.edge_rest_length
+            r.vertices = int(surface.n_vertices)
         r.seconds = now() - t0
         r.iterations = int(res.iterations)
         r.residual = float(res.residual)

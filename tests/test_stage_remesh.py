@@ -242,8 +242,10 @@ def test_the_pipeline_adopts_the_mesh_the_solve_ended_on(tmp_path):
     prep = prepare_solve(SolveInput.of(model))
     spec = stage_remesh_of(prep.surface, prep.expansion, model.remesh)
     assert spec is not None and stage_remesh_of(prep.surface, prep.expansion, {}) is None
+    # prepare_solve carries it into the solve's keywords (stages.PreparedSolve.stage_remesh)
+    assert prep.stage_remesh is not None
     res = solve(prep.surface.vertices, prep.surface.faces, prep.edge_rest_length,
-                stage_remesh=spec, **prep.solve_kwargs())
+                **prep.solve_kwargs())
     assert res.converged and res.mesh is not None
     new = adopt_remeshed(prep, res)
     s, e = new.surface, new.expansion
@@ -266,5 +268,6 @@ def test_the_pipeline_adopts_the_mesh_the_solve_ended_on(tmp_path):
     assert abs(m["wavelength"] / 0.1 - 1) < 0.10 and m["self_intersections"] == 0
     # a solve that kept its mesh leaves the prepared solve's arrays as they were
     same = adopt_remeshed(prep, solve(prep.surface.vertices, prep.surface.faces,
-                                      prep.edge_rest_length, **prep.solve_kwargs()))
+                                      prep.edge_rest_length,
+                                      **{**prep.solve_kwargs(), "stage_remesh": None}))
     assert same.surface is prep.surface and same.edge_rest_length is prep.edge_rest_length

@@ -57,6 +57,12 @@ def solve_stage(inp: SolveInput, tmp: Path, upstream: Outputs, *, progress: bool
                        initial_position=initial, keep_stages=inp.growth,
                        **prep.solve_kwargs())
     folded = result.vertex_position
+    if result.mesh is not None:
+        # remesh.between_stages: the outputs and metrics read the mesh the solve ended on
+        from foldgen.pipeline.adapt import adopt_remeshed
+
+        prep = adopt_remeshed(prep, result)
+        surface, expansion, edges = prep.surface, prep.expansion, prep.edges
 
     lam = float(np.median(expansion.vertex_wavelength))
     direction = mean_direction(expansion.vertex_direction, expansion.vertex_anisotropy)

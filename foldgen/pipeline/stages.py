@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import logging
 import time
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -160,6 +160,8 @@ class PreparedSolve:
     params: SolverParams
     forces: dict
     seed: int
+    # remesh.between_stages: what the solver carries through its remeshes (adapt.py), or None
+    stage_remesh: Any = None
 
     def solve_kwargs(self) -> dict:
         """Keyword arguments of :func:`foldgen.solver.solve.solve` after the three arrays."""
@@ -168,7 +170,7 @@ class PreparedSolve:
                     vertex_regularity=e.vertex_regularity, vertex_side=e.vertex_side,
                     vertex_anisotropy=e.vertex_anisotropy, params=self.params,
                     constraints=self.constraints, colliders=self.colliders, forces=self.forces,
-                    seed=self.seed)
+                    seed=self.seed, stage_remesh=self.stage_remesh)
 
 
 def prepare_solve(inp: SolveInput | RecipeModel, timer: StageTimer | None = None,
@@ -177,6 +179,7 @@ def prepare_solve(inp: SolveInput | RecipeModel, timer: StageTimer | None = None
 
     ``remesh_extra`` replaces ``[remesh]`` settings (e.g. ``strict=True`` in tests).
     """
+    from foldgen.pipeline.adapt import stage_remesh_of
     from foldgen.surface.topology import mesh_edges
 
     timer = timer or StageTimer()
@@ -200,4 +203,5 @@ def prepare_solve(inp: SolveInput | RecipeModel, timer: StageTimer | None = None
                          remesh_stats=remesh_stats, edges=edges,
                          edge_rest_length=base_length * expansion.edge_growth,
                          constraints=constraints, colliders=colliders,
-                         params=solver_params(inp), forces=forces_of(inp), seed=int(inp.seed))
+                         params=solver_params(inp), forces=forces_of(inp), seed=int(inp.seed),
+                         stage_remesh=stage_remesh_of(surface, expansion, remesh))
