@@ -183,6 +183,20 @@ def test_checks_follow_the_tolerance_table():
     assert by["wavelength"]["detail"] == "no fold band"
 
 
+def test_crossings_an_artist_mesh_had_at_rest_are_not_flagged():
+    # the teapot crosses itself 171 times at rest: the check reads the pairs the solve made
+    m = {"metrics": {"self_intersections": 171, "self_intersections_base": 171,
+                     "self_intersections_created": 0}, "surface": {"faces": 9000}}
+    si = {c["key"]: c for c in checks(m)}["self_intersections"]
+    assert si["state"] == "ok" and si["text"] == "0" and "171 at rest" in si["detail"]
+    m["metrics"].update(self_intersections=190, self_intersections_created=19)
+    si = {c["key"]: c for c in checks(m)}["self_intersections"]
+    assert si["state"] == "flag" and si["text"] == "19" and "190 in all" in si["detail"]
+    # a manifest from before the split: the total, as before
+    si = {c["key"]: c for c in checks({"metrics": {"self_intersections": 3}})}["self_intersections"]
+    assert si["state"] == "flag" and si["text"] == "3"
+
+
 def test_a_check_not_measured_is_neither_pass_nor_flag(tmp_path):
     root = tmp_path / "r"
     _variant(root, "v1", 0.05, 1.2)

@@ -121,11 +121,19 @@ def checks(manifest: dict) -> list[dict]:
                       _limit_state(area, TOLERANCES["area"].limit),
                       f"area ×{_fmt(gain, '.4g')} of ×{_fmt(want, '.4g')}" if gain else reason))
 
-    si = number(m.get("self_intersections"))
+    # an artist mesh may cross itself at rest (the teapot's lid): the check reads the pairs
+    # the solve created where the manifest has them, and shows the rest count beside them
+    total = number(m.get("self_intersections"))
+    created = number(m.get("self_intersections_created"))
+    base = number(m.get("self_intersections_base"))
+    si = created if created is not None else total
     faces = number(dig(manifest, "surface", "faces"))
+    note = f"intersecting triangle pairs of {int(faces):,} faces" if faces else ""
+    if base:
+        note = (f"{int(si or 0):,} created by the solve; {int(total or 0):,} in all, "
+                f"{int(base):,} at rest" + (f" ({int(faces):,} faces)" if faces else ""))
     out.append(_check("self_intersections", si, "not measured" if si is None else f"{int(si):,}",
-                      _limit_state(si, 0),
-                      f"intersecting triangle pairs of {int(faces):,} faces" if faces else ""))
+                      _limit_state(si, 0), note))
 
     conv = solver.get("converged")
     res = number(solver.get("residual", m.get("residual")))
