@@ -17,6 +17,8 @@
     <default name="side_radiance" value="14, 15, 18"/>
     <default name="background" value="0.06, 0.06, 0.07"/>
 
+    <default name="rfilter" value="box"/>
+
     <integrator type="path">
         <integer name="max_depth" value="$max_depth"/>
         <boolean name="hide_emitters" value="true"/>
@@ -32,7 +34,10 @@
             <integer name="width" value="$width"/>
             <integer name="height" value="$height"/>
             <string name="pixel_format" value="rgba"/>
-            <rfilter type="gaussian"/>
+            <!-- Box, as in studio.xml: the Gaussian's atomic splats made two renders of the same
+                 seed differ (about 6 % of float pixels, measured on the previews) and its
+                 grain survived denoising (docs/lookdev.md). -->
+            <rfilter type="$rfilter"/>
         </film>
         <sampler type="$sampler">
             <integer name="sample_count" value="$spp"/>

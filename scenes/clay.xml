@@ -16,6 +16,8 @@
     <default name="key_radiance" value="3.4, 3.4, 3.4"/>
     <default name="background" value="1, 1, 1"/>
 
+    <default name="rfilter" value="box"/>
+
     <integrator type="path">
         <integer name="max_depth" value="$max_depth"/>
         <boolean name="hide_emitters" value="true"/>
@@ -31,7 +33,10 @@
             <integer name="width" value="$width"/>
             <integer name="height" value="$height"/>
             <string name="pixel_format" value="rgba"/>
-            <rfilter type="gaussian"/>
+            <!-- Box, as in studio.xml: the Gaussian's atomic splats made two renders of the same
+                 seed differ (about 6 % of float pixels, measured on the previews) and its
+                 grain survived denoising (docs/lookdev.md). -->
+            <rfilter type="$rfilter"/>
         </film>
         <sampler type="$sampler">
             <integer name="sample_count" value="$spp"/>
