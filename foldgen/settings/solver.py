@@ -53,8 +53,8 @@ class SolverSettings(Table):
     self_contact: auto_or_bool(doc='"auto" or bool') = Field(
         "auto", description="keep the sheet from passing through itself (vertex-triangle and "
                             "edge-edge repulsion, docs/solver.md); \"auto\": on where the growth "
-                            "can pack folds (area gain >= 1.25) or a collider or foundation "
-                            "presses them")
+                            "can pack folds (area gain >= 1.25 over the surface or where it "
+                            "grows) or a collider or foundation presses them")
     collider_cushion: bool = Field(True, description="smooth penalty layer of the contact "
                                                      "thickness over every collider "
                                                      "(docs/solver.md)")
