@@ -98,7 +98,8 @@ def self_intersections(vertices: npt.ArrayLike, faces: npt.ArrayLike) -> int:
 
 
 def created_intersecting_pairs(base_vertices: npt.ArrayLike, vertices: npt.ArrayLike,
-                               faces: npt.ArrayLike) -> tuple[np.ndarray, int]:
+                               faces: npt.ArrayLike, *, moved: np.ndarray | None = None
+                               ) -> tuple[np.ndarray, int]:
     """Intersecting pairs of ``vertices`` that do not intersect in ``base_vertices``.
 
     An artist's mesh may cross itself before any growth (the teapot's lid and spout, Suzanne's
@@ -113,6 +114,8 @@ def created_intersecting_pairs(base_vertices: npt.ArrayLike, vertices: npt.Array
     vertices : (n, 3) float array
         The moved positions, same ``faces``.
     faces : (m, 3) int array
+    moved : (q, 2) int array, optional
+        :func:`intersecting_pairs` of ``vertices`` when the caller has it (not searched again).
 
     Returns
     -------
@@ -121,7 +124,8 @@ def created_intersecting_pairs(base_vertices: npt.ArrayLike, vertices: npt.Array
     base_count : int
         Intersecting pairs at rest (0 skips the second search when the moved mesh has none).
     """
-    moved = intersecting_pairs(vertices, faces)
+    if moved is None:
+        moved = intersecting_pairs(vertices, faces)
     if not len(moved):
         return moved, 0
     rest = intersecting_pairs(base_vertices, faces)

@@ -25,9 +25,9 @@ import numpy as np
 import numpy.typing as npt
 
 from foldgen.analysis.metrics import (area_gain, dominant_axis, expected_area_gain,
-                                      fold_metrics, self_intersections, uv_growth_direction)
+                                      fold_metrics, uv_growth_direction)
 from foldgen.analysis.bands import band_wavelength
-from foldgen.analysis.intersect import created_intersecting_pairs
+from foldgen.analysis.intersect import created_intersecting_pairs, intersecting_pairs
 from foldgen.analysis.world import world_wavelength
 from foldgen.errors import FoldgenError
 from foldgen.surface.topology import face_normals_and_areas, mesh_edges
@@ -127,7 +127,8 @@ def measure_material(base_vertices: np.ndarray, faces: np.ndarray, folded_vertic
             out = fold_metrics(base_vertices, faces, folded_vertices, expected_direction=d,
                                requested_wavelength=wavelength,
                                requested_regularity=regularity,
-                               edge_rest_length=edge_rest_length, uv=uv)
+                               edge_rest_length=edge_rest_length, uv=uv,
+                               count_intersections=False)
             if error is not None:
                 out["metrics_error"] = error
             return _with_created_pairs(out, base_vertices, folded_vertices, faces)
@@ -139,7 +140,6 @@ def measure_material(base_vertices: np.ndarray, faces: np.ndarray, folded_vertic
             error = str(exc)
     out = {"area_gain": area_gain(base_vertices, folded_vertices, faces),
            "expected_area_gain": expected_area_gain(base_vertices, faces, edge_rest_length),
-           "self_intersections": self_intersections(folded_vertices, faces),
            "metrics_error": error}
     if uv is None and not planar:
         # a curved mesh without UVs has no height-field chart: its Laplace–Beltrami band
@@ -156,15 +156,14 @@ def measure_material(base_vertices: np.ndarray, faces: np.ndarray, folded_vertic
 def _with_created_pairs(out, base_vertices, folded_vertices, faces):
     # ``self_intersections`` counts every crossing a viewer sees; an input mesh that crosses
     # itself at rest (the teapot's lid, Suzanne's eyes) has crossings no solve made, so the
-    # rest count and the pairs the solve created are reported beside it.
-    # With none in the folded surface there is nothing to subtract: the rest count is then not
-    # searched (None), which saves a second pass on every clean variant.
-    if not out.get("self_intersections"):
-        out.update(self_intersections_base=None,
-                   self_intersections_created=out.get("self_intersections"))
-        return out
-    created, base = created_intersecting_pairs(base_vertices, folded_vertices, faces)
-    out.update(self_intersections_base=base, self_intersections_created=int(len(created)))
+    # rest count and the pairs the solve created are reported beside it. One search of the
+    # folded surface gives both; with none there, the rest is not searched (base None).
+    moved = intersecting_pairs(folded_vertices, faces)
+    created, base = created_intersecting_pairs(base_vertices, folded_vertices, faces,
+                                               moved=moved)
+    out.update(self_intersections=int(len(moved)),
+               self_intersections_base=base if len(moved) else None,
+               self_intersections_created=int(len(created)))
     return out
 
 

@@ -46,14 +46,14 @@ DIVERGENCE_FACTOR = 1e4
 # divergence is an error; a checkpoint is taken every CHECKPOINT_EVERY iterations while the
 # residual is within CHECKPOINT_SANE × its best.
 ROLLBACKS = 4
+ROLLBACK_DT_SHRINK = 0.25
+CHECKPOINT_EVERY = 25
+CHECKPOINT_SANE = 2.0
 # A stalled fold phase hands over its lowest-residual state since it first was folded, tested
 # every FOLDED_EVERY iterations (StallTracker ``folded``). The lowest overall came in the first
 # 47–117 iterations in the quick angle45-lr-refon seeds that failed (an egg-crate of bumps),
 # and the settle merged that unfinished pattern into one diagonal ridge (λ +197 %, +234 %).
 FOLDED_EVERY = 10
-ROLLBACK_DT_SHRINK = 0.25
-CHECKPOINT_EVERY = 25
-CHECKPOINT_SANE = 2.0
 # A stall: the residual has not fallen below this fraction of its best value for a window.
 STALL_FACTOR = 0.7
 # Restart storms (#12). A mode whose stiffness over its mass is near the stability limit of the
@@ -175,11 +175,11 @@ class RelaxProblem:
     """
 
 
-def _check(value, stage, iteration, residual, what):
+def _check(value, stage, iteration, residual, what, note=""):
     if not math.isfinite(value):
         raise SolverError(f"solver diverged at stage {stage}, iteration {iteration}: {what} is "
-                          f"not finite (last residual {residual:.3g}); try a smaller growth per "
-                          "stage (solver.stages) or stiffer curvature")
+                          f"not finite (last residual {residual:.3g}){note}; try a smaller "
+                          "growth per stage (solver.stages) or stiffer curvature")
 
 
 def relax(problem: StageProblem, x0: npt.ArrayLike, *, tolerance: float, max_iterations: int,
@@ -274,12 +274,9 @@ def relax(problem: StageProblem, x0: npt.ArrayLike, *, tolerance: float, max_ite
             first = rollback.first or it
             retried = (f" (rolled back {rollback.count} times to a checkpoint with a smaller "
                        f"step, diverged again at iteration {it})" if rollback.count else "")
-            if not finite or not math.isfinite(residual):
-                what = "a vertex position" if not finite else "the residual"
-                raise SolverError(f"solver diverged at stage {stage}, iteration {first}: {what} "
-                                  f"is not finite (last residual {history[-1][1]:.3g}){retried}; "
-                                  "try a smaller growth per stage (solver.stages) or stiffer "
-                                  "curvature")
+            if not finite:
+                _check(math.nan, stage, first, history[-1][1], "a vertex position", retried)
+            _check(residual, stage, first, history[-1][1], "the residual", retried)
             raise SolverError(f"solver diverged at stage {stage}, iteration {first}: residual "
                               f"{residual:.3g} grew from {start:.3g}{retried}")
         if it % CHECKPOINT_EVERY == 0:
