@@ -6,7 +6,8 @@
 
 Budget rule: a case passes when it converges within 30 s per 20,000 vertices (30 s at or below
 20k, linear above; wall time on this machine, shared), with |λ error| ≤ 10 % (material frame,
-the manifest's figure), |area error| ≤ 3 % (against the rest lengths' area) and 0
+the manifest's figure), |area error| ≤ 3 % (against the attainable area: the rest lengths'
+with pinned or rigid edges at their held lengths; the rest lengths' own is beside it) and 0
 self-intersecting triangle pairs. Each case is capped at --wall seconds of solve (then
 "stalled") and at --max-iterations per stage (default: the recipe's 20,000; then
 "unconverged"). The world-frame λ is reported beside the material one. --quick runs the

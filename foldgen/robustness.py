@@ -29,7 +29,10 @@ development machine (what its wall time is when nothing else runs); plus |λ err
 by the band spectrum of :mod:`foldgen.analysis.bands` for every case: on the 34 quick sheets that
 fold right it reads the FFT peak of the manifest within ±4 %; on the gingerbread outline the
 masked FFT read the whole sheet's bend, 0.465 m for folds 0.164 m apart; the manifest's
-figure is reported beside it), |area error| ≤ 3 %, 0 self-intersections created by the solve
+figure is reported beside it), |area error| ≤ 3 % (against the area the rest lengths ask for
+where the solve is free to give it: an edge between two pinned vertices, or inside a rigid body,
+is held at its length, :func:`foldgen.analysis.metrics.attainable_area_gain`; the error against
+the rest lengths' own area is reported beside it), 0 self-intersections created by the solve
 (triangle pairs crossing in the folded surface that did not cross at rest: the teapot and
 Suzanne cross themselves before any growth, 171-271 pairs, and those are the input's; the
 table gives created / all (at rest)).
@@ -211,7 +214,9 @@ class CaseResult:
     bands_measured: bool = False       # the band spectrum ran (None above: no fold band)
     area_gain: float | None = None
     expected_area_gain: float | None = None
-    area_error: float | None = None
+    attainable_area_gain: float | None = None  # with pinned/rigid edges at their held lengths
+    area_error: float | None = None           # gated: against the attainable area (else rest)
+    area_error_rest: float | None = None      # against the rest lengths' area
     self_intersections: int | None = None     # every crossing pair of the folded surface
     self_intersections_base: int | None = None  # crossing at rest (the input mesh's own)
     self_intersections_created: int | None = None  # crossing now, not at rest: the solve's
@@ -272,7 +277,8 @@ def run_case(case: Case, *, quick: bool = False, wall_s: float = DEFAULT_WALL_S,
     if clock not in CLOCKS:
         raise ValueError(f"clock: expected one of {', '.join(CLOCKS)}, got {clock!r}")
     now = CLOCKS[clock]
-    from foldgen.analysis.variant import mean_direction, measure_material
+    from foldgen.analysis.variant import (constrained_edge_length, mean_direction,
+                                          measure_material)
     from foldgen.errors import FoldgenError
     from foldgen.pipeline.contracts import SolveInput
     from foldgen.pipeline.stages import prepare_solve
@@ -326,14 +332,19 @@ def run_case(case: Case, *, quick: bool = False, wall_s: float = DEFAULT_WALL_S,
                              corner_uv=surface.corner_uv,
                              vertex_direction=expansion.vertex_direction,
                              vertex_anisotropy=expansion.vertex_anisotropy,
-                             vertex_regularity=expansion.vertex_regularity)
+                             vertex_regularity=expansion.vertex_regularity,
+                             edge_held_length=constrained_edge_length(
+                                 surface.faces, folded, prep.constraints))
         r.wavelength = m.get("wavelength")
         if r.wavelength is not None:
             r.lambda_error = r.wavelength / lam - 1.0
         r.area_gain = m.get("area_gain")
         r.expected_area_gain = m.get("expected_area_gain")
+        r.attainable_area_gain = m.get("attainable_area_gain")
         if r.area_gain is not None and r.expected_area_gain:
-            r.area_error = r.area_gain / r.expected_area_gain - 1.0
+            r.area_error_rest = r.area_gain / r.expected_area_gain - 1.0
+            target = r.attainable_area_gain or r.expected_area_gain
+            r.area_error = r.area_gain / target - 1.0
         r.self_intersections = m.get("self_intersections")
         r.self_intersections_base = m.get("self_intersections_base")
         r.self_intersections_created = m.get("self_intersections_created")
@@ -402,7 +413,7 @@ def _short(exc, n=110):
 COLUMNS = ("case", "vertices", "budget s", "iterations", "seconds", "status", "residual",
            "λ asked", "λ bands err mat. (gated) / world", "λ manifest err mat. / world",
            "world crests p10/50/90",
-           "area err", "self-int. created / all (rest)", "verdict")
+           "area err attainable (gated) / rest", "self-int. created / all (rest)", "verdict")
 
 
 def _f(x, fmt):
@@ -418,7 +429,8 @@ def table_row(r: CaseResult) -> str:
     manifest = f"{_f(r.lambda_error, '+.1%')} / {_f(r.lambda_error_world, '+.1%')}"
     cells = [r.id, f"{r.vertices:,}", f"{r.budget_s:.0f}", f"{r.iterations:,}",
              f"{r.seconds:.1f}", r.status, _f(r.residual, ".2g"),
-             _f(lam, ".3f"), bands, manifest, crests, _f(r.area_error, "+.1%"),
+             _f(lam, ".3f"), bands, manifest, crests,
+             f"{_f(r.area_error, '+.1%')} / {_f(r.area_error_rest, '+.1%')}",
              _self_int_cell(r),
              "pass" if r.passed else "FAIL: " + "; ".join(r.failures)]
     return "| " + " | ".join(c.replace("|", "/") for c in cells) + " |"

@@ -304,6 +304,47 @@ def test_area_gain_and_expected_area_gain_are_exact_for_affine_stretch():
         M.expected_area_gain(v, f, base_len[:-1])
 
 
+def test_attainable_area_gain_holds_pinned_and_rigid_edges():
+    from foldgen.analysis import metrics as AM
+
+    # one right triangle (legs 1): rest lengths x1.5; the leg (0, 1) pinned at both ends
+    v = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    f = np.array([[0, 1, 2]])
+    edges, _ = mesh_edges(f)
+    base_len = np.linalg.norm(v[edges[:, 0]] - v[edges[:, 1]], axis=1)
+    rest = 1.5 * base_len
+    fixed = np.array([True, True, False])
+    held = AM.held_edge_length(f, v, fixed)
+    leg = [i for i, e in enumerate(edges) if set(e) == {0, 1}]
+    assert np.isfinite(held).sum() == 1 and held[leg[0]] == pytest.approx(1.0)
+    # Heron by hand: sides 1 (held), 1.5, 1.5*sqrt(2); area = 1/2 * base * height
+    a, b, c = 1.0, 1.5, 1.5 * math.sqrt(2.0)
+    s_ = (a + b + c) / 2
+    want = math.sqrt(s_ * (s_ - a) * (s_ - b) * (s_ - c)) / 0.5
+    assert AM.attainable_area_gain(v, f, rest, held) == pytest.approx(want, rel=1e-12)
+    assert M.expected_area_gain(v, f, rest) == pytest.approx(2.25, rel=1e-12)
+    assert want < 2.25
+    # every vertex pinned: nothing can grow
+    all_held = AM.held_edge_length(f, v, np.ones(3, bool))
+    assert AM.attainable_area_gain(v, f, rest, all_held) == pytest.approx(1.0, rel=1e-12)
+    # a rigid body holds its inner edges at their folded (= base) lengths, not others
+    g, gf = grid(4, 4, 1.0, 1.0)
+    moved = g + [0.2, -0.1, 0.3]
+    body = [np.flatnonzero((g[:, 0] < 0.3) & (g[:, 1] < 0.3))]
+    held = AM.held_edge_length(gf, moved, rigid_groups=body)
+    ge, _ = mesh_edges(gf)
+    inside = np.isin(ge, body[0]).all(axis=1)
+    assert inside.sum() > 0 and np.array_equal(np.isfinite(held), inside)
+    glen = np.linalg.norm(g[ge[:, 0]] - g[ge[:, 1]], axis=1)
+    np.testing.assert_allclose(held[inside], glen[inside], rtol=1e-12)
+    # nothing held: the attainable gain is the expected one
+    free = AM.held_edge_length(gf, moved, np.zeros(len(g), bool))
+    assert AM.attainable_area_gain(g, gf, 1.3 * glen, free) == pytest.approx(
+        M.expected_area_gain(g, gf, 1.3 * glen), rel=1e-12)
+    with pytest.raises(MeshError, match="edge_held_length"):
+        AM.attainable_area_gain(g, gf, glen, free[:-1])
+
+
 def test_residual_is_the_largest_free_force_over_the_scale():
     force = np.array([[3.0, 4.0, 0.0], [0.0, 0.0, 10.0], [1.0, 0.0, 0.0]])
     free = np.array([True, False, True])

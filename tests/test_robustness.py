@@ -1,7 +1,8 @@
 """Robustness matrix of issue #12 (item 4): foldgen.robustness cases run to the matrix's rule.
 
 A case passes when its solve converges (residual below the tolerance) with |λ error| ≤ 10 %
-(material frame), |area error| ≤ 3 % (against the rest lengths' area) and no self-intersecting
+(material frame), |area error| ≤ 3 % (against the attainable area: rest lengths, pinned edges
+held) and no self-intersecting
 triangle pair. Time is not asserted here (the budget, 30 s per 20k vertices, is the benchmark's:
 benchmarks/robustness.py); a case is capped at a time, process CPU time since run_case's
 ``clock="cpu"`` (so other jobs on the machine do not make a case fail), and counts as failed
@@ -30,7 +31,8 @@ def _assert_case(r):
     err = r.gated_lambda_error
     assert err is not None, r.message
     assert abs(err) <= R.LAMBDA_TOL, (r.band_base, r.wavelength, r.requested_wavelength)
-    assert abs(r.area_error) <= R.AREA_TOL, (r.area_gain, r.expected_area_gain)
+    assert abs(r.area_error) <= R.AREA_TOL, (r.area_gain, r.attainable_area_gain,
+                                             r.expected_area_gain)
     assert r.self_intersections_created == 0, (r.self_intersections_created,
                                                r.self_intersections, r.self_intersections_base)
 

@@ -45,6 +45,7 @@ _HOME = {
     "coherence_metrics": "coherence",
     "dominant_wavelength": "metrics", "ridge_direction": "metrics", "regularity": "metrics",
     "angle_difference": "metrics", "area_gain": "metrics", "expected_area_gain": "metrics",
+    "attainable_area_gain": "metrics", "held_edge_length": "metrics",
     "residual": "metrics", "dominant_axis": "metrics", "uv_growth_direction": "metrics",
     "fold_metrics": "metrics",
     "self_intersections": "intersect", "intersecting_pairs": "intersect",
@@ -57,6 +58,7 @@ _HOME = {
     "band_energy": "bands", "band_wavelength": "bands",
     "WORLD_KEYS": "variant", "is_planar": "variant", "measure_material": "variant",
     "measure_world": "variant", "mean_direction": "variant", "vertex_area_ratio": "variant",
+    "constrained_edge_length": "variant",
     "vertex_mean": "variant",
 }
 
@@ -70,12 +72,14 @@ if TYPE_CHECKING:
     from foldgen.analysis.heightfield import HeightField, height_field
     from foldgen.analysis.intersect import (created_intersecting_pairs, intersecting_pairs,
                                             self_intersections)
-    from foldgen.analysis.metrics import (angle_difference, area_gain, dominant_axis,
+    from foldgen.analysis.metrics import (angle_difference, area_gain,
+                                          attainable_area_gain, dominant_axis,
                                           dominant_wavelength, expected_area_gain, fold_metrics,
-                                          regularity, residual, ridge_direction,
-                                          uv_growth_direction)
+                                          held_edge_length, regularity, residual,
+                                          ridge_direction, uv_growth_direction)
     from foldgen.analysis.spectrum import FoldSpectrum
-    from foldgen.analysis.variant import (WORLD_KEYS, is_planar, mean_direction,
+    from foldgen.analysis.variant import (WORLD_KEYS, constrained_edge_length, is_planar,
+                                          mean_direction,
                                           measure_material, measure_world, vertex_area_ratio,
                                           vertex_mean)
     from foldgen.analysis.world import (crest_spacing, smoothed_world_positions,

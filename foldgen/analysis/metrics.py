@@ -46,9 +46,10 @@ from foldgen.surface.topology import face_normals_and_areas, mesh_edges
 
 __all__ = [
     "HeightField", "FoldSpectrum", "height_field", "dominant_wavelength", "ridge_direction",
-    "regularity", "angle_difference", "area_gain", "expected_area_gain", "residual",
-    "self_intersections", "intersecting_pairs", "fold_metrics", "dominant_axis",
-    "uv_growth_direction", "MIN_DIRECTION_COHERENCE",
+    "regularity", "angle_difference", "area_gain", "expected_area_gain",
+    "attainable_area_gain", "held_edge_length", "residual", "self_intersections",
+    "intersecting_pairs", "fold_metrics", "dominant_axis", "uv_growth_direction",
+    "MIN_DIRECTION_COHERENCE",
 ]
 
 
@@ -158,6 +159,72 @@ def expected_area_gain(base_vertices: npt.ArrayLike, faces: npt.ArrayLike,
     prod = (a + (b + c)) * (c - (a - b)) * (c + (a - b)) * (a + (b - c))
     tri_rest_area = 0.25 * np.sqrt(np.maximum(prod, 0.0))
     return float(tri_rest_area.sum() / face_normals_and_areas(base, f)[1].sum())
+
+
+def held_edge_length(faces: npt.ArrayLike, folded_vertices: npt.ArrayLike,
+                     vertex_fixed: npt.ArrayLike | None = None,
+                     rigid_groups: list | None = None) -> np.ndarray:
+    """Length of each edge whose length the constraints set; NaN where the solve is free.
+
+    An edge between two pinned vertices cannot take its grown rest length: the pins hold its
+    ends where they are. Nor can an edge inside one rigid body. Their lengths are read from the
+    folded positions (where the constraints put them).
+
+    Parameters
+    ----------
+    faces : (m, 3) int array
+    folded_vertices : (n, 3) float array
+    vertex_fixed : (n,) bool array, optional
+        Vertices that cannot move (``Constraints.fixed_mask``).
+    rigid_groups : list of (k,) int arrays, optional
+        Vertices of each rigid body (``Constraints.rigid_groups``).
+
+    Returns
+    -------
+    (E,) float64
+        In :func:`foldgen.surface.topology.mesh_edges` order.
+    """
+    x = np.asarray(folded_vertices, dtype=np.float64)
+    edges, _ = mesh_edges(_as_faces(faces, len(x)))
+    held = np.zeros(len(edges), dtype=bool)
+    if vertex_fixed is not None:
+        fixed = np.asarray(vertex_fixed, dtype=bool)
+        held |= fixed[edges[:, 0]] & fixed[edges[:, 1]]
+    if rigid_groups:
+        body = np.full(len(x), -1, dtype=np.int64)
+        for k, group in enumerate(rigid_groups):
+            body[np.asarray(group, dtype=np.int64)] = k
+        held |= (body[edges[:, 0]] >= 0) & (body[edges[:, 0]] == body[edges[:, 1]])
+    out = np.full(len(edges), np.nan)
+    out[held] = np.linalg.norm(x[edges[held, 0]] - x[edges[held, 1]], axis=1)
+    return out
+
+
+def attainable_area_gain(base_vertices: npt.ArrayLike, faces: npt.ArrayLike,
+                         edge_rest_length: npt.ArrayLike,
+                         edge_held_length: npt.ArrayLike) -> float:
+    """:func:`expected_area_gain` with the constrained edges at the lengths they are held to.
+
+    Growth painted up to a pinned border asks its pinned edges to grow, which they cannot:
+    on a coarse mesh of a long outline (a figure pinned all round, 22 % of its rest area in
+    triangles with a pinned edge) that alone is a 3 % shortfall of area no solve can make up.
+    This is the area the rest lengths ask for where the solve is free to give it.
+
+    Parameters
+    ----------
+    base_vertices : (n, 3) float array
+    faces : (m, 3) int array
+    edge_rest_length, edge_held_length : (E,) float arrays
+        The second from :func:`held_edge_length` (NaN where free).
+    """
+    rest = np.array(edge_rest_length, dtype=np.float64)
+    held = np.asarray(edge_held_length, dtype=np.float64)
+    if held.shape != rest.shape:
+        raise MeshError(f"edge_held_length: expected shape {rest.shape} (one per canonical "
+                        f"edge), got {held.shape}")
+    take = np.isfinite(held)
+    rest[take] = held[take]
+    return expected_area_gain(base_vertices, faces, rest)
 
 
 def residual(force: np.ndarray, free_mask: np.ndarray, stiffness: float, edge_length: float

@@ -20,12 +20,14 @@ the variant's solve succeeded.
 from __future__ import annotations
 
 import logging
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
-from foldgen.analysis.metrics import (area_gain, dominant_axis, expected_area_gain,
-                                      fold_metrics, uv_growth_direction)
+from foldgen.analysis.metrics import (area_gain, attainable_area_gain, dominant_axis,
+                                      expected_area_gain, fold_metrics, held_edge_length,
+                                      uv_growth_direction)
 from foldgen.analysis.bands import band_wavelength
 from foldgen.analysis.intersect import created_intersecting_pairs, intersecting_pairs
 from foldgen.analysis.world import world_wavelength
@@ -33,7 +35,7 @@ from foldgen.errors import FoldgenError
 from foldgen.surface.topology import face_normals_and_areas, mesh_edges
 
 __all__ = ["WORLD_KEYS", "is_planar", "measure_material", "measure_world", "mean_direction",
-           "vertex_area_ratio", "vertex_mean"]
+           "constrained_edge_length", "vertex_area_ratio", "vertex_mean"]
 
 log = logging.getLogger("foldgen")
 
@@ -67,7 +69,8 @@ def measure_material(base_vertices: np.ndarray, faces: np.ndarray, folded_vertic
                      edge_rest_length: np.ndarray, *, corner_uv: np.ndarray | None = None,
                      vertex_direction: np.ndarray | None = None,
                      vertex_anisotropy: np.ndarray | None = None,
-                     vertex_regularity: np.ndarray | None = None) -> dict:
+                     vertex_regularity: np.ndarray | None = None,
+                     edge_held_length: np.ndarray | None = None) -> dict:
     """The manifest's fold metrics, in the material frame.
 
     A flat base is measured in its own plane along ``direction``. A curved base is measured
@@ -96,6 +99,10 @@ def measure_material(base_vertices: np.ndarray, faces: np.ndarray, folded_vertic
         Weight of each vertex's direction (1 unidirectional ... 0 isotropic).
     vertex_regularity : (n,) float array, optional
         Requested Λ per vertex; its median is ``requested_regularity``.
+    edge_held_length : (E,) float array, optional
+        Lengths the constraints hold edges to, NaN where free
+        (:func:`foldgen.analysis.metrics.held_edge_length`): adds ``attainable_area_gain``
+        (None without it, or when no edge is held).
 
     Returns
     -------
@@ -103,7 +110,8 @@ def measure_material(base_vertices: np.ndarray, faces: np.ndarray, folded_vertic
         JSON-ready: the entries of :func:`foldgen.analysis.metrics.fold_metrics`, plus
         ``metrics_error`` when the measure along ``direction`` failed; or, when no spectrum
         could be read, only ``area_gain``, ``expected_area_gain``, ``self_intersections`` and
-        ``metrics_error``. Always with ``self_intersections_created`` (pairs crossing in the
+        ``metrics_error``. Always with ``attainable_area_gain`` (the rest area with held
+        edges at their held lengths), ``self_intersections_created`` (pairs crossing in the
         folded surface that did not cross at rest) and ``self_intersections_base`` (pairs
         crossing at rest; None when the folded surface has none, so nothing was subtracted).
     """
@@ -131,6 +139,8 @@ def measure_material(base_vertices: np.ndarray, faces: np.ndarray, folded_vertic
                                count_intersections=False)
             if error is not None:
                 out["metrics_error"] = error
+            out["attainable_area_gain"] = _attainable(base_vertices, faces, edge_rest_length,
+                                                      edge_held_length)
             return _with_created_pairs(out, base_vertices, folded_vertices, faces)
         except (FoldgenError, ValueError) as exc:
             # A spectrum that cannot be read (no fold band, a degenerate grid direction) is a
@@ -140,6 +150,8 @@ def measure_material(base_vertices: np.ndarray, faces: np.ndarray, folded_vertic
             error = str(exc)
     out = {"area_gain": area_gain(base_vertices, folded_vertices, faces),
            "expected_area_gain": expected_area_gain(base_vertices, faces, edge_rest_length),
+           "attainable_area_gain": _attainable(base_vertices, faces, edge_rest_length,
+                                               edge_held_length),
            "metrics_error": error}
     if uv is None and not planar:
         # a curved mesh without UVs has no height-field chart: its Laplace–Beltrami band
@@ -151,6 +163,34 @@ def measure_material(base_vertices: np.ndarray, faces: np.ndarray, folded_vertic
         if lam is not None:
             out["metrics_error"] = None
     return _with_created_pairs(out, base_vertices, folded_vertices, faces)
+
+
+def constrained_edge_length(faces: np.ndarray, folded_vertices: np.ndarray,
+                            constraints: Any) -> np.ndarray | None:
+    """:func:`foldgen.analysis.metrics.held_edge_length` of a solve's constraints (anything
+    with ``fixed_mask`` and ``rigid_groups``, e.g. ``foldgen.solver.constraints.Constraints``);
+    None without constraints.
+
+    Parameters
+    ----------
+    faces : (m, 3) int array
+    folded_vertices : (n, 3) float array
+    constraints : Constraints or None
+
+    Returns
+    -------
+    (E,) float64 or None
+    """
+    if constraints is None:
+        return None
+    return held_edge_length(faces, folded_vertices, getattr(constraints, "fixed_mask", None),
+                            getattr(constraints, "rigid_groups", None))
+
+
+def _attainable(base_vertices, faces, edge_rest_length, edge_held_length):
+    if edge_held_length is None or not np.isfinite(edge_held_length).any():
+        return None
+    return attainable_area_gain(base_vertices, faces, edge_rest_length, edge_held_length)
 
 
 def _with_created_pairs(out, base_vertices, folded_vertices, faces):

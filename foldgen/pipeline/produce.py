@@ -31,7 +31,8 @@ def solve_stage(inp: SolveInput, tmp: Path, upstream: Outputs, *, progress: bool
 
     ``warm``: the ``warm.WarmSource`` of a cached equilibrium to start from
     (:mod:`foldgen.pipeline.warm`); its folded positions are carried onto this rest mesh."""
-    from foldgen.analysis.variant import (mean_direction, measure_material, measure_world,
+    from foldgen.analysis.variant import (constrained_edge_length, mean_direction,
+                                          measure_material, measure_world,
                                           vertex_area_ratio, vertex_mean)
     from foldgen.solver.solve import solve
     from foldgen.surface.topology import vertex_normals
@@ -70,7 +71,9 @@ def solve_stage(inp: SolveInput, tmp: Path, upstream: Outputs, *, progress: bool
                   direction, lam, prep.edge_rest_length, corner_uv=surface.corner_uv,
                   vertex_direction=expansion.vertex_direction,
                   vertex_anisotropy=expansion.vertex_anisotropy,
-                  vertex_regularity=expansion.vertex_regularity)
+                  vertex_regularity=expansion.vertex_regularity,
+                  edge_held_length=constrained_edge_length(surface.faces, folded,
+                                                           prep.constraints))
     m["requested_wavelength"] = lam
     m.update(timer.run("metrics_world", measure_world, surface.vertices, surface.faces, folded,
                        direction, lam, corner_uv=surface.corner_uv))
