@@ -14,6 +14,10 @@ builds the first stage's problem: the pairs listed at the base positions, how ma
 there, and the contact part of the FIRE masses against the membrane's (the idle pairs'
 cost), then stops the solve.
 
+The partial updates' scans (``BroadPhase.move``, ``edge_pairs``, ``vertex_pairs``) are timed
+too; ``--rule BROAD_PHASE=false`` scans over grids built for each update (the same lists),
+``--rule SKIN_SPACING=thickness`` gives each vertex the skin before #12's skin change.
+
 ``--seeds A-B`` (or ``A,B,…``) runs each case once per recipe seed (the random side bias) and
 prints one line per seed instead of the timers: the case's figures and verdict, each fold
 phase's outcome (converged, or stalled and the iteration whose state it handed over), and on
@@ -47,6 +51,8 @@ KERNELS = ("_contact", "_edge_contact", "_candidates", "_candidates_among", "_ed
            "_edge_candidates_of", "_stiffness_diag", "_kept", "_moved_parts", "_rest_gap",
            "_pair_stats")
 METHODS = ("update", "_rebuild", "_rebuild_near", "_evaluate", "_set_diag")
+# the partial updates' scans over the grids kept between them (contact_partial.BroadPhase)
+BROAD_METHODS = ("move", "edge_pairs", "vertex_pairs")
 
 
 # FIRE steps of the solve (from its start, over its relaxations) after which --seeds reads the
@@ -94,6 +100,8 @@ def install(timers, rest_only):
             saved.append((SC, name, timers.wrap(SC, name)))
     for name in METHODS:
         saved.append((SC.SelfContact, name, timers.wrap(SC.SelfContact, name)))
+    for name in BROAD_METHODS:
+        saved.append((SC.BroadPhase, name, timers.wrap(SC.BroadPhase, name)))
     init = SC.SelfContact.__init__
     evaluate = SC.SelfContact._evaluate
 
@@ -155,14 +163,18 @@ def report(case, r, timers, total):
           f"{r.seconds:.1f} CPU s, {r.status}, λ err {R._f(r.lambda_error, '+.1%')}, "
           f"area err {R._f(r.area_error, '+.1%')}, self-int. {r.self_intersections}")
     print(f"   (this process: {total:.1f} CPU s; load {os.getloadavg()[0]:.1f})")
-    for name in METHODS + KERNELS:
+    for name in METHODS + BROAD_METHODS + KERNELS:
         if timers.calls.get(name):
             s = timers.seconds[name]
             print(f"   {name:22s} {s:7.2f} s  {timers.calls[name]:7d} calls  "
                   f"{1e3 * s / timers.calls[name]:7.2f} ms")
     for layer in timers.layers:
+        trial = getattr(layer, "_trial", {})
+        scans = ", ".join(f"{len(v)} over {'kept' if k else 'per-update'} grids"
+                          for k, v in trial.items() if v)
         print(f"   layer n={layer.n}: updates {layer.builds} (partial {layer.partial_builds}, "
-              f"{timers.dirty / max(layer.partial_builds, 1):.0f} vertices moved each)")
+              f"{timers.dirty / max(layer.partial_builds, 1):.0f} vertices moved each; "
+              f"since the last full one: {scans or 'none'})")
     if timers.evals:
         print(f"   per evaluation: vt listed {timers.listed_vt / timers.evals:.0f}, ee listed "
               f"{timers.listed_ee / timers.evals:.0f}, active {timers.active / timers.evals:.1f}"
@@ -247,7 +259,11 @@ def main(argv=None):
         if not hasattr(SC, name):
             raise SystemExit(f"--rule: expected a constant of foldgen.solver.self_contact "
                              f"(e.g. THICKNESS_SPACING, REST_CAP, MASS_REACH), got {name!r}")
-        setattr(SC, name, value if isinstance(getattr(SC, name), str) else float(value))
+        if value.lower() in ("true", "false"):
+            value = value.lower() == "true"
+        elif not isinstance(getattr(SC, name), str):
+            value = float(value)
+        setattr(SC, name, value)
     cases = [dataclasses.replace(c, overrides=c.overrides + tuple(args.set))
              for c in R.select(R.matrix(), args.cases)]
     if not args.no_warmup:

@@ -11,7 +11,7 @@ import numpy as np
 from numba import njit
 
 from foldgen.solver.contact_edges import _segment_gap, _segments, _spans_triangle
-from foldgen.solver.self_contact import (EXCLUDE_RING, MARGIN_FACTOR, REST_CAP,
+from foldgen.solver.self_contact import (EXCLUDE_RING, REST_CAP,
                                          RING_MARGIN_FACTOR, SAME_TRIANGLE_THICKNESS,
                                          SelfContact, _closest)
 
@@ -39,18 +39,18 @@ def uneven_crumpled_sheet(seed=0):
 
 
 @njit(cache=False)
-def _brute_vertex_triangle(x, x_rest, faces, hv, nbr_ptr, nbr_idx, ring, margin, ring_margin,
+def _brute_vertex_triangle(x, x_rest, faces, hv, nbr_ptr, nbr_idx, ring, vs, ring_margin,
                            rest_cap):
     """Every (vertex, triangle) pair by its definition: thickness ½ (the vertex's + the
     triangle's mean), capped at rest_cap × the rest distance; listed within the thickness
-    plus ½ margin × (the vertex's + the triangle's largest), or (two-ring) plus ring_margin ×
-    the thickness."""
+    plus the skins ``vs`` of the vertex and of the triangle's corner with the largest, or
+    (two-ring) plus ring_margin × the thickness."""
     out = []
     thickness = []
     for t in range(faces.shape[0]):
         a, b, c = faces[t, 0], faces[t, 1], faces[t, 2]
         tri_h = (hv[a] + hv[b] + hv[c]) / 3.0
-        tri_max = max(hv[a], hv[b], hv[c])
+        tri_max = max(vs[a], vs[b], vs[c])
         for v in range(x.shape[0]):
             if v == a or v == b or v == c:
                 continue
@@ -66,7 +66,7 @@ def _brute_vertex_triangle(x, x_rest, faces, hv, nbr_ptr, nbr_idx, ring, margin,
                 g2 += (x_rest[v, k] - (wa * x_rest[a, k] + wb * x_rest[b, k]
                                        + wc * x_rest[c, k])) ** 2
             h = min(0.5 * (hv[v] + tri_h), rest_cap * np.sqrt(g2))
-            skin = ring_margin * h if near else 0.5 * margin * (hv[v] + tri_max)
+            skin = ring_margin * h if near else vs[v] + tri_max
             wa, wb, wc, _ = _closest(x, v, a, b, c)
             d2 = 0.0
             for k in range(3):
@@ -78,10 +78,10 @@ def _brute_vertex_triangle(x, x_rest, faces, hv, nbr_ptr, nbr_idx, ring, margin,
 
 
 @njit(cache=False)
-def _brute_edge_edge(x, x_rest, edges, edge_apex, hv, margin, same_scale, rest_cap):
+def _brute_edge_edge(x, x_rest, edges, edge_apex, hv, vs, same_scale, rest_cap):
     """Every edge pair by its definition: thickness the mean of the four vertices' (× same_scale
     spanning a triangle), capped at rest_cap × the rest distance; listed within the thickness
-    plus ½ margin × (the larger thickness of each edge)."""
+    plus the larger skin ``vs`` of each edge's ends."""
     out = []
     thickness = []
     for e1 in range(edges.shape[0]):
@@ -96,7 +96,7 @@ def _brute_edge_edge(x, x_rest, edges, edge_apex, hv, margin, same_scale, rest_c
             s, t = _segments(x_rest, a, b, c, d)
             r0, r1, r2 = _segment_gap(x_rest, a, b, c, d, s, t)
             h = min(h, rest_cap * np.sqrt(r0 * r0 + r1 * r1 + r2 * r2))
-            skin = 0.5 * margin * (max(hv[a], hv[b]) + max(hv[c], hv[d]))
+            skin = max(vs[a], vs[b]) + max(vs[c], vs[d])
             s, t = _segments(x, a, b, c, d)
             r0, r1, r2 = _segment_gap(x, a, b, c, d, s, t)
             if r0 * r0 + r1 * r1 + r2 * r2 < (h + skin) * (h + skin):
@@ -113,7 +113,7 @@ def test_scans_list_exactly_the_pairs_brute_force_accepts():
     pairs = set(zip(sc.pair_vertex.tolist(), sc.pair_triangle.tolist()))
     brute_pairs, brute_h = _brute_vertex_triangle(x, sc.rest_vertices, sc.faces,
                                                   sc.vertex_thickness, sc.nbr_ptr, sc.nbr_idx,
-                                                  EXCLUDE_RING, MARGIN_FACTOR,
+                                                  EXCLUDE_RING, sc.vertex_skin,
                                                   RING_MARGIN_FACTOR, REST_CAP)
     brute = set(brute_pairs)
     # guard: pairs beyond the two-ring (parts of the sheet over one another) are there
@@ -127,7 +127,7 @@ def test_scans_list_exactly_the_pairs_brute_force_accepts():
     np.testing.assert_allclose([listed_vt[p] for p in brute_pairs], brute_h, rtol=1e-12)
 
     edge_pairs, thickness = _brute_edge_edge(x, sc.rest_vertices, sc.mesh_edges, sc.edge_apex,
-                                             sc.vertex_thickness, MARGIN_FACTOR,
+                                             sc.vertex_thickness, sc.vertex_skin,
                                              SAME_TRIANGLE_THICKNESS, REST_CAP)
     assert len(edge_pairs) > 100
     listed = dict(zip(map(tuple, sc.pair_edge.tolist()), sc.pair_edge_thickness))
@@ -150,13 +150,13 @@ def test_partial_updates_list_what_a_full_scan_at_the_references_lists():
     sc = SelfContact(rest, f, stiffness=3.0)
     sc.force(x)
     rng = np.random.default_rng(5)
-    h = sc.vertex_thickness[:, None]
+    skin = sc.vertex_skin[:, None]
     seen = 0
     for _ in range(30):
-        # a few vertices past half the skin (0.25 h), all of them a little
-        x = x + rng.normal(scale=0.02, size=x.shape) * h
+        # a few vertices past their skin, all of them a little
+        x = x + rng.normal(scale=0.08, size=x.shape) * skin
         few = rng.choice(len(x), 8, replace=False)
-        x[few] += rng.normal(scale=0.3, size=(8, 3)) * h[few]
+        x[few] += rng.normal(scale=1.2, size=(8, 3)) * skin[few]
         before = sc.partial_builds
         sc.force(x)
         assert sc.partial_builds == before + 1
@@ -172,10 +172,10 @@ def test_partial_updates_list_what_a_full_scan_at_the_references_lists():
         np.testing.assert_allclose([ee[p][1] for p in ee_full],
                                    [v[1] for v in ee_full.values()], atol=1e-9)
         np.testing.assert_allclose(sc.diag, full.diag, rtol=1e-12)
-        # every pair within its thickness at x is listed: all edge pairs (skin ½ margin ×
-        # the larger thickness of each edge, each end moved < ½ margin × its own), and every
-        # vertex-triangle one beyond the two-ring (skin ½ margin × the vertex's + the
-        # corners' largest; the two-ring's thin skin leaves some out for a while, by design),
+        # every pair within its thickness at x is listed: all edge pairs (the larger skin of
+        # each edge's ends, each end moved less than its own), and every vertex-triangle one
+        # beyond the two-ring (the vertex's skin + the corners' largest; the two-ring's thin
+        # skin leaves some out for a while, by design),
         # however thin the vertex is against the triangle
         now = SelfContact(rest, f, stiffness=3.0)
         now.force(x)

@@ -10,6 +10,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from foldgen.solver.contact_grid import _frame, _frame_key
+
 # Edge–edge pairs (two edges sharing no vertex). Crossings of triangles one edge apart are not
 # seen by vertex–triangle pairs: two edges can pass through each other while every vertex
 # stays a thickness away from the other's triangles. Rest distance / pair thickness of the
@@ -39,6 +41,9 @@ SAME_TRIANGLE_THICKNESS = 0.5
 # far above the rounding of the closest points, so a box test never drops a pair the distance
 # test would keep.
 BOX_SLACK = 1e-9
+# The force kernels skip a pair whose boxes are farther apart than this multiple of its
+# thickness: beyond it, as the exact distance is, by far more than the rounding (the same sums).
+IDLE_MARGIN = 1.0 + 1e-6
 
 
 @njit(cache=True, fastmath=False)
@@ -47,29 +52,19 @@ def _grid(p, pad):
     start, order): cell (i, j, k) holds ``order[start[key] : start[key + 1]]``, key =
     i + dims[0] (j + dims[1] k), cell = ``pad`` (coarser if the dense table of cell starts
     would be larger than a few entries per point: a sparse, spread-out mesh), the grid
-    padded by ``pad`` around the points."""
+    padded by ``pad`` around the points (contact_grid._frame)."""
     n = p.shape[0]
-    lo = np.empty(3)
-    span = np.empty(3)
+    pmin = np.empty(3)
+    pmax = np.empty(3)
     for k in range(3):
-        lo[k] = p[:, k].min() - pad
-        span[k] = p[:, k].max() + pad - lo[k]
-    cell = max(pad, 1e-12)
-    dims = np.empty(3, np.int64)
-    while True:
-        for k in range(3):
-            dims[k] = int(span[k] / cell) + 1
-        if dims[0] * dims[1] * dims[2] <= 8 * n + 4096:
-            break
-        cell *= 1.25
+        pmin[k] = p[:, k].min()
+        pmax[k] = p[:, k].max()
+    lo, cell, dims = _frame(pmin, pmax, n, pad)
     ncell = dims[0] * dims[1] * dims[2]
     key = np.empty(n, np.int64)
     start = np.zeros(ncell + 1, np.int64)
     for v in range(n):
-        i = min(int((p[v, 0] - lo[0]) / cell), dims[0] - 1)
-        j = min(int((p[v, 1] - lo[1]) / cell), dims[1] - 1)
-        k = min(int((p[v, 2] - lo[2]) / cell), dims[2] - 1)
-        key[v] = i + dims[0] * (j + dims[1] * k)
+        key[v] = _frame_key(lo, cell, dims, p[v, 0], p[v, 1], p[v, 2])
         start[key[v] + 1] += 1
     for q in range(ncell):
         start[q + 1] += start[q]
@@ -168,17 +163,17 @@ def _spans_triangle(a, b, c, d, e1, e2, apex):
 
 
 @njit(cache=True, fastmath=False)
-def _edge_candidates(x, x_rest, edges, edge_apex, hv, margin, same_scale, rest_cap,
+def _edge_candidates(x, x_rest, edges, edge_apex, hv, vs, same_scale, rest_cap,
                      mass_reach):
     """Pairs (e1 < e2) of edges sharing no vertex closer than their reach; returns
     (e1, e2, thickness, weights (P,4)).
 
     A pair's thickness is the mean of its four vertex thicknesses ``hv``, × ``same_scale``
     where it spans one triangle (:func:`_spans_triangle`), capped at ``rest_cap`` × the
-    pair's distance in ``x_rest``; its reach is that plus ½ ``margin`` × (the larger
-    thickness of each edge), so a pair cannot come within its thickness before one of its
-    vertices has moved margin/2 of its own thickness (before #12's contact-cost change:
-    ``margin`` × the largest of the four, which listed more idle pairs on uneven meshes).
+    pair's distance in ``x_rest``; its reach is that plus the larger skin ``vs`` (n,) of each
+    edge's ends, so a pair cannot come within its thickness before one of its vertices has
+    moved its own skin (SelfContact.vertex_skin; before #12's contact-cost change: margin ×
+    the largest thickness of the four, which listed more idle pairs on uneven meshes).
     The weights are (1 − s)², s², (1 − t)², t² of the closest points at ``x``: the pair's
     stiffness on each of its vertices, where the pair is within ``mass_reach`` × its
     thickness at ``x``, else 0 (a pair listed farther away adds nothing to the masses).
@@ -188,19 +183,18 @@ def _edge_candidates(x, x_rest, edges, edge_apex, hv, margin, same_scale, rest_c
     tests the segment distance of those whose box comes within the reach of its own.
     """
     ne = edges.shape[0]
-    return _edge_candidates_of(x, x_rest, edges, edge_apex, hv, margin, same_scale, rest_cap,
+    return _edge_candidates_of(x, x_rest, edges, edge_apex, hv, vs, same_scale, rest_cap,
                                mass_reach, np.empty(0, np.int64), np.ones(ne, np.bool_), True)
 
 
 @njit(cache=True, fastmath=False)
-def _edge_grid(x, edges, hv, margin):
+def _edge_grid(x, edges, hv, vs):
     """The edges of ``x`` binned by midpoint for the scans: (lo, cell, dims, start, order,
     pm, rank, grow, rmax, slack); ``pm`` (ne,7) holds in grid order each edge's box centre,
-    box half widths and its part of a pair's reach (½ (1 + margin) × its larger thickness),
+    box half widths and its part of a pair's reach (½ its larger thickness + its larger skin),
     ``rank`` each edge's place in that order, ``grow`` the cells' width (the largest reach
     plus half the longest edge), ``rmax`` the largest pair reach."""
     ne = edges.shape[0]
-    hmax = hv.max()
     mid = np.empty((ne, 3))
     half = np.empty(ne)
     for e in range(ne):
@@ -212,7 +206,13 @@ def _edge_grid(x, edges, hv, margin):
             l2 += (x[b, k] - x[a, k]) ** 2
         half[e] = 0.5 * np.sqrt(l2)
     lmax = 2.0 * half.max()
-    grow = hmax * (1.0 + margin) + 0.5 * lmax
+    part = np.empty(ne)                     # each edge's part of a pair's reach
+    for e in range(ne):
+        a = edges[e, 0]
+        b = edges[e, 1]
+        part[e] = 0.5 * max(hv[a], hv[b]) + max(vs[a], vs[b])
+    rmax = 2.0 * part.max()
+    grow = rmax + 0.5 * lmax
     lo, cell, dims, start, order = _grid(mid, grow)
     # the edges' data packed in cell order: the scans read consecutive memory
     pm = np.empty((ne, 7))                  # box centre (the midpoint), box half widths, reach
@@ -221,8 +221,7 @@ def _edge_grid(x, edges, hv, margin):
         for k in range(3):
             pm[q, k] = mid[e, k]
             pm[q, 3 + k] = 0.5 * abs(x[edges[e, 1], k] - x[edges[e, 0], k])
-        pm[q, 6] = 0.5 * (1.0 + margin) * max(hv[edges[e, 0]], hv[edges[e, 1]])
-    rmax = hmax * (1.0 + margin)
+        pm[q, 6] = part[e]
     # a pair's reach is at most the sum of its edges' pm[:, 6], so two edges whose boxes are
     # that far apart are out; the bound is loosened by BOX_SLACK
     slack = BOX_SLACK * (rmax + np.abs(x).max())
@@ -244,7 +243,7 @@ def _boxes_near(pm, q1, q2, slack):
 
 
 @njit(cache=True, fastmath=False, inline="always")
-def _edge_pair(x, x_rest, edges, edge_apex, e1, e2, hv, margin, same_scale, rest_cap):
+def _edge_pair(x, x_rest, edges, edge_apex, e1, e2, hv, vs, same_scale, rest_cap):
     """The exact test of the edge pair (e1, e2) at ``x``: (listed, thickness, s, t, d²), s and
     t the closest points' parameters on e1 and e2 (see :func:`_edge_candidates`)."""
     a = edges[e1, 0]
@@ -254,9 +253,9 @@ def _edge_pair(x, x_rest, edges, edge_apex, e1, e2, hv, margin, same_scale, rest
     if a == c or a == d or b == c or b == d:
         return False, 0.0, 0.0, 0.0, 0.0
     h = 0.25 * (hv[a] + hv[b] + hv[c] + hv[d])
-    # each end moves at most ½ margin × its own thickness before the pair is listed again:
-    # the distance changes by at most the larger move of each edge's ends
-    skin = 0.5 * margin * (max(hv[a], hv[b]) + max(hv[c], hv[d]))
+    # each end moves at most its skin ``vs`` before the pair is listed again: the distance
+    # changes by at most the larger move of each edge's ends
+    skin = max(vs[a], vs[b]) + max(vs[c], vs[d])
     s, t = _segments(x, a, b, c, d)
     r0, r1, r2 = _segment_gap(x, a, b, c, d, s, t)
     dd = r0 * r0 + r1 * r1 + r2 * r2
@@ -298,12 +297,12 @@ def _edge_pairs_out(out1, out2, out_h, out_s, out_t, out_m):
 
 
 @njit(cache=True, fastmath=False)
-def _edge_candidates_of(x, x_rest, edges, edge_apex, hv, margin, same_scale, rest_cap,
+def _edge_candidates_of(x, x_rest, edges, edge_apex, hv, vs, same_scale, rest_cap,
                         mass_reach, queries, is_query, every):
     """:func:`_edge_candidates` with ``every`` (the whole scan, in grid order); else the pairs
     of the edges ``queries`` with every edge (a pair of two edges marked in ``is_query`` once)."""
     ne = edges.shape[0]
-    lo, cell, dims, start, order, pm, rank, grow, rmax, slack = _edge_grid(x, edges, hv, margin)
+    lo, cell, dims, start, order, pm, rank, grow, rmax, slack = _edge_grid(x, edges, hv, vs)
     out1 = []
     out2 = []
     out_h = []
@@ -342,7 +341,7 @@ def _edge_candidates_of(x, x_rest, edges, edge_apex, hv, margin, same_scale, res
                     if not every and (e2 == e1 or (is_query[e2] and e2 < e1)):
                         continue
                     ok, h, s, t, dd = _edge_pair(x, x_rest, edges, edge_apex, e1, e2, hv,
-                                                 margin, same_scale, rest_cap)
+                                                 vs, same_scale, rest_cap)
                     if ok:
                         out1.append(min(e1, e2))
                         out2.append(max(e1, e2))
@@ -366,6 +365,16 @@ def _edge_contact(x, edges, p1, p2, pair_h, k, out, add):
         c = edges[p2[q], 0]
         d = edges[p2[q], 1]
         h = pair_h[q]
+        # most listed pairs are idle (beyond h, within its skin): their boxes already are
+        # farther apart than h (with a margin far above the rounding), and the exact test
+        # below would drop them too
+        g2 = 0.0
+        for j in range(3):                  # (k is the stiffness)
+            gap = max(min(x[c, j], x[d, j]) - max(x[a, j], x[b, j]),
+                      min(x[a, j], x[b, j]) - max(x[c, j], x[d, j]), 0.0)
+            g2 += gap * gap
+        if g2 > (IDLE_MARGIN * h) ** 2:
+            continue
         s, t = _segments(x, a, b, c, d)
         r0, r1, r2 = _segment_gap(x, a, b, c, d, s, t)
         dist = np.sqrt(r0 * r0 + r1 * r1 + r2 * r2)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from foldgen.solver.contact_edges import BOX_SLACK, _grid
+from foldgen.solver.contact_edges import BOX_SLACK, IDLE_MARGIN, _grid
 
 
 @njit(cache=True, fastmath=False, inline="always")
@@ -55,7 +55,7 @@ def _closest(x, v, a, b, c):
 
 
 @njit(cache=True, fastmath=False)
-def _candidates(x, x_rest, faces, hv, tri_h, tri_skin, reach, nbr_ptr, nbr_idx, ring, margin,
+def _candidates(x, x_rest, faces, hv, tri_h, tri_skin, reach, nbr_ptr, nbr_idx, ring, vs,
                 ring_margin, rest_cap, mass_reach):
     """(vertex, triangle, thickness, mass weight) of the pairs within their reach, outside the vertex's
     ``ring``; triangles of its two-ring (ring 1) within (1 + ``ring_margin``) × the thickness
@@ -63,11 +63,11 @@ def _candidates(x, x_rest, faces, hv, tri_h, tri_skin, reach, nbr_ptr, nbr_idx, 
     meet them unlisted for part of an update interval).
 
     A pair's thickness is ½ (the vertex's thickness ``hv`` + the triangle's mean ``tri_h``),
-    capped at ``rest_cap`` × their distance in ``x_rest``; its reach is that plus ½ ``margin`` × (the vertex's
-    thickness + the triangle's largest) = the thickness + ``tri_skin`` (m,) + ½ margin hv: each
-    of the four vertices moves at most ½ margin × its own thickness before the pair is listed
-    again, so the pair cannot come within its thickness unlisted. ``reach`` (n,) bounds the
-    vertex's part of it (½ (1 + margin) hv) for the box tests. The mass weight is 1 where the
+    capped at ``rest_cap`` × their distance in ``x_rest``; its reach is that plus the vertex's
+    skin ``vs`` (n,) plus the triangle's, ``tri_skin`` (m,) (the largest of its corners'): each
+    of the four vertices moves at most its own skin before the pair is listed again, so the
+    pair cannot come within its thickness unlisted. ``reach`` (n,) bounds the vertex's part of
+    it (½ hv + vs) for the box tests. The mass weight is 1 where the
     pair is within ``mass_reach`` × its thickness at ``x``, else 0: only those add to the
     FIRE masses (SelfContact._set_diag). (Before #12's contact-cost
     change: the vertex's (1 + margin) hv whatever the triangle's, which listed idle pairs on
@@ -77,13 +77,13 @@ def _candidates(x, x_rest, faces, hv, tri_h, tri_skin, reach, nbr_ptr, nbr_idx, 
     the largest vertex reach and its own part, touches.
     """
     return _candidates_among(x, x_rest, faces, hv, tri_h, tri_skin, np.arange(faces.shape[0]),
-                             np.arange(x.shape[0]), reach, nbr_ptr, nbr_idx, ring, margin,
+                             np.arange(x.shape[0]), reach, nbr_ptr, nbr_idx, ring, vs,
                              ring_margin, rest_cap, mass_reach)
 
 
 @njit(cache=True, fastmath=False)
 def _candidates_among(x, x_rest, faces, hv, tri_h, tri_skin, tris, verts, reach, nbr_ptr,
-                      nbr_idx, ring, margin, ring_margin, rest_cap, mass_reach):
+                      nbr_idx, ring, vs, ring_margin, rest_cap, mass_reach):
     """:func:`_candidates` between the triangles ``tris`` and the vertices ``verts`` only
     (the grid holds those vertices)."""
     n = verts.shape[0]
@@ -141,7 +141,7 @@ def _candidates_among(x, x_rest, faces, hv, tri_h, tri_skin, tris, verts, reach,
                         continue
                     v = vid[s]
                     ok, h, dd = _vt_pair(x, x_rest, faces, v, t, hv, tri_h, tri_skin, nbr_ptr,
-                                         nbr_idx, ring, margin, ring_margin, rest_cap)
+                                         nbr_idx, ring, vs, ring_margin, rest_cap)
                     if not ok:
                         continue
                     out_v.append(v)
@@ -168,7 +168,7 @@ def _vertex_pairs_out(out_v, out_t, out_h, out_w):
 
 
 @njit(cache=True, fastmath=False, inline="always")
-def _vt_pair(x, x_rest, faces, v, t, hv, tri_h, tri_skin, nbr_ptr, nbr_idx, ring, margin,
+def _vt_pair(x, x_rest, faces, v, t, hv, tri_h, tri_skin, nbr_ptr, nbr_idx, ring, vs,
              ring_margin, rest_cap):
     """The exact test of the pair (vertex ``v``, triangle ``t``) at ``x``: (listed,
     thickness, d²) (see :func:`_candidates`)."""
@@ -186,7 +186,7 @@ def _vt_pair(x, x_rest, faces, v, t, hv, tri_h, tri_skin, nbr_ptr, nbr_idx, ring
     if near and ring == 2:
         return False, 0.0, 0.0
     h = 0.5 * (hv[v] + tri_h[t])
-    skin = ring_margin * h if near else 0.5 * margin * hv[v] + tri_skin[t]
+    skin = ring_margin * h if near else vs[v] + tri_skin[t]
     lim = h + skin
     wa, wb, wc, region = _closest(x, v, a, b, c)
     r0 = x[v, 0] - (wa * x[a, 0] + wb * x[b, 0] + wc * x[c, 0])
@@ -225,6 +225,13 @@ def _contact(x, faces, pv, pt, pair_h, k, out, add):
         b = faces[t, 1]
         c = faces[t, 2]
         h = pair_h[q]
+        g2 = 0.0                            # idle pairs first, as in _edge_contact
+        for j in range(3):                  # (k is the stiffness)
+            gap = max(x[v, j] - max(x[a, j], x[b, j], x[c, j]),
+                      min(x[a, j], x[b, j], x[c, j]) - x[v, j], 0.0)
+            g2 += gap * gap
+        if g2 > (IDLE_MARGIN * h) ** 2:
+            continue
         wa, wb, wc, region = _closest(x, v, a, b, c)
         r0 = x[v, 0] - (wa * x[a, 0] + wb * x[b, 0] + wc * x[c, 0])
         r1 = x[v, 1] - (wa * x[a, 1] + wb * x[b, 1] + wc * x[c, 1])

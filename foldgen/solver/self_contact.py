@@ -42,6 +42,15 @@ teapot of the robustness matrix, the remeshed sheets) the rest state lists few p
 weighs none, where the mean-edge thickness, the rest cap at 1 and the widest side's skin
 listed tens of thousands of idle pairs there, each adding k to the masses.
 
+Skin and broad phase (#12's broad-phase change). A vertex's skin (``vertex_skin``, how far it
+moves from its reference before its pairs are listed again) is ½ margin × its thickness, or
+with SKIN_SPACING "mean" ½ margin × the thickness of its mean edge where that is larger. The
+partial updates scan over grids of the edges, vertices and triangles at the references that
+are kept between updates and moved only for the moved vertices (contact_partial.BroadPhase,
+contact_grid.py), or over grids built for each update, whichever measured faster for the mesh
+(BROAD_PHASE): both list the same pairs in the same order, so the forces and the solve are the
+same to the bit.
+
 One-ring exclusion: the triangles that hold the vertex are left to the membrane and
 curvature forces. The two-ring's triangles are 0.7 edge lengths away at rest (more than the
 default thickness of 0.5 edge lengths), so they only touch in a crease sharper than the mesh,
@@ -64,6 +73,8 @@ returns, over the same pair list (for a line search).
 """
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import numpy.typing as npt
 
@@ -73,6 +84,7 @@ from foldgen.solver.contact_edges import (SAME_TRIANGLE_THICKNESS, _edge_candida
 from foldgen.solver.contact_vertices import (_candidates, _candidates_among,  # noqa: F401
                                              _closest, _contact, _kept, _moved_parts,
                                              _rest_gap, _stiffness_diag)
+from foldgen.solver.contact_partial import BroadPhase
 from foldgen.solver.rest import vertex_adjacency
 from foldgen.surface.topology import mesh_edges
 
@@ -110,6 +122,13 @@ RING_MARGIN_FACTOR = 0.2
 # between triangles one edge apart — creases sharper than the mesh, which the contact of the
 # two-ring resists. At rest the nearest two-ring triangle is 0.7 edge lengths away (> 0.5).
 EXCLUDE_RING = 1
+# What a vertex's skin (how far it moves from its reference before its pairs are listed again:
+# ½ MARGIN_FACTOR × this) is a multiple of: "thickness", its thickness; "mean", the thickness
+# of its mean edge where that is larger (the thickness THICKNESS_SPACING "mean" gives). On the
+# uneven meshes the thinnest quarter of the vertices (a sliver's shortest edge) made 62–75 % of
+# the partial updates' moved vertices, each moving past a skin of a fraction of a millimetre
+# (docs/benchmarks.md, "Self-contact broad phase and skin").
+SKIN_SPACING = "thickness"
 # Where at most this fraction of the vertices moved past margin/2, only their pairs may be listed
 # again (SelfContact._rebuild_near); 0: every update lists all pairs again (as before #12).
 PARTIAL_FRACTION = 0.3
@@ -120,6 +139,15 @@ PARTIAL_FRACTION = 0.3
 PARTIAL_COST = 5.5
 PARTIAL_FIXED = 0.1
 REFRESH_CALLS = 200
+# How the partial updates scan: "auto", over the grids kept between them (contact_partial.
+# BroadPhase) or over grids built for each update, whichever took less CPU time over
+# TRIAL_UPDATES updates of each after a full rebuild; True: the kept grids; False: grids built
+# for each update (before #12's broad-phase change). The lists are the same in every case (the
+# choice does not change a solve): the kept grids measured 20–25 % faster on the quick
+# Suzanne's updates and 10 % slower on the teapot's (docs/benchmarks.md, "Self-contact broad
+# phase").
+BROAD_PHASE = "auto"
+TRIAL_UPDATES = 8
 _NO_OUT = np.zeros((0, 3))   # the force buffer of an energy-only pass (never written)
 
 
@@ -171,9 +199,15 @@ class SelfContact:
         n = len(vertices)
         self.n = n
         self.vertex_thickness = thickness * vertex_spacing(vertices, self.faces)
+        # how far a vertex moves from its reference before its pairs are listed again
+        if SKIN_SPACING == "thickness":
+            self.vertex_skin = 0.5 * MARGIN_FACTOR * self.vertex_thickness
+        else:
+            self.vertex_skin = 0.5 * MARGIN_FACTOR * np.maximum(
+                thickness * vertex_edge_length(vertices, self.faces), self.vertex_thickness)
         # a vertex's part of its pairs' reach (the thickness is the mean of the two sides',
         # the skin the sum of their moves): for the scans' box tests
-        self.reach = 0.5 * self.vertex_thickness * (1.0 + MARGIN_FACTOR)
+        self.reach = 0.5 * self.vertex_thickness + self.vertex_skin
         self.reach_ring = self.vertex_thickness * (1.0 + RING_MARGIN_FACTOR)
         self.stiffness = float(stiffness)
         mesh_e, face_edges = mesh_edges(self.faces)
@@ -206,9 +240,11 @@ class SelfContact:
         self._tri_h = self.vertex_thickness[self.faces].mean(axis=1)
         # a triangle's part of its pairs' skin: its corners move up to ½ margin × their own
         # thickness before they are listed again
-        self._tri_skin = 0.5 * MARGIN_FACTOR * self.vertex_thickness[self.faces].max(axis=1)
+        self._tri_skin = self.vertex_skin[self.faces].max(axis=1)
         self._scan = (self.vertex_thickness, self._tri_h, self._tri_skin)
-        self._move2 = (0.5 * MARGIN_FACTOR * self.vertex_thickness) ** 2
+        self._move2 = self.vertex_skin ** 2
+        self._broad = BroadPhase(self)
+        self._trial = {False: [], True: []}
         self._calls = 0                     # updates since the last full rebuild
         self._interval = None               # of them until a vertex first moved past margin/2
 
@@ -216,19 +252,21 @@ class SelfContact:
         """All pairs listed again at ``x``, which every vertex's reference becomes."""
         pv, pt, ph, pw = _candidates(x, self.rest_vertices, self.faces, *self._scan,
                                      self.reach, self.nbr_ptr, self.nbr_idx, EXCLUDE_RING,
-                                     MARGIN_FACTOR, RING_MARGIN_FACTOR, REST_CAP, MASS_REACH)
+                                     self.vertex_skin, RING_MARGIN_FACTOR, REST_CAP, MASS_REACH)
         self.pair_vertex, self.pair_triangle, self.pair_thickness = pv, pt, ph
         self.pair_weight = pw
         if self.edges:
             p1, p2, ph, w = _edge_candidates(x, self.rest_vertices, self.mesh_edges,
                                              self.edge_apex, self.vertex_thickness,
-                                             MARGIN_FACTOR, SAME_TRIANGLE_THICKNESS, REST_CAP,
+                                             self.vertex_skin, SAME_TRIANGLE_THICKNESS, REST_CAP,
                                              MASS_REACH)
             self.pair_edge = np.stack([p1, p2], axis=1)
             self.pair_edge_thickness = ph
             self.pair_edge_weight = w
         self._set_diag()
         self._x_built = x.copy()
+        self._broad.invalidate()
+        self._trial = {False: [], True: []}     # CPU seconds of partial updates, by scan
         self._calls, self._interval = 0, None
         self.builds += 1
         self.rebuilt = True
@@ -240,14 +278,25 @@ class SelfContact:
         y[dirty] = x[dirty]
         corner, near = _moved_parts(dirty, self.faces, self.mesh_edges)
         keep = _kept(self.pair_vertex, self.pair_triangle, dirty, corner)
-        ring = (self.reach, self.nbr_ptr, self.nbr_idx, EXCLUDE_RING, MARGIN_FACTOR,
+        ring = (self.reach, self.nbr_ptr, self.nbr_idx, EXCLUDE_RING, self.vertex_skin,
                 RING_MARGIN_FACTOR, REST_CAP, MASS_REACH)
-        # the triangles with a dirty corner against every vertex, the others against the
-        # dirty vertices
-        new = [_candidates_among(y, self.rest_vertices, self.faces, *self._scan,
-                                 np.flatnonzero(corner), self._all_vertices, *ring),
-               _candidates_among(y, self.rest_vertices, self.faces, *self._scan,
-                                 np.flatnonzero(~corner), np.flatnonzero(dirty), *ring)]
+        use = self._use_broad()
+        started = time.process_time()
+        broad = self._broad if use else None
+        if broad is None:
+            self._broad.invalidate()        # its grids no longer follow the references
+        else:
+            broad.move(y, dirty, corner, near)
+            new = broad.vertex_pairs(y, corner, dirty, (self.nbr_ptr, self.nbr_idx),
+                                     EXCLUDE_RING, self.vertex_skin, RING_MARGIN_FACTOR, REST_CAP,
+                                     MASS_REACH)
+        if broad is None or new is None:
+            # the triangles with a dirty corner against every vertex, the others against the
+            # dirty vertices
+            new = [_candidates_among(y, self.rest_vertices, self.faces, *self._scan,
+                                     np.flatnonzero(corner), self._all_vertices, *ring),
+                   _candidates_among(y, self.rest_vertices, self.faces, *self._scan,
+                                     np.flatnonzero(~corner), np.flatnonzero(dirty), *ring)]
         self.pair_vertex = np.concatenate([self.pair_vertex[keep]] + [p[0] for p in new])
         self.pair_triangle = np.concatenate([self.pair_triangle[keep]] + [p[1] for p in new])
         self.pair_thickness = np.concatenate([self.pair_thickness[keep]] + [p[2] for p in new])
@@ -258,18 +307,34 @@ class SelfContact:
             # below), not a second one for strided arrays (1.2 s of first-run compilation)
             keep = _kept(np.ascontiguousarray(pe[:, 0]), np.ascontiguousarray(pe[:, 1]),
                          near, near)
-            p1, p2, ph, w = _edge_candidates_of(y, self.rest_vertices, self.mesh_edges,
-                                                self.edge_apex, self.vertex_thickness,
-                                                MARGIN_FACTOR, SAME_TRIANGLE_THICKNESS,
-                                                REST_CAP, MASS_REACH, np.flatnonzero(near),
-                                                near, False)
+            queries = np.flatnonzero(near)
+            found = None if broad is None else broad.edge_pairs(
+                y, REST_CAP, MASS_REACH, SAME_TRIANGLE_THICKNESS, queries, near)
+            if found is None:
+                found = _edge_candidates_of(y, self.rest_vertices, self.mesh_edges,
+                                            self.edge_apex, self.vertex_thickness,
+                                            self.vertex_skin, SAME_TRIANGLE_THICKNESS, REST_CAP,
+                                            MASS_REACH, queries, near, False)
+            p1, p2, ph, w = found
             self.pair_edge = np.concatenate([pe[keep], np.stack([p1, p2], axis=1)])
             self.pair_edge_thickness = np.concatenate([self.pair_edge_thickness[keep], ph])
             self.pair_edge_weight = np.concatenate([self.pair_edge_weight[keep], w])
+        self._trial[use].append(time.process_time() - started)
         self._set_diag()
         self.builds += 1
         self.partial_builds += 1
         self.rebuilt = True
+
+    def _use_broad(self):
+        """Whether this partial update scans over the kept grids (BROAD_PHASE)."""
+        if BROAD_PHASE != "auto":
+            return bool(BROAD_PHASE)
+        old, kept = self._trial[False], self._trial[True]
+        if len(old) < TRIAL_UPDATES or len(kept) < TRIAL_UPDATES:
+            # the trials: first over grids built for each update, then over the kept ones
+            # (the first of which builds them: not counted)
+            return len(old) >= TRIAL_UPDATES
+        return sum(kept[1:]) / (len(kept) - 1) < sum(old[1:]) / (len(old) - 1)
 
     def _set_diag(self):
         # Each edge pair's stiffness on its vertices is k w² (its Hessian's diagonal at the
