@@ -83,7 +83,9 @@ def test_reduced_case_known_failure(case_id):
 # +0.9 % and +2.2 % where the FFT peak read the sheet's one diagonal defect (+222 %) and the
 # free outline's bend (+191 %).
 FULL_FAIL = {
-    "woody-gradient": "converged (761 iterations), λ +1.8 %, area −6.0 %",
+    # area against the attainable area (pinned outline edges held): −5.2 % (−6.0 % against
+    # the rest lengths' own), 2026-12-18 12:03 UTC
+    "woody-gradient": "converged (761 iterations), λ +1.8 %, area −5.2 %",
     "teapot-gradient": "converged (7,811 iterations, 68.4 CPU-s: over budget), λ +14.4 %, "
                        "area −3.1 %, 99 crossing pairs created (212 at rest)",
     "teapot-fixed-gradient": "converged (6,195 iterations, 59.9 CPU-s), λ +14.3 %, area −3.1 %, "
