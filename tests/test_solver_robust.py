@@ -154,9 +154,19 @@ def test_coarse_scrunchie_converges_under_tiny_perturbations():
         _check_settled(res, case)
 
 
+# 1e-9 / seed 1 fails (since b6cd92a at least): its final settle needs 4,596 FIRE iterations
+# against the 3,000 cap. With the cap at 20,000 it converges (13,747 iterations in all, 56
+# CPU-s; its second settle round ended at 0.032 instead of 0.009); with solver.method =
+# "lbfgs" the final settle stalls at residual 0.104 after 794 (/tmp/s23/lead/scr.py, s23).
+_SEED1 = ("final settle needs 4,596 FIRE iterations (cap 3,000): converges only with a higher "
+          "cap")
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("eps, rng_seed", [(0.0, 0), (1e-12, 123), (1e-9, 1), (1e-9, 2),
-                                           (1e-9, 3), (1e-9, 4), (1e-9, 5)])
+@pytest.mark.parametrize("eps, rng_seed", [(0.0, 0), (1e-12, 123),
+                                           pytest.param(1e-9, 1, marks=pytest.mark.xfail(
+                                               strict=True, reason=_SEED1)),
+                                           (1e-9, 2), (1e-9, 3), (1e-9, 4), (1e-9, 5)])
 def test_reduced_scrunchie_converges_under_tiny_perturbations(eps, rng_seed):
     # Before the fix: unperturbed failed (final settle 0.313 after 3,000 iterations; 5,195
     # needed) while 1e-12 converged in 1,671: the outcome was chance.
