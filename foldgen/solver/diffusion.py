@@ -21,9 +21,10 @@ at λ (Fig. 7) and the mesh scale is always damped by the quartic term. Why line
 sparse SPD system (built on the base surface, so it never changes during a solve), solved by
 warm-started conjugate gradients in a few iterations, and its gain is known exactly, which the
 tests check; the nonlinear g of (4.7) only changes how fast the other bands die out, not which
-band survives. The system is factorised once (sparse LU with a fill-reducing ordering): measured
-on this machine for a 50k-vertex grid, 0.45 s to factorise and 13 ms per filter application,
-against 240 ms for a warm-started Jacobi-preconditioned CG to rtol 1e-4.
+band survives. The system is factorised once (:func:`factorise_spd`: sparse LU in SuperLU's
+symmetric mode, minimum degree on A + Aᵀ): measured on this machine for the 50k-vertex tarp,
+0.55 s to factorise and 18 ms per filter application, against 240 ms for a warm-started
+Jacobi-preconditioned CG to rtol 1e-4.
 
 Mapping of the paper's parameters: ν = λ/2π across the ridges (the paper's rule), ν_r = Λ/2π
 along them (variations of the fold pattern along a ridge shorter than Λ are halved or more).
@@ -58,6 +59,21 @@ class FilterPieces(NamedTuple):
     mass: np.ndarray
     nu2: np.ndarray
     band: sp.csr_matrix
+
+
+def factorise_spd(matrix: sp.spmatrix) -> spla.SuperLU:
+    """Sparse LU of a symmetric positive definite (n,n) matrix, for repeated solves.
+
+    SuperLU in its symmetric mode: one minimum-degree ordering of A + Aᵀ applied to rows and
+    columns alike, pivots on the diagonal (no pivoting is needed for an SPD matrix). Its default
+    (threshold pivoting) or an ordering of AᵀA ignores the symmetry: AᵀA has the sparsity of
+    A², whose ordering fills more. Measured on the 50k-vertex tarp's filter (653,629 entries):
+    8.7M entries in L + U against 13.6M (MMD on AᵀA), 32.6M (MMD on A + Aᵀ with threshold
+    pivoting) and 16.2M (COLAMD); factorised in 0.55 s against 1.0 s, solved in 18 ms against
+    29 ms; on the 10k tarp 2.9 against 4.3 ms per solve. The solutions agree to 2e-14.
+    """
+    return spla.splu(sp.csc_matrix(matrix), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                     options={"SymmetricMode": True})
 
 
 def _face_tensors(vertices, faces, vertex_direction, vertex_anisotropy):
@@ -154,9 +170,7 @@ class BandPassFilter:
         self.matrix = A.tocsr()
         self.mass = mass
         self.strength = float(strength)
-        # MMD on AᵀA: 17 % less fill than COLAMD on the 50k tarp (13.6M against 16.3M entries in
-        # L + U), factorised in 1.2 s instead of 2.0 s and solved faster.
-        self._lu = spla.splu(A.tocsc(), permc_spec="MMD_ATA")
+        self._lu = factorise_spd(A)
         seed = self.drive_seed if drive_seed is None else drive_seed
         if seed is not None and aniso_f.max() > 0:
             self.drive = RegularityDrive(
@@ -289,7 +303,7 @@ class RegularityDrive:
         shaping = M + TEMPLATE_BAND * strength * (P @ sp.diags(1.0 / mass) @ P) + ridge
         spacing = NOISE_SPACING * 2 * np.pi * float(np.sqrt(pieces.nu2.min()))
         noise = lattice_noise(vertices, spacing, seed)
-        shape = spla.splu(shaping.tocsc(), permc_spec="MMD_ATA")
+        shape = factorise_spd(shaping)
         template = shape.solve(mass * noise)
         # A few rounds of saturate-and-refilter (Swift-Hohenberg-like): a filtered random field
         # has amplitude nodes where whatever is left (tilted, isotropic) shows once it is
@@ -300,7 +314,7 @@ class RegularityDrive:
         r2 = (ENVELOPE_RADIUS * 2 * np.pi) ** 2 * pieces.nu2
         smooth = M + _stiffness(vertices, faces, normal, area,
                                 lambda: r2[:, None, None] * tangent)
-        self._mean = spla.splu(smooth.tocsc(), permc_spec="MMD_ATA")
+        self._mean = factorise_spd(smooth)
         self.mass = mass
         envelope = np.sqrt(np.maximum(self.local_mean(template ** 2), 1e-300))
         self.template = template / envelope
