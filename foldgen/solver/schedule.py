@@ -33,10 +33,18 @@ if TYPE_CHECKING:
 # Intermediate stages only prepare the next one: they stop at this multiple of the tolerance.
 INTERMEDIATE_TOLERANCE_FACTOR = 10.0
 # A coarse level only gives the next one its start: its last stage stops at this multiple of
-# the tolerance (measured on the 50k tarp: 3 → 12,769:2,407 + 50,625:569 iterations, 13.6 s;
-# 1 → 12,769:4,113 + 50,625:336, 16.1 s; 10 stopped the coarse mesh before it had folded and
-# left the fine one 787 iterations on the 10k tarp instead of 281).
-COARSE_TOLERANCE_FACTOR = 3.0
+# the tolerance, its intermediate stages at COARSE_INTERMEDIATE_FACTOR's. Measured on the 50k
+# tarp (benchmarks/solve.py, #15): (3, 10) → 12,769:2,407 + 50,625:389 iterations, λ −3.5 %;
+# (10, 30) → 1,103 + 478, λ −3.1 %, 22.5 → 16.3 CPU s; (10, 10) → 1,901 + 460; (30, 10) →
+# 1,227 + 610; (30, 100) → 542 + 706: the fine level then pays (4× the cost per iteration)
+# what the coarse one saves. At 200k (50,625 + 201,601): 3,335 + 280 → 2,477 + 417, λ −2.7 →
+# −2.6 %, 103 → 82 CPU s. (An earlier schedule measured 10 stopping the coarse mesh before it
+# had folded, on the 10k tarp, which has no coarse level now: docs/benchmarks.md.)
+COARSE_TOLERANCE_FACTOR = 10.0
+COARSE_INTERMEDIATE_FACTOR = 30.0
+# Most iterations of a coarse level's relaxation (each stage); None: a quarter of the fine
+# level's budget (SolverParams.max_iterations // 4).
+COARSE_MAX_ITERATIONS: int | None = None
 # The fold phase of a stage hands over to the settle phase when its residual has not fallen by
 # 30 % for this many iterations (relax.STALL_FACTOR).
 SETTLE_STALL_WINDOW = 1000
@@ -155,8 +163,9 @@ def run_schedule(levels: Sequence[Level], params: Any, *, n_stages: int, loads: 
             problem = StageProblem(level, stage_force_model(p, level, rest, loads))
             last = stage == n_stages
             tol = p.tolerance if last else p.tolerance * INTERMEDIATE_TOLERANCE_FACTOR
-            if last and not fine:
-                tol = p.tolerance * COARSE_TOLERANCE_FACTOR
+            if not fine:
+                tol = p.tolerance * (COARSE_TOLERANCE_FACTOR if last
+                                     else COARSE_INTERMEDIATE_FACTOR)
             balanced = last and fine and getattr(p, "wavelength_frame", "material") == "balanced"
             handover = None
             if warm and settle:
@@ -174,8 +183,8 @@ def run_schedule(levels: Sequence[Level], params: Any, *, n_stages: int, loads: 
             # docs/solver.md) hands over too: only the settled state must converge.
             outcome = relax_stage(problem, x, lagged=True, proximal=p.settle_bending,
                                   tolerance=tol,
-                                  max_iterations=(max(1, p.max_iterations // 4) if not fine
-                                                  else p.max_iterations),
+                                  max_iterations=(p.max_iterations if fine
+                                                  else coarse_budget(p.max_iterations)),
                                   allow_unconverged=p.allow_unconverged or not fine or settle,
                                   method=p.method, stage=stage, progress=progress,
                                   stall_window=SETTLE_STALL_WINDOW if settle else None,
@@ -223,6 +232,12 @@ def run_schedule(levels: Sequence[Level], params: Any, *, n_stages: int, loads: 
                        stage_positions=(_fine_stages(levels, kept, initial) if keep_stages
                                         else None),
                        warm_start=warm)
+
+
+def coarse_budget(max_iterations: int) -> int:
+    """Most iterations of one coarse-level relaxation, given the fine level's budget."""
+    quarter = max(1, max_iterations // 4)
+    return quarter if COARSE_MAX_ITERATIONS is None else min(quarter, COARSE_MAX_ITERATIONS)
 
 
 def _fold_options(rest: RestModel, handover: FoldHandover | None, settle: bool) -> dict:

@@ -1,0 +1,59 @@
+"""Issue #15, "Solve": the fold filter's factorisation and the coarse level's tolerances."""
+import numpy as np
+import scipy.sparse.linalg as spla
+
+from foldgen.solver import SolverParams, solve, schedule
+from foldgen.solver import level as level_module
+from foldgen.solver.constraints import Constraints, ConstraintSpec
+from foldgen.solver.diffusion import BandPassFilter, factorise_spd
+
+from reference_forces import grid_mesh, tarp_problem
+
+
+def _filter(n=60):
+    v, f = grid_mesh(n, n)
+    d = np.tile([1.0, 0.0, 0.0], (len(v), 1))
+    return BandPassFilter(v, f, d, 8.0 / n, 8.0 / n)
+
+
+def test_symmetric_factorisation_solves_the_filter_with_less_fill():
+    flt = _filter()
+    rhs = flt.mass * np.random.default_rng(0).standard_normal(flt.matrix.shape[0])
+    exact = spla.spsolve(flt.matrix.tocsc(), rhs)
+    lu = factorise_spd(flt.matrix)
+    out = lu.solve(rhs)
+    assert np.abs(out - exact).max() <= 1e-10 * np.abs(exact).max()
+    # the point of the symmetric mode: less fill than the ordering of AᵀA used before
+    # (measured 0.64 of it on the 50k tarp, 0.68 on the 10k one)
+    before = spla.splu(flt.matrix.tocsc(), permc_spec="MMD_ATA")
+    fill, fill_before = lu.L.nnz + lu.U.nnz, before.L.nnz + before.U.nnz
+    assert fill < 0.85 * fill_before, (fill, fill_before)
+    assert np.array_equal(lu.perm_r, lu.perm_c)         # symmetric: one ordering, no pivoting
+    np.testing.assert_allclose(flt.apply(rhs / flt.mass), exact, rtol=0, atol=1e-10 * np.abs(
+        exact).max())
+
+
+def test_coarse_budget_caps_a_quarter_of_the_fine_one(monkeypatch):
+    assert schedule.coarse_budget(20000) == 5000
+    assert schedule.coarse_budget(3) == 1
+    monkeypatch.setattr(schedule, "COARSE_MAX_ITERATIONS", 300)
+    assert schedule.coarse_budget(20000) == 300
+    assert schedule.coarse_budget(400) == 100
+
+
+def test_coarse_stages_stop_at_their_own_tolerances(monkeypatch):
+    # a coarse level on a small tarp: 6,561 vertices over 1,681
+    monkeypatch.setattr(level_module, "MIN_COARSE_VERTICES", 1000)
+    v, f, rest, d, pins = tarp_problem(wavelength=0.1, size=1.0)
+    tol = 1e-3
+    res = solve(v, f, rest, vertex_direction=d, vertex_wavelength=0.1, vertex_regularity=0.1,
+                vertex_side=0.0, params=SolverParams(tolerance=tol, stages=2),
+                constraints=Constraints(v, [ConstraintSpec("pin", pins)]), seed=0)
+    coarse = [h for h in res.history if h["level"] > 0]
+    assert [h["stage"] for h in coarse] == [1, 2], res.history
+    first, last = coarse
+    # each stopped as soon as it met its own tolerance, not the fine level's
+    assert first["converged"] and first["residual"] <= schedule.COARSE_INTERMEDIATE_FACTOR * tol
+    assert first["residual"] > schedule.INTERMEDIATE_TOLERANCE_FACTOR * tol
+    assert last["converged"] and last["residual"] <= schedule.COARSE_TOLERANCE_FACTOR * tol
+    assert res.converged and res.residual <= tol
