@@ -140,12 +140,12 @@ PARTIAL_COST = 5.5
 PARTIAL_FIXED = 0.1
 REFRESH_CALLS = 200
 # How the partial updates scan: "auto", over the grids kept between them (contact_partial.
-# BroadPhase) or over grids built for each update, whichever took less CPU time over
-# TRIAL_UPDATES updates of each after a full rebuild; True: the kept grids; False: grids built
-# for each update (before #12's broad-phase change). The lists are the same in every case (the
-# choice does not change a solve): the kept grids measured 20–25 % faster on the quick
-# Suzanne's updates and 10 % slower on the teapot's (docs/benchmarks.md, "Self-contact broad
-# phase").
+# BroadPhase) or over grids built for each update: after a full rebuild TRIAL_UPDATES updates
+# over each, then whichever has the lower mean CPU time so far (the kept grids' first update,
+# which builds them, not counted); True: the kept grids; False: grids built for each update
+# (before #12's broad-phase change). The lists are the same in every case, so the choice does
+# not change a solve: the kept grids measured 20–25 % faster on the quick Suzanne's updates and
+# 10 % slower on the teapot's (docs/benchmarks.md, "Self-contact broad phase and skin").
 BROAD_PHASE = "auto"
 TRIAL_UPDATES = 8
 _NO_OUT = np.zeros((0, 3))   # the force buffer of an energy-only pass (never written)
