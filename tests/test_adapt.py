@@ -137,23 +137,21 @@ def _surface_distance(points, vertices, faces, k=12):
 @pytest.mark.slow
 def test_subdividing_an_equilibrium_and_solving_again_keeps_its_shape(monkeypatch):
     """Paper §4.3: forces are unbiased, so a subdivided equilibrium is (nearly) one too."""
-    import foldgen.solver.solve  # noqa: F401  (the module, for the relax hook below)
-    import sys
-
+    from foldgen.solver import schedule as module   # runs the relaxations of every level
     from foldgen.solver.solve import SolverParams
 
-    module = sys.modules["foldgen.solver.solve"]
     starts = {}
-    original = module.relax
+    original = module.relax_stage
 
     def recording(problem, x, **kw):
         starts.setdefault(len(x), x.copy())
         return original(problem, x, **kw)
 
-    monkeypatch.setattr(module, "relax", recording)
+    monkeypatch.setattr(module, "relax_stage", recording)
     # The claim is about an equilibrium: the coarse level must reach the full tolerance, not
-    # the looser one it uses when it only prepares a start.
+    # the looser ones it uses when it only prepares a start.
     monkeypatch.setattr(module, "COARSE_TOLERANCE_FACTOR", 1.0)
+    monkeypatch.setattr(module, "COARSE_INTERMEDIATE_FACTOR", 1.0)
     recipe = load_recipe(ROOT / "recipes" / "tarp.toml", ["surface.edge_length=0.00625"])
     surface, _ = build_surface(recipe.model.surface)
     result = _solve_on(surface, recipe, SolverParams(multilevel=1))
