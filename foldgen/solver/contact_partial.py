@@ -14,6 +14,8 @@ same to the bit (tests/test_contact_broad.py replays them against the old scans)
 """
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numba import njit
 
@@ -361,7 +363,7 @@ class BroadPhase:
     moved; the scans return None where they cannot stand for the old ones (the caller then
     runs those)."""
 
-    def __init__(self, layer) -> None:
+    def __init__(self, layer: Any) -> None:
         self.layer = layer
         self.pad = GRID_PAD * float(np.ptp(layer.rest_vertices, axis=0).max() or 1.0)
         self.edges = _Grid(self._edge_boxes, len(layer.mesh_edges))
@@ -401,11 +403,14 @@ class BroadPhase:
         for g, which in zip(grids, (near, dirty, corner)):
             g.move(y, np.flatnonzero(which))
 
-    def edge_pairs(self, y, rest_cap, mass_reach, same_scale, queries, is_query):
+    def edge_pairs(self, y: np.ndarray, rest_cap: float, mass_reach: float,
+                   same_scale: float, queries: np.ndarray, is_query: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
         """(p1, p2, thickness, weights) of the edges ``queries`` as
         contact_edges._edge_candidates_of lists them at ``y``, or None."""
         lay = self.layer
-        ok, p1, p2, ph, w, oq, okey, other = _edge_scan(
+        # numba's Dispatcher stub takes fewer arguments than these kernels (call-arg ignores)
+        ok, p1, p2, ph, w, oq, okey, other = _edge_scan(  # type: ignore[call-arg]
             y, lay.rest_vertices, lay.mesh_edges, lay.edge_apex, lay.vertex_thickness,
             lay.vertex_skin, same_scale, rest_cap, mass_reach, queries, is_query,
             *self.edges.arrays(), self.pad)
@@ -414,22 +419,23 @@ class BroadPhase:
         order = np.lexsort((other, okey, oq))
         return p1[order], p2[order], ph[order], w[order]
 
-    def vertex_pairs(self, y, corner, dirty, nbr, ring, vs, ring_margin, rest_cap,
-                     mass_reach):
+    def vertex_pairs(self, y: np.ndarray, corner: np.ndarray, dirty: np.ndarray,
+                     nbr: tuple, ring: int, vs: np.ndarray, ring_margin: float,
+                     rest_cap: float, mass_reach: float) -> tuple | None:
         """The two lists (vertex, triangle, thickness, weight) of a partial update as
         contact_vertices._candidates_among lists them at ``y`` (the triangles ``corner``
         against every vertex, the others against the vertices ``dirty``), or None."""
         lay = self.layer
         hv, tri_h, tri_skin = lay._scan
         tris = np.flatnonzero(corner)
-        ok, pv, pt, ph, pw, oq, okey = _corner_scan(
+        ok, pv, pt, ph, pw, oq, okey = _corner_scan(  # type: ignore[call-arg]
             y, lay.rest_vertices, lay.faces, hv, tri_h, tri_skin, tris, lay.reach, *nbr, ring,
             vs, ring_margin, rest_cap, mass_reach, *self.vertices.arrays(), self.pad)
         if not ok:
             return None
         order = np.lexsort((pv, okey, oq))
         first = pv[order], pt[order], ph[order], pw[order]
-        ok, pv, pt, ph, pw, okey = _moved_scan(
+        ok, pv, pt, ph, pw, okey = _moved_scan(  # type: ignore[call-arg]
             y, lay.rest_vertices, lay.faces, hv, tri_h, tri_skin, corner, np.flatnonzero(dirty),
             lay.reach, *nbr, ring, vs, ring_margin, rest_cap, mass_reach,
             *self.triangles.arrays(), self.pad)

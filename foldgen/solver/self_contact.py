@@ -244,7 +244,7 @@ class SelfContact:
         self._scan = (self.vertex_thickness, self._tri_h, self._tri_skin)
         self._move2 = self.vertex_skin ** 2
         self._broad = BroadPhase(self)
-        self._trial = {False: [], True: []}
+        self._trial: dict[bool, list] = {False: [], True: []}
         self._calls = 0                     # updates since the last full rebuild
         self._interval = None               # of them until a vertex first moved past margin/2
 
