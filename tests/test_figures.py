@@ -4,6 +4,8 @@
   sheet to the bottom, with folds in the middle, the area of the rest lengths and no crossing.
 - recipes/annulus.toml (paper Fig. 7), organised variant: radial crests (structure tensor of
   the heights), λ round circles in the material and the world frame, area, no crossing.
+- recipes/bending-square.toml (paper Fig. 11), as it is: the square bends as a whole (the angle
+  between its flanks' normals), area, no crossing.
 
 Each runs the recipe through the pipeline at a coarser mesh (bake and render off) in a few
 seconds. The measures are foldgen.analysis.figures'; the full-size figures are in
@@ -17,7 +19,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from foldgen.analysis.figures import band_profile, crest_orientation, ring_wavelength
+from foldgen.analysis.figures import (band_profile, crest_orientation, flank_bend,
+                                      ring_wavelength)
 
 RECIPES = Path(__file__).resolve().parents[1] / "recipes"
 OFF = ["bake.enabled=false", "render.enabled=false", "remesh.enabled=false"]
@@ -73,6 +76,35 @@ def test_crest_orientation_tells_radial_from_parallel():
     lam, per_ring = ring_wavelength(p, ring.faces, radial, 0.2, 0.5)
     radii = np.linspace(0.245, 0.47, 9)
     np.testing.assert_allclose(per_ring, 2 * np.pi * radii / 24, rtol=0.01)
+
+
+def test_flank_bend_reads_a_hinged_sheet():
+    from foldgen.surface.primitives import grid
+
+    sheet = grid(0.02)
+    base = sheet.vertices
+    for angle in (0.0, 40.0, 120.0):
+        # each flank turned by angle/2 about the y axis, hinged at x = 0, plus folds along x
+        # that average out over a flank
+        t = np.radians(angle / 2) * np.sign(base[:, 0])
+        r = np.abs(base[:, 0])
+        z0 = 0.01 * np.sin(2 * np.pi * base[:, 1] / 0.1)
+        folded = np.column_stack([np.sign(base[:, 0]) * r * np.cos(t) - z0 * np.sin(t),
+                                  base[:, 1], -r * np.sin(np.abs(t)) + z0 * np.cos(t)])
+        assert flank_bend(base, sheet.faces, folded) == pytest.approx(angle, abs=0.5)
+    with pytest.raises(ValueError, match="split"):
+        flank_bend(base, sheet.faces, base, split=0.6)
+
+
+def test_bending_square_bends_as_a_whole(tmp_path):
+    # The recipe as it is (3,249 vertices, folds at λ 0.15 in the band). Measured at 4bc7f18:
+    # 61° between the flanks, 2,789 iterations, area 1.202 of 1.203, 0 self-intersections;
+    # the recipe before (λ = Λ = 1 m, left edge pinned) bent 30°.
+    manifest, rest, folded = _run_first(tmp_path, "bending-square", [])
+    bend = flank_bend(rest.vertices, rest.faces, folded.vertices)
+    assert 45.0 < bend < 178.0, bend
+    assert abs(_area_error(manifest)) < 0.01, manifest["metrics"]
+    assert manifest["metrics"]["self_intersections"] == 0
 
 
 def test_floor_drape_folds_grow_downwards(tmp_path):

@@ -1,6 +1,6 @@
 """Measures of the paper figures' looks that the generic fold metrics do not read.
 
-Four of the paper's figures are judged by how the folds are laid out, not only by λ and area:
+Five of the paper's figures are judged by how the folds are laid out, not only by λ and area:
 
 - Fig. 1 right (recipes/floor-drape.toml): positive folds that grow from the top of the sheet
   to the bottom. :func:`band_profile` gives, per horizontal band of the base, the spread of the
@@ -10,6 +10,8 @@ Four of the paper's figures are judged by how the folds are laid out, not only b
   field (the smoothed outer product of its gradient: its leading eigenvector points across the
   crests) and gives the angle between crest and radius; :func:`ring_wavelength` reads λ along
   circles about the centre (the spectral peak of the heights round each circle).
+- Fig. 11 (recipes/bending-square.toml): a square that bends as a whole. :func:`flank_bend`
+  gives the angle between its two flanks' mean normals in the folded shape.
 - Fig. 10 left (recipes/brain.toml) and Fig. 6 right (recipes/gathers.toml):
   :func:`sphere_crest_order` and :func:`gather_profile`, in
   :mod:`foldgen.analysis.figures_crests` (re-exported here).
@@ -35,7 +37,7 @@ from scipy.ndimage import gaussian_filter, map_coordinates
 from foldgen.analysis.figures_crests import (INV_E, CrestOrder, GatherProfile,  # noqa: F401
                                              gather_profile, raster_heights, sphere_crest_order)
 
-__all__ = ["BandProfile", "band_profile", "CrestOrientation", "crest_orientation",
+__all__ = ["BandProfile", "band_profile", "CrestOrientation", "crest_orientation", "flank_bend",
            "raster_heights", "ring_wavelength", "CrestOrder", "sphere_crest_order",
            "GatherProfile", "gather_profile"]
 
@@ -249,3 +251,41 @@ def ring_wavelength(points: npt.ArrayLike, faces: npt.ArrayLike, h: npt.ArrayLik
         raise ValueError(f"no circle between radii {radii[0]:g} and {radii[-1]:g} lies inside "
                          f"the mesh")
     return float(np.average(lam[ok], weights=power[ok])), lam
+
+
+def flank_bend(base: npt.ArrayLike, faces: npt.ArrayLike, folded: npt.ArrayLike, *,
+               axis: int = 0, split: float = 0.2) -> float:
+    """Bend of a sheet as a whole (paper Fig. 11): the angle between its two flanks' normals.
+
+    Parameters
+    ----------
+    base : (n, 3) float
+        Rest positions; the flanks are picked in this (material) frame.
+    faces : (m, 3) int
+    folded : (n, 3) float
+        Folded positions; the normals are read in this (world) frame.
+    axis : int
+        Base axis across which the sheet bends (0: x, the flanks are x < c − split and
+        x > c + split, c the middle of the base's extent along it).
+    split : float
+        Half-width (m) of the middle strip left out (the bend's hinge or grown band).
+
+    Returns
+    -------
+    float
+        Degrees between the area-weighted mean face normals of the two flanks: 0 flat, 180
+        folded shut. Folds smaller than a flank average out; a twist or a bend along the other
+        axis tilts both flanks alike and reads little here.
+    """
+    b = np.asarray(base, np.float64)
+    x = np.asarray(folded, np.float64)
+    f = np.asarray(faces, np.int64)
+    n = np.cross(x[f[:, 1]] - x[f[:, 0]], x[f[:, 2]] - x[f[:, 0]])   # |n| = 2 × area
+    c = b[f, axis].mean(axis=1)
+    mid = 0.5 * (b[:, axis].min() + b[:, axis].max())
+    if not (np.any(c < mid - split) and np.any(c > mid + split)):
+        raise ValueError(f"flank_bend: no face lies beyond ±{split:g} m of the middle along "
+                         f"axis {axis}; expected a split smaller than half the sheet")
+    lo, hi = n[c < mid - split].sum(axis=0), n[c > mid + split].sum(axis=0)
+    cos = lo @ hi / max(float(np.linalg.norm(lo) * np.linalg.norm(hi)), 1e-300)
+    return float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
