@@ -126,9 +126,12 @@ def check_brain(manifest, rest, folded):
 
 
 def check_bending_square(manifest, rest, folded):
-    # the left edge is pinned; the grown band bends the free part out of the plane
-    right = rest.vertex_groups["right"]
-    assert np.abs(folded.vertices[right, 2]).mean() > 0.05
+    # a free square: the grown band bends it as a whole, its flanks turned 61° from each other
+    # (measured at 4bc7f18; 30° before, with λ = Λ = 1 m and the left edge pinned). Where the
+    # free sheet drifts is not asserted.
+    from foldgen.analysis.figures import flank_bend
+
+    assert flank_bend(rest.vertices, rest.faces, folded.vertices) > 45.0
     assert manifest["metrics"]["self_intersections"] == 0
 
 
