@@ -205,10 +205,11 @@ def attainable_area_gain(base_vertices: npt.ArrayLike, faces: npt.ArrayLike,
                          edge_held_length: npt.ArrayLike) -> float:
     """:func:`expected_area_gain` with the constrained edges at the lengths they are held to.
 
-    Growth painted up to a pinned border asks its pinned edges to grow, which they cannot:
-    on a coarse mesh of a long outline (a figure pinned all round, 22 % of its rest area in
-    triangles with a pinned edge) that alone is a 3 % shortfall of area no solve can make up.
-    This is the area the rest lengths ask for where the solve is free to give it.
+    Growth painted up to a pinned border asks its pinned edges to grow, which they cannot, and
+    no solve can make that area up: on the quick gingerbread outline pinned all round (704
+    vertices) the rest lengths ask for ×1.331 and the pins allow ×1.319; on the 1,681-vertex
+    sheets pinned all round, 1.2 points of their −1.8 % area error. This is the area the rest
+    lengths ask for where the solve is free to give it.
 
     Parameters
     ----------
