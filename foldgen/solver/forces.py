@@ -275,6 +275,9 @@ class ForceModel:
         self.press_coef = self._press_full * scale
         self.bias_coef = self._bias_full * scale
         self.curv_coef = self._curv_full * curvature_scale
+        # Pressure, side bias and curvature force all off (the settle phase's last round):
+        # the total force does not read κ* or S(κ*), so nobody needs to filter for them.
+        self.drive_free = scale == 0.0 and curvature_scale == 0.0
 
     def geometry(self, x: np.ndarray) -> Geometry:
         """Membrane force and current geometry at positions ``x`` (n,3).

@@ -248,3 +248,47 @@ def max_norm_rows(force: np.ndarray, mask: np.ndarray) -> float:
         if s > best:
             best = s
     return math.sqrt(best)
+
+
+
+@njit(cache=True, fastmath=False)
+def _csr_row_times(ptr: np.ndarray, idx: np.ndarray, val: np.ndarray, src: np.ndarray,
+                   i: int) -> tuple[float, float, float]:
+    """Row ``i`` of a CSR matrix times ``src`` (n,3), summed in CSR order from 0.0."""
+    a0 = 0.0
+    a1 = 0.0
+    a2 = 0.0
+    for jj in range(ptr[i], ptr[i + 1]):
+        j = idx[jj]
+        a = val[jj]
+        a0 += a * src[j, 0]
+        a1 += a * src[j, 1]
+        a2 += a * src[j, 2]
+    return a0, a1, a2
+
+
+@njit(cache=True, fastmath=False)
+def settle_bending_force(l_ptr: np.ndarray, l_idx: np.ndarray, l_val: np.ndarray,
+                         t_ptr: np.ndarray, t_idx: np.ndarray, t_val: np.ndarray,
+                         x: np.ndarray, reference: np.ndarray, weight: np.ndarray,
+                         wd: np.ndarray, out: np.ndarray) -> None:
+    """The settle bending force −Lᵀ (w ∘ (L x − r)) (settle.SettleBending.force), into ``out``.
+
+    ``l_*`` are the CSR arrays (indptr, indices, data) of L (n,n) and ``t_*`` those of Lᵀ; ``x``
+    and ``reference`` (n,3), ``weight`` (n,), ``wd`` (n,3) scratch, ``out`` (n,3). Each row is
+    summed in CSR order from 0.0, as scipy's ``csr_matvecs`` does, so the result is that of
+    ``-(Lt @ (w[:, None] * (L @ x - r)))`` bit for bit; one pass per product instead of
+    scipy's four temporaries.
+    """
+    n = x.shape[0]
+    for i in range(n):
+        a0, a1, a2 = _csr_row_times(l_ptr, l_idx, l_val, x, i)
+        w = weight[i]
+        wd[i, 0] = w * (a0 - reference[i, 0])
+        wd[i, 1] = w * (a1 - reference[i, 1])
+        wd[i, 2] = w * (a2 - reference[i, 2])
+    for i in range(n):
+        a0, a1, a2 = _csr_row_times(t_ptr, t_idx, t_val, wd, i)
+        out[i, 0] = -a0
+        out[i, 1] = -a1
+        out[i, 2] = -a2

@@ -177,10 +177,15 @@ class StageProblem:
         self._x_prev = x.copy()
         geom = self.model.geometry(x)
         if refresh or s.kstar is None:
-            t = time.perf_counter()
-            s.kstar = s.filter.apply(geom.kappa - self.model.rest.vertex_kappa0)
-            self.drive = self.model.fold_drive(s.kstar, geom.compression)
-            s.filter_seconds += time.perf_counter() - t
+            if s.kstar is None or not getattr(self.model, "drive_free", False):
+                # Without pressure, side bias and curvature force (the settle's last round)
+                # the force does not read κ* or S(κ*): the stale ones are kept, no filter
+                # solve (a fifth of that round's time at 50k) and the same positions bit for
+                # bit, since their terms are multiplied by zero.
+                t = time.perf_counter()
+                s.kstar = s.filter.apply(geom.kappa - self.model.rest.vertex_kappa0)
+                self.drive = self.model.fold_drive(s.kstar, geom.compression)
+                s.filter_seconds += time.perf_counter() - t
             self._update_mass(geom)
         if self.drive is None:
             self.drive = self.model.fold_drive(s.kstar, geom.compression)

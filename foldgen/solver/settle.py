@@ -83,6 +83,7 @@ class SettleBending:
         self.reference = lx - normal_part[:, None] * nrm
         self.weight = np.asarray(vertex_stiffness, np.float64) / area
         self._lt = self.laplacian.T.tocsr()
+        self._wd: np.ndarray | None = None      # scratch of force() (n,3)
         # Diagonal of the Hessian k Lᵀ A⁻¹ L, per vertex (for the FIRE masses).
         self.diag = np.asarray(self.laplacian.multiply(self.laplacian).T @ self.weight).ravel()
 
@@ -91,6 +92,27 @@ class SettleBending:
         return 0.5 * float(np.sum(self.weight * np.einsum("nc,nc->n", d, d)))
 
     def force(self, x: np.ndarray) -> np.ndarray:
-        """−∂E_b/∂x, (n,3)."""
+        """−∂E_b/∂x, (n,3): −Lᵀ (w ∘ (L x − r)), a new array.
+
+        A numba kernel (kernels.settle_bending_force) with the same sums in the same order as
+        scipy's two sparse products, bit for bit; scipy's form with its four (n,3)
+        temporaries took 5.9 ms a call at 50k vertices (docs/benchmarks.md, s23).
+        """
+        from foldgen.solver import kernels
+
+        x = np.ascontiguousarray(x, dtype=np.float64)
+        n = self.laplacian.shape[0]
+        if x.shape != (n, 3):
+            raise ValueError(f"settle bending: positions must be ({n}, 3); received {x.shape}")
+        if self._wd is None:
+            self._wd = np.empty((n, 3))
+        out = np.empty((n, 3))
+        lap, lt = self.laplacian, self._lt
+        kernels.settle_bending_force(lap.indptr, lap.indices, lap.data, lt.indptr, lt.indices,
+                                     lt.data, x, self.reference, self.weight, self._wd, out)
+        return out
+
+    def force_scipy(self, x: np.ndarray) -> np.ndarray:
+        """:meth:`force` as two scipy sparse products (the definition; tests compare)."""
         d = self.laplacian @ x - self.reference
         return -(self._lt @ (self.weight[:, None] * d))
