@@ -57,3 +57,27 @@ def test_coarse_stages_stop_at_their_own_tolerances(monkeypatch):
     assert first["residual"] > schedule.INTERMEDIATE_TOLERANCE_FACTOR * tol
     assert last["converged"] and last["residual"] <= schedule.COARSE_TOLERANCE_FACTOR * tol
     assert res.converged and res.residual <= tol
+
+
+def test_step_cap_kernel_equals_the_numpy_form():
+    from foldgen.solver import kernels
+    from foldgen.solver.problem import cap_steps_numpy
+
+    rng = np.random.default_rng(4)
+    n = 5000
+    prev = rng.normal(size=(n, 3))
+    x = prev + rng.normal(size=(n, 3)) * rng.uniform(0.0, 2.0, (n, 1))
+    v = rng.normal(size=(n, 3))
+    cap = rng.uniform(0.2, 2.0, n)
+    x1, v1, x2, v2 = x.copy(), v.copy(), x.copy(), v.copy()
+    count = kernels.cap_steps(x1, prev, v1, cap)
+    cap_steps_numpy(x2, prev, v2, cap)
+    over = np.linalg.norm(x - prev, axis=1) > cap
+    assert 0.2 * n < count == over.sum() < 0.8 * n        # some capped, some not
+    # bit for bit here (the kernel sums as numpy's einsum does on this machine); to rounding
+    # wherever einsum's order differs
+    np.testing.assert_allclose(x1, x2, rtol=1e-14, atol=1e-14)
+    np.testing.assert_allclose(v1, v2, rtol=1e-14, atol=1e-14)
+    step = np.linalg.norm(x1 - prev, axis=1)
+    assert np.all(step <= cap * (1 + 1e-12))
+    assert np.array_equal(x1[~over], x[~over]) and np.array_equal(v1[~over], v[~over])

@@ -292,3 +292,30 @@ def settle_bending_force(l_ptr: np.ndarray, l_idx: np.ndarray, l_val: np.ndarray
         out[i, 0] = -a0
         out[i, 1] = -a1
         out[i, 2] = -a2
+
+
+@njit(cache=True, fastmath=False)
+def cap_steps(x: np.ndarray, x_prev: np.ndarray, vel: np.ndarray, cap: np.ndarray) -> int:
+    """Shorten, in place, every step x − x_prev (n,3) longer than ``cap`` (n,) to that length,
+    and scale that vertex's velocity ``vel`` (n,3) by the same factor; returns how many.
+
+    The squared length is summed as (d₀² + d₂²) + d₁², the order numpy's einsum("nc,nc->n")
+    gives here (the numpy form this replaced, problem.StageProblem.after_step), so the same
+    vertices are capped by the same factors bit for bit.
+    """
+    count = 0
+    for i in range(x.shape[0]):
+        d0 = x[i, 0] - x_prev[i, 0]
+        d1 = x[i, 1] - x_prev[i, 1]
+        d2 = x[i, 2] - x_prev[i, 2]
+        step = math.sqrt((d0 * d0 + d2 * d2) + d1 * d1)
+        if step > cap[i]:
+            shrink = cap[i] / step
+            x[i, 0] = x_prev[i, 0] + d0 * shrink
+            x[i, 1] = x_prev[i, 1] + d1 * shrink
+            x[i, 2] = x_prev[i, 2] + d2 * shrink
+            vel[i, 0] *= shrink
+            vel[i, 1] *= shrink
+            vel[i, 2] *= shrink
+            count += 1
+    return count

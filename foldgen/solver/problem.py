@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from foldgen.solver import kernels
 from foldgen.solver.forces import ForceModel, Loads
 from foldgen.solver.level import Level
 from foldgen.solver.rest import RestModel
@@ -124,6 +125,23 @@ def remove_net_force(force: np.ndarray, label: np.ndarray, weight: np.ndarray,
         force[:, k] -= net[label] * weight
 
 
+def cap_steps_numpy(x: np.ndarray, x_prev: np.ndarray, v: np.ndarray, cap: np.ndarray) -> None:
+    """kernels.cap_steps in numpy, for arrays the kernel does not take (in place on x, v)."""
+    d = x - x_prev
+    step = np.sqrt(np.einsum("nc,nc->n", d, d))
+    over = step > cap
+    if over.any():
+        shrink = cap[over] / step[over]
+        x[over] = x_prev[over] + d[over] * shrink[:, None]
+        v[over] *= shrink[:, None]
+
+
+def _kernel_ready(*arrays: np.ndarray) -> bool:
+    """Whether every array is a writable C-contiguous float64 one (what the kernels edit)."""
+    return all(isinstance(a, np.ndarray) and a.dtype == np.float64 and a.flags.c_contiguous
+               and a.flags.writeable for a in arrays)
+
+
 class StageProblem:
     """The relax.RelaxProblem of one stage on one level.
 
@@ -174,7 +192,10 @@ class StageProblem:
         """Total force (n,3) at ``x`` (n,3), projected by the constraints and with the push
         into held collider contacts removed; ``refresh`` recomputes the fold filter."""
         s = self.level
-        self._x_prev = x.copy()
+        if self._x_prev is None or self._x_prev.shape != x.shape:
+            self._x_prev = x.copy()
+        else:
+            self._x_prev[:] = x
         geom = self.model.geometry(x)
         if refresh or s.kstar is None:
             if s.kstar is None or not getattr(self.model, "drive_free", False):
@@ -242,14 +263,10 @@ class StageProblem:
             # The first cap is a trust region: FIRE's velocity mixing is global, and on a
             # remeshed Suzanne one vertex whose triangles were 50× smaller than the mean gained
             # 20 edge lengths in three steps and the solve diverged (residual 7e5, stage 1).
-            d = x - self._x_prev
-            step = np.sqrt(np.einsum("nc,nc->n", d, d))
-            cap = s.step_cap
-            over = step > cap
-            if over.any():
-                shrink = cap[over] / step[over]
-                x[over] = self._x_prev[over] + d[over] * shrink[:, None]
-                v[over] *= shrink[:, None]
+            if _kernel_ready(x, v):
+                kernels.cap_steps(x, self._x_prev, v, s.step_cap)
+            else:
+                cap_steps_numpy(x, self._x_prev, v, s.step_cap)
         if s.colliders is not None:
             x, contact, normal = s.colliders.resolve(x)
             contact = np.array(contact, dtype=bool)
