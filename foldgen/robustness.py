@@ -12,7 +12,8 @@ Cases are small base recipes (``recipes/robustness/*.toml``) plus ``--set`` over
   gingerbread outline), scaled to about a metre, with painted spot and gradient growth; the
   teapot and Suzanne as given (non-manifold: a bow-tie vertex, an edge on three faces, so
   loaded with ``surface.repair_nonmanifold = true``) and as the repaired copies of
-  ``tests/data/robustness/`` (``-fixed``).
+  ``tests/data/robustness/`` (``-fixed``); Suzanne, a low-poly cage, subdivided by Loop's
+  scheme (``surface.subdivision = "loop"``, SMOOTH_MESHES).
 
 :func:`run_case` runs one case in this process with a time cap (a progress callback that
 raises after ``wall_s`` seconds of process CPU time by default, or of wall time with
@@ -33,9 +34,11 @@ figure is reported beside it), |area error| ≤ 3 % (against the area the rest l
 where the solve is free to give it: an edge between two pinned vertices, or inside a rigid body,
 is held at its length, :func:`foldgen.analysis.metrics.attainable_area_gain`; the error against
 the rest lengths' own area is reported beside it), 0 self-intersections created by the solve
-(triangle pairs crossing in the folded surface that did not cross at rest: the teapot and
-Suzanne cross themselves before any growth, 171-271 pairs, and those are the input's; the
-table gives created / all (at rest)).
+(the teapot and Suzanne cross themselves before any growth, 106-271 pairs, and those are the
+input's; as the surface moves, such a crossing curve slides onto neighbouring faces, so the
+rule reads the crossing pairs on curves that had no crossing pair at rest,
+:func:`foldgen.analysis.intersect.new_curve_pairs`; the table gives those / the pairs that
+did not cross at rest / all (at rest)).
 The world-frame λ is reported, not gated (it is the issue's second figure).
 """
 from __future__ import annotations
@@ -75,6 +78,14 @@ MESHES = {
 }
 # The originals that are non-manifold as given (their cases repair them on load).
 NONMANIFOLD_MESHES = ("teapot", "suzanne")
+# The low-poly cages subdivided by Loop's scheme (surface.subdivision = "loop"), as they are
+# modelled to be seen. On its facets (midpoint subdivision) the quick Suzanne stalled in all
+# four cases at the 60 CPU-s cap (2,100-3,300 iterations, 6,354-6,603 vertices: the facets'
+# creases call for refinement); given unlimited time its spots case converged after 8,626
+# iterations with the head bent along its facet edges, λ +116 %, 94 crossings created
+# (session s23). Smoothed, the four converge in 4,923-9,472 iterations at 3,789-3,800
+# vertices (docs/benchmarks.md, "Suzanne smoothed").
+SMOOTH_MESHES = ("suzanne",)
 
 
 def budget_s(vertices: int) -> float:
@@ -167,6 +178,8 @@ def _mesh_case(name, spec, paint, folder):
             "remesh.normal_angle=60"]
     if folder == MESH_DIR and name in NONMANIFOLD_MESHES:
         over.append("surface.repair_nonmanifold=true")
+    if name.split("-")[0] in SMOOTH_MESHES:
+        over.append("surface.subdivision=loop")
     if paint == "gradient":
         over.append(f'expansion[0].magnitude={{type = "gradient", start = {start}, '
                     f'end = {end}, space = "world"}}')
@@ -219,7 +232,10 @@ class CaseResult:
     area_error_rest: float | None = None      # against the rest lengths' area
     self_intersections: int | None = None     # every crossing pair of the folded surface
     self_intersections_base: int | None = None  # crossing at rest (the input mesh's own)
-    self_intersections_created: int | None = None  # crossing now, not at rest: the solve's
+    self_intersections_created: int | None = None  # crossing now, not at rest
+    # gated: of the crossing pairs, those on crossing curves with no pair that crossed at rest
+    # (an input's crossing curve slides onto neighbouring faces as the surface moves)
+    self_intersections_new_curves: int | None = None
     budget_s: float = 0.0
     message: str = ""
     failures: list = field(default_factory=list)
@@ -253,8 +269,8 @@ def _verdict(r: CaseResult) -> list:
         out.append(f"λ {err:+.0%}")
     if r.area_error is None or abs(r.area_error) > AREA_TOL:
         out.append(f"area {r.area_error:+.1%}" if r.area_error is not None else "area n/a")
-    created = (r.self_intersections_created if r.self_intersections_created is not None
-               else r.self_intersections)
+    created = next((c for c in (r.self_intersections_new_curves, r.self_intersections_created,
+                                r.self_intersections) if c is not None), None)
     if created:
         out.append(f"{created} self-int. created")
     return out
@@ -348,6 +364,7 @@ def run_case(case: Case, *, quick: bool = False, wall_s: float = DEFAULT_WALL_S,
         r.self_intersections = m.get("self_intersections")
         r.self_intersections_base = m.get("self_intersections_base")
         r.self_intersections_created = m.get("self_intersections_created")
+        r.self_intersections_new_curves = m.get("self_intersections_new_curves")
         if m.get("metrics_error"):
             r.message = "metrics: " + str(m["metrics_error"])[:80]
         if measure_world:
@@ -413,7 +430,7 @@ def _short(exc, n=110):
 COLUMNS = ("case", "vertices", "budget s", "iterations", "seconds", "status", "residual",
            "λ asked", "λ bands err mat. (gated) / world", "λ manifest err mat. / world",
            "world crests p10/50/90",
-           "area err attainable (gated) / rest", "self-int. created / all (rest)", "verdict")
+           "area err attainable (gated) / rest", "self-int. new curves (gated) / not at rest / all (at rest)", "verdict")
 
 
 def _f(x, fmt):
@@ -439,10 +456,11 @@ def table_row(r: CaseResult) -> str:
 def _self_int_cell(r: CaseResult) -> str:
     if r.self_intersections is None:
         return "—"
-    created = _f(r.self_intersections_created, "d")
     if not r.self_intersections:
         return "0"
-    return f"{created} / {r.self_intersections} ({_f(r.self_intersections_base, 'd')})"
+    return (f"{_f(r.self_intersections_new_curves, 'd')} / "
+            f"{_f(r.self_intersections_created, 'd')} / {r.self_intersections} "
+            f"({_f(r.self_intersections_base, 'd')})")
 
 
 def table(results: Iterable[CaseResult]) -> str:

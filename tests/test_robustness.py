@@ -33,8 +33,10 @@ def _assert_case(r):
     assert abs(err) <= R.LAMBDA_TOL, (r.band_base, r.wavelength, r.requested_wavelength)
     assert abs(r.area_error) <= R.AREA_TOL, (r.area_gain, r.attainable_area_gain,
                                              r.expected_area_gain)
-    assert r.self_intersections_created == 0, (r.self_intersections_created,
-                                               r.self_intersections, r.self_intersections_base)
+    # the rule's count: crossing pairs on curves that did not cross at rest
+    assert r.self_intersections_new_curves == 0, (
+        r.self_intersections_new_curves, r.self_intersections_created, r.self_intersections,
+        r.self_intersections_base)
 
 
 # Reduced cases that pass today (quick table of docs/benchmarks.md at c9f04a1: self_contact
@@ -148,6 +150,10 @@ def test_matrix_covers_the_issue():
         for paint in ("spots", "gradient"):
             assert f"{mesh}-{paint}" in ids
     assert R.select(R.matrix(), "^factor") == [CASES[i] for i in ids if i.startswith("factor")]
+    # the low-poly Suzanne is solved on its smooth (Loop) surface, the others on their own
+    for i in ids:
+        if i.startswith(("suzanne", "teapot", "woody")):
+            assert ("surface.subdivision=loop" in CASES[i].overrides) == i.startswith("suzanne")
 
 
 def test_budget_rule():

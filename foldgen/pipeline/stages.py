@@ -71,10 +71,11 @@ def build_surface(settings: SurfaceSettings):
 
         surface, report = load_mesh(settings.file, scale=settings.scale, repair=settings.repair,
                                     repair_nonmanifold=settings.repair_nonmanifold)
-        surface, levels = refine_to_edge_length(surface, settings.edge_length)
+        surface, levels = refine_to_edge_length(surface, settings.edge_length,
+                                                scheme=settings.subdivision)
         if levels:
             report = list(report) + [
-                f"subdivided {levels}x (1-to-4) to reach edge_length {settings.edge_length} m: "
+                f"subdivided {levels}x (1-to-4, {settings.subdivision}) to reach edge_length {settings.edge_length} m: "
                 f"{surface.n_vertices} vertices, {surface.n_faces} faces"]
         return surface, report
     kind = str(settings.primitive)      # the table refuses neither-file-nor-primitive

@@ -35,6 +35,11 @@ class SurfaceSettings(Table):
     major_radius: float = Field(0.5, ge=1e-6, description="torus: centre circle radius (around z)")
     minor_radius: float = Field(0.15, ge=1e-6, description="torus: tube radius (< major_radius)")
     box_size: Vec3Positive = Field([1.0, 1.0, 1.0], description="box extents")
+    subdivision: Literal["midpoint", "loop"] = Field(
+        "midpoint", description="file: how each 1-to-4 subdivision places the new points: "
+        "\"midpoint\" keeps the input's facets; \"loop\" moves them toward the smooth "
+        "surface of the input taken as a control cage (a low-poly model meant to be seen "
+        "subdivided; foldgen/surface/refine.py)")
     scale: float = Field(1.0, gt=0, description="file: uniform scale applied after loading")
     repair: bool = Field(True, description="file: repair what can be repaired, with a report "
                                            "line; false refuses a broken mesh instead")

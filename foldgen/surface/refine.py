@@ -2,11 +2,16 @@
 
 Mesh files usually come coarse (a modelled nut, a body); the solver needs edges of about λ/8.
 Until adaptive remeshing does this only where folds appear, a file surface is split 1-to-4
-(midpoint subdivision, positions unchanged, so the shape is exactly the input's) until its
-longest edge is at most the requested length.
+until its longest edge is at most the requested length: by midpoint subdivision (positions
+unchanged, so the shape is exactly the input's facets), or by Loop's scheme
+(``surface.subdivision = "loop"``), which moves the points toward the smooth limit surface of
+the input taken as a control cage. A low-poly model such as Blender's Suzanne (968 faces) is
+modelled to be seen subdivided; solved on its facets, the growth bends it along the facet
+edges (the faceted base's own creases) before any fold at λ forms.
 """
 from __future__ import annotations
 
+import dataclasses
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -66,15 +71,83 @@ def subdivide_midpoint(surface: Surface) -> Surface:
                    vertex_groups=groups, vertex_attributes=attrs, name=surface.name)
 
 
-def refine_to_edge_length(surface: Surface, edge_length: float, *, max_levels: int = 8
-                          ) -> tuple[Surface, int]:
-    """Subdivide until the longest edge is ≤ ``edge_length``; returns (surface, levels)."""
+def loop_positions(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Vertex positions ``(n + E, 3)`` of one Loop subdivision step, in the order
+    :func:`subdivide_midpoint` numbers its vertices (the n old vertices, then one per edge of
+    :func:`foldgen.surface.topology.mesh_edges`).
+
+    Parameters
+    ----------
+    vertices : (n,3) float64
+    faces : (m,3) int
+        A manifold mesh, open or closed.
+
+    Returns
+    -------
+    (n + E, 3) float64
+        Loop's rules (Loop 1987, with Warren's β): an interior edge point is
+        ⅜ (a + b) + ⅛ (c + d), c and d the far corners of its two faces; a boundary edge point
+        the midpoint; an interior vertex (1 − kβ) v + β Σ neighbours, k its valence; a boundary
+        vertex ¾ v + ⅛ (its two boundary neighbours), so open boundaries stay curves of their
+        own (a cubic B-spline of the boundary polygon). A vertex on more than two boundary edges
+        (a bow-tie the repair did not split) keeps its position.
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    n = len(v)
+    edges, face_edges = mesh_edges(f)
+    edges = edges.astype(np.int64)
+    ne = len(edges)
+    fe = face_edges.astype(np.int64).ravel()
+    far = f[:, [2, 0, 1]].ravel()                   # corner opposite face edge (k, k+1)
+    count = np.bincount(fe, minlength=ne)
+    far_sum = np.zeros((ne, 3))
+    np.add.at(far_sum, fe, v[far])
+    ends = v[edges[:, 0]] + v[edges[:, 1]]
+    interior = count == 2
+    odd = 0.5 * ends
+    odd[interior] = 0.375 * ends[interior] + 0.125 * far_sum[interior]
+
+    valence = np.bincount(edges.ravel(), minlength=n).astype(np.float64)
+    nbr_sum = np.zeros((n, 3))
+    np.add.at(nbr_sum, edges[:, 0], v[edges[:, 1]])
+    np.add.at(nbr_sum, edges[:, 1], v[edges[:, 0]])
+    k = np.maximum(valence, 1.0)
+    beta = np.where(k > 3, 3.0 / (8.0 * k), 3.0 / 16.0)
+    even = (1.0 - k * beta)[:, None] * v + beta[:, None] * nbr_sum
+    bnd = edges[~interior]
+    bcount = np.bincount(bnd.ravel(), minlength=n)
+    bsum = np.zeros((n, 3))
+    np.add.at(bsum, bnd[:, 0], v[bnd[:, 1]])
+    np.add.at(bsum, bnd[:, 1], v[bnd[:, 0]])
+    on_boundary = bcount == 2
+    even[on_boundary] = 0.75 * v[on_boundary] + 0.125 * bsum[on_boundary]
+    odd_vertex = (bcount > 2) | (valence == 0)
+    even[odd_vertex] = v[odd_vertex]
+    return np.vstack([even, odd])
+
+
+def subdivide_loop(surface: Surface) -> Surface:
+    """One Loop subdivision step: :func:`subdivide_midpoint`'s faces, UVs, groups and
+    attributes (carried linearly), with the positions of :func:`loop_positions`."""
+    out = subdivide_midpoint(surface)
+    return dataclasses.replace(out, vertices=loop_positions(surface.vertices, surface.faces))
+
+
+SUBDIVISIONS = {"midpoint": subdivide_midpoint, "loop": subdivide_loop}
+
+
+def refine_to_edge_length(surface: Surface, edge_length: float, *, max_levels: int = 8,
+                          scheme: str = "midpoint") -> tuple[Surface, int]:
+    """Subdivide by ``scheme`` (a key of SUBDIVISIONS) until the longest edge is ≤
+    ``edge_length``; returns (surface, levels)."""
+    step = SUBDIVISIONS[scheme]
     levels = 0
     while levels < max_levels:
         edges, _ = mesh_edges(surface.faces)
         longest = np.linalg.norm(surface.vertices[edges[:, 1]] - surface.vertices[edges[:, 0]], axis=1).max()
         if longest <= edge_length:
             break
-        surface = subdivide_midpoint(surface)
+        surface = step(surface)
         levels += 1
     return surface, levels
