@@ -529,3 +529,63 @@ def test_uv_growth_direction_maps_turning_growth_to_one_chart_axis():
     assert abs(dc[k_c]) > 0.999, dc            # along the chart axis that goes up the cylinder
     # isotropic growth (zero directions) has no axis
     assert M.uv_growth_direction(v, t.faces, t.corner_uv, np.zeros_like(v)) is None
+
+
+def _sheets(offsets):
+    """The grid of :func:`grid` in z = 0 (1 m, 6 × 6 quads) and one vertical sheet (x from 0.1 to
+    0.9, z from −0.3 to 0.3, 4 × 3 quads: no vertex on the floor) at each y of ``offsets``: (vertices, faces, first face
+    of each vertical sheet)."""
+    v, f = grid(6, 6)
+    parts, faces, starts = [v], [f], []
+    n = len(v)
+    for y in offsets:
+        w, g = grid(4, 3, 0.8, 0.6)
+        w = np.stack([w[:, 0] + 0.1, np.full(len(w), y), w[:, 1] - 0.3], axis=1)
+        starts.append(sum(len(x) for x in faces))
+        parts.append(w)
+        faces.append(g + n)
+        n += len(w)
+    return np.concatenate(parts), np.concatenate(faces), starts
+
+
+def test_intersection_curves_follow_each_crossing_line():
+    from foldgen.analysis.intersect import intersecting_pairs, intersection_curves
+
+    v, f, starts = _sheets([0.43, 0.79])
+    pairs = intersecting_pairs(v, f)
+    assert len(pairs) >= 8                  # each vertical sheet cuts several floor faces
+    labels = intersection_curves(pairs, f)
+    # two crossing lines, one per vertical sheet, numbered in the order of their first pair
+    sheet = (pairs.max(axis=1) >= starts[1]).astype(int)
+    assert labels.max() == 1 and labels[0] == 0
+    assert (labels == sheet[0] ^ sheet).all() or (labels == sheet).all()
+    # a single line is one curve whatever its length; nothing gives nothing
+    one = intersecting_pairs(*_sheets([0.43])[:2])
+    assert (intersection_curves(one, _sheets([0.43])[1]) == 0).all()
+    assert intersection_curves(np.zeros((0, 2), int), f).shape == (0,)
+
+
+def test_new_curve_pairs_leave_a_moved_input_crossing_out():
+    from foldgen.analysis.intersect import (created_intersecting_pairs, intersecting_pairs,
+                                            new_curve_pairs)
+
+    # at rest one vertical sheet crosses the floor at y = 0.43; the "solve" slides it to 0.53
+    # (onto the next row of floor faces) and pushes a second sheet, clear of the floor at
+    # rest, through it
+    rest, f, starts = _sheets([0.43, 0.79])
+    rest[f[starts[1]:].ravel()] += [0.0, 0.0, 0.5]          # the second sheet above the floor
+    moved = rest.copy()
+    first = np.unique(f[starts[0]:starts[1]])
+    second = np.unique(f[starts[1]:])
+    moved[first] += [0.0, 0.1, 0.0]
+    moved[second] -= [0.0, 0.0, 0.5]
+    r_pairs, m_pairs = intersecting_pairs(rest, f), intersecting_pairs(moved, f)
+    created, base = created_intersecting_pairs(rest, moved, f)
+    new, curves = new_curve_pairs(m_pairs, r_pairs, f)
+    on_second = m_pairs.max(axis=1) >= starts[1]
+    # pairs not crossing at rest include the slid line's new pairs ...
+    assert base == len(r_pairs) > 0 and len(created) > on_second.sum() > 0
+    # ... but the curves of the solve's own are only the second sheet's
+    assert curves == 1 and sorted(map(tuple, new)) == sorted(map(tuple, m_pairs[on_second]))
+    # with nothing crossing at rest every pair is new; the guard against a vacuous pass
+    assert new_curve_pairs(m_pairs, np.zeros((0, 2), int), f)[0].shape == m_pairs.shape

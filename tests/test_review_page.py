@@ -192,6 +192,13 @@ def test_crossings_an_artist_mesh_had_at_rest_are_not_flagged():
     m["metrics"].update(self_intersections=190, self_intersections_created=19)
     si = {c["key"]: c for c in checks(m)}["self_intersections"]
     assert si["state"] == "flag" and si["text"] == "19" and "190 in all" in si["detail"]
+    # where the manifest has them, the pairs on crossing curves of the solve's own are read:
+    # the input's curve slid onto 15 new pairs, 4 are on a curve the solve made
+    m["metrics"].update(self_intersections_new_curves=4)
+    si = {c["key"]: c for c in checks(m)}["self_intersections"]
+    assert si["state"] == "flag" and si["text"] == "4" and "19 not crossing at rest" in si["detail"]
+    m["metrics"].update(self_intersections_new_curves=0)
+    assert {c["key"]: c for c in checks(m)}["self_intersections"]["state"] == "ok"
     # a manifest from before the split: the total, as before
     si = {c["key"]: c for c in checks({"metrics": {"self_intersections": 3}})}["self_intersections"]
     assert si["state"] == "flag" and si["text"] == "3"

@@ -16,7 +16,8 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["intersecting_pairs", "self_intersections", "created_intersecting_pairs"]
+__all__ = ["intersecting_pairs", "self_intersections", "created_intersecting_pairs",
+           "intersection_curves", "new_curve_pairs"]
 
 _EPS = 1e-9
 _MAX_ENTRIES = 40_000_000   # cell listings before the grid is coarsened
@@ -98,8 +99,8 @@ def self_intersections(vertices: npt.ArrayLike, faces: npt.ArrayLike) -> int:
 
 
 def created_intersecting_pairs(base_vertices: npt.ArrayLike, vertices: npt.ArrayLike,
-                               faces: npt.ArrayLike, *, moved: np.ndarray | None = None
-                               ) -> tuple[np.ndarray, int]:
+                               faces: npt.ArrayLike, *, moved: np.ndarray | None = None,
+                               rest: np.ndarray | None = None) -> tuple[np.ndarray, int]:
     """Intersecting pairs of ``vertices`` that do not intersect in ``base_vertices``.
 
     An artist's mesh may cross itself before any growth (the teapot's lid and spout, Suzanne's
@@ -116,6 +117,8 @@ def created_intersecting_pairs(base_vertices: npt.ArrayLike, vertices: npt.Array
     faces : (m, 3) int array
     moved : (q, 2) int array, optional
         :func:`intersecting_pairs` of ``vertices`` when the caller has it (not searched again).
+    rest : (r, 2) int array, optional
+        :func:`intersecting_pairs` of ``base_vertices``, likewise.
 
     Returns
     -------
@@ -128,12 +131,105 @@ def created_intersecting_pairs(base_vertices: npt.ArrayLike, vertices: npt.Array
         moved = intersecting_pairs(vertices, faces)
     if not len(moved):
         return moved, 0
-    rest = intersecting_pairs(base_vertices, faces)
+    if rest is None:
+        rest = intersecting_pairs(base_vertices, faces)
     if not len(rest):
         return moved, 0
     n = np.int64(len(np.asarray(faces)))
     new = ~np.isin(moved[:, 0] * n + moved[:, 1], rest[:, 0] * n + rest[:, 1])
     return moved[new], int(len(rest))
+
+
+def intersection_curves(pairs: npt.ArrayLike, faces: npt.ArrayLike) -> np.ndarray:
+    """Label (p,) of the intersection curve each crossing face pair lies on.
+
+    Where two sheets cross, the crossing is a curve, and it runs through a chain of face pairs:
+    from (a, b) to (a', b), (a, b') or, through a vertex, (a', b'), a' a face touching a (sharing
+    a vertex with it, or a itself) and b' one touching b. Two pairs are linked here when their
+    faces touch that way, in either order, and the labels are the connected components of the
+    links (0 … curves − 1, in the order of their first pair). A crumple that passes through
+    itself makes a curve or a tangle of its own; the line where the teapot's spout pierces its
+    body is one curve at rest and one, moved onto neighbouring faces, after the solve.
+
+    Parameters
+    ----------
+    pairs : (p, 2) int array
+        Crossing face pairs (:func:`intersecting_pairs`).
+    faces : (m, 3) int array
+
+    Returns
+    -------
+    (p,) int64
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+    f = np.asarray(faces, dtype=np.int64)
+    p = len(pairs)
+    if not p:
+        return np.zeros(0, np.int64)
+    n = np.int64(f.max() + 1)
+    # the 9 vertex pairs (u of one face, w of the other) of each face pair, in both orders:
+    # two face pairs share one exactly when their faces touch side to side
+    u = f[pairs[:, 0]][:, :, None]
+    w = f[pairs[:, 1]][:, None, :]
+    keys = np.concatenate([(u * n + w).reshape(p, 9), (w * n + u).reshape(p, 9)], axis=1)
+    _, key_id = np.unique(keys.ravel(), return_inverse=True)
+    rows = np.repeat(np.arange(p), 18)
+    graph = coo_matrix((np.ones(len(rows)), (rows, p + key_id.ravel())),
+                       shape=(p + key_id.max() + 1,) * 2)
+    _, labels = connected_components(graph, directed=False)
+    labels = labels[:p]
+    # renumber in the order of the first pair of each curve
+    _, first, inverse = np.unique(labels, return_index=True, return_inverse=True)
+    rank = np.empty(len(first), np.int64)
+    rank[np.argsort(first, kind="stable")] = np.arange(len(first))
+    return rank[inverse]
+
+
+def new_curve_pairs(moved: npt.ArrayLike, rest: npt.ArrayLike, faces: npt.ArrayLike
+                    ) -> tuple[np.ndarray, int]:
+    """The pairs of ``moved`` on intersection curves that no pair of ``rest`` lies on.
+
+    :func:`created_intersecting_pairs` counts a pair crossing after the solve and not at rest
+    as created; but where the input crosses itself (the teapot's spout through its body), the
+    crossing curve moves with the surface and slides onto neighbouring faces: its new pairs are
+    the input's crossing, moved, not one the solve made. Here a curve of the folded surface
+    (:func:`intersection_curves` of ``moved`` and ``rest`` together) counts as the input's when
+    any pair on it crossed at rest; the pairs of every other curve are returned.
+
+    Parameters
+    ----------
+    moved : (p, 2) int array
+        Crossing pairs of the folded surface.
+    rest : (q, 2) int array
+        Crossing pairs at rest.
+    faces : (m, 3) int array
+
+    Returns
+    -------
+    pairs : (k, 2) int64
+        The pairs of ``moved`` on curves with no pair of ``rest``.
+    curves : int
+        How many such curves.
+    """
+    moved = np.asarray(moved, dtype=np.int64).reshape(-1, 2)
+    rest = np.asarray(rest, dtype=np.int64).reshape(-1, 2)
+    if not len(moved):
+        return moved, 0
+    if not len(rest):
+        return moved, int(intersection_curves(moved, faces).max()) + 1
+    n = np.int64(len(np.asarray(faces)))
+    key_m = moved[:, 0] * n + moved[:, 1]
+    key_r = rest[:, 0] * n + rest[:, 1]
+    both = np.concatenate([moved, rest[~np.isin(key_r, key_m)]])
+    label = intersection_curves(both, faces)
+    inputs = np.unique(label[len(moved):])
+    # a moved pair that itself crossed at rest is the input's too
+    inputs = np.union1d(inputs, label[:len(moved)][np.isin(key_m, key_r)])
+    keep = ~np.isin(label[:len(moved)], inputs)
+    return moved[keep], int(len(np.setdiff1d(np.unique(label[:len(moved)][keep]), inputs)))
 
 
 def _grid(lo, hi):

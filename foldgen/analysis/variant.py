@@ -29,7 +29,8 @@ from foldgen.analysis.metrics import (area_gain, attainable_area_gain, dominant_
                                       expected_area_gain, fold_metrics, held_edge_length,
                                       uv_growth_direction)
 from foldgen.analysis.bands import band_wavelength
-from foldgen.analysis.intersect import created_intersecting_pairs, intersecting_pairs
+from foldgen.analysis.intersect import (created_intersecting_pairs, intersecting_pairs,
+                                        new_curve_pairs)
 from foldgen.analysis.world import world_wavelength
 from foldgen.errors import FoldgenError
 from foldgen.surface.topology import face_normals_and_areas, mesh_edges
@@ -112,8 +113,11 @@ def measure_material(base_vertices: np.ndarray, faces: np.ndarray, folded_vertic
         could be read, only ``area_gain``, ``expected_area_gain``, ``self_intersections`` and
         ``metrics_error``. Always with ``attainable_area_gain`` (the rest area with held
         edges at their held lengths), ``self_intersections_created`` (pairs crossing in the
-        folded surface that did not cross at rest) and ``self_intersections_base`` (pairs
-        crossing at rest; None when the folded surface has none, so nothing was subtracted).
+        folded surface that did not cross at rest), ``self_intersections_new_curves`` (of all
+        crossing pairs, those on crossing curves with no pair that crossed at rest:
+        :func:`foldgen.analysis.intersect.new_curve_pairs`), ``self_intersection_curves_created``
+        (how many such curves) and ``self_intersections_base`` (pairs crossing at rest; None
+        when the folded surface has none, so nothing was subtracted).
     """
     planar = is_planar(base_vertices)
     uv = None if planar else corner_uv
@@ -196,14 +200,20 @@ def _attainable(base_vertices, faces, edge_rest_length, edge_held_length):
 def _with_created_pairs(out, base_vertices, folded_vertices, faces):
     # ``self_intersections`` counts every crossing a viewer sees; an input mesh that crosses
     # itself at rest (the teapot's lid, Suzanne's eyes) has crossings no solve made, so the
-    # rest count and the pairs the solve created are reported beside it. One search of the
-    # folded surface gives both; with none there, the rest is not searched (base None).
+    # rest count and the pairs the solve created are reported beside it, and of those the
+    # pairs on crossing curves of the solve's own (a curve the input had at rest slides onto
+    # neighbouring faces as the surface moves: its new pairs are not the solve's). One search
+    # of the folded surface gives them all; with none there, the rest is not searched.
     moved = intersecting_pairs(folded_vertices, faces)
+    rest = intersecting_pairs(base_vertices, faces) if len(moved) else moved
     created, base = created_intersecting_pairs(base_vertices, folded_vertices, faces,
-                                               moved=moved)
+                                               moved=moved, rest=rest)
+    new, curves = new_curve_pairs(moved, rest, faces)
     out.update(self_intersections=int(len(moved)),
                self_intersections_base=base if len(moved) else None,
-               self_intersections_created=int(len(created)))
+               self_intersections_created=int(len(created)),
+               self_intersections_new_curves=int(len(new)),
+               self_intersection_curves_created=int(curves))
     return out
 
 

@@ -122,16 +122,20 @@ def checks(manifest: dict) -> list[dict]:
                       f"area ×{_fmt(gain, '.4g')} of ×{_fmt(want, '.4g')}" if gain else reason))
 
     # an artist mesh may cross itself at rest (the teapot's lid): the check reads the pairs
-    # the solve created where the manifest has them, and shows the rest count beside them
+    # on crossing curves the solve made where the manifest has them (a curve of the input's
+    # slides onto neighbouring faces as the surface moves), and shows the others beside them
     total = number(m.get("self_intersections"))
     created = number(m.get("self_intersections_created"))
+    new = number(m.get("self_intersections_new_curves"))
     base = number(m.get("self_intersections_base"))
-    si = created if created is not None else total
+    si = next((c for c in (new, created, total) if c is not None), None)
     faces = number(dig(manifest, "surface", "faces"))
     note = f"intersecting triangle pairs of {int(faces):,} faces" if faces else ""
     if base:
-        note = (f"{int(si or 0):,} created by the solve; {int(total or 0):,} in all, "
-                f"{int(base):,} at rest" + (f" ({int(faces):,} faces)" if faces else ""))
+        own = (f"{int(new):,} on crossing curves of the solve's own, " if new is not None
+               else "")
+        note = (own + f"{int(created or 0):,} not crossing at rest; {int(total or 0):,} in "
+                f"all, {int(base):,} at rest" + (f" ({int(faces):,} faces)" if faces else ""))
     out.append(_check("self_intersections", si, "not measured" if si is None else f"{int(si):,}",
                       _limit_state(si, 0), note))
 
