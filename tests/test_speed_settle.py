@@ -52,6 +52,30 @@ def test_bending_kernel_refuses_wrong_shapes():
         bend.force(x[:-1])
 
 
+def test_membrane_only_kernel_equals_the_geometry_kernels_membrane():
+    from foldgen.solver import kernels
+    from foldgen.solver.rest import RestModel
+
+    v, f, rest, d, pins = tarp_problem(wavelength=0.5, size=1.0)
+    r = RestModel(v, f, rest * 1.1)
+    rng = np.random.default_rng(5)
+    x = v + rng.normal(scale=0.01, size=v.shape)
+    model = ForceModel(r, stretch_stiffness=2.0, incompressibility=1.5,
+                       curvature_stiffness=1.0, pressure=1.0, vertex_wavelength=0.5,
+                       vertex_bias=0.1)
+    geom = model.geometry(x)
+    fm = np.full_like(x, np.nan)
+    energy = kernels.membrane_only(x, r.faces, r.tri_shape_gradient, r.tri_rest_area,
+                                   model.lam, model.mu, fm)
+    assert np.abs(geom.membrane).max() > 0.1          # stretched and bumpy: a real force
+    assert np.array_equal(fm, geom.membrane) and energy == geom.energy
+    out = np.empty_like(x)
+    assert not model.membrane_total(x, out)            # the drive is on
+    model.set_drive_scale(0.0, 0.0)
+    assert model.membrane_total(x, out)
+    assert np.array_equal(out, model.total(model.geometry(x), np.zeros(len(x))))
+
+
 def test_drive_free_model_only_after_both_scales_are_zero():
     v, f, rest, d, pins = tarp_problem(wavelength=0.5, size=1.0)
     from foldgen.solver.rest import RestModel
@@ -84,8 +108,16 @@ def test_last_settle_round_skips_the_filter_with_the_same_positions(monkeypatch)
         return original(self, u)
 
     monkeypatch.setattr(diffusion.BandPassFilter, "apply", counted)
+    geometry_calls = []
+    geometry = ForceModel.geometry
+
+    def counted_geometry(self, x):
+        geometry_calls.append(1)
+        return geometry(self, x)
+
+    monkeypatch.setattr(ForceModel, "geometry", counted_geometry)
     fast = _solve(v, f, rest, d, pins)
-    n_fast = len(calls)
+    n_fast, g_fast = len(calls), len(geometry_calls)
     # the reference: the filter solved at every refresh, as before
     set_scale = ForceModel.set_drive_scale
 
@@ -95,12 +127,76 @@ def test_last_settle_round_skips_the_filter_with_the_same_positions(monkeypatch)
 
     monkeypatch.setattr(ForceModel, "set_drive_scale", never_free)
     calls.clear()
+    geometry_calls.clear()
     ref = _solve(v, f, rest, d, pins)
     last = ref.history[-1]
     assert last["phase"] == "settle" and last["pressure_scale"] == 0.0
     assert last["iterations"] >= 20, ref.history     # the last round did run a while
     # about one solve per 5 iterations of the last round fewer, nothing else changed
     assert len(calls) - n_fast >= last["iterations"] // 5 - 1, (len(calls), n_fast)
+    # ... and between refreshes the membrane force alone, no geometry (4 in 5 evaluations)
+    assert len(geometry_calls) - g_fast >= 0.7 * last["iterations"], (len(geometry_calls),
+                                                                       g_fast)
     assert fast.converged and ref.converged
     assert fast.iterations == ref.iterations
     assert np.array_equal(fast.vertex_position, ref.vertex_position)
+
+
+def test_settle_rounds_go_on_with_the_fire_state(monkeypatch):
+    from foldgen.solver import relax as relax_module
+    from foldgen.solver import schedule
+
+    v, f, rest, d, pins = tarp_problem(wavelength=0.1, size=0.6)
+    starts = []
+    original = relax_module.relax
+
+    def spy(problem, x0, **kw):
+        starts.append(kw.get("warm"))
+        return original(problem, x0, **kw)
+
+    monkeypatch.setattr("foldgen.solver.lbfgs.relax", spy)
+    warm = _solve(v, f, rest, d, pins)
+    warm_starts = list(starts)
+    monkeypatch.setattr(schedule, "SETTLE_WARM_START", False)
+    starts.clear()
+    cold = _solve(v, f, rest, d, pins)
+    assert warm.converged and cold.converged
+    settle = [i for i, h in enumerate(warm.history) if h["phase"] == "settle"]
+    assert len(settle) == 4                          # three rounds and the final settle
+    # each settle relaxation started from the state of the one before it: its step and
+    # velocities, not FIRE_DT_START at rest
+    for i in settle:
+        state = warm_starts[i]
+        assert isinstance(state, relax_module.FireState), warm.history[i]
+        assert state.dt > relax_module.FIRE_DT_START and np.abs(state.velocity).max() > 0
+    assert all(s is None for s in starts)            # off: every relaxation starts afresh
+    rounds = lambda res: sum(h["iterations"] for h in res.history[:-1]
+                             if h["phase"] == "settle")
+    assert rounds(warm) < 0.8 * rounds(cold), (rounds(warm), rounds(cold))
+    assert metrics_area(v, f, warm) == pytest.approx(metrics_area(v, f, cold), abs=0.01)
+
+
+def metrics_area(v, f, res):
+    from foldgen import metrics
+
+    return metrics.area_gain(v, res.vertex_position, f)
+
+
+def test_hold_pins_equals_apply_and_project():
+    from foldgen.solver.constraints import Constraints, ConstraintSpec
+
+    rng = np.random.default_rng(6)
+    rest = rng.normal(size=(50, 3))
+    pins = np.zeros(50, bool)
+    pins[[3, 7, 20]] = True
+    c = Constraints(rest, [ConstraintSpec("pin", pins)])
+    assert c.pins_only
+    x, vel = rng.normal(size=(50, 3)), rng.normal(size=(50, 3))
+    x1, v1 = x.copy(), vel.copy()
+    c.hold_pins(x1, v1)
+    assert np.array_equal(x1, c.apply(x)) and np.array_equal(v1, c.project_velocity(vel))
+    assert np.array_equal(x1[pins], rest[pins]) and not v1[pins].any()
+    plane = Constraints(rest, [ConstraintSpec("plane", ~pins, normal=(0.0, 0.0, 1.0))])
+    assert not plane.pins_only
+    with pytest.raises(ValueError, match="pins only"):
+        plane.hold_pins(x1, v1)

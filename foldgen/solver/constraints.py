@@ -235,6 +235,24 @@ class Constraints:
         self.rigid_groups = _rigid_components(rigid_masks, n, faces)
         self._applied: np.ndarray | None = None     # positions returned by the last apply() (rigid projection)
 
+    @property
+    def pins_only(self) -> bool:
+        """Whether every constraint is a pin (no axis, plane or rigid body)."""
+        return not (self.rigid_groups or len(self._axis_index) or len(self._plane_index))
+
+    def hold_pins(self, positions: np.ndarray, velocity: np.ndarray) -> None:
+        """:meth:`apply` and :meth:`project_velocity` in place, for pins only (``pins_only``):
+        pinned rows of ``positions`` (n,3) set to their rest positions and of ``velocity``
+        (n,3) to zero — the same values, without the two (n,3) copies of an iteration."""
+        if not self.pins_only:
+            raise ValueError("hold_pins handles pins only; these constraints have axes, "
+                             "planes or rigid bodies: use apply and project_velocity")
+        if positions.shape != (self.n_vertices, 3) or velocity.shape != (self.n_vertices, 3):
+            raise ValueError(f"positions and velocity must be ({self.n_vertices}, 3); received "
+                             f"{positions.shape} and {velocity.shape}")
+        positions[self._fixed_index] = self.rest_positions[self._fixed_index]
+        velocity[self._fixed_index] = 0.0
+
     # -- velocity-like quantities -------------------------------------------------------------
     def project_displacement(self, dx: npt.ArrayLike, positions: np.ndarray | None = None
                              ) -> np.ndarray:

@@ -299,6 +299,25 @@ class ForceModel:
         ca = areal_compression(x, r.faces, r.tri_rest_area)
         return Geometry(fm, nrm, area, kappa, ca, energy)
 
+    def membrane_total(self, x: np.ndarray, out: np.ndarray) -> bool:
+        """Write the total force at ``x`` (n,3) into ``out`` (n,3) and return True when it is
+        the membrane force alone — pressure, side bias and curvature force off
+        (:attr:`drive_free`), no gravity, load or tangent projection, numba backend —, else
+        return False and leave ``out`` alone.
+
+        The same force as :meth:`total` of :meth:`geometry` bit for bit (its other terms are
+        zeros then), without the geometry it does not need: half the cost of an evaluation.
+        """
+        if (self.backend != "numba" or not self.drive_free or self.project != 0.0
+                or np.any(self.gravity) or np.any(self.load)):
+            return False
+        from foldgen.solver import kernels
+
+        r = self.rest
+        kernels.membrane_only(x, r.faces, r.tri_shape_gradient, r.tri_rest_area, self.lam,
+                              self.mu, out)
+        return True
+
     def fold_drive(self, kstar: np.ndarray, compression: np.ndarray | None = None) -> np.ndarray:
         """S(κ*) (n,) in [−1, 1]: the side each vertex is pushed to (module docstring).
 

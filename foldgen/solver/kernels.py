@@ -47,30 +47,8 @@ def geometry_and_membrane(x: np.ndarray, faces: np.ndarray, grad: np.ndarray, a0
         i0 = faces[f, 0]
         i1 = faces[f, 1]
         i2 = faces[f, 2]
-        # Deformation gradient F = sum_j x_j grad_j^T (3x2).
-        for c in range(3):
-            F[c, 0] = (x[i0, c] * grad[f, 0, 0] + x[i1, c] * grad[f, 1, 0]
-                       + x[i2, c] * grad[f, 2, 0])
-            F[c, 1] = (x[i0, c] * grad[f, 0, 1] + x[i1, c] * grad[f, 1, 1]
-                       + x[i2, c] * grad[f, 2, 1])
-        c00 = F[0, 0] * F[0, 0] + F[1, 0] * F[1, 0] + F[2, 0] * F[2, 0]
-        c01 = F[0, 0] * F[0, 1] + F[1, 0] * F[1, 1] + F[2, 0] * F[2, 1]
-        c11 = F[0, 1] * F[0, 1] + F[1, 1] * F[1, 1] + F[2, 1] * F[2, 1]
-        e00 = 0.5 * (c00 - 1.0)
-        e01 = 0.5 * c01
-        e11 = 0.5 * (c11 - 1.0)
-        tr = e00 + e11
-        s00 = lam * tr + 2.0 * mu * e00
-        s01 = 2.0 * mu * e01
-        s11 = lam * tr + 2.0 * mu * e11
         area0 = a0[f]
-        energy += area0 * (0.5 * lam * tr * tr + mu * (e00 * e00 + 2.0 * e01 * e01 + e11 * e11))
-        for c in range(3):
-            p0 = F[c, 0] * s00 + F[c, 1] * s01
-            p1 = F[c, 0] * s01 + F[c, 1] * s11
-            fm[i0, c] -= area0 * (p0 * grad[f, 0, 0] + p1 * grad[f, 0, 1])
-            fm[i1, c] -= area0 * (p0 * grad[f, 1, 0] + p1 * grad[f, 1, 1])
-            fm[i2, c] -= area0 * (p0 * grad[f, 2, 0] + p1 * grad[f, 2, 1])
+        energy += _membrane_face(x, F, grad, f, i0, i1, i2, area0, lam, mu, fm)
         # Current geometry.
         ux = x[i1, 0] - x[i0, 0]
         uy = x[i1, 1] - x[i0, 1]
@@ -181,6 +159,58 @@ def geometry_and_membrane(x: np.ndarray, faces: np.ndarray, grad: np.ndarray, a0
 
 
 @njit(cache=True, fastmath=False)
+def membrane_only(x: np.ndarray, faces: np.ndarray, grad: np.ndarray, a0: np.ndarray,
+                  lam: float, mu: float, fm: np.ndarray) -> float:
+    """The membrane force −∂W/∂x into ``fm`` (n,3) and W, nothing else.
+
+    The same operations in the same order as :func:`geometry_and_membrane`'s membrane part,
+    so ``fm`` is the same bit for bit; for the evaluations that need no geometry (the settle's
+    last round between filter refreshes: StageProblem.force), at about half the cost.
+    """
+    n = x.shape[0]
+    m = faces.shape[0]
+    for i in range(n):
+        for c in range(3):
+            fm[i, c] = 0.0
+    energy = 0.0
+    F = np.empty((3, 2))
+    for f in range(m):
+        energy += _membrane_face(x, F, grad, f, faces[f, 0], faces[f, 1], faces[f, 2], a0[f],
+                                 lam, mu, fm)
+    return energy
+
+
+@njit(cache=True, fastmath=False, inline="always")
+def _membrane_face(x: np.ndarray, F: np.ndarray, grad: np.ndarray, f: int, i0: int, i1: int,
+                   i2: int, area0: float, lam: float, mu: float, fm: np.ndarray) -> float:
+    """Face ``f`` (corners i0, i1, i2)'s St Venant–Kirchhoff force added into ``fm`` (n,3);
+    returns its energy. ``F`` (3,2) is scratch for its deformation gradient."""
+    # Deformation gradient F = sum_j x_j grad_j^T (3x2).
+    for c in range(3):
+        F[c, 0] = (x[i0, c] * grad[f, 0, 0] + x[i1, c] * grad[f, 1, 0]
+                   + x[i2, c] * grad[f, 2, 0])
+        F[c, 1] = (x[i0, c] * grad[f, 0, 1] + x[i1, c] * grad[f, 1, 1]
+                   + x[i2, c] * grad[f, 2, 1])
+    c00 = F[0, 0] * F[0, 0] + F[1, 0] * F[1, 0] + F[2, 0] * F[2, 0]
+    c01 = F[0, 0] * F[0, 1] + F[1, 0] * F[1, 1] + F[2, 0] * F[2, 1]
+    c11 = F[0, 1] * F[0, 1] + F[1, 1] * F[1, 1] + F[2, 1] * F[2, 1]
+    e00 = 0.5 * (c00 - 1.0)
+    e01 = 0.5 * c01
+    e11 = 0.5 * (c11 - 1.0)
+    tr = e00 + e11
+    s00 = lam * tr + 2.0 * mu * e00
+    s01 = 2.0 * mu * e01
+    s11 = lam * tr + 2.0 * mu * e11
+    for c in range(3):
+        p0 = F[c, 0] * s00 + F[c, 1] * s01
+        p1 = F[c, 0] * s01 + F[c, 1] * s11
+        fm[i0, c] -= area0 * (p0 * grad[f, 0, 0] + p1 * grad[f, 0, 1])
+        fm[i1, c] -= area0 * (p0 * grad[f, 1, 0] + p1 * grad[f, 1, 1])
+        fm[i2, c] -= area0 * (p0 * grad[f, 2, 0] + p1 * grad[f, 2, 1])
+    return area0 * (0.5 * lam * tr * tr + mu * (e00 * e00 + 2.0 * e01 * e01 + e11 * e11))
+
+
+@njit(cache=True, fastmath=False)
 def assemble_total(fm: np.ndarray, nrm: np.ndarray, varea: np.ndarray, kappa: np.ndarray,
                    kappa0: np.ndarray, kstar: np.ndarray, drive: np.ndarray, ca: np.ndarray,
                    curv_coef: float, press_coef: np.ndarray, bias_coef: np.ndarray,
@@ -251,7 +281,7 @@ def max_norm_rows(force: np.ndarray, mask: np.ndarray) -> float:
 
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, fastmath=False, inline="always")
 def _csr_row_times(ptr: np.ndarray, idx: np.ndarray, val: np.ndarray, src: np.ndarray,
                    i: int) -> tuple[float, float, float]:
     """Row ``i`` of a CSR matrix times ``src`` (n,3), summed in CSR order from 0.0."""

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from foldgen.solver import kernels
+from foldgen.solver.constraints import Constraints
 from foldgen.solver.forces import ForceModel, Loads
 from foldgen.solver.level import Level
 from foldgen.solver.rest import RestModel
@@ -196,7 +197,43 @@ class StageProblem:
             self._x_prev = x.copy()
         else:
             self._x_prev[:] = x
-        geom = self.model.geometry(x)
+        if (not refresh and s.kstar is not None
+                and getattr(self.model, "membrane_total", None) is not None
+                and self.model.membrane_total(x, self._out)):
+            # the settle's last round between refreshes: the membrane force is all there is
+            f = self._out
+            geom = None
+        else:
+            geom = self.model.geometry(x)
+            f = self._geometry_force(geom, refresh)
+        if self._drift is not None:
+            remove_net_force(f, *self._drift)
+        if self.bending is not None:
+            f += self.bending.force(x)
+        if s.foundation is not None:
+            f += s.foundation.force(x)
+        rebuilt = False
+        for layer in (s.self_contact, s.cushion):
+            if layer is not None:
+                layer.force(x, out=f)
+                rebuilt |= layer.rebuilt
+                layer.rebuilt = False
+        if rebuilt:
+            # New contacts stiffen their vertices now, not at the next filter refresh.
+            self._update_mass(self.model.geometry(x) if geom is None else geom)
+        if self.contact is not None:
+            # The collider's reaction balances the push into it: that part is not a residual.
+            idx, normal = self.contact
+            fn = np.einsum("nc,nc->n", f[idx], normal)
+            f[idx] -= np.minimum(fn, 0.0)[:, None] * normal
+        if s.constraints is not None:
+            f = s.constraints.project_velocity(f)
+        return f
+
+    def _geometry_force(self, geom: Any, refresh: bool) -> np.ndarray:
+        """The force model's total (n,3) from ``geom``, the fold filter refreshed first when
+        ``refresh`` (or when there is no κ* yet)."""
+        s = self.level
         if refresh or s.kstar is None:
             if s.kstar is None or not getattr(self.model, "drive_free", False):
                 # Without pressure, side bias and curvature force (the settle's last round)
@@ -210,30 +247,7 @@ class StageProblem:
             self._update_mass(geom)
         if self.drive is None:
             self.drive = self.model.fold_drive(s.kstar, geom.compression)
-        f = self.model.total(geom, s.kstar, self.drive, out=self._out)
-        if self._drift is not None:
-            remove_net_force(f, *self._drift)
-        if self.bending is not None:
-            f += self.bending.force(x)
-        if s.foundation is not None:
-            f += s.foundation.force(x)
-        rebuilt = False
-        for layer in (s.self_contact, s.cushion):
-            if layer is not None:
-                layer.force(x, out=f)
-                rebuilt |= layer.rebuilt
-                layer.rebuilt = False
-        if rebuilt and geom.weight_sum is not None:
-            # New contacts stiffen their vertices now, not at the next filter refresh.
-            self._update_mass(geom)
-        if self.contact is not None:
-            # The collider's reaction balances the push into it: that part is not a residual.
-            idx, normal = self.contact
-            fn = np.einsum("nc,nc->n", f[idx], normal)
-            f[idx] -= np.minimum(fn, 0.0)[:, None] * normal
-        if s.constraints is not None:
-            f = s.constraints.project_velocity(f)
-        return f
+        return self.model.total(geom, s.kstar, self.drive, out=self._out)
 
     def _update_mass(self, geom):
         """Per-vertex masses from the current state (paper §4.6: per-vertex rates): distorted
@@ -287,7 +301,11 @@ class StageProblem:
                 else:   # any object with resolve(): stop the inward motion only
                     vn = np.einsum("nc,nc->n", v[idx], normal[idx])
                     v[idx] -= np.minimum(vn, 0.0)[:, None] * normal[idx]
-        if s.constraints is not None:
-            x = s.constraints.apply(x)
-            v[:] = s.constraints.project_velocity(v)
+        c = s.constraints
+        if c is not None:
+            if isinstance(c, Constraints) and c.pins_only and _kernel_ready(x, v):
+                c.hold_pins(x, v)        # the same values in place, no copies
+            else:
+                x = c.apply(x)
+                v[:] = c.project_velocity(v)
         return np.ascontiguousarray(x, dtype=np.float64)

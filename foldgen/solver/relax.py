@@ -86,6 +86,18 @@ class RelaxOutcome:
     restarts: int = 0                   # FIRE restarts (power F·v ≤ 0)
     dt_max: float = FIRE_DT_MAX         # FIRE's step limit at the end (lowered by storms)
     rollbacks: int = 0                  # divergences rolled back (ROLLBACKS)
+    fire: FireState | None = None       # FIRE's state at the end (method "fire")
+
+
+@dataclass
+class FireState:
+    """FIRE's step, mixing and velocities (n,3) where a relaxation stopped: the start of a
+    next one that goes on from the same positions (``relax(..., warm=...)``)."""
+
+    dt: float
+    alpha: float
+    n_pos: int
+    velocity: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -187,7 +199,8 @@ def relax(problem: StageProblem, x0: npt.ArrayLike, *, tolerance: float, max_ite
           filter_every: int = 5, progress: Callable[..., Any] | None = None,
           stall_window: int | None = None, handover: Any = None,
           early_stall: EarlyStall | None = None,
-          stall_folded: Callable[[np.ndarray], bool] | None = None) -> RelaxOutcome:
+          stall_folded: Callable[[np.ndarray], bool] | None = None,
+          warm: FireState | None = None) -> RelaxOutcome:
     """Move ``x0`` (n,3) until the residual is below ``tolerance``.
 
     ``handover`` (a staging.FoldHandover, or anything with ``tolerance`` and
@@ -196,7 +209,11 @@ def relax(problem: StageProblem, x0: npt.ArrayLike, *, tolerance: float, max_ite
     default) changes nothing. ``early_stall`` (with ``stall_window``): the shorter window of
     :class:`EarlyStall`. ``stall_folded`` (with ``stall_window``): ``folded(x) -> bool``; a
     stalled search then hands over its lowest-residual state since it was first folded
-    (tested every FOLDED_EVERY iterations; :class:`StallTracker`).
+    (tested every FOLDED_EVERY iterations; :class:`StallTracker`). ``warm`` (a
+    :class:`FireState`, method "fire"): start with that step, mixing and velocities instead of
+    FIRE_DT_START and rest — the next relaxation of the same positions (schedule.py's settle
+    rounds); the outcome's ``fire`` is the state to hand on (None after a stall's hand-over
+    of an earlier state, whose velocities are gone).
 
     ``stall_window``: stop early (not converged, ``stalled`` set) when the residual has not
     fallen below STALL_FACTOR × its best value for that many iterations — the fold pressure
@@ -222,6 +239,9 @@ def relax(problem: StageProblem, x0: npt.ArrayLike, *, tolerance: float, max_ite
     start = max(residual, 1e-30)
     history = [(0, residual)]
     dt, alpha, n_pos = FIRE_DT_START, FIRE_ALPHA0, 0
+    if warm is not None and method == "fire":
+        dt, alpha, n_pos = min(warm.dt, FIRE_DT_MAX), warm.alpha, warm.n_pos
+        v[:] = warm.velocity
     storm = _RestartStorm()
     it = 0
     # the loose hand-over's tolerance; the stage's own one without a guard
@@ -300,8 +320,10 @@ def relax(problem: StageProblem, x0: npt.ArrayLike, *, tolerance: float, max_ite
         raise SolverError(f"solver did not converge at stage {stage}: residual {residual:.3g} "
                           f"> tolerance {tolerance:.3g} after {it} iterations "
                           "(raise solver.max_iterations, or set solver.allow_unconverged)")
+    fire = (FireState(dt, alpha, n_pos, v) if method == "fire" and best_iteration is None
+            else None)
     return RelaxOutcome(x, it, residual, converged, history, time.perf_counter() - t0,
-                        stalled, best_iteration, storm.count, storm.dt_max, rollback.count)
+                        stalled, best_iteration, storm.count, storm.dt_max, rollback.count, fire)
 
 
 class _Rollback:

@@ -68,6 +68,13 @@ SETTLE_ROUND_STALL_WINDOW = SETTLE_STALL_WINDOW
 # an intermediate stage. Measured on the tarp (6,561 vertices) from the λ = 0.1 equilibrium:
 # λ 0.11 took 450 fold iterations to 1 × tolerance, 256 to 10 ×, same λ within 0.4 %.
 WARM_FOLD_TOLERANCE_FACTOR = INTERMEDIATE_TOLERANCE_FACTOR
+# Each settle round, and the final settle, goes on with the FIRE state (step, mixing,
+# velocities: relax.FireState) the relaxation before it stopped in, at the same positions;
+# False: each starts afresh at FIRE_DT_START with zero velocities, as before session s24.
+# A fresh start spends ~30 iterations growing its step back to dt_max (N_delay, then ×1.1 an
+# iteration from 0.1): the 50k tarp's three rounds took 51, 34 and 31 iterations, warm 28,
+# 17 and 4, and the final settle 273 against 248 (benchmarks/solve.py, docs/benchmarks.md).
+SETTLE_WARM_START = True
 
 Progress = Callable[[int, int, float], None]
 
@@ -207,7 +214,8 @@ def run_schedule(levels: Sequence[Level], params: Any, *, n_stages: int, loads: 
                                        rest=rest, phase="fold-balanced", scale=1.0,
                                        method=p.method))
             if last and settle:
-                x, rounds = settle_stage(problem, x, p, stage=stage, progress=progress)
+                x, rounds = settle_stage(problem, x, p, stage=stage, progress=progress,
+                                         start=outcome)
                 total_it += sum(o.iterations for o, _ in rounds)
                 history += [_record(o, stage=stage, index=index, level=level, rest=rest,
                                     phase="settle", scale=scale, method=p.method)
@@ -305,7 +313,7 @@ def _fine_stages(levels: Sequence[Level], kept: dict, initial: np.ndarray | None
 
 
 def settle_stage(problem: StageProblem, x: np.ndarray, params: Any, *, stage: int,
-                 progress: Progress | None = None
+                 progress: Progress | None = None, start: RelaxOutcome | None = None
                  ) -> tuple[np.ndarray, list[tuple[RelaxOutcome, float]]]:
     """Settle phase of the last stage (docs/solver.md, departure 5).
 
@@ -338,6 +346,7 @@ def settle_stage(problem: StageProblem, x: np.ndarray, params: Any, *, stage: in
     scale = 1.0
     problem.force(x, True)               # fresh κ* and geometry at the settle start
     problem.bending = problem.make_bending(x, problem.model.geometry(x), p.settle_bending)
+    prev = start
     for _ in range(p.settle_rounds):
         scale *= p.settle_decay
         problem.model.set_drive_scale(scale, scale)
@@ -346,17 +355,30 @@ def settle_stage(problem: StageProblem, x: np.ndarray, params: Any, *, stage: in
                               tolerance=p.tolerance * INTERMEDIATE_TOLERANCE_FACTOR,
                               max_iterations=max(1, p.max_iterations // (4 * p.settle_rounds)),
                               allow_unconverged=True, method=p.method, stage=stage,
-                              progress=progress, stall_window=SETTLE_ROUND_STALL_WINDOW)
+                              progress=progress, stall_window=SETTLE_ROUND_STALL_WINDOW,
+                              **_warm(prev, problem, p))
         x = outcome.positions
         rounds.append((outcome, scale))
+        prev = outcome
     problem.model.set_drive_scale(0.0, 0.0)
     problem.drive = None
     outcome = relax_stage(problem, x, lagged=False, proximal=0.0, tolerance=p.tolerance,
                           max_iterations=p.max_iterations,
                           allow_unconverged=p.allow_unconverged, method=p.method, stage=stage,
-                          progress=progress)
+                          progress=progress, **_warm(prev, problem, p))
     rounds.append((outcome, 0.0))
     return outcome.positions, rounds
+
+
+def _warm(prev: RelaxOutcome | None, problem: StageProblem, params: Any) -> dict:
+    """relax_stage's ``warm`` keyword: FIRE goes on from ``prev``'s state (SETTLE_WARM_START);
+    none for L-BFGS or the drjit backend's device loop, which start their own way, nor after
+    a relaxation that handed over another state than its last (a stall's best)."""
+    state = getattr(prev, "fire", None)
+    if (not SETTLE_WARM_START or state is None or params.method != "fire"
+            or getattr(problem.model, "backend", None) == "drjit"):
+        return {}
+    return {"warm": state}
 
 
 def _record(outcome: RelaxOutcome, *, stage: int, index: int, level: Level, rest: RestModel,
