@@ -94,7 +94,7 @@ def main(argv=None):
         print(R.table_row(r), flush=True)
     passed = sum(r.passed for r in results)
     footer = (f"\n{passed} of {len(results)} cases pass; "
-              f"{time.perf_counter() - start:.0f} s in all.")
+              f"{time.perf_counter() - start:.0f} s in all. {R.world_summary(results)}.")
     print(footer)
     if args.out:
         with open(args.out, "w") as fh:

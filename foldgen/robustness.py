@@ -251,6 +251,16 @@ class CaseResult:
         return None if self.bands_measured else self.lambda_error
 
     @property
+    def world_lambda_error(self) -> float | None:
+        """The band spectrum's λ error in the world frame (the folded shape a viewer sees),
+        None where it is not read (curved bases). Reported, not gated: issue #12 asks that it
+        meet the tolerance too, and the lr-pinned sheets' sliding keeps it from doing so
+        (docs/solver.md, "λ in the world frame")."""
+        if self.band_world is not None and self.requested_wavelength:
+            return self.band_world / self.requested_wavelength - 1.0
+        return None
+
+    @property
     def passed(self) -> bool:
         return not self.failures
 
@@ -441,8 +451,7 @@ def table_row(r: CaseResult) -> str:
     crests = ("—" if r.crest_world_p10 is None else
               f"{r.crest_world_p10:.3f}/{r.crest_world_median:.3f}/{r.crest_world_p90:.3f}")
     lam = r.requested_wavelength
-    bw = None if r.band_world is None or not lam else r.band_world / lam - 1.0
-    bands = f"{_f(r.gated_lambda_error, '+.1%')} / {_f(bw, '+.1%')}"
+    bands = f"{_f(r.gated_lambda_error, '+.1%')} / {_f(r.world_lambda_error, '+.1%')}"
     manifest = f"{_f(r.lambda_error, '+.1%')} / {_f(r.lambda_error_world, '+.1%')}"
     cells = [r.id, f"{r.vertices:,}", f"{r.budget_s:.0f}", f"{r.iterations:,}",
              f"{r.seconds:.1f}", r.status, _f(r.residual, ".2g"),
@@ -461,6 +470,15 @@ def _self_int_cell(r: CaseResult) -> str:
     return (f"{_f(r.self_intersections_new_curves, 'd')} / "
             f"{_f(r.self_intersections_created, 'd')} / {r.self_intersections} "
             f"({_f(r.self_intersections_base, 'd')})")
+
+
+def world_summary(results: Iterable[CaseResult]) -> str:
+    """One line: of the cases that pass the rule and have a world-frame λ, how many have it
+    within the λ tolerance too."""
+    read = [r for r in results if r.passed and r.world_lambda_error is not None]
+    ok = [r for r in read if abs(r.world_lambda_error) <= LAMBDA_TOL]   # type: ignore[arg-type]
+    return (f"{len(ok)} of the {len(read)} passing cases with a world-frame λ have it within "
+            f"{LAMBDA_TOL:.0%} too (reported, not gated)")
 
 
 def table(results: Iterable[CaseResult]) -> str:

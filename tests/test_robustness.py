@@ -393,3 +393,14 @@ def test_a_stalled_phase_hands_over_its_best_folded_state():
         if plain.update(np.full((4, 3), float(it)), residuals.get(it, 0.5), it):
             break
     assert plain.hand_over(np.zeros((4, 3)), 0.5, True)[2] == 10
+
+
+def test_world_summary_counts_the_passing_cases_read_in_the_world_frame():
+    ok = R.CaseResult("a", status="converged", band_world=0.19, requested_wavelength=0.2)
+    slid = R.CaseResult("b", status="converged", band_world=0.15, requested_wavelength=0.2)
+    curved = R.CaseResult("c", status="converged")            # no world-frame λ read
+    failed = R.CaseResult("d", status="stalled", band_world=0.2, requested_wavelength=0.2,
+                          failures=["stalled"])
+    assert slid.world_lambda_error == pytest.approx(-0.25) and curved.world_lambda_error is None
+    assert R.world_summary([ok, slid, curved, failed]).startswith(
+        "1 of the 2 passing cases with a world-frame λ")
