@@ -81,3 +81,29 @@ def test_step_cap_kernel_equals_the_numpy_form():
     step = np.linalg.norm(x1 - prev, axis=1)
     assert np.all(step <= cap * (1 + 1e-12))
     assert np.array_equal(x1[~over], x[~over]) and np.array_equal(v1[~over], v[~over])
+
+
+def test_face_stiffness_kernel_equals_the_einsum():
+    from foldgen.solver import kernels
+
+    rng = np.random.default_rng(7)
+    m = 3000
+    grads, tensor = rng.normal(size=(m, 3, 3)), rng.normal(size=(m, 3, 3))
+    area = rng.uniform(0.1, 1.0, m)
+    ref = area[:, None, None] * np.einsum("mac,mcd,mbd->mab", grads, tensor, grads)
+    out = kernels.face_stiffness(grads, tensor, area)
+    assert np.abs(ref).min() > 0 or np.count_nonzero(ref) > 0.99 * ref.size
+    # the same sums in the same order as einsum here; to rounding wherever it orders them
+    # otherwise
+    np.testing.assert_allclose(out, ref, rtol=1e-13, atol=1e-13 * np.abs(ref).max())
+
+
+def test_filter_matrix_is_a_symmetric_fem_band_pass():
+    flt = _filter(30)
+    A = flt.matrix
+    assert abs(A - A.T).max() <= 1e-14 * abs(A).max()
+    # constants pass with gain 1/(1+T) (docs/solver.md, "Fold filter")
+    u = np.ones(A.shape[0])
+    out = flt.apply(u)
+    interior = np.abs(out - 1.0 / (1.0 + flt.strength)) < 1e-6
+    assert interior.mean() > 0.5, out

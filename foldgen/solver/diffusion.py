@@ -42,6 +42,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from foldgen.errors import SolverError
+from foldgen.solver import kernels
 
 # T of the resolvent: gain 1/(1 + T(1 − ν²k²)²). With 10, wavelengths 25 % off λ keep < 0.5.
 BAND_STRENGTH = 10.0
@@ -104,8 +105,8 @@ def _stiffness(vertices, faces, normal, area, tensor_fn):
     for k in range(3):
         e = v[:, (k + 2) % 3] - v[:, (k + 1) % 3]                 # edge opposite corner k
         grads[:, k] = np.cross(normal, e) / (2.0 * area[:, None])
-    D = tensor_fn()
-    local = area[:, None, None] * np.einsum("mac,mcd,mbd->mab", grads, D, grads)
+    D = np.ascontiguousarray(tensor_fn(), dtype=np.float64)
+    local = kernels.face_stiffness(grads, D, np.ascontiguousarray(area, dtype=np.float64))
     rows = np.repeat(faces, 3, axis=1).ravel()
     cols = np.tile(faces, (1, 3)).ravel()
     nv = len(vertices)

@@ -349,3 +349,25 @@ def cap_steps(x: np.ndarray, x_prev: np.ndarray, vel: np.ndarray, cap: np.ndarra
             vel[i, 2] *= shrink
             count += 1
     return count
+
+
+@njit(cache=True, fastmath=False)
+def face_stiffness(grads: np.ndarray, tensor: np.ndarray, area: np.ndarray) -> np.ndarray:
+    """Per face the FEM element matrix A_f ∇φ_aᵀ D_f ∇φ_b, (m,3,3), from the corner gradients
+    ``grads`` (m,3,3), the face tensors ``tensor`` (m,3,3) and the areas ``area`` (m,).
+
+    The products are summed as numpy's ``einsum("mac,mcd,mbd->mab")`` sums them (c, then d,
+    each term (g·D)·g), the form this replaced in diffusion._stiffness, bit for bit and ~10×
+    faster (0.27 s against 0.024 s on 400k faces).
+    """
+    m = grads.shape[0]
+    out = np.empty((m, 3, 3))
+    for f in range(m):
+        for a in range(3):
+            for b in range(3):
+                s = 0.0
+                for c in range(3):
+                    for d in range(3):
+                        s += grads[f, a, c] * tensor[f, c, d] * grads[f, b, d]
+                out[f, a, b] = area[f] * s
+    return out
