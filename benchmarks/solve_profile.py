@@ -33,6 +33,9 @@ kernel  | foldgen.solver.kernels     | assemble_total               | total forc
 kernel  | foldgen.solver.kernels     | fire_power                   | FIRE power F·v, |v|², |a|²
 kernel  | foldgen.solver.kernels     | fire_update                  | FIRE update v, x
 kernel  | foldgen.solver.kernels     | max_norm_rows                | residual (max row norm)
+kernel  | foldgen.solver.kernels     | membrane_only                | membrane force alone (settle)
+kernel  | foldgen.solver.kernels     | cap_steps                    | step cap
+kernel  | foldgen.solver.kernels     | face_stiffness               | filter element matrices
 filter  | foldgen.solver.diffusion   | BandPassFilter.apply         | filter solve (LU)
 filter  | foldgen.solver.diffusion   | BandPassFilter.__init__      | filter build + factorisation
 python  | foldgen.solver.lbfgs       | relax                        | FIRE loop: step logic, checks
@@ -45,6 +48,7 @@ python  | foldgen.solver.forces      | ForceModel.total             | force: tot
 python  | foldgen.solver.forces      | ForceModel.fold_drive        | force: fold drive S(κ*)
 python  | foldgen.solver.constraints | Constraints.apply            | constraints: positions
 python  | foldgen.solver.constraints | Constraints.project_velocity | constraints: force/velocity projection
+python  | foldgen.solver.constraints | Constraints.hold_pins        | constraints: pins in place
 python  | foldgen.solver.settle      | SettleBending.force          | settle bending force
 contact | foldgen.solver.self_contact | SelfContact.force           | self-contact force
 contact | foldgen.solver.self_contact | SelfContact._rebuild        | self-contact pair rebuild
