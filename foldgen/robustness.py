@@ -154,6 +154,15 @@ def matrix() -> list:
 # +4.1 %). Woody keeps the first design: its limbs are narrower than such spots.
 SPOT_RADIUS_PER_LAMBDA = 1.5
 SPOT_COUNT = 3
+# The spots on the curved meshes grow a skin held to its body by an elastic foundation of
+# brain.toml's stiffness (the issue's own description of this case: "isotropic ×1.3 growth in
+# painted world-space spots, foundation as in brain.toml"). Without it the free shells took
+# the growth as smooth bulges the size of a spot: quick suzanne-spots (Loop) converged with
+# λ +51 %; with it λ +5.1 %, and the quick teapot-spots, stalled at the 60 CPU-s cap without,
+# converged (7,327 iterations, 67 CPU-s, λ −2.4 %, 0 crossings on new curves). On the
+# gradient cases, pinned all round, it made the teapot worse (area −2.3 → −4.4 %), so they
+# have none; nor has woody, a flat cut-out (docs/benchmarks.md, "Spots on a foundation").
+SPOT_FOUNDATION = 0.03
 MESH_LAMBDA = 0.16
 MESH_LAMBDA_QUICK = 0.25
 
@@ -166,7 +175,7 @@ def _spots(lam):
 
 def _mesh_case(name, spec, paint, folder):
     """Spots: free sheet, spots grown ×1.3 isotropically (radius 1.5 λ on the teapot and
-    Suzanne; 6 of 0.12 m on woody). Gradient: ×1 → ×1.3 along the mesh's ramp, every boundary
+    Suzanne, on an elastic foundation: SPOT_FOUNDATION; 6 of 0.12 m on woody). Gradient: ×1 → ×1.3 along the mesh's ramp, every boundary
     vertex pinned (free, the sheet just bends)."""
     file, scale, edge, (start, end) = spec
     if folder == FIXED_MESH_DIR:
@@ -188,6 +197,7 @@ def _mesh_case(name, spec, paint, folder):
         (f"surface.edge_length={2 * edge}",) if name.startswith("suzanne") else ())
     if paint == "spots" and not name.startswith("woody"):
         over.append(_spots(MESH_LAMBDA))
+        over.append(f"solver.foundation={SPOT_FOUNDATION}")
         quick = quick + (_spots(MESH_LAMBDA_QUICK),)
     return Case(f"{name}-{paint}", "mesh", tuple(over), quick, "mesh")
 

@@ -154,6 +154,9 @@ def test_matrix_covers_the_issue():
     for i in ids:
         if i.startswith(("suzanne", "teapot", "woody")):
             assert ("surface.subdivision=loop" in CASES[i].overrides) == i.startswith("suzanne")
+            # the curved meshes' spots grow on a foundation (a skin on its body)
+            assert (f"solver.foundation={R.SPOT_FOUNDATION}" in CASES[i].overrides) == (
+                i.endswith("-spots") and not i.startswith("woody"))
 
 
 def test_budget_rule():
