@@ -50,7 +50,10 @@ from foldgen.solver import self_contact as SC
 KERNELS = ("_contact", "_edge_contact", "_candidates", "_candidates_among", "_edge_candidates",
            "_edge_candidates_of", "_stiffness_diag", "_kept", "_moved_parts", "_rest_gap",
            "_pair_stats")
-METHODS = ("update", "_rebuild", "_rebuild_near", "_evaluate", "_set_diag")
+# the median-cell edge scans (SCAN "cells", contact_scan.py), reached through their module
+SCAN_KERNELS = ("_edge_scan", "_edge_scan_of")
+METHODS = ("update", "_rebuild", "_rebuild_near", "_evaluate", "_set_diag",
+           "_evaluate_weighed")
 # the partial updates' scans over the grids kept between them (contact_partial.BroadPhase)
 BROAD_METHODS = ("move", "edge_pairs", "vertex_pairs")
 
@@ -98,6 +101,8 @@ def install(timers, rest_only):
     for name in KERNELS:
         if hasattr(SC, name):
             saved.append((SC, name, timers.wrap(SC, name)))
+    for name in SCAN_KERNELS:
+        saved.append((SC.contact_scan, name, timers.wrap(SC.contact_scan, name)))
     for name in METHODS:
         saved.append((SC.SelfContact, name, timers.wrap(SC.SelfContact, name)))
     for name in BROAD_METHODS:

@@ -79,8 +79,9 @@ def _replay(broad, seed=2, steps=40):
     """Pair lists, diag, forces and energy after each of ``steps`` moves of an uneven crumpled
     sheet (a few vertices past their skin, all a little, the whole sheet drifting)."""
     rest, x, f = uneven_crumpled_sheet(seed=seed)
-    old = SC.BROAD_PHASE
-    SC.BROAD_PHASE = broad
+    old = SC.BROAD_PHASE, SC.SCAN
+    # the kept grids are the frame scans' (SCAN "cells" scans without them)
+    SC.BROAD_PHASE, SC.SCAN = broad, "frame"
     try:
         sc = SelfContact(rest, f, stiffness=3.0)
         rng = np.random.default_rng(7)
@@ -97,7 +98,7 @@ def _replay(broad, seed=2, steps=40):
                         sc.diag.copy(), force.copy(), e))
         return out, sc
     finally:
-        SC.BROAD_PHASE = old
+        SC.BROAD_PHASE, SC.SCAN = old
 
 
 def test_kept_grids_list_exactly_what_the_per_update_grids_list():
@@ -110,7 +111,7 @@ def test_kept_grids_list_exactly_what_the_per_update_grids_list():
             assert np.array_equal(u, v), f"update {step} differs"
 
 
-@pytest.mark.parametrize("spacing", ["thickness", "mean"])
+@pytest.mark.parametrize("spacing", ["thickness", "mean", "floor"])
 def test_partial_updates_over_kept_grids_list_what_a_full_scan_lists(monkeypatch, spacing):
     # whatever the skin: after partial updates over the kept grids, the lists are those of a
     # full scan at the references

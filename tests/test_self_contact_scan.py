@@ -8,7 +8,10 @@ skin, at the vertices' reference positions: the lists must be what a full scan a
 positions lists, and the forces what a full scan at the current positions gives (fast).
 """
 import numpy as np
+import pytest
 from numba import njit
+
+from foldgen.solver import self_contact as SC
 
 from foldgen.solver.contact_edges import _segment_gap, _segments, _spans_triangle
 from foldgen.solver.self_contact import (EXCLUDE_RING, REST_CAP,
@@ -145,7 +148,12 @@ def _lists(sc):
     return vt, ee
 
 
-def test_partial_updates_list_what_a_full_scan_at_the_references_lists():
+@pytest.mark.parametrize("spacing", ["thickness", "floor"])
+def test_partial_updates_list_what_a_full_scan_at_the_references_lists(monkeypatch, spacing):
+    # whatever the skin (SKIN_SPACING "floor": the thin vertices' skin raised to 1.5 × the
+    # median), the guarantee holds
+    monkeypatch.setattr(SC, "SKIN_SPACING", spacing)
+    monkeypatch.setattr(SC, "SKIN_FLOOR", 1.5)
     rest, x, f = uneven_crumpled_sheet(seed=1)
     sc = SelfContact(rest, f, stiffness=3.0)
     sc.force(x)
@@ -171,6 +179,10 @@ def test_partial_updates_list_what_a_full_scan_at_the_references_lists():
                                    [v[0] for v in ee_full.values()], rtol=1e-12)
         np.testing.assert_allclose([ee[p][1] for p in ee_full],
                                    [v[1] for v in ee_full.values()], atol=1e-9)
+        # the masses: those of the pairs within MASS_REACH thicknesses at x (WEIGH_NOW), or
+        # at their listing
+        full.force(x)
+        assert full.builds == 1                             # x needs no new list
         np.testing.assert_allclose(sc.diag, full.diag, rtol=1e-12)
         # every pair within its thickness at x is listed: all edge pairs (the larger skin of
         # each edge's ends, each end moved less than its own), and every vertex-triangle one

@@ -44,6 +44,8 @@ BOX_SLACK = 1e-9
 # The force kernels skip a pair whose boxes are farther apart than this multiple of its
 # thickness: beyond it, as the exact distance is, by far more than the rounding (the same sums).
 IDLE_MARGIN = 1.0 + 1e-6
+# The force kernels' ``diag`` when the masses are not weighed there (no pair adds to it).
+_NO_DIAG = np.zeros(0)
 
 
 @njit(cache=True, fastmath=False)
@@ -353,10 +355,13 @@ def _edge_candidates_of(x, x_rest, edges, edge_apex, hv, vs, same_scale, rest_ca
 
 
 @njit(cache=True, fastmath=False)
-def _edge_contact(x, edges, p1, p2, pair_h, k, out, add):
+def _edge_contact(x, edges, p1, p2, pair_h, k, out, add, mass_reach=1.0, diag=_NO_DIAG):
     """:func:`_contact` for edge pairs: d the distance between the segments, the force
     k (h − d) n spread on each edge's ends by the closest point's weights (the closest points
-    are stationary, so this is −∂E/∂x exactly); returns (energy, active count)."""
+    are stationary, so this is −∂E/∂x exactly); returns (energy, active count). Where ``diag``
+    (n,) is given, k (1 − s)², k s², k (1 − t)², k t² are added to it at the four ends of
+    every pair within ``mass_reach`` × its thickness (contact_vertices._contact)."""
+    weigh = diag.shape[0] > 0
     active = 0
     energy = 0.0
     for q in range(p1.shape[0]):
@@ -365,6 +370,7 @@ def _edge_contact(x, edges, p1, p2, pair_h, k, out, add):
         c = edges[p2[q], 0]
         d = edges[p2[q], 1]
         h = pair_h[q]
+        reach = mass_reach * h if weigh else h
         # most listed pairs are idle (beyond h, within its skin): their boxes already are
         # farther apart than h (with a margin far above the rounding), and the exact test
         # below would drop them too
@@ -373,11 +379,19 @@ def _edge_contact(x, edges, p1, p2, pair_h, k, out, add):
             gap = max(min(x[c, j], x[d, j]) - max(x[a, j], x[b, j]),
                       min(x[a, j], x[b, j]) - max(x[c, j], x[d, j]), 0.0)
             g2 += gap * gap
-        if g2 > (IDLE_MARGIN * h) ** 2:
+        if g2 > (IDLE_MARGIN * reach) ** 2:
             continue
         s, t = _segments(x, a, b, c, d)
         r0, r1, r2 = _segment_gap(x, a, b, c, d, s, t)
-        dist = np.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+        dd = r0 * r0 + r1 * r1 + r2 * r2
+        if weigh:
+            if dd >= reach * reach:
+                continue
+            diag[a] += k * (1.0 - s) ** 2
+            diag[b] += k * s * s
+            diag[c] += k * (1.0 - t) ** 2
+            diag[d] += k * t * t
+        dist = np.sqrt(dd)
         if dist >= h:
             continue
         energy += 0.5 * k * (h - dist) * (h - dist)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from foldgen.solver.contact_edges import BOX_SLACK, IDLE_MARGIN, _grid
+from foldgen.solver.contact_edges import _NO_DIAG, BOX_SLACK, IDLE_MARGIN, _grid
 
 
 @njit(cache=True, fastmath=False, inline="always")
@@ -209,13 +209,17 @@ def _vt_pair(x, x_rest, faces, v, t, hv, tri_h, tri_skin, nbr_ptr, nbr_idx, ring
 
 
 @njit(cache=True, fastmath=False)
-def _contact(x, faces, pv, pt, pair_h, k, out, add):
+def _contact(x, faces, pv, pt, pair_h, k, out, add, mass_reach=1.0, diag=_NO_DIAG):
     """Energy Σ ½ k (h − d)² of the listed pairs within their thickness, and (``add``) their
     forces added to ``out`` (n,3); returns (energy, active count).
 
     A pair at d ≤ 1e-9 h (the vertex in the triangle) counts its energy ½ k h² but gets no
     force: the direction is undefined there (the energy's kink); it is not counted active.
+    Where ``diag`` (n,) is given, k is added to it at the vertex and the triangle's corners of
+    every pair within ``mass_reach`` × its thickness (the FIRE masses of the pairs near now:
+    self_contact.WEIGH_NOW); without it the sums are those before (bit for bit).
     """
+    weigh = diag.shape[0] > 0
     active = 0
     energy = 0.0
     for q in range(pv.shape[0]):
@@ -225,18 +229,27 @@ def _contact(x, faces, pv, pt, pair_h, k, out, add):
         b = faces[t, 1]
         c = faces[t, 2]
         h = pair_h[q]
+        reach = mass_reach * h if weigh else h
         g2 = 0.0                            # idle pairs first, as in _edge_contact
         for j in range(3):                  # (k is the stiffness)
             gap = max(x[v, j] - max(x[a, j], x[b, j], x[c, j]),
                       min(x[a, j], x[b, j], x[c, j]) - x[v, j], 0.0)
             g2 += gap * gap
-        if g2 > (IDLE_MARGIN * h) ** 2:
+        if g2 > (IDLE_MARGIN * reach) ** 2:
             continue
         wa, wb, wc, region = _closest(x, v, a, b, c)
         r0 = x[v, 0] - (wa * x[a, 0] + wb * x[b, 0] + wc * x[c, 0])
         r1 = x[v, 1] - (wa * x[a, 1] + wb * x[b, 1] + wc * x[c, 1])
         r2 = x[v, 2] - (wa * x[a, 2] + wb * x[b, 2] + wc * x[c, 2])
-        d = np.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+        dd = r0 * r0 + r1 * r1 + r2 * r2
+        if weigh:
+            if dd >= reach * reach:
+                continue
+            diag[v] += k
+            diag[a] += k
+            diag[b] += k
+            diag[c] += k
+        d = np.sqrt(dd)
         if d >= h:
             continue
         energy += 0.5 * k * (h - d) * (h - d)

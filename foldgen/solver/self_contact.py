@@ -51,6 +51,19 @@ contact_grid.py), or over grids built for each update, whichever measured faster
 (BROAD_PHASE): both list the same pairs in the same order, so the forces and the solve are the
 same to the bit.
 
+Edge scans and update policy (#12, session s24). On uneven meshes (SCAN "auto": the 95th
+percentile edge over the 5th above EDGE_SPREAD; the quick teapot 6.3, Suzanne 8.2, woody-spots
+3.3, the grids 1.41) the edge–edge pairs are scanned over grids of median-sized cells that each
+edge enters by its own grown box, its part of a pair's reach the tight ¼ (sum of its ends'
+thicknesses) + their larger skin (contact_scan.py), and the partial updates grid only the
+query edges and sweep every edge through them; the pairs are the same as over the frame grids
+(in another order), and the full/partial choice uses the cost model measured for that scan
+(CELLS_PARTIAL_COST / CELLS_PARTIAL_FIXED). The even meshes keep the frame scans and the old
+constants: their solves are the same to the bit. WEIGH_NOW (off) weighs every pair in the
+masses by its distance at each evaluation (the force kernels' ``diag``) instead of at its listing, and
+SKIN_SPACING "floor" raises the thin vertices' skin to SKIN_FLOOR × the median: both measured,
+neither a gain in the solve (docs/benchmarks.md, "Self-contact cost on the mesh cases").
+
 One-ring exclusion: the triangles that hold the vertex are left to the membrane and
 curvature forces. The two-ring's triangles are 0.7 edge lengths away at rest (more than the
 default thickness of 0.5 edge lengths), so they only touch in a crease sharper than the mesh,
@@ -84,6 +97,7 @@ from foldgen.solver.contact_edges import (SAME_TRIANGLE_THICKNESS, _edge_candida
 from foldgen.solver.contact_vertices import (_candidates, _candidates_among,  # noqa: F401
                                              _closest, _contact, _kept, _moved_parts,
                                              _rest_gap, _stiffness_diag)
+from foldgen.solver import contact_scan
 from foldgen.solver.contact_partial import BroadPhase
 from foldgen.solver.rest import vertex_adjacency
 from foldgen.surface.topology import mesh_edges
@@ -124,7 +138,8 @@ RING_MARGIN_FACTOR = 0.2
 EXCLUDE_RING = 1
 # What a vertex's skin (how far it moves from its reference before its pairs are listed again:
 # ½ MARGIN_FACTOR × this) is a multiple of: "thickness", its thickness; "mean", the thickness
-# of its mean edge where that is larger (the thickness THICKNESS_SPACING "mean" gives). On the
+# of its mean edge where that is larger (the thickness THICKNESS_SPACING "mean" gives);
+# "floor", its thickness but at least SKIN_FLOOR × the median skin. On the
 # uneven meshes the thinnest quarter of the vertices (a sliver's shortest edge) made 62–75 % of
 # the partial updates' moved vertices, each moving past a skin of a fraction of a millimetre
 # (docs/benchmarks.md, "Self-contact broad phase and skin").
@@ -148,6 +163,24 @@ REFRESH_CALLS = 200
 # 10 % slower on the teapot's (docs/benchmarks.md, "Self-contact broad phase and skin").
 BROAD_PHASE = "auto"
 TRIAL_UPDATES = 8
+# How the edge–edge pairs are scanned: "cells", over grids of median-sized cells that each edge
+# enters by its own grown box (contact_scan.py, session s24); "frame", over grids whose cells
+# are one largest reach + half the longest edge wide (contact_edges, with BROAD_PHASE; before
+# s24); "auto", "cells" on uneven meshes (the 95th percentile of the edge lengths over the 5th
+# above EDGE_SPREAD), else "frame". The same pairs, in another order. Measured on captured
+# evaluations (docs text of session s24): the quick teapot's partial edge scans 1.4× faster
+# over median cells; the quick factor4's (a grid: 1.41) 5 % slower.
+SCAN = "auto"
+EDGE_SPREAD = 2.5
+# PARTIAL_COST and PARTIAL_FIXED with the "cells" scan (quick teapot-spots' solve: 7.7 ms for a
+# partial update of 251 moved vertices, 33 ms for a full one).
+CELLS_PARTIAL_COST = 4.0
+CELLS_PARTIAL_FIXED = 0.035
+# Whether every pair weighs in the FIRE masses by its distance now (the force kernels' diag,
+# session s24), not by its distance when listed (before s24).
+WEIGH_NOW = False
+# SKIN_SPACING "floor": every vertex's skin at least this multiple of the median skin.
+SKIN_FLOOR = 1.0
 _NO_OUT = np.zeros((0, 3))   # the force buffer of an energy-only pass (never written)
 
 
@@ -201,10 +234,15 @@ class SelfContact:
         self.vertex_thickness = thickness * vertex_spacing(vertices, self.faces)
         # how far a vertex moves from its reference before its pairs are listed again
         if SKIN_SPACING == "thickness":
-            self.vertex_skin = 0.5 * MARGIN_FACTOR * self.vertex_thickness
+            base_skin = 0.5 * MARGIN_FACTOR * self.vertex_thickness
+        elif SKIN_SPACING == "floor":
+            base_skin = 0.5 * MARGIN_FACTOR * self.vertex_thickness
+            base_skin = np.maximum(base_skin, SKIN_FLOOR * np.median(base_skin))
         else:
-            self.vertex_skin = 0.5 * MARGIN_FACTOR * np.maximum(
+            base_skin = 0.5 * MARGIN_FACTOR * np.maximum(
                 thickness * vertex_edge_length(vertices, self.faces), self.vertex_thickness)
+        self.weigh_now = bool(WEIGH_NOW)
+        self.vertex_skin = base_skin
         # a vertex's part of its pairs' reach (the thickness is the mean of the two sides',
         # the skin the sum of their moves): for the scans' box tests
         self.reach = 0.5 * self.vertex_thickness + self.vertex_skin
@@ -214,6 +252,11 @@ class SelfContact:
         self.nbr_ptr, self.nbr_idx = vertex_adjacency(mesh_e, n)
         self.edges = bool(edges)
         self.rest_vertices = np.ascontiguousarray(vertices)
+        length = np.linalg.norm(vertices[mesh_e[:, 0]] - vertices[mesh_e[:, 1]], axis=1)
+        p5, p95 = np.percentile(length, [5, 95]) if len(length) else (1.0, 1.0)
+        # the edge scan of SCAN (deterministic: a solve is the same from run to run)
+        self.scan = (SCAN if SCAN != "auto"
+                     else "cells" if p95 > EDGE_SPREAD * max(p5, 1e-300) else "frame")
         self.mesh_edges = np.ascontiguousarray(mesh_e, dtype=np.int64)
         # the corners opposite each edge in its (at most two) triangles, -1 where none
         e = face_edges.ravel()
@@ -248,18 +291,27 @@ class SelfContact:
         self._calls = 0                     # updates since the last full rebuild
         self._interval = None               # of them until a vertex first moved past margin/2
 
+    def _scans(self):
+        """(vertex–triangle full scan, among, edge full scan, edge scan of) of ``scan``."""
+        if self.scan == "cells":
+            # the vertex–triangle scans over median cells measured 5–25 % slower than over
+            # frame grids (the vertices' reaches vary less than the edges'): frame grids
+            return (_candidates, _candidates_among, contact_scan._edge_scan,
+                    contact_scan._edge_scan_of)
+        return _candidates, _candidates_among, _edge_candidates, _edge_candidates_of
+
     def _rebuild(self, x):
         """All pairs listed again at ``x``, which every vertex's reference becomes."""
-        pv, pt, ph, pw = _candidates(x, self.rest_vertices, self.faces, *self._scan,
-                                     self.reach, self.nbr_ptr, self.nbr_idx, EXCLUDE_RING,
-                                     self.vertex_skin, RING_MARGIN_FACTOR, REST_CAP, MASS_REACH)
+        full_vt, _, full_ee, _ = self._scans()
+        pv, pt, ph, pw = full_vt(x, self.rest_vertices, self.faces, *self._scan, self.reach,
+                                 self.nbr_ptr, self.nbr_idx, EXCLUDE_RING, self.vertex_skin,
+                                 RING_MARGIN_FACTOR, REST_CAP, MASS_REACH)
         self.pair_vertex, self.pair_triangle, self.pair_thickness = pv, pt, ph
         self.pair_weight = pw
         if self.edges:
-            p1, p2, ph, w = _edge_candidates(x, self.rest_vertices, self.mesh_edges,
-                                             self.edge_apex, self.vertex_thickness,
-                                             self.vertex_skin, SAME_TRIANGLE_THICKNESS, REST_CAP,
-                                             MASS_REACH)
+            p1, p2, ph, w = full_ee(x, self.rest_vertices, self.mesh_edges, self.edge_apex,
+                                    self.vertex_thickness, self.vertex_skin,
+                                    SAME_TRIANGLE_THICKNESS, REST_CAP, MASS_REACH)
             self.pair_edge = np.stack([p1, p2], axis=1)
             self.pair_edge_thickness = ph
             self.pair_edge_weight = w
@@ -280,6 +332,7 @@ class SelfContact:
         keep = _kept(self.pair_vertex, self.pair_triangle, dirty, corner)
         ring = (self.reach, self.nbr_ptr, self.nbr_idx, EXCLUDE_RING, self.vertex_skin,
                 RING_MARGIN_FACTOR, REST_CAP, MASS_REACH)
+        _, among, _, edges_of = self._scans()
         use = self._use_broad()
         started = time.process_time()
         broad = self._broad if use else None
@@ -293,10 +346,10 @@ class SelfContact:
         if broad is None or new is None:
             # the triangles with a dirty corner against every vertex, the others against the
             # dirty vertices
-            new = [_candidates_among(y, self.rest_vertices, self.faces, *self._scan,
-                                     np.flatnonzero(corner), self._all_vertices, *ring),
-                   _candidates_among(y, self.rest_vertices, self.faces, *self._scan,
-                                     np.flatnonzero(~corner), np.flatnonzero(dirty), *ring)]
+            new = [among(y, self.rest_vertices, self.faces, *self._scan,
+                         np.flatnonzero(corner), self._all_vertices, *ring),
+                   among(y, self.rest_vertices, self.faces, *self._scan,
+                         np.flatnonzero(~corner), np.flatnonzero(dirty), *ring)]
         self.pair_vertex = np.concatenate([self.pair_vertex[keep]] + [p[0] for p in new])
         self.pair_triangle = np.concatenate([self.pair_triangle[keep]] + [p[1] for p in new])
         self.pair_thickness = np.concatenate([self.pair_thickness[keep]] + [p[2] for p in new])
@@ -311,10 +364,10 @@ class SelfContact:
             found = None if broad is None else broad.edge_pairs(
                 y, REST_CAP, MASS_REACH, SAME_TRIANGLE_THICKNESS, queries, near)
             if found is None:
-                found = _edge_candidates_of(y, self.rest_vertices, self.mesh_edges,
-                                            self.edge_apex, self.vertex_thickness,
-                                            self.vertex_skin, SAME_TRIANGLE_THICKNESS, REST_CAP,
-                                            MASS_REACH, queries, near, False)
+                found = edges_of(y, self.rest_vertices, self.mesh_edges, self.edge_apex,
+                                 self.vertex_thickness, self.vertex_skin,
+                                 SAME_TRIANGLE_THICKNESS, REST_CAP, MASS_REACH, queries, near,
+                                 False)
             p1, p2, ph, w = found
             self.pair_edge = np.concatenate([pe[keep], np.stack([p1, p2], axis=1)])
             self.pair_edge_thickness = np.concatenate([self.pair_edge_thickness[keep], ph])
@@ -326,7 +379,10 @@ class SelfContact:
         self.rebuilt = True
 
     def _use_broad(self):
-        """Whether this partial update scans over the kept grids (BROAD_PHASE)."""
+        """Whether this partial update scans over the kept grids (BROAD_PHASE; never with
+        SCAN "cells")."""
+        if self.scan == "cells":
+            return False
         if BROAD_PHASE != "auto":
             return bool(BROAD_PHASE)
         old, kept = self._trial[False], self._trial[True]
@@ -337,6 +393,8 @@ class SelfContact:
         return sum(kept[1:]) / (len(kept) - 1) < sum(old[1:]) / (len(old) - 1)
 
     def _set_diag(self):
+        if self.weigh_now:
+            return                          # the force kernels weigh the pairs (_evaluate)
         # Each edge pair's stiffness on its vertices is k w² (its Hessian's diagonal at the
         # closest points of its listing). k on all four, like the vertex–triangle pairs, made
         # the masses so heavy that the reduced scrunchie did not settle in 3,000 iterations
@@ -369,7 +427,9 @@ class SelfContact:
         # fraction moved + PARTIAL_FIXED, a full one 1 / the calls it lasted last time (on the
         # full matrix's ellipse about 0.4 against 0.7: partial; factor2 0.3 against 0.1: full).
         # The choice counts calls, not seconds, so a solve stays deterministic.
-        partial = PARTIAL_COST * count / self.n + PARTIAL_FIXED
+        cost, fixed = ((CELLS_PARTIAL_COST, CELLS_PARTIAL_FIXED) if self.scan == "cells"
+                       else (PARTIAL_COST, PARTIAL_FIXED))
+        partial = cost * count / self.n + fixed
         if (count > PARTIAL_FRACTION * self.n or partial * self._interval >= 1.0
                 or self._calls > REFRESH_CALLS):
             self._rebuild(x)
@@ -398,6 +458,8 @@ class SelfContact:
     def _evaluate(self, x, out, add):
         x = np.ascontiguousarray(x, dtype=np.float64)
         self.update(x)
+        if self.weigh_now:
+            return self._evaluate_weighed(x, out, add)
         e, self.active = _contact(x, self.faces, self.pair_vertex, self.pair_triangle,
                                   self.pair_thickness, self.stiffness, out, add)
         self.active_edges = 0
@@ -408,6 +470,27 @@ class SelfContact:
                 self.stiffness, out, add)
             e += ee
             self.active += self.active_edges
+        return float(e)
+
+    def _evaluate_weighed(self, x, out, add):
+        """:meth:`_evaluate` with every pair within MASS_REACH × its thickness now adding its
+        stiffness to ``diag`` (the kernels' ``diag``, WEIGH_NOW); ``rebuilt`` where the masses
+        changed, so that the solver takes them up at once."""
+        diag = np.zeros(self.n)
+        e, self.active = _contact(x, self.faces, self.pair_vertex, self.pair_triangle,
+                                  self.pair_thickness, self.stiffness, out, add, MASS_REACH,
+                                  diag)
+        self.active_edges = 0
+        if self.edges:
+            ee, self.active_edges = _edge_contact(
+                x, self.mesh_edges, np.ascontiguousarray(self.pair_edge[:, 0]),
+                np.ascontiguousarray(self.pair_edge[:, 1]), self.pair_edge_thickness,
+                self.stiffness, out, add, MASS_REACH, diag)
+            e += ee
+            self.active += self.active_edges
+        if not np.array_equal(diag, self.diag):
+            self.diag = diag
+            self.rebuilt = True
         return float(e)
 
 
