@@ -90,7 +90,7 @@ def loop_positions(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
         the midpoint; an interior vertex (1 − kβ) v + β Σ neighbours, k its valence; a boundary
         vertex ¾ v + ⅛ (its two boundary neighbours), so open boundaries stay curves of their
         own (a cubic B-spline of the boundary polygon). A vertex on more than two boundary edges
-        (a bow-tie the repair did not split) keeps its position.
+        (a bow-tie the repair did not split), or on one, keeps its position.
     """
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
@@ -122,7 +122,7 @@ def loop_positions(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     np.add.at(bsum, bnd[:, 1], v[bnd[:, 0]])
     on_boundary = bcount == 2
     even[on_boundary] = 0.75 * v[on_boundary] + 0.125 * bsum[on_boundary]
-    odd_vertex = (bcount > 2) | (valence == 0)
+    odd_vertex = (bcount == 1) | (bcount > 2) | (valence == 0)
     even[odd_vertex] = v[odd_vertex]
     return np.vstack([even, odd])
 
