@@ -17,6 +17,7 @@ from foldgen.solver.contact_vertices import _contact
 from foldgen.solver.self_contact import (MASS_REACH, REST_CAP, SAME_TRIANGLE_THICKNESS,
                                          SelfContact, _closest)
 
+from reference_forces import grid_mesh
 from test_self_contact_scan import _brute_edge_edge, uneven_crumpled_sheet
 
 
@@ -126,3 +127,14 @@ def test_skin_floor_raises_the_thin_vertices_skin_only(monkeypatch):
     assert 0.3 * sc.n < np.count_nonzero(sc.vertex_skin > base) < sc.n   # the floor binds
     np.testing.assert_allclose(sc.reach, 0.5 * sc.vertex_thickness + sc.vertex_skin)
     # (the guarantee with it: test_self_contact_scan, partial updates against full scans)
+
+
+def test_auto_scan_picks_the_median_cells_on_uneven_meshes_only(monkeypatch):
+    monkeypatch.setattr(SC, "SCAN", "auto")
+    sc, _ = _layer()                            # spacing 5× from one corner to the other
+    rest, _, f = uneven_crumpled_sheet()
+    assert sc.scan == "cells"
+    even = SelfContact(grid_mesh(9, 9, size=(0.6, 0.6))[0], grid_mesh(9, 9)[1], stiffness=1.0)
+    assert even.scan == "frame"
+    monkeypatch.setattr(SC, "SCAN", "frame")
+    assert SelfContact(rest, f, stiffness=1.0).scan == "frame"

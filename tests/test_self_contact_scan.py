@@ -148,11 +148,14 @@ def _lists(sc):
     return vt, ee
 
 
-@pytest.mark.parametrize("spacing", ["thickness", "floor"])
-def test_partial_updates_list_what_a_full_scan_at_the_references_lists(monkeypatch, spacing):
+@pytest.mark.parametrize("spacing, scan", [("thickness", "frame"), ("floor", "frame"),
+                                           ("thickness", "cells")])
+def test_partial_updates_list_what_a_full_scan_at_the_references_lists(monkeypatch, spacing,
+                                                                        scan):
     # whatever the skin (SKIN_SPACING "floor": the thin vertices' skin raised to 1.5 × the
-    # median), the guarantee holds
+    # median) and the edge scan (SCAN), the guarantee holds
     monkeypatch.setattr(SC, "SKIN_SPACING", spacing)
+    monkeypatch.setattr(SC, "SCAN", scan)
     monkeypatch.setattr(SC, "SKIN_FLOOR", 1.5)
     rest, x, f = uneven_crumpled_sheet(seed=1)
     sc = SelfContact(rest, f, stiffness=3.0)

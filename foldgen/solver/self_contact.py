@@ -51,18 +51,14 @@ contact_grid.py), or over grids built for each update, whichever measured faster
 (BROAD_PHASE): both list the same pairs in the same order, so the forces and the solve are the
 same to the bit.
 
-Edge scans and update policy (#12, session s24). On uneven meshes (SCAN "auto": the 95th
-percentile edge over the 5th above EDGE_SPREAD; the quick teapot 6.3, Suzanne 8.2, woody-spots
-3.3, the grids 1.41) the edge–edge pairs are scanned over grids of median-sized cells that each
-edge enters by its own grown box, its part of a pair's reach the tight ¼ (sum of its ends'
-thicknesses) + their larger skin (contact_scan.py), and the partial updates grid only the
-query edges and sweep every edge through them; the pairs are the same as over the frame grids
-(in another order), and the full/partial choice uses the cost model measured for that scan
-(CELLS_PARTIAL_COST / CELLS_PARTIAL_FIXED). The even meshes keep the frame scans and the old
-constants: their solves are the same to the bit. WEIGH_NOW (off) weighs every pair in the
-masses by its distance at each evaluation (the force kernels' ``diag``) instead of at its listing, and
-SKIN_SPACING "floor" raises the thin vertices' skin to SKIN_FLOOR × the median: both measured,
-neither a gain in the solve (docs/benchmarks.md, "Self-contact cost on the mesh cases").
+Options measured in session s24, all off (the defaults are the solves before, bit for bit;
+docs/benchmarks.md, "Self-contact cost on the mesh cases"): SCAN "cells" / "auto" scans the
+edge–edge pairs over grids of median-sized cells that each edge enters by its own grown box
+(contact_scan.py: the same pairs, in another order; the partial updates grid only the query
+edges), with the full/partial cost model measured for it (CELLS_PARTIAL_COST / _FIXED);
+WEIGH_NOW weighs every pair in the masses by its distance at each evaluation (the force
+kernels' ``diag``) instead of at its listing; SKIN_SPACING "floor" raises the thin vertices'
+skin to SKIN_FLOOR × the median.
 
 One-ring exclusion: the triangles that hold the vertex are left to the membrane and
 curvature forces. The two-ring's triangles are 0.7 edge lengths away at rest (more than the
@@ -163,21 +159,21 @@ REFRESH_CALLS = 200
 # 10 % slower on the teapot's (docs/benchmarks.md, "Self-contact broad phase and skin").
 BROAD_PHASE = "auto"
 TRIAL_UPDATES = 8
-# How the edge–edge pairs are scanned: "cells", over grids of median-sized cells that each edge
-# enters by its own grown box (contact_scan.py, session s24); "frame", over grids whose cells
-# are one largest reach + half the longest edge wide (contact_edges, with BROAD_PHASE; before
+# How the edge–edge pairs are scanned: "frame", over grids whose cells are one largest reach +
+# half the longest edge wide (contact_edges, with BROAD_PHASE); "cells", over grids of
+# median-sized cells that each edge enters by its own grown box (contact_scan.py, session
 # s24); "auto", "cells" on uneven meshes (the 95th percentile of the edge lengths over the 5th
-# above EDGE_SPREAD), else "frame". The same pairs, in another order. Measured on captured
-# evaluations (docs text of session s24): the quick teapot's partial edge scans 1.4× faster
-# over median cells; the quick factor4's (a grid: 1.41) 5 % slower.
-SCAN = "auto"
+# above EDGE_SPREAD), else "frame". The same pairs, in another order. Replayed quick
+# teapot-spots: partial edge scans 1.4× faster over median cells; in the quick uneven meshes'
+# solves ("auto") 0.76–1.22× the speed per iteration, woody-spots 4,393 → 7,424 iterations
+# (over budget): not the default (docs/benchmarks.md, "Self-contact cost on the mesh cases").
+SCAN = "frame"
 EDGE_SPREAD = 2.5
 # PARTIAL_COST and PARTIAL_FIXED with the "cells" scan (quick teapot-spots' solve: 7.7 ms for a
 # partial update of 251 moved vertices, 33 ms for a full one).
 CELLS_PARTIAL_COST = 4.0
 CELLS_PARTIAL_FIXED = 0.035
-# Whether every pair weighs in the FIRE masses by its distance now (the force kernels' diag,
-# session s24), not by its distance when listed (before s24).
+# Whether every pair weighs in the FIRE masses by its distance now (the kernels' diag), not then.
 WEIGH_NOW = False
 # SKIN_SPACING "floor": every vertex's skin at least this multiple of the median skin.
 SKIN_FLOOR = 1.0
