@@ -51,14 +51,13 @@ contact_grid.py), or over grids built for each update, whichever measured faster
 (BROAD_PHASE): both list the same pairs in the same order, so the forces and the solve are the
 same to the bit.
 
-Options measured in session s24, all off (the defaults are the solves before, bit for bit;
-docs/benchmarks.md, "Self-contact cost on the mesh cases"): SCAN "cells" / "auto" scans the
-edge–edge pairs over grids of median-sized cells that each edge enters by its own grown box
-(contact_scan.py: the same pairs, in another order; the partial updates grid only the query
-edges), with the full/partial cost model measured for it (CELLS_PARTIAL_COST / _FIXED);
-WEIGH_NOW weighs every pair in the masses by its distance at each evaluation (the force
-kernels' ``diag``) instead of at its listing; SKIN_SPACING "floor" raises the thin vertices'
-skin to SKIN_FLOOR × the median.
+Edge scans on uneven meshes (session s24, SCAN "auto"): the edge–edge pairs over grids of
+median-sized cells that each edge enters by its own grown box (contact_scan.py: the same pairs,
+in another order; the partial updates grid only the query edges); the even meshes keep the
+frame scans, bit for bit. Measured and off: WEIGH_NOW weighs every pair in the masses by its
+distance at each evaluation (the force kernels' ``diag``) instead of at its listing;
+SKIN_SPACING "floor" raises the thin vertices' skin to SKIN_FLOOR × the median
+(docs/benchmarks.md, "Self-contact cost on the mesh cases").
 
 One-ring exclusion: the triangles that hold the vertex are left to the membrane and
 curvature forces. The two-ring's triangles are 0.7 edge lengths away at rest (more than the
@@ -163,16 +162,18 @@ TRIAL_UPDATES = 8
 # half the longest edge wide (contact_edges, with BROAD_PHASE); "cells", over grids of
 # median-sized cells that each edge enters by its own grown box (contact_scan.py, session
 # s24); "auto", "cells" on uneven meshes (the 95th percentile of the edge lengths over the 5th
-# above EDGE_SPREAD), else "frame". The same pairs, in another order. Replayed quick
-# teapot-spots: partial edge scans 1.4× faster over median cells; in the quick uneven meshes'
-# solves ("auto") 0.76–1.22× the speed per iteration, woody-spots 4,393 → 7,424 iterations
-# (over budget): not the default (docs/benchmarks.md, "Self-contact cost on the mesh cases").
-SCAN = "frame"
+# above EDGE_SPREAD: the quick teapot 6.3, Suzanne 8.2, woody-spots 3.3), else "frame" (the
+# grids 1.41). The same pairs, in another order; 1.23–1.35× cheaper per evaluation on the
+# same trajectory (quick teapot-spots, woody-spots, suzanne-gradient; docs/benchmarks.md,
+# "Self-contact cost on the mesh cases").
+SCAN = "auto"
 EDGE_SPREAD = 2.5
-# PARTIAL_COST and PARTIAL_FIXED with the "cells" scan (quick teapot-spots' solve: 7.7 ms for a
-# partial update of 251 moved vertices, 33 ms for a full one).
-CELLS_PARTIAL_COST = 4.0
-CELLS_PARTIAL_FIXED = 0.035
+# PARTIAL_COST and PARTIAL_FIXED with the "cells" scan. Measured for it (quick teapot-spots: 7.7
+# ms per partial update of 251 moved vertices, 33 ms per full one) 4.0 / 0.035, but those moved
+# the quick mesh solves by −25 % to +69 % iterations (woody-spots over budget); the old ones keep
+# most of them (woody-spots, suzanne-fixed-gradient: the same iterations).
+CELLS_PARTIAL_COST = PARTIAL_COST
+CELLS_PARTIAL_FIXED = PARTIAL_FIXED
 # Whether every pair weighs in the FIRE masses by its distance now (the kernels' diag), not then.
 WEIGH_NOW = False
 # SKIN_SPACING "floor": every vertex's skin at least this multiple of the median skin.
