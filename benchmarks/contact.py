@@ -16,7 +16,9 @@ cost), then stops the solve.
 
 The partial updates' scans (``BroadPhase.move``, ``edge_pairs``, ``vertex_pairs``) are timed
 too; ``--rule BROAD_PHASE=false`` scans over grids built for each update (the same lists),
-``--rule SKIN_SPACING=thickness`` gives each vertex the skin before #12's skin change.
+``--rule SKIN_SPACING=thickness`` gives each vertex the skin before #12's skin change,
+``--rule SCAN=frame`` the edge scans before session s24 on every mesh (``SCAN=cells`` the
+median-cell ones, contact_scan.py, timed as ``_edge_scan`` / ``_edge_scan_of``).
 
 ``--seeds A-B`` (or ``A,B,…``) runs each case once per recipe seed (the random side bias) and
 prints one line per seed instead of the timers: the case's figures and verdict, each fold
