@@ -163,12 +163,13 @@ def test_settle_rounds_go_on_with_the_fire_state(monkeypatch):
     assert warm.converged and cold.converged
     settle = [i for i, h in enumerate(warm.history) if h["phase"] == "settle"]
     assert len(settle) == 4                          # three rounds and the final settle
-    # each settle relaxation started from the state of the one before it: its step and
-    # velocities, not FIRE_DT_START at rest
-    for i in settle:
+    # each settle round started from the state of the relaxation before it: its step and
+    # velocities, not FIRE_DT_START at rest; the final settle afresh (SETTLE_WARM_FINAL)
+    for i in settle[:-1]:
         state = warm_starts[i]
         assert isinstance(state, relax_module.FireState), warm.history[i]
         assert state.dt > relax_module.FIRE_DT_START and np.abs(state.velocity).max() > 0
+    assert warm_starts[settle[-1]] is None
     assert all(s is None for s in starts)            # off: every relaxation starts afresh
     rounds = lambda res: sum(h["iterations"] for h in res.history[:-1]
                              if h["phase"] == "settle")
@@ -200,3 +201,22 @@ def test_hold_pins_equals_apply_and_project():
     assert not plane.pins_only
     with pytest.raises(ValueError, match="pins only"):
         plane.hold_pins(x1, v1)
+
+
+def test_final_settle_starts_warm_when_asked(monkeypatch):
+    from foldgen.solver import relax as relax_module
+    from foldgen.solver import schedule
+
+    v, f, rest, d, pins = tarp_problem(wavelength=0.1, size=0.6)
+    starts = []
+    original = relax_module.relax
+
+    def spy(problem, x0, **kw):
+        starts.append(kw.get("warm"))
+        return original(problem, x0, **kw)
+
+    monkeypatch.setattr("foldgen.solver.lbfgs.relax", spy)
+    monkeypatch.setattr(schedule, "SETTLE_WARM_FINAL", True)
+    res = _solve(v, f, rest, d, pins)
+    assert res.converged and res.history[-1]["pressure_scale"] == 0.0
+    assert isinstance(starts[-1], relax_module.FireState)

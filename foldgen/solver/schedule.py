@@ -68,13 +68,18 @@ SETTLE_ROUND_STALL_WINDOW = SETTLE_STALL_WINDOW
 # an intermediate stage. Measured on the tarp (6,561 vertices) from the λ = 0.1 equilibrium:
 # λ 0.11 took 450 fold iterations to 1 × tolerance, 256 to 10 ×, same λ within 0.4 %.
 WARM_FOLD_TOLERANCE_FACTOR = INTERMEDIATE_TOLERANCE_FACTOR
-# Each settle round, and the final settle, goes on with the FIRE state (step, mixing,
-# velocities: relax.FireState) the relaxation before it stopped in, at the same positions;
-# False: each starts afresh at FIRE_DT_START with zero velocities, as before session s24.
-# A fresh start spends ~30 iterations growing its step back to dt_max (N_delay, then ×1.1 an
-# iteration from 0.1): the 50k tarp's three rounds took 51, 34 and 31 iterations, warm 28,
-# 17 and 4, and the final settle 273 against 248 (benchmarks/solve.py, docs/benchmarks.md).
+# Each settle round goes on with the FIRE state (step, mixing, velocities: relax.FireState)
+# the relaxation before it stopped in, at the same positions (a round only scales the
+# pressure); False: each starts afresh at FIRE_DT_START with zero velocities, as before
+# session s24. A fresh start spends ~30 iterations growing its step back to dt_max (N_delay,
+# then ×1.1 an iteration from 0.1): the 50k tarp's three rounds took 51, 34 and 31
+# iterations, warm 28, 17 and 4 (benchmarks/solve.py, docs/benchmarks.md).
 SETTLE_WARM_START = True
+# ... and the final settle too (pressure and curvature force off). Off: on the 50k tarp it
+# saved 60 of its 308 iterations, but on the quick teapot-gradient of the robustness matrix
+# the warm final settle took 10,182 iterations with 414 FIRE restarts against 2,430 with 87
+# started afresh (14,460 against 6,948 in all, over its budget).
+SETTLE_WARM_FINAL = False
 
 Progress = Callable[[int, int, float], None]
 
@@ -365,7 +370,8 @@ def settle_stage(problem: StageProblem, x: np.ndarray, params: Any, *, stage: in
     outcome = relax_stage(problem, x, lagged=False, proximal=0.0, tolerance=p.tolerance,
                           max_iterations=p.max_iterations,
                           allow_unconverged=p.allow_unconverged, method=p.method, stage=stage,
-                          progress=progress, **_warm(prev, problem, p))
+                          progress=progress,
+                          **(_warm(prev, problem, p) if SETTLE_WARM_FINAL else {}))
     rounds.append((outcome, 0.0))
     return outcome.positions, rounds
 
