@@ -142,11 +142,10 @@ def test_last_settle_round_skips_the_filter_with_the_same_positions(monkeypatch)
     assert np.array_equal(fast.vertex_position, ref.vertex_position)
 
 
-def test_settle_rounds_go_on_with_the_fire_state(monkeypatch):
+def _record_warm_starts(monkeypatch):
+    """The ``warm`` argument of every FIRE relaxation of the solves that follow, in order."""
     from foldgen.solver import relax as relax_module
-    from foldgen.solver import schedule
 
-    v, f, rest, d, pins = tarp_problem(wavelength=0.1, size=0.6)
     starts = []
     original = relax_module.relax
 
@@ -155,6 +154,15 @@ def test_settle_rounds_go_on_with_the_fire_state(monkeypatch):
         return original(problem, x0, **kw)
 
     monkeypatch.setattr("foldgen.solver.lbfgs.relax", spy)
+    return starts
+
+
+def test_settle_rounds_go_on_with_the_fire_state(monkeypatch):
+    from foldgen.solver import relax as relax_module
+    from foldgen.solver import schedule
+
+    v, f, rest, d, pins = tarp_problem(wavelength=0.1, size=0.6)
+    starts = _record_warm_starts(monkeypatch)
     warm = _solve(v, f, rest, d, pins)
     warm_starts = list(starts)
     monkeypatch.setattr(schedule, "SETTLE_WARM_START", False)
@@ -208,14 +216,7 @@ def test_final_settle_starts_warm_when_asked(monkeypatch):
     from foldgen.solver import schedule
 
     v, f, rest, d, pins = tarp_problem(wavelength=0.1, size=0.6)
-    starts = []
-    original = relax_module.relax
-
-    def spy(problem, x0, **kw):
-        starts.append(kw.get("warm"))
-        return original(problem, x0, **kw)
-
-    monkeypatch.setattr("foldgen.solver.lbfgs.relax", spy)
+    starts = _record_warm_starts(monkeypatch)
     monkeypatch.setattr(schedule, "SETTLE_WARM_FINAL", True)
     res = _solve(v, f, rest, d, pins)
     assert res.converged and res.history[-1]["pressure_scale"] == 0.0
