@@ -46,11 +46,12 @@ QUICK_PASS = ["angle00-bnd-refoff", "angle45-lr-refoff", "angle60-lr-refon", "an
 
 # Reduced cases that fail today, with what was measured (quick table at c9f04a1).
 QUICK_FAIL = {
-    # three spots of 1.5 λ; self_contact "auto" on since the gain is read where the surface
-    # grows (×1.49): benchmarks/robustness.py --quick --clock cpu, 2026-12-18 09:25 UTC. With
-    # contact off it converged (6,511 it., 9.7 CPU-s) with λ −38 % and 298 crossings created.
-    "teapot-spots": "stalled at the 60 CPU-s cap (3,900 iterations, residual 0.035): the "
-                    "contact layer's cost on the uneven mesh",
+    # three spots of 1.5 λ on a foundation (robustness.SPOT_FOUNDATION); self_contact "auto"
+    # on since the gain is read where the surface grows (×1.49). With contact off (s22, no
+    # foundation) it converged (6,511 it., 9.7 CPU-s) with λ −38 % and 298 crossings created.
+    "teapot-spots": "stalled at the 60 CPU-s cap (4,550 iterations, residual 0.63, quick "
+                    "table of 2026-12-18 15:34 UTC): the contact layer is 85 % of its cost on "
+                    "the uneven mesh; given 92 CPU-s it converged with λ +11.9 %, area -4.5 %",
 }
 
 
