@@ -175,8 +175,9 @@ def _spots(lam):
 
 def _mesh_case(name, spec, paint, folder):
     """Spots: free sheet, spots grown ×1.3 isotropically (radius 1.5 λ on the teapot and
-    Suzanne, on an elastic foundation: SPOT_FOUNDATION; 6 of 0.12 m on woody). Gradient: ×1 → ×1.3 along the mesh's ramp, every boundary
-    vertex pinned (free, the sheet just bends)."""
+    Suzanne, on an elastic foundation: SPOT_FOUNDATION; 6 of 0.12 m on woody). Gradient:
+    ×1 → ×1.3 along the mesh's ramp, every boundary vertex pinned (free, the sheet just
+    bends)."""
     file, scale, edge, (start, end) = spec
     if folder == FIXED_MESH_DIR:
         file = file.replace(".obj", "-fixed.obj")
@@ -450,7 +451,8 @@ def _short(exc, n=110):
 COLUMNS = ("case", "vertices", "budget s", "iterations", "seconds", "status", "residual",
            "λ asked", "λ bands err mat. (gated) / world", "λ manifest err mat. / world",
            "world crests p10/50/90",
-           "area err attainable (gated) / rest", "self-int. new curves (gated) / not at rest / all (at rest)", "verdict")
+           "area err attainable (gated) / rest",
+           "self-int. new curves (gated) / not at rest / all (at rest)", "verdict")
 
 
 def _f(x, fmt):
@@ -485,9 +487,9 @@ def _self_int_cell(r: CaseResult) -> str:
 def world_summary(results: Iterable[CaseResult]) -> str:
     """One line: of the cases that pass the rule and have a world-frame λ, how many have it
     within the λ tolerance too."""
-    read = [r for r in results if r.passed and r.world_lambda_error is not None]
-    ok = [r for r in read if abs(r.world_lambda_error) <= LAMBDA_TOL]   # type: ignore[arg-type]
-    return (f"{len(ok)} of the {len(read)} passing cases with a world-frame λ have it within "
+    errors = [e for e in (r.world_lambda_error for r in results if r.passed) if e is not None]
+    ok = sum(abs(e) <= LAMBDA_TOL for e in errors)
+    return (f"{ok} of the {len(errors)} passing cases with a world-frame λ have it within "
             f"{LAMBDA_TOL:.0%} too (reported, not gated)")
 
 

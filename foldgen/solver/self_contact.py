@@ -168,12 +168,10 @@ TRIAL_UPDATES = 8
 # "Self-contact cost on the mesh cases").
 SCAN = "auto"
 EDGE_SPREAD = 2.5
-# PARTIAL_COST and PARTIAL_FIXED with the "cells" scan. Measured for it (quick teapot-spots: 7.7
-# ms per partial update of 251 moved vertices, 33 ms per full one) 4.0 / 0.035, but those moved
-# the quick mesh solves by −25 % to +69 % iterations (woody-spots over budget); the old ones keep
-# most of them (woody-spots, suzanne-fixed-gradient: the same iterations).
-CELLS_PARTIAL_COST = PARTIAL_COST
-CELLS_PARTIAL_FIXED = PARTIAL_FIXED
+# The "cells" scan keeps PARTIAL_COST and PARTIAL_FIXED. Measured for it (quick teapot-spots:
+# 7.7 ms per partial update of 251 moved vertices, 33 ms per full one) they would be 4.0 / 0.035,
+# but those moved the quick mesh solves by −25 % to +69 % iterations (woody-spots over budget);
+# the old ones keep most of them (woody-spots, suzanne-fixed-gradient: the same iterations).
 # Whether every pair weighs in the FIRE masses by its distance now (the kernels' diag), not then.
 WEIGH_NOW = False
 # SKIN_SPACING "floor": every vertex's skin at least this multiple of the median skin.
@@ -424,9 +422,7 @@ class SelfContact:
         # fraction moved + PARTIAL_FIXED, a full one 1 / the calls it lasted last time (on the
         # full matrix's ellipse about 0.4 against 0.7: partial; factor2 0.3 against 0.1: full).
         # The choice counts calls, not seconds, so a solve stays deterministic.
-        cost, fixed = ((CELLS_PARTIAL_COST, CELLS_PARTIAL_FIXED) if self.scan == "cells"
-                       else (PARTIAL_COST, PARTIAL_FIXED))
-        partial = cost * count / self.n + fixed
+        partial = PARTIAL_COST * count / self.n + PARTIAL_FIXED
         if (count > PARTIAL_FRACTION * self.n or partial * self._interval >= 1.0
                 or self._calls > REFRESH_CALLS):
             self._rebuild(x)
