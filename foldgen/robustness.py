@@ -163,6 +163,14 @@ SPOT_COUNT = 3
 # gradient cases, pinned all round, it made the teapot worse (area −2.3 → −4.4 %), so they
 # have none; nor has woody, a flat cut-out (docs/benchmarks.md, "Spots on a foundation").
 SPOT_FOUNDATION = 0.03
+# The gradient cases pin every boundary vertex, except woody's, which is rooted at its feet
+# (the 6 cm where the ramp starts from no growth) and free above. Pinned all round, the flat
+# figure's limbs (0.15-0.2 m wide) hold a fold-free margin of width ~λ along the outline, so
+# the growth stays as compression: area -6.6 % of the attainable at λ 0.25 (quick), -5.2 % at
+# 0.16, -3.4 % at 0.08 (session s23), a case no fold model of wavelength λ could pass. Rooted,
+# its free edges ruffle at λ: quick +0.7 % λ (bands), -0.2 % area; full -0.1 %, -0.3 %
+# (3,444 iterations, 11.5 CPU-s), 0 crossings (docs/benchmarks.md, "Woody rooted").
+GRADIENT_PINS = {"woody": "{box = {min = [-1.0, -0.1, -1.0], max = [2.0, 0.06, 1.0]}}"}
 MESH_LAMBDA = 0.16
 MESH_LAMBDA_QUICK = 0.25
 
@@ -177,7 +185,7 @@ def _mesh_case(name, spec, paint, folder):
     """Spots: free sheet, spots grown ×1.3 isotropically (radius 1.5 λ on the teapot and
     Suzanne, on an elastic foundation: SPOT_FOUNDATION; 6 of 0.12 m on woody). Gradient:
     ×1 → ×1.3 along the mesh's ramp, every boundary vertex pinned (free, the sheet just
-    bends)."""
+    bends), woody only at its feet (GRADIENT_PINS)."""
     file, scale, edge, (start, end) = spec
     if folder == FIXED_MESH_DIR:
         file = file.replace(".obj", "-fixed.obj")
@@ -193,7 +201,8 @@ def _mesh_case(name, spec, paint, folder):
     if paint == "gradient":
         over.append(f'expansion[0].magnitude={{type = "gradient", start = {start}, '
                     f'end = {end}, space = "world"}}')
-        over.append('constraint=[{type = "pin", select = {boundary = true}}]')
+        pins = GRADIENT_PINS.get(name.split("-")[0], "{boundary = true}")
+        over.append(f'constraint=[{{type = "pin", select = {pins}}}]')
     quick = MESH_QUICK + ("remesh.normal_angle=90",) + (
         (f"surface.edge_length={2 * edge}",) if name.startswith("suzanne") else ())
     if paint == "spots" and not name.startswith("woody"):

@@ -42,7 +42,9 @@ def _assert_case(r):
 # Reduced cases that pass today (quick table of docs/benchmarks.md at c9f04a1: self_contact
 # "auto", the per-vertex step cap; factor2 and ellipse crossed themselves before).
 QUICK_PASS = ["angle00-bnd-refoff", "angle45-lr-refoff", "angle60-lr-refon", "angle90-bnd-refon",
-              "factor1.2", "factor2", "ellipse", "gradient"]
+              "factor1.2", "factor2", "ellipse", "gradient",
+              # rooted at its feet since s25 (robustness.GRADIENT_PINS): 3,144 it., 5.7 CPU-s
+              "woody-gradient"]
 
 # Reduced cases that fail today, with what was measured (quick table at c9f04a1).
 QUICK_FAIL = {
@@ -66,7 +68,8 @@ def _uses_shared(case_id):
                for m in ("teapot", "suzanne", "woody"))
 
 
-@pytest.mark.parametrize("case_id", QUICK_PASS)
+@pytest.mark.parametrize("case_id", [
+    pytest.param(k, marks=[needs_shared] if _uses_shared(k) else []) for k in QUICK_PASS])
 def test_reduced_case_meets_the_rule(case_id):
     _assert_case(R.run_case(CASES[case_id], quick=True, wall_s=60))
 
@@ -86,9 +89,6 @@ def test_reduced_case_known_failure(case_id):
 # +0.9 % and +2.2 % where the FFT peak read the sheet's one diagonal defect (+222 %) and the
 # free outline's bend (+191 %).
 FULL_FAIL = {
-    # area against the attainable area (pinned outline edges held): −5.2 % (−6.0 % against
-    # the rest lengths' own), 2026-12-18 12:03 UTC
-    "woody-gradient": "converged (761 iterations), λ +1.8 %, area −5.2 %",
     "teapot-gradient": "converged (7,811 iterations, 68.4 CPU-s: over budget), λ +14.4 %, "
                        "area −3.1 %, 99 crossing pairs created (212 at rest)",
     "teapot-fixed-gradient": "converged (6,195 iterations, 59.9 CPU-s), λ +14.3 %, area −3.1 %, "
@@ -158,6 +158,10 @@ def test_matrix_covers_the_issue():
             # the curved meshes' spots grow on a foundation (a skin on its body)
             assert (f"solver.foundation={R.SPOT_FOUNDATION}" in CASES[i].overrides) == (
                 i.endswith("-spots") and not i.startswith("woody"))
+            # the gradient cases pin the whole boundary, woody only its feet (rooted)
+            if i.endswith("-gradient"):
+                pins = [o for o in CASES[i].overrides if o.startswith("constraint=")]
+                assert len(pins) == 1 and ("box" in pins[0]) == i.startswith("woody")
 
 
 def test_budget_rule():
