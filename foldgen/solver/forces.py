@@ -107,11 +107,30 @@ def membrane_force(x: np.ndarray, faces: np.ndarray, grad: np.ndarray, a0: np.nd
 def mixed_vertex_area(corner_points: np.ndarray) -> np.ndarray:
     """Mixed Voronoi area per face corner (Meyer et al. 2003), (m,3).
 
-    ``corner_points`` (m,3,d): triangle corners in 2D or 3D.
+    ``corner_points`` (m,3,d): triangle corners in 2D or 3D. Computed by
+    ``kernels.mixed_corner_area``, which is :func:`mixed_vertex_area_numpy` (the definition)
+    bit for bit and ~25× faster (tests/test_speed_setup.py).
     """
+    from foldgen.solver import kernels
+
+    return kernels.mixed_corner_area(_corners_3d(corner_points))
+
+
+def _corners_3d(corner_points: np.ndarray) -> np.ndarray:
+    """(m,3,3) float64 C-contiguous corners; 2D ones (m,3,2) get z = 0."""
     p = np.asarray(corner_points, dtype=np.float64)
+    if p.ndim != 3 or p.shape[1] != 3 or p.shape[2] not in (2, 3):
+        raise ValueError(f"corner points must have shape (m, 3, 2) or (m, 3, 3); "
+                         f"received {p.shape}")
     if p.shape[2] == 2:
         p = np.concatenate([p, np.zeros(p.shape[:2] + (1,))], axis=2)
+    return np.ascontiguousarray(p)
+
+
+def mixed_vertex_area_numpy(corner_points: np.ndarray) -> np.ndarray:
+    """:func:`mixed_vertex_area` in numpy: the readable definition the kernel is tested
+    against, (m,3) from ``corner_points`` (m,3,d)."""
+    p = _corners_3d(corner_points)
     dbl = np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
     safe = np.where(dbl > 0, dbl, 1.0)
     cot = np.empty(p.shape[:2])
@@ -153,15 +172,18 @@ def mean_curvature(x: np.ndarray, faces: np.ndarray, boundary_neighbour: np.ndar
     lap = np.zeros((n, 3))
     safe = np.where(dbl > 0, dbl, 1.0)
     corner_area = mixed_vertex_area(x[faces])
+    from foldgen.solver import kernels
+
     for k in range(3):
-        np.add.at(normal, faces[:, k], cross)
+        # kernels.scatter_add_rows is np.add.at bit for bit (same order), ~10× faster
+        kernels.scatter_add_rows(normal, faces[:, k], cross)
         area += np.bincount(faces[:, k], weights=corner_area[:, k], minlength=n)
         ik, ia, ib = faces[:, k], faces[:, (k + 1) % 3], faces[:, (k + 2) % 3]
         dot = np.einsum("mc,mc->m", x[ia] - x[ik], x[ib] - x[ik])
         w = np.where(dbl > 0, 0.5 * dot / safe, 0.0)
         d = w[:, None] * (x[ia] - x[ib])
-        np.add.at(lap, ia, d)
-        np.add.at(lap, ib, -d)
+        kernels.scatter_add_rows(lap, ia, d)
+        kernels.scatter_add_rows(lap, ib, -d)
     nn = np.linalg.norm(normal, axis=1)
     normal = np.where(nn[:, None] > 0, normal / np.where(nn > 0, nn, 1.0)[:, None], 0.0)
     kappa = np.where(area > 0, np.einsum("nc,nc->n", lap, normal)

@@ -24,9 +24,10 @@ from typing import Any
 import numpy as np
 from numba import njit
 
+from foldgen.solver import kernels
 from foldgen.solver.constraints import Constraints
 from foldgen.solver.rest import vertex_adjacency
-from foldgen.surface.topology import mesh_edges, vertex_normals
+from foldgen.surface.topology import mesh_edges
 
 # A fine vertex is the midpoint of two neighbours a, b when it lies within this fraction of
 # |ab| of their middle (exact subdivisions are at round-off).
@@ -140,6 +141,21 @@ def _colour(n, indptr, indices, pair_ptr, pairs, seed, parity):
     return True
 
 
+def _vertex_normals(x: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """``topology.vertex_normals(x, faces)`` (n,3) bit for bit: the same sums in the same
+    order through kernels.scatter_add_rows instead of np.add.at (0.2 s of the 200k setup)."""
+    f = np.asarray(faces, dtype=np.int64)
+    cross = np.cross(x[f[:, 1]] - x[f[:, 0]], x[f[:, 2]] - x[f[:, 0]])
+    acc = np.zeros_like(x)
+    for k in range(3):
+        kernels.scatter_add_rows(acc, f[:, k], cross)
+    norm = np.linalg.norm(acc, axis=1)
+    out = np.zeros_like(acc)
+    ok = norm > 0
+    out[ok] = acc[ok] / norm[ok, None]
+    return out
+
+
 def unsubdivide(faces: np.ndarray, n_vertices: int, vertices: np.ndarray) -> Coarsening | None:
     """The coarse level of a subdivided mesh (module docstring), or None.
 
@@ -223,10 +239,10 @@ def unsubdivide(faces: np.ndarray, n_vertices: int, vertices: np.ndarray) -> Coa
     # orient like the fine surface: coarse normal against the fine vertex normals
     cv = x[coarse_vertex]
     cn = np.cross(cv[cfaces[:, 1]] - cv[cfaces[:, 0]], cv[cfaces[:, 2]] - cv[cfaces[:, 0]])
-    fn = vertex_normals(x, faces.astype(np.int32))[coarse_vertex[cfaces]].sum(axis=1)
+    fn = _vertex_normals(x, faces)[coarse_vertex[cfaces]].sum(axis=1)
     flip = np.einsum("mc,mc->m", cn, fn) < 0
     cfaces[flip] = cfaces[flip][:, ::-1]
-    cedges3, cface_edges = mesh_edges(cfaces)
+    # (a reversed face has the same canonical edges: cedges2 stays the coarse edge list)
     fine_key = edges[:, 0].astype(np.int64) * n_vertices + edges[:, 1]
     halves = np.empty((len(cedges), 2), np.int64)
     for j in range(2):
@@ -236,7 +252,7 @@ def unsubdivide(faces: np.ndarray, n_vertices: int, vertices: np.ndarray) -> Coa
         if not np.array_equal(fine_key[p2], k2):
             return None
         halves[:, j] = p2
-    return Coarsening(coarse_vertex, cfaces.astype(np.int32), cedges3, mid, halves)
+    return Coarsening(coarse_vertex, cfaces.astype(np.int32), cedges2, mid, halves)
 
 
 class _RestrictedConstraints:

@@ -371,3 +371,74 @@ def face_stiffness(grads: np.ndarray, tensor: np.ndarray, area: np.ndarray) -> n
                         s += grads[f, a, c] * tensor[f, c, d] * grads[f, b, d]
                 out[f, a, b] = area[f] * s
     return out
+
+
+@njit(cache=True, fastmath=False)
+def scatter_add_rows(out: np.ndarray, index: np.ndarray, values: np.ndarray) -> None:
+    """``out[index[j]] += values[j]`` for j in order, in place: ``np.add.at(out, index, values)``
+    bit for bit (the same additions in the same order), ~10× faster.
+
+    ``out`` (n,k) float64, ``index`` (m,) int, ``values`` (m,k) float64. Used by the setup's
+    curvature and normals (forces.mean_curvature, hierarchy.unsubdivide), where np.add.at was
+    0.47 s of the 200k tarp's setup.
+    """
+    k = out.shape[1]
+    for j in range(index.shape[0]):
+        i = index[j]
+        for c in range(k):
+            out[i, c] += values[j, c]
+
+
+@njit(cache=True, fastmath=False)
+def mixed_corner_area(p: np.ndarray) -> np.ndarray:
+    """Mixed Voronoi area per face corner (Meyer et al. 2003), (m,3), of the triangles ``p``
+    (m,3,3): ``forces.mixed_vertex_area`` bit for bit, in one pass (0.27 s → 0.01 s at 400k
+    faces, twice per RestModel).
+
+    The same operations in the same order: np.cross's component formulas, the norm summed
+    ((c₀² + c₁²) + c₂²) as its reduce does, and each dot product as (u₀v₀ + u₂v₂) + u₁v₁, the
+    order numpy's einsum("mc,mc->m") gives here (as in :func:`cap_steps`).
+    """
+    m = p.shape[0]
+    out = np.zeros((m, 3))
+    cot = np.empty(3)
+    len2 = np.empty(3)
+    for f in range(m):
+        u0 = p[f, 1, 0] - p[f, 0, 0]
+        u1 = p[f, 1, 1] - p[f, 0, 1]
+        u2 = p[f, 1, 2] - p[f, 0, 2]
+        w0 = p[f, 2, 0] - p[f, 0, 0]
+        w1 = p[f, 2, 1] - p[f, 0, 1]
+        w2 = p[f, 2, 2] - p[f, 0, 2]
+        c0 = u1 * w2 - u2 * w1
+        c1 = u2 * w0 - u0 * w2
+        c2 = u0 * w1 - u1 * w0
+        dbl = math.sqrt((c0 * c0 + c1 * c1) + c2 * c2)
+        if not dbl > 0:
+            continue
+        obtuse = -1
+        for k in range(3):
+            k1 = (k + 1) % 3
+            k2 = (k + 2) % 3
+            b0 = p[f, k1, 0] - p[f, k, 0]
+            b1 = p[f, k1, 1] - p[f, k, 1]
+            b2 = p[f, k1, 2] - p[f, k, 2]
+            e0 = p[f, k2, 0] - p[f, k, 0]
+            e1 = p[f, k2, 1] - p[f, k, 1]
+            e2 = p[f, k2, 2] - p[f, k, 2]
+            cot[k] = ((b0 * e0 + b2 * e2) + b1 * e1) / dbl
+            d0 = p[f, k1, 0] - p[f, k2, 0]
+            d1 = p[f, k1, 1] - p[f, k2, 1]
+            d2 = p[f, k1, 2] - p[f, k2, 2]
+            len2[k] = (d0 * d0 + d2 * d2) + d1 * d1
+            if cot[k] < 0:
+                obtuse = k
+        area = 0.5 * dbl
+        for k in range(3):
+            if obtuse >= 0:
+                out[f, k] = 0.5 * area if cot[k] < 0 else 0.25 * area
+            else:
+                k1 = (k + 1) % 3
+                k2 = (k + 2) % 3
+                out[f, k] = 0.125 * (len2[k1] * cot[k1] + len2[k2] * cot[k2])
+    return out

@@ -11,7 +11,7 @@ import numpy as np
 import numpy.typing as npt
 
 from foldgen.errors import MeshError
-from foldgen.surface.topology import boundary_edges, mesh_edges, vertex_normals
+from foldgen.surface.topology import mesh_edges
 
 # Smallest height of a repaired rest triangle, relative to its longest edge: a triangle whose
 # lengths break the triangle inequality is widened to this height instead of being flattened.
@@ -69,28 +69,44 @@ def shape_gradients(corner: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return grad, 0.5 * np.abs(det)
 
 
-def boundary_neighbours(faces: np.ndarray, n_vertices: int) -> np.ndarray:
+def boundary_neighbours(faces: np.ndarray, n_vertices: int,
+                        topology: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """For each boundary vertex, its two neighbours along the boundary (else -1), (n, 2) int64.
 
-    Vertices where more than two boundary edges meet (bow-ties) keep the first two found.
+    Vertices where more than two boundary edges meet (bow-ties) keep the first two found, in
+    the order of ``boundary_edges(faces)`` (each edge (a, b) gives a its neighbour b, then b
+    its neighbour a). ``topology``: ``mesh_edges(faces)`` when the caller has it (it is not
+    computed again).
     """
+    edges, face_edges = mesh_edges(faces) if topology is None else topology
+    counts = np.bincount(np.asarray(face_edges).ravel(), minlength=len(edges))
+    bedges = np.asarray(edges)[counts == 1].astype(np.int64)
     nbr = np.full((n_vertices, 2), -1, dtype=np.int64)
-    count = np.zeros(n_vertices, dtype=np.int64)
-    for a, b in boundary_edges(faces):
-        for u, w in ((a, b), (b, a)):
-            if count[u] < 2:
-                nbr[u, count[u]] = w
-            count[u] += 1
+    if len(bedges) == 0:
+        return nbr
+    # the directed pairs in the order the edges list them: (a, b), (b, a), (a', b'), ...
+    src = bedges.ravel()
+    dst = bedges[:, ::-1].ravel()
+    order = np.argsort(src, kind="stable")
+    src, dst = src[order], dst[order]
+    first = np.ones(len(src), dtype=bool)
+    first[1:] = src[1:] != src[:-1]
+    start = np.flatnonzero(first)
+    rank = np.arange(len(src)) - np.repeat(start, np.diff(np.append(start, len(src))))
+    keep = rank < 2
+    nbr[src[keep], rank[keep]] = dst[keep]
     return nbr
 
 
 def vertex_adjacency(edges: np.ndarray, n_vertices: int) -> tuple[np.ndarray, np.ndarray]:
     """CSR one-ring adjacency (indptr (n+1,), indices) from canonical edges."""
     both = np.concatenate([edges, edges[:, ::-1]]).astype(np.int64)
-    order = np.lexsort((both[:, 1], both[:, 0]))
+    # every directed pair is distinct, so sorting the packed key (a, b) → a·n + b orders them
+    # exactly as a lexsort by (a, b) does, ~3× faster
+    order = np.argsort(both[:, 0] * n_vertices + both[:, 1])
     both = both[order]
     indptr = np.zeros(n_vertices + 1, dtype=np.int64)
-    np.add.at(indptr, both[:, 0] + 1, 1)
+    indptr[1:] = np.bincount(both[:, 0], minlength=n_vertices)
     return np.cumsum(indptr), both[:, 1].copy()
 
 
@@ -132,7 +148,7 @@ class RestModel:
         self.faces = faces.astype(np.int32)
         if _topology is None:
             edges, face_edges = mesh_edges(self.faces)
-            nbr = boundary_neighbours(self.faces, n)
+            nbr = boundary_neighbours(self.faces, n, (edges, face_edges))
             adj = vertex_adjacency(edges, n)
         else:
             edges, face_edges, nbr, adj = _topology
@@ -163,8 +179,9 @@ class RestModel:
         if _topology is None:
             from foldgen.solver.forces import mean_curvature
 
-            self.vertex_normal0 = vertex_normals(vertices, self.faces)
-            self.vertex_kappa0 = mean_curvature(vertices, self.faces, nbr)[0]
+            # mean_curvature's normals are topology.vertex_normals bit for bit (the same
+            # area-weighted sums, divided alike): one pass for both
+            self.vertex_kappa0, self.vertex_normal0, _ = mean_curvature(vertices, self.faces, nbr)
 
     def with_rest_lengths(self, edge_rest_length: npt.ArrayLike) -> RestModel:
         """Same mesh and base surface with new rest lengths (staging, plasticity)."""
