@@ -90,7 +90,14 @@ def main(argv=None) -> int:
                 f"{s['iterations']:,} iterations", f"residual {s['residual']:.1e}",
                 f"{time.perf_counter() - start:.0f} s"]
         if m.get("wavelength"):
-            bits.append(f"λ {m['wavelength']:.3f} m (asked {m['requested_wavelength']:.3f})")
+            # the material frame's reading, then the band spectrum's (curved bases with UVs)
+            # and the world frame's: what a viewer measures in the folded shape
+            lam = f"λ {m['wavelength']:.3f} m"
+            if m.get("wavelength_bands"):
+                lam += f" UV chart, {m['wavelength_bands']:.3f} band spectrum"
+            if m.get("wavelength_world"):
+                lam += f", {m['wavelength_world']:.3f} world frame"
+            bits.append(f"{lam} (asked {m['requested_wavelength']:.3f})")
         if m.get("area_gain"):
             bits.append(f"area ×{m['area_gain']:.2f} (rest ×{m.get('expected_area_gain') or 0:.2f})")
         bits.append(f"{m.get('self_intersections', '?')} self-intersections")

@@ -133,6 +133,13 @@ def test_the_manifest_of_a_curved_mesh_without_uvs_reads_the_band_spectrum():
     w = measure_world(cyl.vertices, cyl.faces, folded, None, lam)
     assert w["wavelength_world"] == pytest.approx(lam, rel=0.04)
     assert w["wavelength_world_reason"] is None
-    # with UVs the world frame of a curved base is still not measured, and says so
-    assert measure_world(cyl.vertices, cyl.faces, folded, None, lam,
-                         corner_uv=cyl.corner_uv)["wavelength_world"] is None
+    # with UVs the world frame is read by the band spectrum too, and its material reading
+    # comes beside the UV chart's
+    wuv = measure_world(cyl.vertices, cyl.faces, folded, None, lam, corner_uv=cyl.corner_uv)
+    assert wuv["wavelength_world"] == pytest.approx(lam, rel=0.04)
+    assert wuv["wavelength_bands"] == pytest.approx(lam, rel=0.04)
+    assert wuv["wavelength_world_reason"] is None
+    # a folded sheet shifted, not folded: no band, and the reason says so
+    flat = measure_world(cyl.vertices, cyl.faces, cyl.vertices + 0.01, None, lam,
+                         corner_uv=cyl.corner_uv)
+    assert flat["wavelength_world"] is None and "no fold band" in flat["wavelength_world_reason"]

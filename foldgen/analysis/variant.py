@@ -8,7 +8,8 @@ positions and the expansion fields, and writes the dicts into ``manifest.json``'
   UV chart), falling back to the direction-free measures and then to area and intersections
   when a spectrum cannot be read (``metrics_error`` says why);
 - :func:`measure_world`: the world-frame wavelength and crest spacing of a flat base
-  (:func:`foldgen.analysis.world.world_wavelength`), keys :data:`WORLD_KEYS`;
+  (:func:`foldgen.analysis.world.world_wavelength`), keys :data:`WORLD_KEYS`; on a curved base
+  the band spectrum's peak in the world metric (and, with UVs, in the material one);
 - :func:`mean_direction`: the one growth axis the measures are read along (None when the growth
   turns or is isotropic);
 - :func:`vertex_area_ratio` and :func:`vertex_mean`: the per-vertex attributes written into the
@@ -225,9 +226,10 @@ def measure_world(base_vertices: np.ndarray, faces: np.ndarray, folded_vertices:
     Flat bases: the spectral peak along the growth direction of the heights placed at the
     folded vertices' projections on the base plane (radial without a direction), and the
     local crest spacing along it (p10/p50/p90, up-crossings of the mean height; None without
-    a direction). Curved bases without UVs (``corner_uv`` None): the peak of the band
-    spectrum in the world metric (:func:`foldgen.analysis.bands.band_wavelength`). Curved
-    bases with UVs: None, with ``wavelength_world_reason`` saying why.
+    a direction). Curved bases: the peak of the band spectrum in the world metric
+    (:func:`foldgen.analysis.bands.band_wavelength`); with UVs also ``wavelength_bands``, the
+    band spectrum's peak in the material frame, beside the UV chart's ``wavelength`` of
+    :func:`measure_material`.
 
     Parameters
     ----------
@@ -244,22 +246,27 @@ def measure_world(base_vertices: np.ndarray, faces: np.ndarray, folded_vertices:
     -------
     dict
         JSON-ready: every key of :data:`WORLD_KEYS` (None where not measured,
-        ``crest_count_world`` 0) and ``wavelength_world_reason`` (None when measured).
+        ``crest_count_world`` 0), ``wavelength_world_reason`` (None when measured) and, on a
+        curved base with UVs, ``wavelength_bands``.
     """
     out = dict.fromkeys(WORLD_KEYS)
     out["crest_count_world"] = 0
     if not is_planar(base_vertices):
-        if corner_uv is None:
-            lam = band_wavelength(base_vertices, faces, folded_vertices, wavelength,
-                                  frame="world")
-            out.update(wavelength_world=lam, wavelength_world_error=(
-                None if lam is None else lam / wavelength - 1.0))
-            out["wavelength_world_reason"] = (
-                None if lam is not None else "curved base without UVs: no fold band in the "
-                "world-frame band spectrum, or the smoothed motion folds over")
-            return out
-        out["wavelength_world_reason"] = ("curved base with UVs: the world frame is measured "
-                                          "on flat bases and on curved ones without UVs only")
+        # A curved base, with or without UVs: its world frame is the band spectrum in the
+        # metric the sheet's smoothed motion carries. With UVs the material λ came from the
+        # UV chart's height field, which on an atlas of pieces (the paint-strokes nut) read
+        # 0.097 m where the band spectrum reads 0.067 (λ 0.07 asked, session s25), so the
+        # band spectrum's material reading is given beside it, one estimator in both frames.
+        lam = band_wavelength(base_vertices, faces, folded_vertices, wavelength,
+                              frame="world")
+        out.update(wavelength_world=lam, wavelength_world_error=(
+            None if lam is None else lam / wavelength - 1.0))
+        out["wavelength_world_reason"] = (
+            None if lam is not None else "curved base: no fold band in the world-frame band "
+            "spectrum, or the smoothed motion folds over")
+        if corner_uv is not None:
+            out["wavelength_bands"] = band_wavelength(base_vertices, faces, folded_vertices,
+                                                      wavelength, frame="base")
         return out
     try:
         w = world_wavelength(base_vertices, faces, folded_vertices, direction)
