@@ -129,3 +129,31 @@ def test_unsubdivide_edges_are_those_of_its_faces():
     cv = v[c.coarse_vertex]
     cn = np.cross(cv[c.faces[:, 1]] - cv[c.faces[:, 0]], cv[c.faces[:, 2]] - cv[c.faces[:, 0]])
     assert (cn[:, 2] > 0).all()
+
+
+def test_filter_gradients_and_shared_assembly_are_bit_identical():
+    from foldgen.solver import diffusion
+
+    v, f = MESHES["sphere"]()
+    f = np.asarray(f, dtype=np.int64)
+    d = np.tile([1.0, 0.0, 0.0], (len(v), 1))
+    normal, _, _, area = diffusion._face_tensors(v, f, d, np.ones(len(v)))
+    ref = np.empty((len(f), 3, 3))
+    for k in range(3):                           # the numpy form face_gradients replaced
+        e = v[f][:, (k + 2) % 3] - v[f][:, (k + 1) % 3]
+        ref[:, k] = np.cross(normal, e) / (2.0 * area[:, None])
+    grads = kernels.face_gradients(v, f, normal, area)
+    assert grads.tobytes() == ref.tobytes()
+    tangent = np.eye(3)[None] - np.einsum("ma,mb->mab", normal, normal)
+    assembly = diffusion._Assembly(v, f, normal, area)
+    a = diffusion._stiffness(v, f, normal, area, lambda: 0.01 * tangent, assembly)
+    b = diffusion._stiffness(v, f, normal, area, lambda: 0.01 * tangent)
+    rows, cols = np.repeat(f, 3, axis=1).ravel(), np.tile(f, (1, 3)).ravel()
+    local = kernels.face_stiffness(ref, 0.01 * tangent, area)
+    import scipy.sparse as sp
+    c = sp.csr_matrix((local.ravel(), (rows, cols)), shape=(len(v), len(v)))
+    for m in (a, b):
+        assert m.data.tobytes() == c.data.tobytes()
+        assert np.array_equal(m.indices, c.indices) and np.array_equal(m.indptr, c.indptr)
+    # an assembly of other arrays is not reused
+    assert not assembly.matches(v.copy(), f, normal, area)

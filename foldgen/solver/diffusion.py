@@ -60,6 +60,7 @@ class FilterPieces(NamedTuple):
     mass: np.ndarray
     nu2: np.ndarray
     band: sp.csr_matrix
+    assembly: Any = None        # the filter's _Assembly (gradients, indices) to reuse
 
 
 def factorise_spd(matrix: sp.spmatrix) -> spla.SuperLU:
@@ -98,19 +99,39 @@ def _face_tensors(vertices, faces, vertex_direction, vertex_anisotropy):
     return n, dirf, aniso, 0.5 * dbl
 
 
-def _stiffness(vertices, faces, normal, area, tensor_fn):
-    """FEM matrix K_ij = Σ_f A_f ∇φ_iᵀ D_f ∇φ_j with D_f = tensor_fn() (m,3,3)."""
-    v = vertices[faces]
-    grads = np.empty((len(faces), 3, 3))
-    for k in range(3):
-        e = v[:, (k + 2) % 3] - v[:, (k + 1) % 3]                 # edge opposite corner k
-        grads[:, k] = np.cross(normal, e) / (2.0 * area[:, None])
+class _Assembly:
+    """What every FEM matrix of one mesh shares: the basis gradients (m,3,3) and the COO
+    row/column indices (9m,) of the element entries, computed once per filter (its band and
+    ridge matrices, and the Λ drive's two) instead of once per matrix."""
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray, normal: np.ndarray,
+                 area: np.ndarray) -> None:
+        faces = np.ascontiguousarray(faces, dtype=np.int64)
+        self.key = (vertices, faces.shape, normal, area)
+        self.area = np.ascontiguousarray(area, dtype=np.float64)
+        self.grads = kernels.face_gradients(np.ascontiguousarray(vertices, dtype=np.float64),
+                                            faces, np.ascontiguousarray(normal, np.float64),
+                                            self.area)
+        # int32 indices when they fit: scipy converts to them anyway (the same matrix)
+        index = np.int32 if len(vertices) < 2**31 - 1 else np.int64
+        self.rows = np.repeat(faces, 3, axis=1).ravel().astype(index)
+        self.cols = np.tile(faces, (1, 3)).ravel().astype(index)
+        self.n = len(vertices)
+
+    def matches(self, vertices, faces, normal, area) -> bool:
+        v, shape, nrm, a = self.key
+        return v is vertices and shape == np.shape(faces) and nrm is normal and a is area
+
+
+def _stiffness(vertices, faces, normal, area, tensor_fn, assembly: _Assembly | None = None):
+    """FEM matrix K_ij = Σ_f A_f ∇φ_iᵀ D_f ∇φ_j with D_f = tensor_fn() (m,3,3); ``assembly``
+    (of the same vertices, faces, normals and areas) reuses its gradients and indices."""
+    if assembly is None or not assembly.matches(vertices, faces, normal, area):
+        assembly = _Assembly(vertices, faces, normal, area)
     D = np.ascontiguousarray(tensor_fn(), dtype=np.float64)
-    local = kernels.face_stiffness(grads, D, np.ascontiguousarray(area, dtype=np.float64))
-    rows = np.repeat(faces, 3, axis=1).ravel()
-    cols = np.tile(faces, (1, 3)).ravel()
-    nv = len(vertices)
-    return sp.csr_matrix((local.ravel(), (rows, cols)), shape=(nv, nv))
+    local = kernels.face_stiffness(assembly.grads, D, assembly.area)
+    nv = assembly.n
+    return sp.csr_matrix((local.ravel(), (assembly.rows, assembly.cols)), shape=(nv, nv))
 
 
 class BandPassFilter:
@@ -165,9 +186,10 @@ class BandPassFilter:
         for k in range(3):
             mass += np.bincount(faces[:, k], weights=area / 3.0, minlength=nv)
         M = sp.diags(mass)
-        P = (M - _stiffness(vertices, faces, normal, area, band)).tocsr()
+        assembly = _Assembly(vertices, faces, normal, area)
+        P = (M - _stiffness(vertices, faces, normal, area, band, assembly)).tocsr()
         A = M + strength * (P @ sp.diags(1.0 / mass) @ P) + _stiffness(
-            vertices, faces, normal, area, ridge)
+            vertices, faces, normal, area, ridge, assembly)
         self.matrix = A.tocsr()
         self.mass = mass
         self.strength = float(strength)
@@ -175,7 +197,8 @@ class BandPassFilter:
         seed = self.drive_seed if drive_seed is None else drive_seed
         if seed is not None and aniso_f.max() > 0:
             self.drive = RegularityDrive(
-                vertices, faces, FilterPieces(normal, dirf, aniso_f, area, mass, nu2, P),
+                vertices, faces, FilterPieces(normal, dirf, aniso_f, area, mass, nu2, P,
+                                              assembly),
                 reg, aniso, int(seed), strength)
 
     # The Λ drive (RegularityDrive) when the filter is seeded: ``with_drive(seed)`` or
@@ -299,7 +322,8 @@ class RegularityDrive:
         ell2 = (TEMPLATE_RIDGE * np.asarray(vertex_regularity)[faces].mean(axis=1)) ** 2
         M = sp.diags(mass)
         ridge = _stiffness(vertices, faces, normal, area,
-                           lambda: (ell2 * aniso_f)[:, None, None] * (tangent - q))
+                           lambda: (ell2 * aniso_f)[:, None, None] * (tangent - q),
+                           pieces.assembly)
         P = pieces.band
         shaping = M + TEMPLATE_BAND * strength * (P @ sp.diags(1.0 / mass) @ P) + ridge
         spacing = NOISE_SPACING * 2 * np.pi * float(np.sqrt(pieces.nu2.min()))
@@ -314,7 +338,7 @@ class RegularityDrive:
             template = shape.solve(mass * np.tanh(template / (0.5 * rms)))
         r2 = (ENVELOPE_RADIUS * 2 * np.pi) ** 2 * pieces.nu2
         smooth = M + _stiffness(vertices, faces, normal, area,
-                                lambda: r2[:, None, None] * tangent)
+                                lambda: r2[:, None, None] * tangent, pieces.assembly)
         self._mean = factorise_spd(smooth)
         self.mass = mass
         envelope = np.sqrt(np.maximum(self.local_mean(template ** 2), 1e-300))

@@ -442,3 +442,32 @@ def mixed_corner_area(p: np.ndarray) -> np.ndarray:
                 k2 = (k + 2) % 3
                 out[f, k] = 0.125 * (len2[k1] * cot[k1] + len2[k2] * cot[k2])
     return out
+
+
+@njit(cache=True, fastmath=False)
+def face_gradients(x: np.ndarray, faces: np.ndarray, normal: np.ndarray,
+                   area: np.ndarray) -> np.ndarray:
+    """Gradients of the linear basis functions per face, (m,3,3): ∇φ_k = n × e_k / (2A), e_k
+    the edge opposite corner k, from positions ``x`` (n,3), ``faces`` (m,3), unit normals
+    ``normal`` (m,3) and areas ``area`` (m,).
+
+    diffusion._stiffness's numpy loop bit for bit (np.cross's component formulas, then the
+    division by 2A), in one pass without its (m,3) temporaries.
+    """
+    m = faces.shape[0]
+    out = np.empty((m, 3, 3))
+    for f in range(m):
+        n0 = normal[f, 0]
+        n1 = normal[f, 1]
+        n2 = normal[f, 2]
+        den = 2.0 * area[f]
+        for k in range(3):
+            a = faces[f, (k + 2) % 3]
+            b = faces[f, (k + 1) % 3]
+            e0 = x[a, 0] - x[b, 0]
+            e1 = x[a, 1] - x[b, 1]
+            e2 = x[a, 2] - x[b, 2]
+            out[f, k, 0] = (n1 * e2 - n2 * e1) / den
+            out[f, k, 1] = (n2 * e0 - n0 * e2) / den
+            out[f, k, 2] = (n0 * e1 - n1 * e0) / den
+    return out
