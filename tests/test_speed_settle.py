@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from foldgen.solver import SolverParams, solve
-from foldgen.solver import diffusion
+from foldgen.solver import diffusion, schedule
 from foldgen.solver.constraints import Constraints, ConstraintSpec
 from foldgen.solver.forces import ForceModel
 from foldgen.solver.settle import SettleBending
@@ -132,8 +132,9 @@ def test_last_settle_round_skips_the_filter_with_the_same_positions(monkeypatch)
     last = ref.history[-1]
     assert last["phase"] == "settle" and last["pressure_scale"] == 0.0
     assert last["iterations"] >= 20, ref.history     # the last round did run a while
-    # about one solve per 5 iterations of the last round fewer, nothing else changed
-    assert len(calls) - n_fast >= last["iterations"] // 5 - 1, (len(calls), n_fast)
+    # about one solve per refresh of the last round fewer, nothing else changed
+    every = schedule.SETTLE_FINAL_REFRESH_EVERY or 5
+    assert len(calls) - n_fast >= last["iterations"] // every - 1, (len(calls), n_fast)
     # ... and between refreshes the membrane force alone, no geometry (4 in 5 evaluations)
     assert len(geometry_calls) - g_fast >= 0.7 * last["iterations"], (len(geometry_calls),
                                                                        g_fast)
@@ -221,3 +222,36 @@ def test_final_settle_starts_warm_when_asked(monkeypatch):
     res = _solve(v, f, rest, d, pins)
     assert res.converged and res.history[-1]["pressure_scale"] == 0.0
     assert isinstance(starts[-1], relax_module.FireState)
+
+
+def test_final_settle_refreshes_its_masses_less_often_for_the_same_state(monkeypatch):
+    """SETTLE_FINAL_REFRESH_EVERY: fewer geometry passes in the final settle, the same
+    iterations and positions within a micrometre of a refresh every 5 iterations."""
+    v, f, rest, d, pins = tarp_problem(wavelength=0.1, size=0.6)
+    geometry_calls = []
+    geometry = ForceModel.geometry
+
+    def counted_geometry(self, x):
+        geometry_calls.append(1)
+        return geometry(self, x)
+
+    monkeypatch.setattr(ForceModel, "geometry", counted_geometry)
+    assert schedule.SETTLE_FINAL_REFRESH_EVERY == 20
+    fast = _solve(v, f, rest, d, pins)
+    g_fast = len(geometry_calls)
+    monkeypatch.setattr(schedule, "SETTLE_FINAL_REFRESH_EVERY", None)
+    geometry_calls.clear()
+    ref = _solve(v, f, rest, d, pins)
+    last = ref.history[-1]
+    assert last["phase"] == "settle" and last["pressure_scale"] == 0.0
+    assert last["iterations"] >= 40, ref.history
+    # a geometry pass every 20 instead of every 5 iterations of the final settle
+    assert len(geometry_calls) - g_fast >= last["iterations"] // 5 - last["iterations"] // 20 - 2
+    assert fast.converged and ref.converged
+    # the same relaxations before it; the final settle within its tolerance's spread
+    assert ([h["iterations"] for h in fast.history][:-1]
+            == [h["iterations"] for h in ref.history][:-1])
+    assert abs(fast.history[-1]["iterations"] - last["iterations"]) <= 0.2 * last["iterations"]
+    dx = np.abs(fast.vertex_position - ref.vertex_position).max()
+    print("final settle", fast.history[-1]["iterations"], last["iterations"], "dx", dx)
+    assert 0 < dx < 1e-3

@@ -80,6 +80,14 @@ SETTLE_WARM_START = True
 # the warm final settle took 10,182 iterations with 414 FIRE restarts against 2,430 with 87
 # started afresh (14,460 against 6,948 in all, over its budget).
 SETTLE_WARM_FINAL = False
+# The final settle refreshes its FIRE masses (the geometry pass: stretch, bending diagonal) every
+# this many iterations instead of relax's 5. It solves no fold filter (the drive is off), and
+# between refreshes it needs only the membrane force (ForceModel.membrane_total, a third of
+# the geometry pass), so the refreshes were 25 % of its cost. Measured on the 50k tarp's final
+# settle (rerun from the same start): every 5, 308 iterations, 1.99 CPU-s; every 10 and 20,
+# 308 iterations, 1.79 and 1.72 s, positions 0.07 and 0.18 µm from those of every 5; every
+# 50, 287 iterations, 0.8 mm apart (the masses start to matter). None: relax's default.
+SETTLE_FINAL_REFRESH_EVERY: int | None = 20
 
 Progress = Callable[[int, int, float], None]
 
@@ -367,10 +375,12 @@ def settle_stage(problem: StageProblem, x: np.ndarray, params: Any, *, stage: in
         prev = outcome
     problem.model.set_drive_scale(0.0, 0.0)
     problem.drive = None
+    refresh = ({} if SETTLE_FINAL_REFRESH_EVERY is None
+               else {"filter_every": SETTLE_FINAL_REFRESH_EVERY})
     outcome = relax_stage(problem, x, lagged=False, proximal=0.0, tolerance=p.tolerance,
                           max_iterations=p.max_iterations,
                           allow_unconverged=p.allow_unconverged, method=p.method, stage=stage,
-                          progress=progress,
+                          progress=progress, **refresh,
                           **(_warm(prev, problem, p) if SETTLE_WARM_FINAL else {}))
     rounds.append((outcome, 0.0))
     return outcome.positions, rounds
