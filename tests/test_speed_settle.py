@@ -98,6 +98,19 @@ def _solve(v, f, rest, d, pins):
                  constraints=Constraints(v, [ConstraintSpec("pin", pins)]), seed=0)
 
 
+def _count_geometry(monkeypatch):
+    """A list that gets one entry per ForceModel.geometry call (a geometry pass)."""
+    calls = []
+    geometry = ForceModel.geometry
+
+    def counted_geometry(self, x):
+        calls.append(1)
+        return geometry(self, x)
+
+    monkeypatch.setattr(ForceModel, "geometry", counted_geometry)
+    return calls
+
+
 def test_last_settle_round_skips_the_filter_with_the_same_positions(monkeypatch):
     v, f, rest, d, pins = tarp_problem(wavelength=0.1, size=0.6)
     calls = []
@@ -108,14 +121,7 @@ def test_last_settle_round_skips_the_filter_with_the_same_positions(monkeypatch)
         return original(self, u)
 
     monkeypatch.setattr(diffusion.BandPassFilter, "apply", counted)
-    geometry_calls = []
-    geometry = ForceModel.geometry
-
-    def counted_geometry(self, x):
-        geometry_calls.append(1)
-        return geometry(self, x)
-
-    monkeypatch.setattr(ForceModel, "geometry", counted_geometry)
+    geometry_calls = _count_geometry(monkeypatch)
     fast = _solve(v, f, rest, d, pins)
     n_fast, g_fast = len(calls), len(geometry_calls)
     # the reference: the filter solved at every refresh, as before
@@ -226,16 +232,10 @@ def test_final_settle_starts_warm_when_asked(monkeypatch):
 
 def test_final_settle_refreshes_its_masses_less_often_for_the_same_state(monkeypatch):
     """SETTLE_FINAL_REFRESH_EVERY: fewer geometry passes in the final settle, the same
-    iterations and positions within a micrometre of a refresh every 5 iterations."""
+    relaxations before it, and its state within its tolerance's spread of a refresh every 5
+    iterations (0.5 mm on this 0.6 m tarp, λ 0.1 m; 0.18 µm on the 50k tarp)."""
     v, f, rest, d, pins = tarp_problem(wavelength=0.1, size=0.6)
-    geometry_calls = []
-    geometry = ForceModel.geometry
-
-    def counted_geometry(self, x):
-        geometry_calls.append(1)
-        return geometry(self, x)
-
-    monkeypatch.setattr(ForceModel, "geometry", counted_geometry)
+    geometry_calls = _count_geometry(monkeypatch)
     assert schedule.SETTLE_FINAL_REFRESH_EVERY == 20
     fast = _solve(v, f, rest, d, pins)
     g_fast = len(geometry_calls)
