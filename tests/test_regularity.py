@@ -44,12 +44,13 @@ def test_template_coherence_grows_with_regularity_and_is_about_it(sheet):
         assert abs(short.wavelength / LAM - 1) < 0.08, short.wavelength
 
 
-def test_drive_keeps_the_local_amplitude_and_leaves_isotropic_growth_alone(sheet, monkeypatch):
+def test_drive_keeps_the_local_amplitude_and_can_leave_isotropic_growth_alone(sheet, monkeypatch):
     from foldgen.solver import diffusion
 
     # the template alone (w = 1): with w < 1 the mix is weaker where the input is out of
-    # phase with the template (class docstring)
+    # phase with the template (class docstring); ISOTROPIC_DRIVE 0: isotropic growth untouched
     monkeypatch.setattr(diffusion, "DRIVE_WEIGHT", 1.0)
+    monkeypatch.setattr(diffusion, "ISOTROPIC_DRIVE", 0.0)
     v, f, d = sheet
     n = len(v)
     aniso = np.where(v[:, 1] > 0, 1.0, 0.0)          # unidirectional above y = 0 only
@@ -70,6 +71,47 @@ def test_drive_keeps_the_local_amplitude_and_leaves_isotropic_growth_alone(sheet
     upper = core & (np.abs(v[:, 0]) < 0.4)
     assert abs(np.corrcoef(out[upper], filt.drive.template[upper])[0, 1]) > 0.6
     assert n == len(out)
+
+
+def test_isotropic_growth_follows_an_isotropic_template(sheet, monkeypatch):
+    from foldgen.solver import diffusion
+
+    # ISOTROPIC_DRIVE 1 (off by default): where the growth is isotropic the filter output
+    # follows the template too, at the input's own amplitude; the template has no ridge axis
+    # there, so its crests turn every way (a labyrinth), where a unidirectional one's run across
+    monkeypatch.setattr(diffusion, "ISOTROPIC_DRIVE", 1.0)
+    v, f, d = sheet
+    iso = np.zeros(len(v))
+    filt = BandPassFilter(v, f, d, LAM, 0.5 * LAM, iso, drive_seed=3)
+    plain = BandPassFilter(v, f, d, LAM, 0.5 * LAM, iso)
+    assert filt.drive is not None and plain.drive is None
+    u = np.cos(2 * np.pi * v[:, 0] / LAM)               # straight folds along y
+    g, out = plain.apply(u), filt.apply(u)
+    core = (np.abs(v[:, 0]) < 0.4) & (np.abs(v[:, 1]) < 0.4)
+    assert abs(np.corrcoef(out[core], filt.drive.template[core])[0, 1]) > 0.6
+    assert abs(np.corrcoef(out[core], g[core])[0, 1]) < 0.6
+    ratio = np.sqrt(np.mean(out[core] ** 2) / np.mean(g[core] ** 2))
+    assert 0.6 < ratio < 1.25, ratio
+    # the isotropic template's gradients point every way; the unidirectional one's mostly ±x
+    uni = BandPassFilter(v, f, d, LAM, 0.5 * LAM, np.ones(len(v)), drive_seed=3)
+
+    def spread(t):
+        e = v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]
+        dt = t[f[:, 1]] - t[f[:, 0]], t[f[:, 2]] - t[f[:, 0]]
+        gx = (dt[0] * e[1][:, 1] - dt[1] * e[0][:, 1])
+        gy = (dt[1] * e[0][:, 0] - dt[0] * e[1][:, 0])
+        # the gradients' structure tensor: 1 for one direction, 0 for all of them
+        a, b, c = (gx * gx).sum(), (gy * gy).sum(), (gx * gy).sum()
+        return np.sqrt((a - b) ** 2 + 4 * c * c) / (a + b)
+
+    # measured 0.23 / 0.82 (seed 3; seeds 4, 5: 0.16, 0.35 / 0.86, 0.91)
+    assert spread(filt.drive.template) < 0.45 and spread(uni.drive.template) > 0.7, (
+        spread(filt.drive.template), spread(uni.drive.template))
+
+
+def test_by_default_isotropic_growth_builds_no_drive(sheet):
+    v, f, d = sheet
+    assert BandPassFilter(v, f, d, LAM, LAM, np.zeros(len(v)), drive_seed=3).drive is None
 
 
 def test_unseeded_filter_is_the_plain_one_and_seeds_differ(sheet):

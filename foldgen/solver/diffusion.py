@@ -195,7 +195,7 @@ class BandPassFilter:
         self.strength = float(strength)
         self._lu = factorise_spd(A)
         seed = self.drive_seed if drive_seed is None else drive_seed
-        if seed is not None and aniso_f.max() > 0:
+        if seed is not None and (aniso_f.max() > 0 or ISOTROPIC_DRIVE > 0):
             self.drive = RegularityDrive(
                 vertices, faces, FilterPieces(normal, dirf, aniso_f, area, mass, nu2, P,
                                               assembly),
@@ -225,6 +225,17 @@ class BandPassFilter:
 # Weight of the template in the filter output where the growth is unidirectional (× the
 # anisotropy): 1 hands the fold pattern to the template, 0 is the plain filter.
 DRIVE_WEIGHT = 0.8
+# The weight's factor where the growth is isotropic (anisotropy a = 0), in place of a:
+# w = DRIVE_WEIGHT · ISOTROPIC_DRIVE there; anisotropic growth keeps DRIVE_WEIGHT · a
+# (a = 1 − s_min/s_max: 0.29 on the annulus' ×1.4). There the template has no ridge axis, so
+# it is the band's isotropic pattern, a labyrinth of folds at λ (Λ has no direction to act
+# along). Off (0), the drive leaves isotropic growth alone and the relaxation orders it into
+# parallel swirling stripes (the brain). Tried at 1 (session s25, docs/benchmarks.md "The
+# brain as a labyrinth"): the reduced brain became a labyrinth of gyri (crest coherence
+# 4.05 λ → 1.59 λ on the sphere), but the full one (edge 0.012) inflated into a smooth egg at
+# seed 0 (mean radius 0.30 → 0.43 m, at 0.7 too) and gave broken gyri at seed 1, so it is
+# off until that is understood.
+ISOTROPIC_DRIVE = 0.0
 # Ridge length of the template's low-pass along the ridges, ℓ = TEMPLATE_RIDGE · Λ: calibrated
 # so that the template's own ridge coherence (analysis/coherence.py) is about Λ
 # (docs/regularity.md, "The drive").
@@ -288,15 +299,17 @@ class RegularityDrive:
     Λ is the sheet), then divided by its local rms amplitude (a mean of τ² over
     r = ENVELOPE_RADIUS λ) so that only its phase is kept. Each filter output g becomes
 
-        κ* = g + w (ā τ̂ − g),    ā = sqrt(mean of g² over r),    w = DRIVE_WEIGHT · a
+        κ* = g + w (ā τ̂ − g),    ā = sqrt(mean of g² over r),
+        w = DRIVE_WEIGHT · a  (a > 0),    DRIVE_WEIGHT · ISOTROPIC_DRIVE  (a = 0)
 
     where a is the anisotropy: the sheet's pattern mixed with the template at the sheet's own
     local fold amplitude (w = 1: the template alone; with w < 1 the mix is weaker, by 1 − 2w,
     where the sheet is out of phase with the template, until it follows it). The
     pressure's sign S(κ*) and the curvature force's target κ* follow the template, the
     amplitude is the sheet's (so nothing folds where nothing grows), and the settle phase's
-    frozen bending keeps it (its reference curvature is κ0 + κ*). Isotropic growth (a = 0)
-    is left as it was.
+    frozen bending keeps it (its reference curvature is κ0 + κ*). Where the growth is
+    isotropic (a = 0) the template has no ridge term: it is the band's isotropic pattern, a
+    labyrinth at λ, and the weight is DRIVE_WEIGHT · ISOTROPIC_DRIVE (0: left as it was).
 
     Parameters
     ----------
@@ -343,7 +356,8 @@ class RegularityDrive:
         self.mass = mass
         envelope = np.sqrt(np.maximum(self.local_mean(template ** 2), 1e-300))
         self.template = template / envelope
-        self.weight = DRIVE_WEIGHT * np.asarray(vertex_anisotropy, dtype=np.float64)
+        a = np.asarray(vertex_anisotropy, dtype=np.float64)
+        self.weight = DRIVE_WEIGHT * np.where(a > 0, a, ISOTROPIC_DRIVE)
 
     def local_mean(self, u: np.ndarray) -> np.ndarray:
         """Mean of ``u`` (n,) over about ENVELOPE_RADIUS λ (a mass-weighted resolvent)."""
