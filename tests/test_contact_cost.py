@@ -16,6 +16,7 @@ from foldgen.solver import self_contact as SC
 from foldgen.solver.self_contact import SelfContact
 
 from reference_forces import grid_mesh
+from test_contact_barrier import assert_minus_gradient
 
 
 def graded_sheet(n=21):
@@ -115,12 +116,7 @@ def test_forces_are_minus_the_energy_gradient_on_an_uneven_mesh():
     x[:, :2] += 0.1 * rng.normal(size=(len(x), 2)) * h[:, None]
     e, force = sc.energy_and_force(x)
     assert sc.active > 50 and sc.active_edges > 20 and np.abs(force).max() > 0.0   # engaged
-    sc.update = lambda y: None                  # the same pairs for the differences
-    eps = 1e-7
-    for v in rng.choice(np.unique(sc.pair_vertex), 12, replace=False):
-        for c in range(3):
-            xp, xm = x.copy(), x.copy()
-            xp[v, c] += eps
-            xm[v, c] -= eps
-            fd = -(sc.energy(xp) - sc.energy(xm)) / (2 * eps)
-            assert fd == pytest.approx(force[v, c], rel=1e-5, abs=1e-6 * np.abs(force).max())
+    # some pairs are 1e-6 m apart, deep in the barrier (contact_barrier.py), whose force
+    # varies as 1/d: differences of 1e-7 are 2e-3 off there, 1e-9 are 2e-7 off
+    assert_minus_gradient(sc, x, force, rng.choice(np.unique(sc.pair_vertex), 12,
+                                                   replace=False), eps=1e-9)

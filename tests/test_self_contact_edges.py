@@ -2,6 +2,7 @@
 import numpy as np
 import pytest
 
+from foldgen.solver import self_contact as SC
 from foldgen.solver.self_contact import (REST_CAP, SAME_TRIANGLE_THICKNESS, SelfContact,
                                          _edge_contact)
 
@@ -79,7 +80,10 @@ def _crossed_edges(gap=0.1, tilt=0.0):
     return v, np.array([[0, 1, 2], [3, 4, 5]])
 
 
-def test_crossed_edges_repel_exactly_where_vertex_triangle_pairs_see_nothing():
+def test_crossed_edges_repel_exactly_where_vertex_triangle_pairs_see_nothing(monkeypatch):
+    # the penalty's formula (d = 0.1 is inside the barrier of h = 0.4: tested in
+    # test_contact_barrier.py)
+    monkeypatch.setattr(SC, "BARRIER", False)
     v, f = _crossed_edges()
     rest = _crossed_edges(gap=5.0)[0]
     off = SelfContact(rest, f, stiffness=2.0, thickness=0.2, edges=False)
@@ -183,7 +187,8 @@ def test_a_pair_spanning_one_triangle_gets_half_the_thickness():
     _fd_check(sc, x, np.random.default_rng(5), picks=4)
 
 
-def test_edge_pairs_are_capped_at_their_rest_distance():
+def test_edge_pairs_are_capped_at_their_rest_distance(monkeypatch):
+    monkeypatch.setattr(SC, "BARRIER", False)     # the penalty's value (the barrier acts too)
     # the crossed edges 0.1 apart at rest: no contact there, the layer starts below it
     v, f = _crossed_edges(gap=0.1)
     sc = SelfContact(v, f, stiffness=2.0, thickness=0.2)

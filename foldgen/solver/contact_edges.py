@@ -155,6 +155,30 @@ def _segment_gap(x, a, b, c, d, s, t):
 
 
 @njit(cache=True, fastmath=False, inline="always")
+def _edge_box_gap2(x, a, b, c, d):
+    """Squared gap between the boxes of the segments a→b and c→d (a lower bound of their
+    squared distance)."""
+    g2 = 0.0
+    for j in range(3):
+        gap = max(min(x[c, j], x[d, j]) - max(x[a, j], x[b, j]),
+                  min(x[a, j], x[b, j]) - max(x[c, j], x[d, j]), 0.0)
+        g2 += gap * gap
+    return g2
+
+
+@njit(cache=True, fastmath=False, inline="always")
+def _edge_spread(out, a, b, c, d, s, t, f, r0, r1, r2):
+    """Add f (r0, r1, r2) to ``out`` on the ends of a→b by (1 − s, s) and its reaction on
+    those of c→d by (1 − t, t)."""
+    for c3, rc in ((0, r0), (1, r1), (2, r2)):
+        fc = f * rc
+        out[a, c3] += (1.0 - s) * fc
+        out[b, c3] += s * fc
+        out[c, c3] -= (1.0 - t) * fc
+        out[d, c3] -= t * fc
+
+
+@njit(cache=True, fastmath=False, inline="always")
 def _spans_triangle(a, b, c, d, e1, e2, apex):
     """Whether a corner of edge e2 = (c, d) is the far corner of a triangle on e1 = (a, b)
     or the other way round (``apex``: the far corners of each edge's triangles, -1: none)."""
@@ -374,11 +398,7 @@ def _edge_contact(x, edges, p1, p2, pair_h, k, out, add, mass_reach=1.0, diag=_N
         # most listed pairs are idle (beyond h, within its skin): their boxes already are
         # farther apart than h (with a margin far above the rounding), and the exact test
         # below would drop them too
-        g2 = 0.0
-        for j in range(3):                  # (k is the stiffness)
-            gap = max(min(x[c, j], x[d, j]) - max(x[a, j], x[b, j]),
-                      min(x[a, j], x[b, j]) - max(x[c, j], x[d, j]), 0.0)
-            g2 += gap * gap
+        g2 = _edge_box_gap2(x, a, b, c, d)
         if g2 > (IDLE_MARGIN * reach) ** 2:
             continue
         s, t = _segments(x, a, b, c, d)
@@ -400,11 +420,5 @@ def _edge_contact(x, edges, p1, p2, pair_h, k, out, add, mass_reach=1.0, diag=_N
         active += 1
         if not add:
             continue
-        f = k * (h - dist) / dist
-        for c3, rc in ((0, r0), (1, r1), (2, r2)):
-            fc = f * rc
-            out[a, c3] += (1.0 - s) * fc
-            out[b, c3] += s * fc
-            out[c, c3] -= (1.0 - t) * fc
-            out[d, c3] -= t * fc
+        _edge_spread(out, a, b, c, d, s, t, k * (h - dist) / dist, r0, r1, r2)
     return energy, active

@@ -54,6 +54,39 @@ def _closest(x, v, a, b, c):
     return 1.0 - w1 - w2, w1, w2, 0
 
 
+@njit(cache=True, fastmath=False, inline="always")
+def _box_gap2(x, v, a, b, c):
+    """Squared gap between the point ``v`` and the box of triangle (a, b, c) (a lower
+    bound of their squared distance)."""
+    g2 = 0.0
+    for j in range(3):
+        gap = max(x[v, j] - max(x[a, j], x[b, j], x[c, j]),
+                  min(x[a, j], x[b, j], x[c, j]) - x[v, j], 0.0)
+        g2 += gap * gap
+    return g2
+
+
+@njit(cache=True, fastmath=False, inline="always")
+def _offset(x, v, a, b, c, wa, wb, wc):
+    """x_v − (wa x_a + wb x_b + wc x_c), as three scalars."""
+    r0 = x[v, 0] - (wa * x[a, 0] + wb * x[b, 0] + wc * x[c, 0])
+    r1 = x[v, 1] - (wa * x[a, 1] + wb * x[b, 1] + wc * x[c, 1])
+    r2 = x[v, 2] - (wa * x[a, 2] + wb * x[b, 2] + wc * x[c, 2])
+    return r0, r1, r2
+
+
+@njit(cache=True, fastmath=False, inline="always")
+def _spread(out, v, a, b, c, wa, wb, wc, f, r0, r1, r2):
+    """Add f (r0, r1, r2) to ``out`` at ``v`` and its reaction, by the weights, at the
+    triangle's corners."""
+    for c3, rc in ((0, r0), (1, r1), (2, r2)):
+        fc = f * rc
+        out[v, c3] += fc
+        out[a, c3] -= wa * fc
+        out[b, c3] -= wb * fc
+        out[c, c3] -= wc * fc
+
+
 @njit(cache=True, fastmath=False)
 def _candidates(x, x_rest, faces, hv, tri_h, tri_skin, reach, nbr_ptr, nbr_idx, ring, vs,
                 ring_margin, rest_cap, mass_reach):
@@ -230,17 +263,11 @@ def _contact(x, faces, pv, pt, pair_h, k, out, add, mass_reach=1.0, diag=_NO_DIA
         c = faces[t, 2]
         h = pair_h[q]
         reach = mass_reach * h if weigh else h
-        g2 = 0.0                            # idle pairs first, as in _edge_contact
-        for j in range(3):                  # (k is the stiffness)
-            gap = max(x[v, j] - max(x[a, j], x[b, j], x[c, j]),
-                      min(x[a, j], x[b, j], x[c, j]) - x[v, j], 0.0)
-            g2 += gap * gap
+        g2 = _box_gap2(x, v, a, b, c)       # idle pairs first, as in _edge_contact
         if g2 > (IDLE_MARGIN * reach) ** 2:
             continue
         wa, wb, wc, region = _closest(x, v, a, b, c)
-        r0 = x[v, 0] - (wa * x[a, 0] + wb * x[b, 0] + wc * x[c, 0])
-        r1 = x[v, 1] - (wa * x[a, 1] + wb * x[b, 1] + wc * x[c, 1])
-        r2 = x[v, 2] - (wa * x[a, 2] + wb * x[b, 2] + wc * x[c, 2])
+        r0, r1, r2 = _offset(x, v, a, b, c, wa, wb, wc)
         dd = r0 * r0 + r1 * r1 + r2 * r2
         if weigh:
             if dd >= reach * reach:
@@ -258,13 +285,7 @@ def _contact(x, faces, pv, pt, pair_h, k, out, add, mass_reach=1.0, diag=_NO_DIA
         active += 1
         if not add:
             continue
-        f = k * (h - d) / d
-        for c3, rc in ((0, r0), (1, r1), (2, r2)):
-            fc = f * rc
-            out[v, c3] += fc
-            out[a, c3] -= wa * fc
-            out[b, c3] -= wb * fc
-            out[c, c3] -= wc * fc
+        _spread(out, v, a, b, c, wa, wb, wc, k * (h - d) / d, r0, r1, r2)
     return energy, active
 
 

@@ -154,6 +154,9 @@ class StageEnergy:
         for term in (s.self_contact, s.cushion):
             if term is not None:
                 diag += term.diag
+        if s.self_contact is not None and s.self_contact.barrier:
+            # the barrier's stiffness at the last evaluation (contact_barrier.py)
+            diag += s.self_contact.barrier_diag
         d0 = mat.diagonal()
         iso = np.repeat(diag, 3) + 1e-6 * float(np.mean(d0))   # no singular rigid motions
         mat = mat + sp.diags(iso)

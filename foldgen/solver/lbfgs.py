@@ -10,7 +10,8 @@ centre of H_S, so the curvature pairs stay valid and are kept). The residual is 
 Per-vertex step cap: no vertex moves more than ``step_cap`` (n,) in one step (half the
 self-contact thickness when self-contact is on, so no vertex tunnels through the layer; half
 an edge otherwise: a trust region against inverted triangles, which the membrane does not
-resist).
+resist), nor, with the self-contact barrier, GAP_FRACTION (0.45) of its smallest contact gap at
+the current point (``step_limit``; contact_barrier.py), so no step closes a listed pair.
 """
 from __future__ import annotations
 
@@ -44,18 +45,22 @@ def minimise(energy: StageEnergy, x0: npt.ArrayLike, *, tolerance: float, max_it
              step_cap: npt.ArrayLike, allow_unconverged: bool = False, stage: int = 1,
              refresh_every: int = 5, progress: Callable[..., Any] | None = None,
              stall_window: int | None = None,
-             after_step: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
-             ) -> RelaxOutcome:
+             after_step: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
+             step_limit: Callable[[], np.ndarray] | None = None) -> RelaxOutcome:
     """Minimise the frozen energies of ``energy`` (a :class:`energy.StageEnergy`) from ``x0``
     (n,3) until the residual is below ``tolerance``; same contract as :func:`relax.relax`
     (a :class:`RelaxOutcome`; SolverError on divergence, or when unconverged and not allowed).
-    ``after_step(x, v) -> x`` applies colliders and constraints to a trial point."""
+    ``after_step(x, v) -> x`` applies colliders and constraints to a trial point.
+    ``step_limit() -> (n,)``: the step cap at the point of the last evaluation (the static
+    ``step_cap`` and the self-contact gaps, problem.StageProblem.step_cap), taken at each
+    accepted point, since the line search's trials evaluate elsewhere."""
     t0 = time.perf_counter()
     x = np.array(x0, dtype=np.float64, copy=True)
     fixed = energy.fixed
     scale = energy.force_scale
     cap = np.asarray(step_cap, dtype=np.float64)
     e, f = energy.evaluate(x)
+    cap_x = cap if step_limit is None else step_limit()
     residual = kernels.max_norm_rows(f, fixed) / scale
     start = max(residual, 1e-30)
     history = [(0, residual)]
@@ -81,7 +86,7 @@ def minimise(energy: StageEnergy, x0: npt.ArrayLike, *, tolerance: float, max_it
             d = energy.project(-energy.precondition(g))
             gd = float(np.sum(g * d))
         step = np.sqrt(np.einsum("nc,nc->n", d, d))
-        over = float(np.max(step / cap)) if len(step) else 0.0
+        over = float(np.max(step / cap_x)) if len(step) else 0.0
         alpha = 1.0 if over <= 1.0 else 1.0 / over
         accepted = False
         for _ in range(MAX_BACKTRACKS):
@@ -123,6 +128,8 @@ def minimise(energy: StageEnergy, x0: npt.ArrayLike, *, tolerance: float, max_it
             if len(mem_s) > MEMORY:
                 mem_s.pop(0), mem_y.pop(0), mem_rho.pop(0)
         x, e, f = xt, et, ft
+        if step_limit is not None:
+            cap_x = step_limit()            # the last evaluation was at xt
         fresh = False
         if energy.lagged and it % refresh_every == 0:
             energy.refresh(x)
@@ -229,7 +236,7 @@ def relax_stage(problem: StageProblem, x: np.ndarray, *, method: str, lagged: bo
     window = None if stall_window is None else STALL_WINDOW
     kw.setdefault("refresh_every", 5)
     out = minimise(energy, x, step_cap=cap, stall_window=window,
-                   after_step=problem.after_step, **kw)
+                   after_step=problem.after_step, step_limit=problem.step_cap, **kw)
     cast(Any, out).method = "lbfgs"
     return out
 

@@ -16,6 +16,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from foldgen.errors import SolverError
+from foldgen.solver import contact_barrier
 from foldgen.solver.cushion import CUSHION_THICKNESS, ColliderCushion
 from foldgen.solver.diffusion import BandPassFilter
 from foldgen.solver.foundation import Foundation
@@ -197,6 +198,9 @@ class Level:
                                        options.self_contact.thickness)
             # Nor more than half the contact thickness: a vertex cannot tunnel through it.
             step_cap = np.minimum(step_cap, 0.5 * self_contact.vertex_thickness)
+            # Gaps beyond this cannot lower a vertex's cap (problem.StageProblem.step_cap):
+            # the layer need not measure them exactly.
+            self_contact.gap_reach = step_cap / contact_barrier.GAP_FRACTION
         cushion = None
         # (a ColliderSet without colliders, or another object with resolve(): no cushion)
         if options.cushion_stiffness is not None and getattr(colliders, "colliders", None):

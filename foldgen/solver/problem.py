@@ -137,6 +137,11 @@ def cap_steps_numpy(x: np.ndarray, x_prev: np.ndarray, v: np.ndarray, cap: np.nd
         v[over] *= shrink[:, None]
 
 
+def _barrier_on(layer: Any) -> bool:
+    """Whether the self-contact ``layer`` (or None) has a pair within its barrier now."""
+    return layer is not None and layer.barrier and layer.barrier_vertices > 0
+
+
 def _kernel_ready(*arrays: np.ndarray) -> bool:
     """Whether every array is a writable C-contiguous float64 one (what the kernels edit)."""
     return all(isinstance(a, np.ndarray) and a.dtype == np.float64 and a.flags.c_contiguous
@@ -180,6 +185,10 @@ class StageProblem:
         self.bending: SettleBending | None = None
         # positions of the last force evaluation (step limit)
         self._x_prev: np.ndarray | None = None
+        # the masses' diagonal before the barrier (_update_mass), and whether the barrier's
+        # stiffness is in inv_mass now
+        self._diag: np.ndarray | None = None
+        self._barrier_weighed = False
         self._drift = free_component_weights(level, model)
 
     def make_bending(self, x: np.ndarray, geom: Any, beta: float) -> SettleBending:
@@ -221,6 +230,10 @@ class StageProblem:
         if rebuilt:
             # New contacts stiffen their vertices now, not at the next filter refresh.
             self._update_mass(self.model.geometry(x) if geom is None else geom)
+        elif self._diag is not None and (self._barrier_weighed or _barrier_on(s.self_contact)):
+            # The barrier's stiffness changes with every gap: weighed at every evaluation
+            # while a pair is within it (and once more when the last one left).
+            self._weigh_barrier()
         if self.contact is not None:
             # The collider's reaction balances the push into it: that part is not a residual.
             idx, normal = self.contact
@@ -265,7 +278,29 @@ class StageProblem:
         for layer in (s.self_contact, s.cushion):
             if layer is not None:
                 diag += layer.diag
+        self._diag = diag
+        if _barrier_on(s.self_contact) or self._barrier_weighed:
+            self._weigh_barrier()
+            return
         np.divide(1.0, np.maximum(diag, self._membrane_diag), out=self.inv_mass)
+
+    def _weigh_barrier(self):
+        """FIRE's masses: the last diagonal of :meth:`_update_mass` plus the self-contact
+        barrier's stiffness at the last evaluation (contact_barrier.py)."""
+        sc = self.level.self_contact
+        diag = self._diag + sc.barrier_diag
+        np.divide(1.0, np.maximum(diag, self._membrane_diag), out=self.inv_mass)
+        self._barrier_weighed = sc.barrier_vertices > 0
+
+    def step_cap(self) -> np.ndarray:
+        """Largest move (n,) of each vertex from the positions of the last force evaluation:
+        the level's static cap, and with the self-contact barrier GAP_FRACTION × the vertex's
+        smallest gap there (SelfContact.step_limit), so a listed pair keeps at least
+        1 − 2 GAP_FRACTION of its gap over one step and none reaches contact."""
+        sc = self.level.self_contact
+        if sc is None or not sc.barrier:
+            return self.level.step_cap
+        return np.minimum(self.level.step_cap, sc.step_limit())
 
     def after_step(self, x: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Positions (n,3) after the step cap, the colliders and the constraints; edits the
@@ -277,10 +312,14 @@ class StageProblem:
             # The first cap is a trust region: FIRE's velocity mixing is global, and on a
             # remeshed Suzanne one vertex whose triangles were 50× smaller than the mean gained
             # 20 edge lengths in three steps and the solve diverged (residual 7e5, stage 1).
+            # With the self-contact barrier the cap is also 0.45 of each vertex's gap at
+            # the step's start (the last evaluation), and the velocity is scaled with the
+            # step, as for the static cap (step_cap).
+            cap = self.step_cap()
             if _kernel_ready(x, v):
-                kernels.cap_steps(x, self._x_prev, v, s.step_cap)
+                kernels.cap_steps(x, self._x_prev, v, cap)
             else:
-                cap_steps_numpy(x, self._x_prev, v, s.step_cap)
+                cap_steps_numpy(x, self._x_prev, v, cap)
         if s.colliders is not None:
             x, contact, normal = s.colliders.resolve(x)
             contact = np.array(contact, dtype=bool)

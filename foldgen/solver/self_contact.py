@@ -14,20 +14,18 @@ the triangle, so this is −∂E/∂x exactly). The penalty is conservative: it 
 equilibrium, and the residual counts it like any other force.
 
 No tunnelling. The distance is unsigned, so the force is continuous; a vertex that got through
-a triangle would be pushed on through, so the solver limits every vertex's step to half its
-thickness while self-contact is on (solve.py), and a vertex cannot cross the layer in one step.
-(A side memory — pushing a crossed vertex back — was tried first: where the closest point moved
-from a triangle's inside to its edge the force flipped, and vertices locked at the edge; on the
-reduced scrunchie the residual froze at 0.127 for 3,000 iterations.) Pairs are listed within
+a triangle would be pushed on through, so the solver caps every vertex's step at half its
+thickness (level.py) and at 0.45 of its smallest gap, and a log barrier inside the layer
+diverges at contact (BARRIER, contact_barrier.py): no listed pair reaches 0. (A side memory,
+pushing a crossed vertex back, locked vertices where the closest point passed to an edge: on
+the reduced scrunchie the residual froze at 0.127 for 3,000 iterations.) Pairs are listed within
 h + margin (a Verlet list: uniform-grid broad phase, a box test with each candidate's own reach,
 exact point–triangle distances), measured at each vertex's reference position, which is where
 it was when its pairs were last listed; when a vertex has moved more than margin/2 from its
 reference, its pairs are listed again with its current position as the new reference
-(:meth:`SelfContact._rebuild_near`), so no pair can come within h unseen. (Before #12 every pair
-was listed again whenever any vertex had moved that far: on the full-size sheets of the
-robustness matrix every 1.4–4.6 force evaluations, when a few dozen of the 6,561 vertices had,
-and those rebuilds took 68–87 % of the solve; docs/benchmarks.md, "Self-contact cost". The
-lists now are what a full scan at the references would give.)
+(:meth:`SelfContact._rebuild_near`), so no pair can come within h unseen. (Before #12 all pairs
+were listed again whenever any vertex had moved that far: 68–87 % of the full-size sheets'
+solves; docs/benchmarks.md, "Self-contact cost".)
 
 Thickness and skin (#12's contact-cost change). A vertex's thickness is ``thickness`` × its
 shortest edge (THICKNESS_SPACING), a vertex–triangle pair's the mean of the vertex's and the
@@ -45,19 +43,15 @@ listed tens of thousands of idle pairs there, each adding k to the masses.
 Skin and broad phase (#12's broad-phase change). A vertex's skin (``vertex_skin``, how far it
 moves from its reference before its pairs are listed again) is ½ margin × its thickness, or
 with SKIN_SPACING "mean" ½ margin × the thickness of its mean edge where that is larger. The
-partial updates scan over grids of the edges, vertices and triangles at the references that
-are kept between updates and moved only for the moved vertices (contact_partial.BroadPhase,
-contact_grid.py), or over grids built for each update, whichever measured faster for the mesh
-(BROAD_PHASE): both list the same pairs in the same order, so the forces and the solve are the
-same to the bit.
+partial updates scan over grids at the references kept between updates (contact_partial.
+BroadPhase, contact_grid.py) or built for each update, whichever measured faster (BROAD_PHASE):
+the same pairs in the same order, the same solve to the bit.
 
 Edge scans on uneven meshes (session s24, SCAN "auto"): the edge–edge pairs over grids of
 median-sized cells that each edge enters by its own grown box (contact_scan.py: the same pairs,
 in another order; the partial updates grid only the query edges); the even meshes keep the
-frame scans, bit for bit. Measured and off: WEIGH_NOW weighs every pair in the masses by its
-distance at each evaluation (the force kernels' ``diag``) instead of at its listing;
-SKIN_SPACING "floor" raises the thin vertices' skin to SKIN_FLOOR × the median
-(docs/benchmarks.md, "Self-contact cost on the mesh cases").
+frame scans, bit for bit. Measured and off: WEIGH_NOW (every pair weighs in the masses by its
+distance now), SKIN_SPACING "floor" (docs/benchmarks.md, "Self-contact cost on the mesh cases").
 
 One-ring exclusion: the triangles that hold the vertex are left to the membrane and
 curvature forces. The two-ring's triangles are 0.7 edge lengths away at rest (more than the
@@ -93,6 +87,7 @@ from foldgen.solver.contact_vertices import (_candidates, _candidates_among,  # 
                                              _closest, _contact, _kept, _moved_parts,
                                              _rest_gap, _stiffness_diag)
 from foldgen.solver import contact_scan
+from foldgen.solver import contact_barrier
 from foldgen.solver.contact_partial import BroadPhase
 from foldgen.solver.rest import vertex_adjacency
 from foldgen.surface.topology import mesh_edges
@@ -176,6 +171,9 @@ EDGE_SPREAD = 2.5
 WEIGH_NOW = False
 # SKIN_SPACING "floor": every vertex's skin at least this multiple of the median skin.
 SKIN_FLOOR = 1.0
+# The log barrier and the gaps for the step cap (#12 item 2, contact_barrier.py); False: the
+# penalty alone, as before bit for bit.
+BARRIER = True
 _NO_OUT = np.zeros((0, 3))   # the force buffer of an energy-only pass (never written)
 
 
@@ -285,6 +283,8 @@ class SelfContact:
         self._trial: dict[bool, list] = {False: [], True: []}
         self._calls = 0                     # updates since the last full rebuild
         self._interval = None               # of them until a vertex first moved past margin/2
+        (self.barrier, self.gap_reach, self.gap, self.barrier_diag, self.barrier_vertices,
+         self.exempt) = contact_barrier.state(self, bool(BARRIER))
 
     def _scans(self):
         """(vertex–triangle full scan, among, edge full scan, edge scan of) of ``scan``."""
@@ -453,6 +453,8 @@ class SelfContact:
         self.update(x)
         if self.weigh_now:
             return self._evaluate_weighed(x, out, add)
+        if self.barrier:
+            return contact_barrier.evaluate(self, x, out, add)
         e, self.active = _contact(x, self.faces, self.pair_vertex, self.pair_triangle,
                                   self.pair_thickness, self.stiffness, out, add)
         self.active_edges = 0
@@ -464,6 +466,12 @@ class SelfContact:
             e += ee
             self.active += self.active_edges
         return float(e)
+
+    def step_limit(self) -> np.ndarray:
+        """Largest step (n,) of each vertex from the positions of the last evaluation that
+        leaves every listed pair 1 − 2 GAP_FRACTION of its gap at least: GAP_FRACTION × the
+        vertex's smallest gap (inf without a pair in reach, or without BARRIER)."""
+        return contact_barrier.GAP_FRACTION * self.gap
 
     def _evaluate_weighed(self, x, out, add):
         """:meth:`_evaluate` with every pair within MASS_REACH × its thickness now adding its
