@@ -37,6 +37,7 @@ import numpy as np
 from foldgen import metrics
 from foldgen.solver import SolverParams, solve
 from foldgen.solver.constraints import Constraints, ConstraintSpec
+from foldgen.solver.hierarchy import unsubdivide
 from foldgen.surface.primitives import grid
 from foldgen.surface.topology import mesh_edges
 
@@ -251,9 +252,13 @@ def main(argv=None):
 
     if args.profile:
         # The first call of each kernel in a process loads it from numba's cache (~0.5 s in
-        # all); a small untimed solve first keeps that out of the per-call figures.
+        # all); a small untimed solve first keeps that out of the per-call figures. Its mesh
+        # is too small for a coarse level, so the hierarchy's kernels are loaded apart (after
+        # a fresh install they compile there, +0.5 s the first time).
+        small = tarp(16)
+        unsubdivide(small[1], len(small[0]), small[0])
         for contact in contact_modes:
-            run(tarp(16), contact)
+            run(small, contact)
     for cells in args.sizes:
         foldgen_seconds = {}
         for contact in contact_modes:
