@@ -157,3 +157,12 @@ def test_filter_gradients_and_shared_assembly_are_bit_identical():
         assert np.array_equal(m.indices, c.indices) and np.array_equal(m.indptr, c.indptr)
     # an assembly of other arrays is not reused
     assert not assembly.matches(v.copy(), f, normal, area)
+
+
+def test_unsubdivide_takes_the_callers_edges():
+    surface = primitives.grid(edge_length=1.0 / 32, size=(1.0, 1.0))
+    v, f = np.asarray(surface.vertices), np.asarray(surface.faces)
+    a = unsubdivide(f, len(v), v)
+    b = unsubdivide(f, len(v), v, edges=mesh_edges(f)[0])
+    for name in ("coarse_vertex", "faces", "edges", "edge_midpoint", "edge_halves"):
+        assert np.array_equal(getattr(a, name), getattr(b, name))

@@ -156,7 +156,8 @@ def _vertex_normals(x: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return out
 
 
-def unsubdivide(faces: np.ndarray, n_vertices: int, vertices: np.ndarray) -> Coarsening | None:
+def unsubdivide(faces: np.ndarray, n_vertices: int, vertices: np.ndarray,
+                edges: np.ndarray | None = None) -> Coarsening | None:
     """The coarse level of a subdivided mesh (module docstring), or None.
 
     Parameters
@@ -165,6 +166,9 @@ def unsubdivide(faces: np.ndarray, n_vertices: int, vertices: np.ndarray) -> Coa
     n_vertices : int
     vertices : (n,3) float64
         Base positions (midpoints are recognised from them).
+    edges : (E,2) int, optional
+        ``mesh_edges(faces)[0]`` when the caller has it (a RestModel's ``edges``): not
+        computed again (0.15 s at 400k faces).
 
     Returns
     -------
@@ -175,7 +179,8 @@ def unsubdivide(faces: np.ndarray, n_vertices: int, vertices: np.ndarray) -> Coa
     m = len(faces)
     if m < 4 or m % 4 or len(x) != n_vertices:
         return None
-    edges, _ = mesh_edges(faces)
+    if edges is None:
+        edges, _ = mesh_edges(faces)
     indptr, indices = vertex_adjacency(edges, n_vertices)
     pairs = _midpoint_pairs(x, indptr, indices, MIDPOINT_TOLERANCE)
     is_mid = np.zeros(n_vertices, bool)
