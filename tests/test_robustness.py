@@ -44,16 +44,20 @@ def _assert_case(r):
 QUICK_PASS = ["angle00-bnd-refoff", "angle45-lr-refoff", "angle60-lr-refon", "angle90-bnd-refon",
               "factor1.2", "factor2", "ellipse", "gradient",
               # rooted at its feet since s25 (robustness.GRADIENT_PINS): 3,144 it., 5.7 CPU-s
-              "woody-gradient"]
+              "woody-gradient",
+              # the self-contact barrier and gap cap (s25, 1fc1352): 0 crossings on new curves
+              # (13 and 29 before); 6,894 / 6,193 it., 29.2 / 26.9 CPU-s, λ +2.8 / +2.2 %
+              "teapot-gradient", "teapot-fixed-gradient"]
 
 # Reduced cases that fail today, with what was measured (quick table at c9f04a1).
 QUICK_FAIL = {
     # three spots of 1.5 λ on a foundation (robustness.SPOT_FOUNDATION); self_contact "auto"
     # on since the gain is read where the surface grows (×1.49). With contact off (s22, no
     # foundation) it converged (6,511 it., 9.7 CPU-s) with λ −38 % and 298 crossings created.
-    "teapot-spots": "stalled at the 60 CPU-s cap (4,550 iterations, residual 0.63, quick "
-                    "table of 2026-12-18 15:34 UTC): the contact layer is 85 % of its cost on "
-                    "the uneven mesh; given 92 CPU-s it converged with λ +11.9 %, area -4.5 %",
+    "teapot-spots": "stalled at the 60 CPU-s cap (6,150 iterations with the self-contact "
+                    "barrier, 2026-12-18 17:20 UTC; 4,550 without): the contact layer is most "
+                    "of its cost on the uneven mesh; given 92 CPU-s (s24) it converged with "
+                    "λ +11.9 %, area -4.5 %",
 }
 
 
@@ -89,10 +93,12 @@ def test_reduced_case_known_failure(case_id):
 # +0.9 % and +2.2 % where the FFT peak read the sheet's one diagonal defect (+222 %) and the
 # free outline's bend (+191 %).
 FULL_FAIL = {
-    "teapot-gradient": "converged (7,811 iterations, 68.4 CPU-s: over budget), λ +14.4 %, "
-                       "area −3.1 %, 99 crossing pairs created (212 at rest)",
-    "teapot-fixed-gradient": "converged (6,195 iterations, 59.9 CPU-s), λ +14.3 %, area −3.1 %, "
-                             "134 crossing pairs created",
+    # with the self-contact barrier (s25, 1fc1352): no crossing on a new curve, λ still off
+    "teapot-gradient": "converged, 0 crossing pairs on new curves (99 created before the "
+                       "barrier), λ +13.4 %, over budget",
+    # the barrier's gap cap against a vertex flattening its own sliver triangle (s25)
+    "teapot-fixed-gradient": "diverges at stage 2 (residual 106 -> 1e6); before the barrier "
+                             "it converged with λ +14.3 % and 134 crossing pairs created",
 }
 # Stopped by the 90 s wall cap on the shared machine (load 2–4): whether they converge at the
 # iteration cap was not measured, so not strict. The seven sheet cases that were here
