@@ -256,7 +256,7 @@ def build_hierarchy(fine: Level, *, limit: int, direction: np.ndarray, regularit
         n = len(top.vertices)
         if n // 4 < MIN_COARSE_VERTICES:
             break
-        c = unsubdivide(top.rest.faces, n, top.vertices)
+        c = unsubdivide(top.rest.faces, n, top.vertices, edges=top.rest.edges)
         if c is None:
             break
         cv = c.restrict(top.vertices)
