@@ -157,7 +157,7 @@ def test_coarse_scrunchie_converges_under_tiny_perturbations():
 # 1e-9 / seed 1 fails (since b6cd92a at least): its final settle needs 4,596 FIRE iterations
 # against the 3,000 cap. With the cap at 20,000 it converges (13,747 iterations in all, 56
 # CPU-s; its second settle round ended at 0.032 instead of 0.009); with solver.method =
-# "lbfgs" the final settle stalls at residual 0.104 after 794 (/tmp/s23/lead/scr.py, s23).
+# "lbfgs" the final settle stalls at residual 0.104 after 794 (session s23).
 _SEED1 = ("final settle needs 4,596 FIRE iterations (cap 3,000): converges only with a higher "
           "cap")
 

@@ -3,7 +3,8 @@ that diverges at contact, and each vertex's gap for a conservative step cap.
 
 Two ways a solve made new self-intersections on the robustness matrix's artist meshes
 (diagnosed on quick teapot-gradient by replaying every step into a new crossing; see
-docs/solver.md, "Self-contact", and /tmp/s25/docs-contact.md):
+docs/solver.md, item 7, and docs/benchmarks.md, "Self-contact: steps that cannot create an
+intersection"):
 
 * **overpowering**: the penalty ½ k (h − d)² pushes back with at most k h at d = 0, and a
   compressed crumple (the teapot spout's pinned, rolled lip: edges 0.9–7 mm) pushed pairs
