@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from foldgen.solver import forces, kernels
-from foldgen.solver.hierarchy import _vertex_normals, unsubdivide
+from foldgen.solver.hierarchy import unsubdivide
 from foldgen.solver.rest import RestModel, boundary_neighbours, vertex_adjacency
 from foldgen.surface import primitives
 from foldgen.surface.topology import boundary_edges, mesh_edges, vertex_normals
@@ -116,7 +116,15 @@ def test_rest_model_normals_and_kappa0_are_the_reference_forms(name, monkeypatch
         assert a.tobytes() == b.tobytes()
     assert model.vertex_kappa0.tobytes() == slow[0].tobytes()
     assert np.abs(slow[0]).max() > 1.0                          # bumpy: a real curvature
-    assert _vertex_normals(v, f).tobytes() == vertex_normals(v, f).tobytes()
+    # topology.vertex_normals (the hierarchy's too) is the np.add.at form bit for bit
+    cross = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    acc = np.zeros_like(v)
+    for k in range(3):
+        np.add.at(acc, f[:, k], cross)
+    norm = np.linalg.norm(acc, axis=1)
+    ref = np.zeros_like(acc)
+    ref[norm > 0] = acc[norm > 0] / norm[norm > 0, None]
+    assert ref.tobytes() == vertex_normals(v, f).tobytes()
 
 
 def test_unsubdivide_edges_are_those_of_its_faces():

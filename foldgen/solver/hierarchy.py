@@ -27,7 +27,7 @@ from numba import njit
 from foldgen.solver import kernels
 from foldgen.solver.constraints import Constraints
 from foldgen.solver.rest import vertex_adjacency
-from foldgen.surface.topology import mesh_edges
+from foldgen.surface.topology import mesh_edges, vertex_normals
 
 # A fine vertex is the midpoint of two neighbours a, b when it lies within this fraction of
 # |ab| of their middle (exact subdivisions are at round-off).
@@ -141,21 +141,6 @@ def _colour(n, indptr, indices, pair_ptr, pairs, seed, parity):
     return True
 
 
-def _vertex_normals(x: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """``topology.vertex_normals(x, faces)`` (n,3) bit for bit: the same sums in the same
-    order through kernels.scatter_add_rows instead of np.add.at (0.2 s of the 200k setup)."""
-    f = np.asarray(faces, dtype=np.int64)
-    cross = np.cross(x[f[:, 1]] - x[f[:, 0]], x[f[:, 2]] - x[f[:, 0]])
-    acc = np.zeros_like(x)
-    for k in range(3):
-        kernels.scatter_add_rows(acc, f[:, k], cross)
-    norm = np.linalg.norm(acc, axis=1)
-    out = np.zeros_like(acc)
-    ok = norm > 0
-    out[ok] = acc[ok] / norm[ok, None]
-    return out
-
-
 def unsubdivide(faces: np.ndarray, n_vertices: int, vertices: np.ndarray,
                 edges: np.ndarray | None = None) -> Coarsening | None:
     """The coarse level of a subdivided mesh (module docstring), or None.
@@ -244,7 +229,7 @@ def unsubdivide(faces: np.ndarray, n_vertices: int, vertices: np.ndarray,
     # orient like the fine surface: coarse normal against the fine vertex normals
     cv = x[coarse_vertex]
     cn = np.cross(cv[cfaces[:, 1]] - cv[cfaces[:, 0]], cv[cfaces[:, 2]] - cv[cfaces[:, 0]])
-    fn = _vertex_normals(x, faces)[coarse_vertex[cfaces]].sum(axis=1)
+    fn = vertex_normals(x, faces)[coarse_vertex[cfaces]].sum(axis=1)
     flip = np.einsum("mc,mc->m", cn, fn) < 0
     cfaces[flip] = cfaces[flip][:, ::-1]
     # (a reversed face has the same canonical edges: cedges2 stays the coarse edge list)

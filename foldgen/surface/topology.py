@@ -76,9 +76,14 @@ def vertex_normals(vertices: npt.ArrayLike, faces: npt.ArrayLike) -> np.ndarray:
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
     cross = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
-    acc = np.zeros_like(v)
-    for k in range(3):
-        np.add.at(acc, f[:, k], cross)
+    # per component one bincount over the corners in order (first corners, second, third):
+    # the same additions in the same order as np.add.at corner by corner, bit for bit, and
+    # twice as fast (0.15 against 0.28 s at 200k vertices, 400k faces; the solver's coarse
+    # levels need it at setup)
+    index = f.T.ravel()
+    n = len(v)
+    acc = np.stack([np.bincount(index, weights=np.tile(cross[:, c], 3), minlength=n)
+                    for c in range(3)], axis=1) if len(f) else np.zeros_like(v)
     norm = np.linalg.norm(acc, axis=1)
     out = np.zeros_like(acc)
     ok = norm > 0
