@@ -201,8 +201,10 @@ def test_multilevel_solve_starts_the_fine_mesh_from_the_coarse_equilibrium(monke
                                fine.coarsening.restrict_length(rest), rtol=1e-12)
     res = solver.run()
     assert res.converged and res.residual < 1e-3
-    assert [(h["level"], h["stage"]) for h in res.history] == [(1, 1), (1, 2)] + [(0, 2)] * 5
-    assert [h["phase"] for h in res.history] == ["fold"] * 3 + ["settle"] * 4
+    # the coarse level folds both stages and settles the last (schedule.COARSE_SETTLE); the
+    # fine one runs the final settle alone
+    assert [(h["level"], h["stage"]) for h in res.history] == [(1, 1)] + [(1, 2)] * 5 + [(0, 2)]
+    assert [h["phase"] for h in res.history] == ["fold"] * 2 + ["settle"] * 5
     np.testing.assert_array_equal(res.vertex_position[pins], v[pins])
     # started near equilibrium, the fine mesh needs fewer iterations than alone
     assert res.history[-1]["iterations"] < single.iterations

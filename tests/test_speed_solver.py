@@ -49,7 +49,8 @@ def test_coarse_stages_stop_at_their_own_tolerances(monkeypatch):
     res = solve(v, f, rest, vertex_direction=d, vertex_wavelength=0.1, vertex_regularity=0.1,
                 vertex_side=0.0, params=SolverParams(tolerance=tol, stages=2),
                 constraints=Constraints(v, [ConstraintSpec("pin", pins)]), seed=0)
-    coarse = [h for h in res.history if h["level"] > 0]
+    # (the coarse level's settle after them: tests/test_speed_coarse_settle.py)
+    coarse = [h for h in res.history if h["level"] > 0 and h["phase"] == "fold"]
     assert [h["stage"] for h in coarse] == [1, 2], res.history
     first, last = coarse
     # each stopped as soon as it met its own tolerance, not the fine level's

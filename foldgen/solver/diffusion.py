@@ -46,6 +46,10 @@ from foldgen.solver import kernels
 
 # T of the resolvent: gain 1/(1 + T(1 − ν²k²)²). With 10, wavelengths 25 % off λ keep < 0.5.
 BAND_STRENGTH = 10.0
+# A seeded solve (BandPassFilter.seed): CG to this relative residual, else the LU after this
+# many iterations.
+SEED_RTOL = 1e-8
+SEED_MAX_ITERATIONS = 2000
 
 
 class FilterPieces(NamedTuple):
@@ -193,7 +197,8 @@ class BandPassFilter:
         self.matrix = A.tocsr()
         self.mass = mass
         self.strength = float(strength)
-        self._lu = factorise_spd(A)
+        self._lu: spla.SuperLU | None = None      # factorised at the first LU solve
+        self._guess: np.ndarray | None = None     # seed(): the next solve's CG start
         seed = self.drive_seed if drive_seed is None else drive_seed
         if seed is not None and (aniso_f.max() > 0 or ISOTROPIC_DRIVE > 0):
             self.drive = RegularityDrive(
@@ -211,14 +216,64 @@ class BandPassFilter:
         """This filter class with the Λ drive of ``seed`` on (what the solver builds)."""
         return type(cls.__name__, (cls,), {"drive_seed": int(seed), "__doc__": cls.__doc__})
 
+    @property
+    def lu(self) -> spla.SuperLU:
+        """The factorisation of A (:func:`factorise_spd`), made at the first call: a filter
+        solved only from a seed (:meth:`seed`) is never factorised."""
+        if self._lu is None:
+            self._lu = factorise_spd(self.matrix)
+        return self._lu
+
+    def seed(self, guess: npt.ArrayLike) -> None:
+        """Solve the next :meth:`apply`, if the filter is not factorised yet, by conjugate
+        gradients from ``guess`` (n,) (the plain filter's output, before the Λ drive's
+        blend), to a residual of SEED_RTOL × |M u|; the LU if CG has not met it in
+        SEED_MAX_ITERATIONS. For a filter solved once from a good start (schedule.py's
+        COARSE_SETTLE: the fine level's bending reference, from the coarse κ* prolonged)."""
+        self._guess = np.array(guess, dtype=np.float64).reshape(len(self.mass))
+
     def apply(self, u: npt.ArrayLike) -> np.ndarray:
         """Filtered signal u* (n,): A u* = M u, then the Λ drive's blend where it is on."""
         u = np.asarray(u, dtype=np.float64)
         if not np.isfinite(u).all():
             raise SolverError("the fold filter received a non-finite curvature "
                               f"({int((~np.isfinite(u)).sum())} vertices)")
-        out = self._lu.solve(self.mass * u)
+        guess, self._guess = self._guess, None
+        out = None
+        if guess is not None and self._lu is None:
+            out = conjugate_gradients(self.matrix, self.mass * u, guess, SEED_RTOL,
+                                      SEED_MAX_ITERATIONS)
+        if out is None:
+            out = self.lu.solve(self.mass * u)
         return out if self.drive is None else self.drive.blend(out)
+
+
+def conjugate_gradients(matrix: sp.csr_matrix, b: np.ndarray, x0: np.ndarray, rtol: float,
+                        max_iterations: int) -> np.ndarray | None:
+    """Jacobi-preconditioned CG on the SPD ``matrix`` from ``x0``: the solution (n,) once
+    |b − A x| ≤ rtol |b|, or None if ``max_iterations`` did not reach it."""
+    A = sp.csr_matrix(matrix)
+    inv_diag = 1.0 / A.diagonal()
+    x = np.array(x0, dtype=np.float64, copy=True)
+    r = b - A @ x
+    goal = rtol * float(np.linalg.norm(b))
+    if float(np.linalg.norm(r)) <= goal:
+        return x
+    z = inv_diag * r
+    d = z.copy()
+    rz = float(r @ z)
+    for _ in range(max_iterations):
+        ad = A @ d
+        step = rz / float(d @ ad)
+        x += step * d
+        r -= step * ad
+        if float(np.linalg.norm(r)) <= goal:
+            return x
+        z = inv_diag * r
+        rz, rz_old = float(r @ z), rz
+        d *= rz / rz_old
+        d += z
+    return None
 
 
 # ------------------------------------------------------------------------------ the Λ drive

@@ -88,6 +88,17 @@ SETTLE_WARM_FINAL = False
 # 308 iterations, 1.79 and 1.72 s, positions 0.07 and 0.18 µm from those of every 5; every
 # 50, 287 iterations, 0.8 mm apart (the masses start to matter). None: relax's default.
 SETTLE_FINAL_REFRESH_EVERY: int | None = 20
+# The settle on the coarse level (#15, session s26). With coarse levels and the settle phase,
+# the level below the fine one also settles its last stage (the settle rounds, and the final
+# settle to COARSE_SETTLE_FACTOR × tolerance), and the fine level runs only the final settle
+# (membrane + frozen bending, no fold pressure) from that state prolonged: no fine fold phase
+# and no fine settle rounds, which only smoothed the prolonged folds at 4× a coarse
+# iteration's cost and moved no fold (the same defects in the same places, 50k and 200k
+# tarps). The fine level's filter is then solved once, for the bending's reference
+# curvature, by conjugate gradients from the coarse κ* prolonged (diffusion.BandPassFilter.seed)
+# instead of a factorisation. False: the fine level folds and settles as before.
+COARSE_SETTLE = True
+COARSE_SETTLE_FACTOR = 10.0
 
 Progress = Callable[[int, int, float], None]
 
@@ -172,9 +183,16 @@ def run_schedule(levels: Sequence[Level], params: Any, *, n_stages: int, loads: 
             x = level.coarsening.prolong(x, len(level.vertices))
         if level.constraints is not None:
             x = np.ascontiguousarray(level.constraints.apply(x), dtype=np.float64)
+        coarse_kstar = None if depth == 0 else levels[depth - 1].kstar
         level.kstar = None
         fine = depth == len(levels) - 1
         settle = fine and p.settle
+        balanced_frame = getattr(p, "wavelength_frame", "material") == "balanced"
+        # COARSE_SETTLE: the level below the fine one settles; the fine one only settles
+        settle_below = (COARSE_SETTLE and p.settle and not warm and not balanced_frame
+                        and len(levels) > 1)
+        coarse_settle = settle_below and depth == len(levels) - 2
+        settle_only = settle_below and fine
         # history counts levels from the fine mesh: 0 is the fine one
         index = len(levels) - 1 - depth
         for stage in range(first, n_stages + 1):
@@ -186,8 +204,24 @@ def run_schedule(levels: Sequence[Level], params: Any, *, n_stages: int, loads: 
             if not fine:
                 tol = p.tolerance * (COARSE_TOLERANCE_FACTOR if last
                                      else COARSE_INTERMEDIATE_FACTOR)
-            balanced = last and fine and getattr(p, "wavelength_frame", "material") == "balanced"
+            balanced = last and fine and balanced_frame
             handover = None
+            if settle_only:
+                # the coarser level settled: the fine one runs the final settle alone, its
+                # filter solved once from the coarse κ* (COARSE_SETTLE)
+                assert level.coarsening is not None and coarse_kstar is not None
+                seed = getattr(level.filter, "seed", None)
+                if seed is not None:
+                    seed(level.coarsening.prolong(coarse_kstar, len(level.vertices)))
+                x, rounds = settle_stage(problem, x, p, stage=stage, progress=progress,
+                                         rounds=0)
+                total_it += sum(o.iterations for o, _ in rounds)
+                history += [_record(o, stage=stage, index=index, level=level, rest=rest,
+                                    phase="settle", scale=scale, method=p.method)
+                            for o, scale in rounds]
+                if keep_stages:
+                    kept[stage] = (depth, x.copy())
+                continue
             if warm and settle:
                 tol = p.tolerance * WARM_FOLD_TOLERANCE_FACTOR
             elif last and fine and settle and not balanced:
@@ -226,9 +260,12 @@ def run_schedule(levels: Sequence[Level], params: Any, *, n_stages: int, loads: 
                 history.append(_record(outcome, stage=stage, index=index, level=level,
                                        rest=rest, phase="fold-balanced", scale=1.0,
                                        method=p.method))
-            if last and settle:
-                x, rounds = settle_stage(problem, x, p, stage=stage, progress=progress,
-                                         start=outcome)
+            if last and (settle or coarse_settle):
+                x, rounds = settle_stage(
+                    problem, x, p, stage=stage, progress=progress, start=outcome,
+                    **({"tolerance": p.tolerance * COARSE_SETTLE_FACTOR,
+                        "max_iterations": coarse_budget(p.max_iterations),
+                        "allow_unconverged": True} if coarse_settle else {}))
                 total_it += sum(o.iterations for o, _ in rounds)
                 history += [_record(o, stage=stage, index=index, level=level, rest=rest,
                                     phase="settle", scale=scale, method=p.method)
@@ -326,7 +363,9 @@ def _fine_stages(levels: Sequence[Level], kept: dict, initial: np.ndarray | None
 
 
 def settle_stage(problem: StageProblem, x: np.ndarray, params: Any, *, stage: int,
-                 progress: Progress | None = None, start: RelaxOutcome | None = None
+                 progress: Progress | None = None, start: RelaxOutcome | None = None,
+                 rounds: int | None = None, tolerance: float | None = None,
+                 max_iterations: int | None = None, allow_unconverged: bool | None = None
                  ) -> tuple[np.ndarray, list[tuple[RelaxOutcome, float]]]:
     """Settle phase of the last stage (docs/solver.md, departure 5).
 
@@ -347,6 +386,12 @@ def settle_stage(problem: StageProblem, x: np.ndarray, params: Any, *, stage: in
     params : SolverParams
     stage : int
     progress : callable(stage, iteration, residual) or None
+    start : RelaxOutcome, optional
+        The fold phase before (its FIRE state warms the first round: SETTLE_WARM_START).
+    rounds : int, optional
+        Annealing rounds; default ``settle_rounds`` (0: the final settle alone).
+    tolerance, max_iterations, allow_unconverged : optional
+        Of the final settle; default the solve's (a coarse level's settle: COARSE_SETTLE).
 
     Returns
     -------
@@ -355,12 +400,13 @@ def settle_stage(problem: StageProblem, x: np.ndarray, params: Any, *, stage: in
         Each relaxation with its pressure scale: the annealing rounds, then the final one at 0.
     """
     p = params
-    rounds = []
+    n_rounds = p.settle_rounds if rounds is None else int(rounds)
+    done = []
     scale = 1.0
     problem.force(x, True)               # fresh κ* and geometry at the settle start
     problem.bending = problem.make_bending(x, problem.model.geometry(x), p.settle_bending)
     prev = start
-    for _ in range(p.settle_rounds):
+    for _ in range(n_rounds):
         scale *= p.settle_decay
         problem.model.set_drive_scale(scale, scale)
         problem.drive = None
@@ -371,19 +417,23 @@ def settle_stage(problem: StageProblem, x: np.ndarray, params: Any, *, stage: in
                               progress=progress, stall_window=SETTLE_ROUND_STALL_WINDOW,
                               **_warm(prev, problem, p))
         x = outcome.positions
-        rounds.append((outcome, scale))
+        done.append((outcome, scale))
         prev = outcome
     problem.model.set_drive_scale(0.0, 0.0)
     problem.drive = None
     refresh = ({} if SETTLE_FINAL_REFRESH_EVERY is None
                else {"filter_every": SETTLE_FINAL_REFRESH_EVERY})
-    outcome = relax_stage(problem, x, lagged=False, proximal=0.0, tolerance=p.tolerance,
-                          max_iterations=p.max_iterations,
-                          allow_unconverged=p.allow_unconverged, method=p.method, stage=stage,
+    outcome = relax_stage(problem, x, lagged=False, proximal=0.0,
+                          tolerance=p.tolerance if tolerance is None else tolerance,
+                          max_iterations=(p.max_iterations if max_iterations is None
+                                          else max_iterations),
+                          allow_unconverged=(p.allow_unconverged if allow_unconverged is None
+                                             else allow_unconverged),
+                          method=p.method, stage=stage,
                           progress=progress, **refresh,
                           **(_warm(prev, problem, p) if SETTLE_WARM_FINAL else {}))
-    rounds.append((outcome, 0.0))
-    return outcome.positions, rounds
+    done.append((outcome, 0.0))
+    return outcome.positions, done
 
 
 def _warm(prev: RelaxOutcome | None, problem: StageProblem, params: Any) -> dict:
