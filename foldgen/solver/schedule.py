@@ -40,8 +40,17 @@ INTERMEDIATE_TOLERANCE_FACTOR = 10.0
 # what the coarse one saves. At 200k (50,625 + 201,601): 3,335 + 280 → 2,477 + 417, λ −2.7 →
 # −2.6 %, 103 → 82 CPU s. (An earlier schedule measured 10 stopping the coarse mesh before it
 # had folded, on the 10k tarp, which has no coarse level now: docs/benchmarks.md.)
-COARSE_TOLERANCE_FACTOR = 10.0
-COARSE_INTERMEDIATE_FACTOR = 30.0
+# Session s26 (with COARSE_SETTLE): (10, 30) → (30, 100). The fine level no longer folds,
+# so what the coarse one leaves undone is not paid for at 4× the cost: the settle phases
+# finish it. 50k tarp 5.4 → 4.1 CPU s, 200k 36.2 → 23.9 (1,161 → 605 and 2,511 → 1,267
+# coarse iterations), λ −3.1 → −3.3 % and −2.6 → −2.6 %, area within 0.4 %. On a flat start
+# the intermediate stage meets 100 × at once (residual 0.08), so the coarse level folds from
+# flat in its last stage. What it costs: the fold defects have less time to anneal out, so at
+# Λ = λ the ridges are less coherent (0.134 → 0.118 m at 50k, 0.253 → 0.085 m at 200k; seeds
+# 1, 2 at 50k 0.393 → 0.182, 0.166 → 0.130 m: nearer the Λ = 0.036 m asked); at Λ = 0.3 m
+# the ridges stay straight (0.916 m, the window, both). docs/benchmarks.md, session s26.
+COARSE_TOLERANCE_FACTOR = 30.0
+COARSE_INTERMEDIATE_FACTOR = 100.0
 # Most iterations of a coarse level's relaxation (each stage); None: a quarter of the fine
 # level's budget (SolverParams.max_iterations // 4).
 COARSE_MAX_ITERATIONS: int | None = None
