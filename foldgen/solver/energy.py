@@ -62,6 +62,10 @@ class StageEnergy:
         self.lagged = bool(lagged)
         self.fixed = ~problem.free
         self.force_scale = problem.force_scale
+        if problem.level.self_contact is not None:
+            # one energy is minimised: a sleeping contact layer (contact_dormant) wakes now,
+            # not between two line-search points
+            problem.level.self_contact.wake()
         m = self.model
         if m.project != 0.0:
             raise ValueError("method 'lbfgs' needs the unprojected membrane force")

@@ -88,6 +88,7 @@ from foldgen.solver.contact_vertices import (_candidates, _candidates_among,  # 
                                              _rest_gap, _stiffness_diag)
 from foldgen.solver import contact_scan
 from foldgen.solver import contact_barrier
+from foldgen.solver import contact_dormant
 from foldgen.solver.contact_partial import BroadPhase
 from foldgen.solver.rest import vertex_adjacency
 from foldgen.surface.topology import mesh_edges
@@ -216,10 +217,13 @@ class SelfContact:
     edges : bool
         Also keep edges sharing no vertex apart (edge–edge pairs, thickness the mean of the
         four vertices'); False: vertex–triangle pairs only.
+    may_sleep : bool
+        Sleep while a flat base is a graph over its plane (contact_dormant.py: the solver's
+        levels); False: awake from the first evaluation.
     """
 
     def __init__(self, vertices: npt.ArrayLike, faces: npt.ArrayLike, stiffness: float,
-                 thickness: float = 0.5, edges: bool = True) -> None:
+                 thickness: float = 0.5, edges: bool = True, may_sleep: bool = False) -> None:
         vertices = np.asarray(vertices, dtype=np.float64)
         self.faces = np.ascontiguousarray(faces, dtype=np.int64)
         n = len(vertices)
@@ -285,6 +289,18 @@ class SelfContact:
         self._interval = None               # of them until a vertex first moved past margin/2
         (self.barrier, self.gap_reach, self.gap, self.barrier_diag, self.barrier_vertices,
          self.exempt) = contact_barrier.state(self, bool(BARRIER))
+        # asleep while a flat sheet is a graph over its plane (contact_dormant.py); ``slept``:
+        # evaluations slept through, ``woke``: after how many it woke (None: never)
+        self.guard = contact_dormant.sheet_guard(vertices, self.faces) if may_sleep else None
+        self.dormant = self.guard is not None
+        self.slept = 0
+        self.woke: int | None = None
+
+    def wake(self) -> None:
+        """Wake the sleeping layer for good: its pairs are listed at the next evaluation."""
+        if self.dormant:
+            self.dormant = False
+            self.woke = self.slept
 
     def _scans(self):
         """(vertex–triangle full scan, among, edge full scan, edge scan of) of ``scan``."""
@@ -296,7 +312,14 @@ class SelfContact:
         return _candidates, _candidates_among, _edge_candidates, _edge_candidates_of
 
     def _rebuild(self, x):
-        """All pairs listed again at ``x``, which every vertex's reference becomes."""
+        """All pairs listed again at ``x``, which every vertex's reference becomes (asleep:
+        the references only)."""
+        if self.dormant:
+            self._x_built = x.copy()
+            self._calls, self._interval = 0, None
+            self.builds += 1
+            self.rebuilt = True
+            return
         full_vt, _, full_ee, _ = self._scans()
         pv, pt, ph, pw = full_vt(x, self.rest_vertices, self.faces, *self._scan, self.reach,
                                  self.nbr_ptr, self.nbr_idx, EXCLUDE_RING, self.vertex_skin,
@@ -318,11 +341,29 @@ class SelfContact:
         self.builds += 1
         self.rebuilt = True
 
+    def _list_at_references(self):
+        """The pairs of a layer waking where it is: all of them listed at the references a
+        sleeping layer kept (the list an awake one would hold, in another order), which
+        stay, as do the update counters."""
+        y = self._x_built
+        calls, interval = self._calls, self._interval
+        self._rebuild(y.copy())
+        self._x_built = y
+        self._calls, self._interval = calls, interval
+        # nothing listed: the masses an awake layer gives are the ones the solver has
+        self.rebuilt = bool(len(self.pair_vertex) or len(self.pair_edge))
+
     def _rebuild_near(self, x, dirty):
         """The pairs of the vertices ``dirty`` (n,) bool listed again, at the references
-        (which theirs become ``x``); the others' stay (see the module docstring)."""
+        (which theirs become ``x``); the others' stay (see the module docstring). Asleep:
+        the references only."""
         y = self._x_built
         y[dirty] = x[dirty]
+        if self.dormant:
+            self.builds += 1
+            self.partial_builds += 1
+            self.rebuilt = True
+            return
         corner, near = _moved_parts(dirty, self.faces, self.mesh_edges)
         keep = _kept(self.pair_vertex, self.pair_triangle, dirty, corner)
         ring = (self.reach, self.nbr_ptr, self.nbr_idx, EXCLUDE_RING, self.vertex_skin,
@@ -404,7 +445,25 @@ class SelfContact:
     def update(self, x: np.ndarray) -> None:
         """Update the pair list if a vertex moved more than margin/2 × its thickness from its
         reference: those vertices' pairs, or all of them where that is estimated cheaper or
-        more than PARTIAL_FRACTION of the vertices moved."""
+        more than PARTIAL_FRACTION of the vertices moved. A sleeping layer (contact_dormant)
+        keeps the references as if it listed (and found nothing), so the solver refreshes
+        its masses at the same evaluations, while ``x`` lets it sleep; where it does not, it
+        wakes and lists every pair at ``x``."""
+        if self.dormant:
+            state = self.guard.state(x)
+            if state == "back" and not np.isfinite(x).all():
+                state = "sleep"             # the divergence test's to report
+            if state == "back":
+                # not a graph here (a stage's first positions, an L-BFGS point): listed here
+                self.wake()
+                self._rebuild(x)
+                return
+            if state == "wake":
+                self.wake()
+                if self._x_built is not None:
+                    self._list_at_references()
+            else:
+                self.slept += 1
         if self._x_built is None:
             self._rebuild(x)
             return
@@ -451,6 +510,9 @@ class SelfContact:
     def _evaluate(self, x, out, add):
         x = np.ascontiguousarray(x, dtype=np.float64)
         self.update(x)
+        if self.dormant:
+            self.active = self.active_edges = 0
+            return 0.0
         if self.weigh_now:
             return self._evaluate_weighed(x, out, add)
         if self.barrier:

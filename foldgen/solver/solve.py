@@ -140,6 +140,12 @@ class Solver:
         out.timings = {"setup": self.setup_seconds, **out.timings}
         out.timings["total"] = out.timings["setup"] + out.timings["relax"]
         out.self_contact = dict(self.self_contact_decision)
+        layers = [lv.self_contact for lv in self.levels if lv.self_contact is not None]
+        if layers:
+            # the sleeping layer on flat sheets (contact_dormant.py), finest level last
+            out.self_contact["asleep"] = [
+                {"vertices": sc.n, "evaluations_asleep": sc.slept, "woke_after": sc.woke,
+                 "may_sleep": sc.guard is not None} for sc in layers]
         if hook is not None:
             out.mesh = hook.mesh()
             out.stage_remesh = hook.records
