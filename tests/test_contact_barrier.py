@@ -99,29 +99,109 @@ def test_barrier_outgrows_the_penalty_as_the_gap_closes():
     assert sc.energy(x) > 10 * 0.5 * 2.0 * h * h
 
 
-def test_steps_within_the_cap_never_close_a_gap():
+def _capped_sheets(seed, depth):
+    """The two sheets' layer with the level's static cap and gap reach, crumpled to ``depth``:
+    (layer, static cap (n,), generator, positions, vertices per sheet)."""
     x_rest, f, n = _sheets(gap=1.0)
     sc = SelfContact(x_rest, f, stiffness=5.0)
     static = 0.5 * sc.vertex_thickness
     sc.gap_reach = static / CB.GAP_FRACTION
-    rng = np.random.default_rng(2)
-    x = _crumpled(sc, x_rest, n, depth=0.6)
+    return sc, static, np.random.default_rng(seed), _crumpled(sc, x_rest, n, depth=depth), n
+
+
+@pytest.mark.parametrize("directional", [False, True])
+def test_steps_within_the_cap_never_close_a_gap(monkeypatch, directional):
+    monkeypatch.setattr(CB, "DIRECTIONAL", directional)
+    sc, static, rng, x, n = _capped_sheets(2, 0.6)
     for _ in range(6):
         sc.energy(x)
         dv, de = _distances(sc, x)
         assert len(dv) > 20 and len(de) > 20
         cap = np.minimum(static, sc.step_limit())
-        assert (cap < static).sum() > 20        # the gaps bind
+        # the norm cap binds where every gap is in it; with the directional gaps, only the
+        # boxes' bounds are (none here)
+        assert ((cap < static).sum() > 20) != directional
         # every vertex its full cap, the two sheets towards each other (the worst case)
         step = rng.normal(size=x.shape) * 0.2
         step[:, 2] = np.where(np.arange(len(x)) < n, 1.0, -1.0)
         step *= (cap / np.linalg.norm(step, axis=1))[:, None]
         y = x + step
+        if directional:
+            assert CB.limit_steps(sc, x, y) > 20        # the directional gaps bind
         dv2, de2 = _distances(sc, y)
         keep = 1.0 - 2.0 * CB.GAP_FRACTION
         assert (dv2 >= keep * dv - 1e-15).all() and (de2 >= keep * de - 1e-15).all()
         assert (dv2 < 0.8 * dv).any()           # and they did close
         x = y
+
+
+def test_the_directional_cap_keeps_every_point_of_a_step_apart(monkeypatch):
+    monkeypatch.setattr(CB, "DIRECTIONAL", True)
+    # random steps of the crumpled sheets, each vertex up to its static cap in any direction:
+    # after limit_steps, every listed pair keeps 1 − 2 GAP_FRACTION of its distance at the
+    # step's end and at every point along the way (the separating plane of its closest points)
+    sc, static, rng, x, _ = _capped_sheets(5, 0.5)
+    keep = 1.0 - 2.0 * CB.GAP_FRACTION
+    shrunk = 0
+    for _ in range(4):
+        sc.energy(x)
+        dv, de = _distances(sc, x)
+        step = rng.normal(size=x.shape)
+        step *= (static * rng.uniform(0.5, 1.0, len(x)) / np.linalg.norm(step, axis=1))[:, None]
+        y = x + step
+        shrunk += CB.limit_steps(sc, x, y)
+        for t in (0.25, 0.5, 0.75, 1.0):
+            dv2, de2 = _distances(sc, x + t * (y - x))
+            assert (dv2 >= keep * dv - 1e-15).all() and (de2 >= keep * de - 1e-15).all()
+        x = y
+    assert shrunk > 20
+
+
+def test_the_directional_cap_lets_a_vertex_slide_along_a_contact(monkeypatch):
+    monkeypatch.setattr(CB, "DIRECTIONAL", True)
+    # one vertex 0.2 thicknesses over the middle of a triangle: a step along the triangle
+    # (as far as its static cap) is not shrunk; one towards it is, to GAP_FRACTION of the gap
+    rest = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0.25, 0.25, 5.0], [9, 0, 5], [0, 9, 5]],
+                    float)
+    f = np.array([[0, 1, 2], [3, 4, 5]])
+    sc = SelfContact(rest, f, stiffness=2.0, thickness=0.2, edges=False)
+    sc.gap_reach = np.full(6, np.inf)
+    x = rest.copy()
+    gap = 0.2 * sc.vertex_thickness[3]
+    x[3:, 2] = gap
+    sc.energy(x)
+    assert sc.gap_count >= 1 and np.isinf(sc.gap).all()
+    y = x.copy()
+    y[3, 0] += 10 * gap                         # along the triangle: 22× the norm cap
+    assert CB.limit_steps(sc, x, y) == 0 and y[3, 0] == x[3, 0] + 10 * gap
+    y = x.copy()
+    y[3] += [3 * gap, 0.0, -gap]                # towards it: shrunk to 0.45 gap along z
+    assert CB.limit_steps(sc, x, y) == 1
+    assert y[3, 2] == pytest.approx(gap - CB.GAP_FRACTION * gap)
+    assert y[3, 0] == pytest.approx(x[3, 0] + 3 * CB.GAP_FRACTION * gap)
+
+
+def test_the_barrier_weighs_its_pairs_by_the_hessians_row_sums():
+    # one vertex over the middle of one triangle, inside the barrier: the masses b'' |c_j| Σ|c|
+    # bound λ(M⁻¹H) of the pair's Hessian b'' u uᵀ by 1 (the diagonal, b'' c_j², gave up to 4)
+    rest = np.array([[0, 0, 0], [10, 0, 0], [0, 10, 0], [2.5, 2.0, 5.0], [9, 1, 5], [1, 9, 5]],
+                    float)
+    f = np.array([[0, 1, 2], [3, 4, 5]])
+    sc = SelfContact(rest, f, stiffness=2.0, thickness=0.2, edges=False)
+    x = rest.copy()
+    x[3, 2] = 0.05 * sc.vertex_thickness[3]
+    sc.energy(x)
+    assert sc.barrier_vertices == 4
+    w = np.array(_closest(x, 3, 0, 1, 2)[:3])
+    u = np.r_[1.0, -w]                         # the pair's gradient coefficients
+    diag = sc.barrier_diag[[3, 0, 1, 2]]
+    stiff = diag[0] / 2.0
+    assert diag == pytest.approx(2.0 * np.abs(u) * stiff)
+    # the tensors carry the same stiffness along the normal (z)
+    t = sc.barrier_tensor[[3, 0, 1, 2]]
+    assert t[:, 2] == pytest.approx(diag) and np.abs(t[:, [0, 1, 3, 4, 5]]).max() < 1e-9 * stiff
+    hess = stiff * np.outer(u, u)
+    assert np.linalg.eigvalsh(hess / np.sqrt(np.outer(diag, diag))).max() <= 1.0 + 1e-12
 
 
 def test_the_inputs_own_crossings_are_exempt():

@@ -28,11 +28,28 @@ And every evaluation reports each vertex's smallest gap g_i over its listed pair
 distance where it could bind, else the boxes' gap, a lower bound), so that the solver caps a
 vertex's step at GAP_FRACTION × g_i (problem.StageProblem.step_cap, for FIRE and L-BFGS): with
 0.45 on both sides of a pair at least a tenth of its gap is left after one step, and a listed
-pair never reaches 0 (IPC's conservative advancement keeps a tenth likewise). The barrier's
-normal stiffness b''(d) (the n nᵀ part of its Hessian; the tangential part b'/d is negative
-and left out, as the penalty's is) is returned per vertex for the FIRE masses (``bdiag``): on
-the vertex and w_j² on the triangle's corners, (1 − s)², s², (1 − t)², t² on an edge pair's
-ends.
+pair never reaches 0 (IPC's conservative advancement keeps a tenth likewise).
+
+The barrier's normal stiffness b''(d) (the n nᵀ part of its Hessian; the tangential part b'/d
+is negative and left out, as the penalty's is) goes into the FIRE masses (``bdiag``) by the
+Hessian's absolute row sums (MASS_RULE "rows", session s26): the pair's Hessian is
+b'' u uᵀ ⊗ n nᵀ with u = (1, −w_a, −w_b, −w_c) (an edge pair: (1 − s, s, −(1 − t), −t)), so
+vertex j gets b'' |u_j| Σ|u| = 2 |u_j| b'' and λ(M⁻¹H) ≤ 1 (Gershgorin). The diagonal b'' u_j²
+(before) gave λ up to 4 where the barrier outweighs the membrane on all four vertices, which is
+FIRE's stability limit at dt = 1: on quick suzanne-spots the largest force sat on a barrier
+vertex in 72 % of the evaluations, 87 % of the FIRE restarts came from barrier vertices, and
+the three settle rounds stalled (docs/solver.md, item 7). ``barrier_tensor`` (n,6) holds the
+same stiffness as a tensor, Σ 2 |u_j| b'' n nᵀ where the closest points are inside both
+features, 2 |u_j| b'' I at a corner or an end (there the distance curves by 1/d across n and
+the push makes that a negative stiffness of about b''): relax.BARRIER_TENSOR lets FIRE move a
+vertex across its contacts' normals at its mass without the barrier.
+
+With DIRECTIONAL (off: measured no better, docs) each pair whose distance is measured caps
+only its vertices' motion along its normal n (from its second side to its first): for the
+closest points of two convex features n·(p − q) ≥ d for every point p of the first and q of the
+second, so when each vertex of the first moves at least −GAP_FRACTION d along n and each of the
+second at most GAP_FRACTION d, every pair of points keeps (1 − 2 GAP_FRACTION) d along n over
+the whole (linear) step — as conservative as the norm cap, but free along the contact.
 
 numba, like the layer's other kernels: these run on every force evaluation.
 """
@@ -65,6 +82,21 @@ EXEMPT_RINGS = 2
 # (teapot-fixed-gradient 26,903 and unconverged, against 6,987 with the static cap alone;
 # 0.45: 6,193, converged), the barrier keeping the gaps open (docs/solver.md, "Self-contact").
 GAP_FRACTION = 0.45
+# How the gaps cap a step. True: each pair whose exact distance was measured caps only its
+# vertices' motion along its normal (its closest points' direction), GAP_FRACTION × its
+# distance each (limit_steps; relax.relax and lbfgs.minimise call it), and ``gap`` holds only
+# the boxes' bounds (pairs too far to bind a cap); False: ``gap`` holds every pair's distance
+# and a vertex's whole step is capped at GAP_FRACTION of the smallest. Off (session s26): with
+# relax.BARRIER_TENSOR on the quick teapot-spots converged but crossed itself (7 pairs, all
+# between vertices of the exempt zone round the input's crossing, which no cap covers, reached
+# on another path), and the final settles had restart storms (teapot-fixed-gradient 16,028
+# iterations, 393 restarts).
+DIRECTIONAL = False
+# What the barrier adds to the FIRE masses (and the L-BFGS preconditioner) per pair: "rows",
+# its Hessian's absolute row sums b'' |c_j| Σ|c| = 2 |c_j| b'' (Gershgorin: λ(M⁻¹H) ≤ 1 for
+# the pair); "diagonal", the diagonal b'' c_j² (before s26; λ(M⁻¹H) up to 4 where the barrier
+# dominates all four vertices, FIRE's stability limit at dt = 1).
+MASS_RULE = "rows"
 
 
 @njit(cache=True, fastmath=False, inline="always")
@@ -105,9 +137,71 @@ def _lower(gap, a, b, c, d, value):
             gap[u] = value
 
 
+@njit(cache=True, fastmath=False, inline="always")
+def _weigh(bdiag, bten, u, w, n0, n1, n2, flat):
+    """The barrier's stiffness ``w`` along the unit normal (n0, n1, n2) on vertex ``u``:
+    ``bdiag[u]`` += w, ``bten[u]`` += w n nᵀ (xx, yy, zz, xy, xz, yz) where the pair's closest
+    points are inside both features (``flat``: a triangle's interior, two edges' interiors,
+    whose distance does not curve along them), else w I: at a corner or an end the distance
+    curves by 1/d across the normal, and the barrier's push makes that a negative stiffness
+    as large as b''(d) (see the module docstring)."""
+    bdiag[u] += w
+    if not flat:
+        bten[u, 0] += w
+        bten[u, 1] += w
+        bten[u, 2] += w
+        return
+    bten[u, 0] += w * n0 * n0
+    bten[u, 1] += w * n1 * n1
+    bten[u, 2] += w * n2 * n2
+    bten[u, 3] += w * n0 * n1
+    bten[u, 4] += w * n0 * n2
+    bten[u, 5] += w * n1 * n2
+
+
+@njit(cache=True, fastmath=False, inline="always")
+def _record(dn, dd, dq, m, u0, u1, u2, u3, sides, n0, n1, n2, d):
+    """Entry ``m`` of the directional gaps (:func:`approach`): a pair ``d`` apart along the
+    unit normal (n0, n1, n2), which points from its second side to its first; its vertices
+    u0 … u3, the first ``sides`` of them on the first side (a vertex–triangle pair: 1, the
+    vertex; an edge pair: 2, the first edge's ends), stored as dq[m] = (u0, u1, u2, u3, sides).
+    Returns m + 1."""
+    dn[m, 0] = n0
+    dn[m, 1] = n1
+    dn[m, 2] = n2
+    dd[m] = d
+    dq[m, 0] = u0
+    dq[m, 1] = u1
+    dq[m, 2] = u2
+    dq[m, 3] = u3
+    dq[m, 4] = sides
+    return m + 1
+
+
+@njit(cache=True, fastmath=False)
+def _approach(x0, x1, dn, dd, dq, count, fraction, ratio):
+    """``ratio`` (n,) raised, for each of the ``count`` directional gaps, at each of its
+    vertices to its approach along the pair's normal over the step x0 → x1 over ``fraction``
+    × the gap (> 1: the step must shrink by that factor)."""
+    for m in range(count):
+        n0 = dn[m, 0]
+        n1 = dn[m, 1]
+        n2 = dn[m, 2]
+        lim = fraction * dd[m]
+        sides = dq[m, 4]
+        for j in range(4):
+            u = dq[m, j]
+            along = (n0 * (x1[u, 0] - x0[u, 0]) + n1 * (x1[u, 1] - x0[u, 1])
+                     + n2 * (x1[u, 2] - x0[u, 2]))
+            # the first side approaches moving against n, the second moving along it
+            app = -along if j < sides else along
+            if app > ratio[u] * lim:
+                ratio[u] = app / lim
+
+
 @njit(cache=True, fastmath=False)
 def _vt_contact_gap(x, faces, pv, pt, pair_h, k, kb, reach_b, out, add, gap_reach, gap,
-                    bdiag, exempt, hv):
+                    bdiag, bten, exempt, hv, rows, dn, dd, dq):
     """Vertex–triangle penalty + barrier over the listed pairs: contact_vertices._contact's
     energy and forces (the same sums where no pair is within the barrier), plus κ b(d) for
     d < ``reach_b`` × h; returns (energy, active count).
@@ -121,6 +215,8 @@ def _vt_contact_gap(x, faces, pv, pt, pair_h, k, kb, reach_b, out, add, gap_reac
     """
     active = 0
     energy = 0.0
+    m = 0
+    directional = dd.shape[0] > 0
     for q in range(pv.shape[0]):
         v = pv[q]
         t = pt[q]
@@ -141,7 +237,10 @@ def _vt_contact_gap(x, faces, pv, pt, pair_h, k, kb, reach_b, out, add, gap_reac
         r0, r1, r2 = _offset(x, v, a, b, c, wa, wb, wc)
         d = np.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
         if not free:
-            _lower(gap, v, a, b, c, d)
+            if directional and d > 1e-9 * h:
+                m = _record(dn, dd, dq, m, v, a, b, c, 1, r0 / d, r1 / d, r2 / d, d)
+            else:
+                _lower(gap, v, a, b, c, d)
         if d >= h:
             continue
         e, f, stiff, live = _terms(d, h, k, kb, 0.0 if free else reach_b * h,
@@ -151,22 +250,32 @@ def _vt_contact_gap(x, faces, pv, pt, pair_h, k, kb, reach_b, out, add, gap_reac
             continue
         active += 1
         if stiff > 0.0:
-            bdiag[v] += stiff
-            bdiag[a] += wa * wa * stiff
-            bdiag[b] += wb * wb * stiff
-            bdiag[c] += wc * wc * stiff
+            n0, n1, n2 = r0 / d, r1 / d, r2 / d
+            flat = region == 0
+            if rows:
+                # |c| = (1, wa, wb, wc), Σ|c| = 2
+                _weigh(bdiag, bten, v, 2.0 * stiff, n0, n1, n2, flat)
+                _weigh(bdiag, bten, a, 2.0 * wa * stiff, n0, n1, n2, flat)
+                _weigh(bdiag, bten, b, 2.0 * wb * stiff, n0, n1, n2, flat)
+                _weigh(bdiag, bten, c, 2.0 * wc * stiff, n0, n1, n2, flat)
+            else:
+                _weigh(bdiag, bten, v, stiff, n0, n1, n2, flat)
+                _weigh(bdiag, bten, a, wa * wa * stiff, n0, n1, n2, flat)
+                _weigh(bdiag, bten, b, wb * wb * stiff, n0, n1, n2, flat)
+                _weigh(bdiag, bten, c, wc * wc * stiff, n0, n1, n2, flat)
         if add:
             _spread(out, v, a, b, c, wa, wb, wc, f, r0, r1, r2)
-    return energy, active
+    return energy, active, m
 
 
 @njit(cache=True, fastmath=False)
 def _ee_contact_gap(x, edges, p1, p2, pair_h, k, kb, reach_b, out, add, gap_reach, gap,
-                    bdiag, exempt, hv):
+                    bdiag, bten, exempt, hv, rows, dn, dd, dq, m):
     """:func:`_vt_contact_gap` for the edge pairs (contact_edges._edge_contact plus the
     barrier, the gaps and the barrier's stiffness)."""
     active = 0
     energy = 0.0
+    directional = dd.shape[0] > 0
     for q in range(p1.shape[0]):
         a = edges[p1[q], 0]
         b = edges[p1[q], 1]
@@ -184,7 +293,11 @@ def _ee_contact_gap(x, edges, p1, p2, pair_h, k, kb, reach_b, out, add, gap_reac
         r0, r1, r2 = _segment_gap(x, a, b, c, d, s, t)
         dist = np.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
         if not free:
-            _lower(gap, a, b, c, d, dist)
+            if directional and dist > 1e-9 * h:
+                m = _record(dn, dd, dq, m, a, b, c, d, 2, r0 / dist, r1 / dist, r2 / dist,
+                            dist)
+            else:
+                _lower(gap, a, b, c, d, dist)
         if dist >= h:
             continue
         e, f, stiff, live = _terms(dist, h, k, kb, 0.0 if free else reach_b * h,
@@ -194,13 +307,22 @@ def _ee_contact_gap(x, edges, p1, p2, pair_h, k, kb, reach_b, out, add, gap_reac
             continue
         active += 1
         if stiff > 0.0:
-            bdiag[a] += (1.0 - s) * (1.0 - s) * stiff
-            bdiag[b] += s * s * stiff
-            bdiag[c] += (1.0 - t) * (1.0 - t) * stiff
-            bdiag[d] += t * t * stiff
+            n0, n1, n2 = r0 / dist, r1 / dist, r2 / dist
+            flat = 0.0 < s < 1.0 and 0.0 < t < 1.0
+            if rows:
+                # |c| = (1 − s, s, 1 − t, t), Σ|c| = 2
+                _weigh(bdiag, bten, a, 2.0 * (1.0 - s) * stiff, n0, n1, n2, flat)
+                _weigh(bdiag, bten, b, 2.0 * s * stiff, n0, n1, n2, flat)
+                _weigh(bdiag, bten, c, 2.0 * (1.0 - t) * stiff, n0, n1, n2, flat)
+                _weigh(bdiag, bten, d, 2.0 * t * stiff, n0, n1, n2, flat)
+            else:
+                _weigh(bdiag, bten, a, (1.0 - s) * (1.0 - s) * stiff, n0, n1, n2, flat)
+                _weigh(bdiag, bten, b, s * s * stiff, n0, n1, n2, flat)
+                _weigh(bdiag, bten, c, (1.0 - t) * (1.0 - t) * stiff, n0, n1, n2, flat)
+                _weigh(bdiag, bten, d, t * t * stiff, n0, n1, n2, flat)
         if add:
             _edge_spread(out, a, b, c, d, s, t, f, r0, r1, r2)
-    return energy, active
+    return energy, active, m
 
 
 def state(sc: Any, on: bool) -> tuple[bool, np.ndarray, np.ndarray, np.ndarray, int,
@@ -243,23 +365,65 @@ def crossing_at_rest(vertices: np.ndarray, faces: np.ndarray, nbr_ptr: np.ndarra
 def evaluate(sc: Any, x: np.ndarray, out: np.ndarray, add: bool) -> float:
     """Energy of the self-contact layer ``sc`` (a SelfContact) at ``x`` (n,3) with the barrier,
     its forces added to ``out`` (n,3) when ``add``; sets its ``active``, ``active_edges``,
-    ``gap``, ``barrier_diag`` and ``barrier_vertices``."""
+    ``gap``, ``barrier_diag``, ``barrier_tensor``, ``barrier_vertices`` and (DIRECTIONAL) the
+    directional gaps ``gap_normal``, ``gap_distance``, ``gap_vertices``, ``gap_count``."""
     gap = np.full(sc.n, np.inf)
     bdiag = np.zeros(sc.n)
+    bten = np.zeros((sc.n, 6))
     kb = BARRIER_STIFFNESS * sc.stiffness
-    e, sc.active = _vt_contact_gap(x, sc.faces, sc.pair_vertex, sc.pair_triangle,
-                                   sc.pair_thickness, sc.stiffness, kb, BARRIER_REACH, out, add,
-                                   sc.gap_reach, gap, bdiag, sc.exempt, sc.vertex_thickness)
+    rows = MASS_RULE == "rows"
+    size = (len(sc.pair_vertex) + (len(sc.pair_edge) if sc.edges else 0)) if DIRECTIONAL else 0
+    dn = np.empty((size, 3))
+    dd = np.empty(size)
+    dq = np.empty((size, 5), np.int64)
+    e, sc.active, m = _vt_contact_gap(x, sc.faces, sc.pair_vertex, sc.pair_triangle,
+                                      sc.pair_thickness, sc.stiffness, kb, BARRIER_REACH, out,
+                                      add, sc.gap_reach, gap, bdiag, bten, sc.exempt,
+                                      sc.vertex_thickness, rows, dn, dd, dq)
     sc.active_edges = 0
     if sc.edges:
-        ee, sc.active_edges = _ee_contact_gap(
+        ee, sc.active_edges, m = _ee_contact_gap(
             x, sc.mesh_edges, np.ascontiguousarray(sc.pair_edge[:, 0]),
             np.ascontiguousarray(sc.pair_edge[:, 1]), sc.pair_edge_thickness, sc.stiffness,
-            kb, BARRIER_REACH, out, add, sc.gap_reach, gap, bdiag, sc.exempt,
-            sc.vertex_thickness)
+            kb, BARRIER_REACH, out, add, sc.gap_reach, gap, bdiag, bten, sc.exempt,
+            sc.vertex_thickness, rows, dn, dd, dq, m)
         e += ee
         sc.active += sc.active_edges
     sc.gap = gap
     sc.barrier_vertices = int(np.count_nonzero(bdiag))
     sc.barrier_diag = bdiag
+    sc.barrier_tensor = bten
+    sc.gap_normal, sc.gap_distance, sc.gap_vertices, sc.gap_count = dn, dd, dq, m
     return float(e)
+
+
+def approach_ratio(sc: Any, x0: np.ndarray, x1: np.ndarray) -> np.ndarray | None:
+    """Per vertex (n,), the largest approach along a directional gap's normal over the step
+    ``x0`` → ``x1`` (x0 the positions of the last evaluation) in units of GAP_FRACTION × that
+    gap: a vertex whose ratio is r > 1 must move 1/r of its step (:func:`limit_steps`). None
+    without directional gaps."""
+    count = getattr(sc, "gap_count", 0)
+    if not count:
+        return None
+    ratio = np.zeros(sc.n)
+    _approach(x0, x1, sc.gap_normal, sc.gap_distance, sc.gap_vertices, count, GAP_FRACTION,
+              ratio)
+    return ratio
+
+
+def limit_steps(sc: Any, x0: np.ndarray, x1: np.ndarray, v: np.ndarray | None = None) -> int:
+    """Shrink, in place, each vertex's step ``x0`` → ``x1`` (and its velocity ``v``) so that
+    it approaches no pair of its directional gaps by more than GAP_FRACTION of the gap along
+    the pair's normal (see the module docstring: every listed pair then keeps 1 − 2
+    GAP_FRACTION of its separation along that normal, over the whole step); returns how many
+    vertices it shrank."""
+    ratio = approach_ratio(sc, x0, x1)
+    if ratio is None:
+        return 0
+    over = np.flatnonzero(ratio > 1.0)
+    if len(over):
+        shrink = (1.0 / ratio[over])[:, None]
+        x1[over] = x0[over] + (x1[over] - x0[over]) * shrink
+        if v is not None:
+            v[over] *= shrink
+    return len(over)

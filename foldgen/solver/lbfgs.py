@@ -46,14 +46,19 @@ def minimise(energy: StageEnergy, x0: npt.ArrayLike, *, tolerance: float, max_it
              refresh_every: int = 5, progress: Callable[..., Any] | None = None,
              stall_window: int | None = None,
              after_step: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
-             step_limit: Callable[[], np.ndarray] | None = None) -> RelaxOutcome:
+             step_limit: Callable[[], np.ndarray] | None = None,
+             approach: Callable[[np.ndarray, np.ndarray], float] | None = None
+             ) -> RelaxOutcome:
     """Minimise the frozen energies of ``energy`` (a :class:`energy.StageEnergy`) from ``x0``
     (n,3) until the residual is below ``tolerance``; same contract as :func:`relax.relax`
     (a :class:`RelaxOutcome`; SolverError on divergence, or when unconverged and not allowed).
     ``after_step(x, v) -> x`` applies colliders and constraints to a trial point.
     ``step_limit() -> (n,)``: the step cap at the point of the last evaluation (the static
     ``step_cap`` and the self-contact gaps, problem.StageProblem.step_cap), taken at each
-    accepted point, since the line search's trials evaluate elsewhere."""
+    accepted point, since the line search's trials evaluate elsewhere. ``approach(x, y) ->
+    float``: the largest ratio of contact_barrier.approach_ratio over the step x → y (the
+    directional gaps at the point of the last evaluation, x); the step is shrunk below it
+    too."""
     t0 = time.perf_counter()
     x = np.array(x0, dtype=np.float64, copy=True)
     fixed = energy.fixed
@@ -87,6 +92,8 @@ def minimise(energy: StageEnergy, x0: npt.ArrayLike, *, tolerance: float, max_it
             gd = float(np.sum(g * d))
         step = np.sqrt(np.einsum("nc,nc->n", d, d))
         over = float(np.max(step / cap_x)) if len(step) else 0.0
+        if approach is not None:
+            over = max(over, approach(x, x + d))
         alpha = 1.0 if over <= 1.0 else 1.0 / over
         accepted = False
         for _ in range(MAX_BACKTRACKS):
@@ -236,9 +243,25 @@ def relax_stage(problem: StageProblem, x: np.ndarray, *, method: str, lagged: bo
     window = None if stall_window is None else STALL_WINDOW
     kw.setdefault("refresh_every", 5)
     out = minimise(energy, x, step_cap=cap, stall_window=window,
-                   after_step=problem.after_step, step_limit=problem.step_cap, **kw)
+                   after_step=problem.after_step, step_limit=problem.step_cap,
+                   approach=_approach_of(level.self_contact), **kw)
     cast(Any, out).method = "lbfgs"
     return out
+
+
+def _approach_of(layer: Any) -> Callable[[np.ndarray, np.ndarray], float] | None:
+    """minimise's ``approach`` for the self-contact ``layer`` (or None): the directional gaps
+    of its barrier (contact_barrier.DIRECTIONAL), None without them."""
+    from foldgen.solver import contact_barrier
+
+    if layer is None or not getattr(layer, "barrier", False) or not contact_barrier.DIRECTIONAL:
+        return None
+
+    def approach(x: np.ndarray, y: np.ndarray) -> float:
+        ratio = contact_barrier.approach_ratio(layer, x, y)
+        return 0.0 if ratio is None else float(ratio.max())
+
+    return approach
 
 
 def _device_handover(relax_device: Callable[..., RelaxOutcome], handover: Any,

@@ -24,7 +24,7 @@ import numpy as np
 import numpy.typing as npt
 
 from foldgen.errors import SolverError
-from foldgen.solver import kernels
+from foldgen.solver import contact_barrier, kernels
 
 if TYPE_CHECKING:
     from foldgen.solver.problem import StageProblem
@@ -71,6 +71,17 @@ RESTART_WINDOW = 100
 RESTART_LIMIT: int | None = 10
 DT_MAX_SHRINK = 0.7
 DT_MAX_FLOOR = 0.2
+# The self-contact barrier's stiffness acts along its pairs' normals only (contact_barrier.py),
+# but a FIRE mass is one number per vertex: with the barrier in it, a vertex pressed into a
+# pair moves as slowly along the contact, where only the membrane resists. True: FIRE's
+# acceleration at the barrier's vertices is M_i⁻¹ F_i, M_i = (m_i − b_i) I + B_i (B_i the
+# barrier's stiffness tensor there, contact_barrier ``barrier_tensor``, b_i its trace, which
+# problem.StageProblem put into m_i); False: F_i / m_i. Off (session s26, quick mesh cases
+# back to back): the sliding vertices then ran into the gap cap instead (the largest force on
+# a capped vertex in 91–97 % of the evaluations) and the final settles had restart storms
+# (quick teapot-gradient 6,408 → 15,592 iterations, 416 restarts; suzanne-fixed-gradient
+# 8,297 → 13,095), though suzanne-gradient fell 8,400 → 5,999 (docs/solver.md, item 7).
+BARRIER_TENSOR = False
 
 
 @dataclass
@@ -237,6 +248,9 @@ def relax(problem: StageProblem, x0: npt.ArrayLike, *, tolerance: float, max_ite
     force = problem.force(x, True)
     residual = kernels.max_norm_rows(force, fixed) / scale
     start = max(residual, 1e-30)
+    contact = _barrier_layer(problem) if method == "fire" else None
+    limit = _directional(problem)
+    x_eval = x.copy() if limit is not None else x     # the positions of the last evaluation
     history = [(0, residual)]
     dt, alpha, n_pos = FIRE_DT_START, FIRE_ALPHA0, 0
     if warm is not None and method == "fire":
@@ -257,7 +271,8 @@ def relax(problem: StageProblem, x0: npt.ArrayLike, *, tolerance: float, max_ite
     while not converged and it < max_iterations:
         it += 1
         if method == "fire":
-            p, vv, aa = kernels.fire_power(force, v, inv_mass)
+            drive = force if contact is None else barrier_drive(contact, force, inv_mass)
+            p, vv, aa = kernels.fire_power(drive, v, inv_mass)
             if p > 0.0:
                 n_pos += 1
                 if n_pos > FIRE_N_DELAY:
@@ -273,19 +288,25 @@ def relax(problem: StageProblem, x0: npt.ArrayLike, *, tolerance: float, max_ite
                 vv = 0.0
                 mix = 0.0
             kscale = math.sqrt(vv / aa) if aa > 0.0 else 0.0
-            kernels.fire_update(x, v, force, inv_mass, dt, mix, kscale)
+            kernels.fire_update(x, v, drive, inv_mass, dt, mix, kscale)
         else:
             v *= 1.0 - EXPLICIT_DAMPING
             kernels.fire_update(x, v, force, inv_mass, EXPLICIT_DT, 0.0, 0.0)
+        if limit is not None:
+            contact_barrier.limit_steps(limit, x_eval, x, v)
         x = problem.after_step(x, v)
         finite = math.isfinite(float(np.sum(x)))
         if finite:
             force = problem.force(x, it % filter_every == 0)
             residual = kernels.max_norm_rows(force, fixed) / scale
+            if limit is not None:
+                x_eval[:] = x
         if (not finite or not math.isfinite(residual)
                 or (residual > DIVERGENCE_FACTOR * start and residual > 1.0)):
             if method == "fire" and rollback.left:
                 x, force, residual = rollback.restore(problem, fixed, scale, it)
+                if limit is not None:
+                    x_eval[:] = x
                 v[:] = 0.0
                 storm.dt_max = storm.dt_max * ROLLBACK_DT_SHRINK
                 dt, alpha, n_pos = min(FIRE_DT_START, storm.dt_max), FIRE_ALPHA0, 0
@@ -324,6 +345,50 @@ def relax(problem: StageProblem, x0: npt.ArrayLike, *, tolerance: float, max_ite
             else None)
     return RelaxOutcome(x, it, residual, converged, history, time.perf_counter() - t0,
                         stalled, best_iteration, storm.count, storm.dt_max, rollback.count, fire)
+
+
+def _barrier_layer(problem: Any) -> Any:
+    """The self-contact layer of ``problem`` whose barrier FIRE weighs by its normals
+    (BARRIER_TENSOR), or None."""
+    if not BARRIER_TENSOR:
+        return None
+    sc = getattr(getattr(problem, "level", None), "self_contact", None)
+    return sc if sc is not None and getattr(sc, "barrier", False) else None
+
+
+def _directional(problem: Any) -> Any:
+    """The self-contact layer of ``problem`` whose barrier caps steps by its directional gaps
+    (contact_barrier.DIRECTIONAL), or None."""
+    sc = getattr(getattr(problem, "level", None), "self_contact", None)
+    if sc is None or not getattr(sc, "barrier", False) or not contact_barrier.DIRECTIONAL:
+        return None
+    return sc
+
+
+def barrier_drive(sc: Any, force: np.ndarray, inv_mass: np.ndarray) -> np.ndarray:
+    """``force`` (n,3), or a copy in which each vertex the self-contact barrier of ``sc``
+    stiffens has F_i replaced by m_i M_i⁻¹ F_i (BARRIER_TENSOR), so that FIRE's a = F/m is
+    M_i⁻¹ F_i there: the scalar mass m_i = 1/inv_mass_i less the barrier's b_i along the
+    contact, m_i along its normals' stiffness B_i (``sc.barrier_tensor``, (n,6))."""
+    if not sc.barrier_vertices:
+        return force
+    tensor = getattr(sc, "barrier_tensor", None)
+    if tensor is None:
+        return force
+    idx = np.flatnonzero(sc.barrier_diag)
+    m = 1.0 / inv_mass[idx]
+    # the mass without the barrier (problem.StageProblem added b_i to it); never below a
+    # millionth of the mass, were it not there
+    base = np.maximum(m - sc.barrier_diag[idx], 1e-6 * m)
+    t = tensor[idx]
+    mat = np.empty((len(idx), 3, 3))
+    mat[:, 0, 0], mat[:, 1, 1], mat[:, 2, 2] = t[:, 0] + base, t[:, 1] + base, t[:, 2] + base
+    mat[:, 0, 1] = mat[:, 1, 0] = t[:, 3]
+    mat[:, 0, 2] = mat[:, 2, 0] = t[:, 4]
+    mat[:, 1, 2] = mat[:, 2, 1] = t[:, 5]
+    out = force.copy()
+    out[idx] = np.linalg.solve(mat, force[idx][:, :, None])[:, :, 0] * m[:, None]
+    return out
 
 
 class _Rollback:
