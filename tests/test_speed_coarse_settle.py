@@ -127,3 +127,27 @@ def test_the_coarse_settle_saves_fine_iterations(monkeypatch):
     # the same fold pattern: the heights correlate (the folds are where they were)
     z_on, z_off = on.vertex_position[:, 2], off.vertex_position[:, 2]
     assert np.corrcoef(z_on, z_off)[0, 1] > 0.9
+
+
+def test_a_single_precision_filter_is_within_1e_4_of_the_double_one():
+    flt = _filter()
+    u = _signal(flt)
+    exact = flt.apply(u)
+    single = _filter()
+    single.single = True
+    out = single.apply(u)
+    assert single.lu.L.dtype == np.float32 and flt.lu.L.dtype == np.float64
+    assert out.dtype == np.float64
+    err = np.abs(out - exact).max() / np.abs(exact).max()
+    assert 0.0 < err < 1e-4, err
+
+
+def test_coarse_levels_filter_in_single_precision(monkeypatch):
+    _, _, run = _two_level_tarp(monkeypatch)
+    solver, res = run()
+    coarse, fine = solver.levels
+    assert coarse.filter.single and not fine.filter.single
+    assert coarse.filter.lu.L.dtype == np.float32
+    monkeypatch.setattr(level_module, "COARSE_FILTER_SINGLE", False)
+    solver, _ = run()
+    assert not solver.levels[0].filter.single

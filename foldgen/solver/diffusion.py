@@ -221,8 +221,14 @@ class BandPassFilter:
         """The factorisation of A (:func:`factorise_spd`), made at the first call: a filter
         solved only from a seed (:meth:`seed`) is never factorised."""
         if self._lu is None:
-            self._lu = factorise_spd(self.matrix)
+            self._lu = factorise_spd(self.matrix.astype(np.float32) if self.single
+                                     else self.matrix)
         return self._lu
+
+    # Factorise and solve in float32 (level.COARSE_FILTER_SINGLE sets it on a coarse level's
+    # filter, whose κ* only steers the fold pattern): 10.9 against 12.2 ms a solve on the 50k
+    # tarp's filter, 1.9e-5 of the float64 solution (2.0e-6 at 12.7k).
+    single = False
 
     def seed(self, guess: npt.ArrayLike) -> None:
         """Solve the next :meth:`apply`, if the filter is not factorised yet, by conjugate
@@ -244,7 +250,10 @@ class BandPassFilter:
             out = conjugate_gradients(self.matrix, self.mass * u, guess, SEED_RTOL,
                                       SEED_MAX_ITERATIONS)
         if out is None:
-            out = self.lu.solve(self.mass * u)
+            if self.single:
+                out = self.lu.solve((self.mass * u).astype(np.float32)).astype(np.float64)
+            else:
+                out = self.lu.solve(self.mass * u)
         return out if self.drive is None else self.drive.blend(out)
 
 

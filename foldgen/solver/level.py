@@ -43,6 +43,11 @@ MIN_COARSE_VERTICES = 5000
 MIN_EDGES_PER_REGULARITY = 2.0
 # multilevel = "auto" adds coarse levels while the limits above allow, up to this many.
 AUTO_COARSE_LEVELS = 8
+# A coarse level's fold filter is factorised and solved in float32 (BandPassFilter.single):
+# its κ* only steers the fold pattern that the fine level's settle starts from. 200k tarp
+# (coarse 50k): the same 1,206 coarse iterations, coarse fold phase 13.5 → 12.6 CPU s, κ* within
+# 2e-5 of float64 (session s26). False: float64, as the fine level.
+COARSE_FILTER_SINGLE = True
 
 
 class ContactSpec(NamedTuple):
@@ -195,7 +200,7 @@ class Level:
         self_contact = None
         if options.self_contact is not None:
             self_contact = SelfContact(vertices, rest.faces, options.self_contact.stiffness * mu,
-                                       options.self_contact.thickness, may_sleep=True)
+                                       options.self_contact.thickness)
             # Nor more than half the contact thickness: a vertex cannot tunnel through it.
             step_cap = np.minimum(step_cap, 0.5 * self_contact.vertex_thickness)
             # Gaps beyond this cannot lower a vertex's cap (problem.StageProblem.step_cap):
@@ -275,6 +280,8 @@ def build_hierarchy(fine: Level, *, limit: int, direction: np.ndarray, regularit
             anisotropy=None if anisotropy is None else c.restrict(anisotropy),
             constraints=coarse_constraints(top.constraints, c, n, cv, c.faces),
             colliders=top.colliders, options=options)
+        if COARSE_FILTER_SINGLE and hasattr(level.filter, "single"):
+            level.filter.single = True
         top.coarsening = c
         levels.insert(0, level)
         direction, regularity = c.restrict(direction), c.restrict(regularity)
