@@ -47,7 +47,10 @@ QUICK_PASS = ["angle00-bnd-refoff", "angle45-lr-refoff", "angle60-lr-refon", "an
               "woody-gradient",
               # the self-contact barrier and gap cap (s25, 1fc1352): 0 crossings on new curves
               # (13 and 29 before); 6,894 / 6,193 it., 29.2 / 26.9 CPU-s, λ +2.8 / +2.2 %
-              "teapot-gradient", "teapot-fixed-gradient"]
+              "teapot-gradient", "teapot-fixed-gradient",
+              # the barrier's masses by row sums (s26, 75c3bba): 5,933 it., 21.6-24.3 CPU-s,
+              # λ +5.0 %, area -2.0 %, 0 crossings on new curves (8,508 it., over budget before)
+              "suzanne-spots"]
 
 # Reduced cases that fail today, with what was measured (quick table at c9f04a1).
 QUICK_FAIL = {
@@ -96,9 +99,11 @@ FULL_FAIL = {
     # with the self-contact barrier (s25, 1fc1352): no crossing on a new curve, λ still off
     "teapot-gradient": "converged, 0 crossing pairs on new curves (99 created before the "
                        "barrier), λ +13.4 %, over budget",
-    # the barrier's gap cap against a vertex flattening its own sliver triangle (s25)
-    "teapot-fixed-gradient": "diverges at stage 2 (residual 106 -> 1e6); before the barrier "
-                             "it converged with λ +14.3 % and 134 crossing pairs created",
+    # diverged at stage 2 with the barrier's diagonal masses (s25, 1fc1352: a vertex flattening
+    # its own sliver triangle); with their row sums (s26, 75c3bba) it converges
+    "teapot-fixed-gradient": "converged, 9,432 it., 0 crossing pairs on new curves (134 "
+                             "created before the barrier), λ +12.6 %, area -2.9 %, over "
+                             "budget (55 CPU-s)",
 }
 # Stopped by the 90 s wall cap on the shared machine (load 2–4): whether they converge at the
 # iteration cap was not measured, so not strict. The seven sheet cases that were here
