@@ -200,7 +200,7 @@ class Level:
         self_contact = None
         if options.self_contact is not None:
             self_contact = SelfContact(vertices, rest.faces, options.self_contact.stiffness * mu,
-                                       options.self_contact.thickness)
+                                       options.self_contact.thickness, may_sleep=True)
             # Nor more than half the contact thickness: a vertex cannot tunnel through it.
             step_cap = np.minimum(step_cap, 0.5 * self_contact.vertex_thickness)
             # Gaps beyond this cannot lower a vertex's cap (problem.StageProblem.step_cap):

@@ -349,7 +349,7 @@ class StageProblem:
                 v[:] = c.project_velocity(v)
         x = np.ascontiguousarray(x, dtype=np.float64)
         sc = s.self_contact
-        if sc is not None and sc.dormant and self._x_prev is not None \
+        if sc is not None and sc.dormant and sc.guard is not None and self._x_prev is not None \
                 and sc.guard.state(x) == "back" and np.isfinite(x).all():
             # The step would leave the sheet's graphs, where a crossing can be made: taken
             # back to the last evaluation's positions, which passed, and the layer lists its

@@ -449,7 +449,7 @@ class SelfContact:
         keeps the references as if it listed (and found nothing), so the solver refreshes
         its masses at the same evaluations, while ``x`` lets it sleep; where it does not, it
         wakes and lists every pair at ``x``."""
-        if self.dormant:
+        if self.dormant and self.guard is not None:
             state = self.guard.state(x)
             if state == "back" and not np.isfinite(x).all():
                 state = "sleep"             # the divergence test's to report
