@@ -159,6 +159,18 @@ def test_layer_sleeps_lists_nothing_and_wakes_for_good():
     assert awake.builds == 1
 
 
+def test_two_pieces_never_sleep():
+    """Two flat pieces could lie one over the other with their boundaries apart in
+    projection: the boundary test would not see it, so such a mesh keeps the layer awake."""
+    v, f = grid_mesh(5, 5, size=(0.2, 0.2))
+    v2 = np.concatenate([v, v + [0.5, 0.0, 0.0]])
+    f2 = np.concatenate([f, f + len(v)])
+    assert CD.base_plane(v2, f2) is not None and not CD.one_piece(f2)
+    assert CD.one_piece(f)
+    assert CD.sheet_guard(v2, f2) is None and CD.sheet_guard(v, f) is not None
+    assert not SelfContact(v2, f2, stiffness=100.0, may_sleep=True).dormant
+
+
 def test_curved_base_never_sleeps():
     v, f = grid_mesh(9, 9, size=(0.4, 0.4))
     v = v.copy()

@@ -5,9 +5,10 @@ and on a sheet where nothing is near that is most of the work: the demo (recipes
 a ×1.5 tarp that "auto" turns contact on for) spent 3.2 of its solve's 6.0 CPU-s listing
 pairs and listed none (docs/benchmarks.md, "A sleeping contact layer").
 
-A sheet whose base is a plane cannot cross itself while it is a *graph* over that plane: every
-face's normal on the plane normal's side (each triangle's projection keeps its orientation)
-and the projected boundary a set of simple, disjoint loops. Then the projection is one to one
+A sheet in one piece (connected, no bow-tie vertex) whose base is a plane cannot cross itself
+while it is a *graph* over that plane: every face's normal on the plane normal's side (each
+triangle's projection keeps its orientation) and the projected boundary a set of simple,
+disjoint loops. Then the projection is one to one
 (the number of surface points over a point of the plane is the winding number of the
 projected boundary there, which such loops keep at 0 or 1), so no two points of the surface
 are at one place. While that holds the layer sleeps: no pair lists, no forces, an infinite gap
@@ -31,7 +32,10 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 from numba import njit
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 
+from foldgen.surface.manifold import nonmanifold_vertices
 from foldgen.surface.topology import mesh_edges
 
 # Whether a layer on a planar base may sleep (False: awake from its first evaluation, as
@@ -235,10 +239,29 @@ class SheetGuard:
         return self.state(x) == "sleep"
 
 
+def one_piece(faces: npt.ArrayLike) -> bool:
+    """Whether ``faces`` (m,3) form one connected piece with no bow-tie vertex: then faces
+    that all keep their orientation over a plane, with a simple projected boundary, project
+    one to one. (Two pieces can lie one over the other with their boundaries apart, and a
+    bow-tie's two fans can cross at their shared vertex unseen by the boundary test.)"""
+    f = np.asarray(faces, dtype=np.int64)
+    if len(f) == 0:
+        return False
+    edges, _ = mesh_edges(f)
+    used = np.unique(f)
+    n = int(used.max()) + 1
+    graph = coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(n, n))
+    _, labels = connected_components(graph, directed=False)
+    return len(np.unique(labels[used])) == 1 and len(nonmanifold_vertices(f)) == 0
+
+
 def sheet_guard(vertices: npt.ArrayLike, faces: npt.ArrayLike) -> SheetGuard | None:
     """The :class:`SheetGuard` of a planar base (``vertices`` (n,3), ``faces`` (m,3)), or
-    None where the layer cannot sleep (DORMANT off, a curved base, faces of both sides)."""
+    None where the layer cannot sleep (DORMANT off, a curved base, faces of both sides,
+    more than one piece or a bow-tie vertex: :func:`one_piece`)."""
     if not DORMANT:
         return None
     normal = base_plane(vertices, faces)
-    return None if normal is None else SheetGuard(faces, normal)
+    if normal is None or not one_piece(faces):
+        return None
+    return SheetGuard(faces, normal)
