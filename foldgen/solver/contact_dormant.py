@@ -32,11 +32,9 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 from numba import njit
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
 from foldgen.surface.manifold import nonmanifold_vertices
-from foldgen.surface.topology import mesh_edges
+from foldgen.surface.topology import face_components, mesh_edges
 
 # Whether a layer on a planar base may sleep (False: awake from its first evaluation, as
 # before, bit for bit).
@@ -86,14 +84,24 @@ def _face_normal(x, faces, t):
 
 
 @njit(cache=True, fastmath=False)
-def _faces_ok(x, faces, normal, cos_tilt):
-    """Whether every face's normal is within the tilt of ``normal`` (on its side)."""
+def _least_lean(x, faces, normal):
+    """The smallest cosine between a face's normal and ``normal`` (−1 at once where a face
+    is on the far side or has no area): one pass serves both the graph test and the tilt."""
+    least = 1.0
     for t in range(faces.shape[0]):
         n0, n1, n2 = _face_normal(x, faces, t)
         along = n0 * normal[0] + n1 * normal[1] + n2 * normal[2]
-        if along <= 0.0 or along * along < cos_tilt * cos_tilt * (n0 * n0 + n1 * n1 + n2 * n2):
-            return False
-    return True
+        if not along > 0.0:
+            return -1.0
+        least = min(least, along / np.sqrt(n0 * n0 + n1 * n1 + n2 * n2))
+    return least
+
+
+@njit(cache=True, fastmath=False)
+def _faces_ok(x, faces, normal, cos_tilt):
+    """Whether every face's normal is within the tilt of ``normal`` (on its side)."""
+    lean = _least_lean(x, faces, normal)
+    return lean > 0.0 and lean >= cos_tilt
 
 
 @njit(cache=True, fastmath=False)
@@ -148,8 +156,7 @@ def _boundary_simple(x, bedges, e1, e2):
     (3,), meet only where they share a vertex (the loops simple and disjoint): a sweep over
     the projected boxes sorted by their lower x."""
     nb = bedges.shape[0]
-    nv = x.shape[0]
-    p = np.zeros((nv, 2))
+    p = np.empty((x.shape[0], 2))          # only the boundary's rows are written and read
     for q in range(nb):
         for s in range(2):
             v = bedges[q, s]
@@ -214,19 +221,20 @@ class SheetGuard:
     def state(self, x: np.ndarray) -> str:
         """What the layer does at positions ``x`` (n,3): "sleep" (the sheet a graph over its
         plane within the tilt and bend limits), "wake" (a graph, past a limit: it may wake
-        where it is, nothing crosses) or "back" (not a graph, or positions not finite: a
-        crossing may have been made since the last positions that passed)."""
+        where it is, nothing crosses) or "back" (not a graph: a crossing may have been made
+        since the last positions that passed). Positions that are not finite get "sleep"
+        (not remembered): they are the divergence test's to report, not a reason to wake."""
         x = np.ascontiguousarray(x, dtype=np.float64)
         if self._passed is not None and np.array_equal(self._passed, x):
             return "sleep"
         self.tests += 1
         if not np.isfinite(x).all():
+            return "sleep"
+        lean = _least_lean(x, self.faces, self.normal)
+        if lean <= 0.0 or not _boundary_simple(x, self.boundary_edges, self.e1, self.e2):
             return "back"
-        if not (_faces_ok(x, self.faces, self.normal, 0.0)
-                and _boundary_simple(x, self.boundary_edges, self.e1, self.e2)):
-            return "back"
-        if not (_faces_ok(x, self.faces, self.normal, self.cos_tilt)
-                and _bends_ok(x, self.faces, self.face_pairs, self.cos_bend)):
+        if lean < self.cos_tilt or not _bends_ok(x, self.faces, self.face_pairs,
+                                                 self.cos_bend):
             return "wake"
         if self._passed is None or self._passed.shape != x.shape:
             self._passed = x.copy()
@@ -240,19 +248,13 @@ class SheetGuard:
 
 
 def one_piece(faces: npt.ArrayLike) -> bool:
-    """Whether ``faces`` (m,3) form one connected piece with no bow-tie vertex: then faces
-    that all keep their orientation over a plane, with a simple projected boundary, project
-    one to one. (Two pieces can lie one over the other with their boundaries apart, and a
-    bow-tie's two fans can cross at their shared vertex unseen by the boundary test.)"""
+    """Whether ``faces`` (m,3) form one piece (joined through edges) with no bow-tie vertex:
+    then faces that all keep their orientation over a plane, with a simple projected
+    boundary, project one to one. (Two pieces can lie one over the other with their
+    boundaries apart, and a bow-tie's two fans can cross at their shared vertex unseen by the
+    boundary test.)"""
     f = np.asarray(faces, dtype=np.int64)
-    if len(f) == 0:
-        return False
-    edges, _ = mesh_edges(f)
-    used = np.unique(f)
-    n = int(used.max()) + 1
-    graph = coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(n, n))
-    _, labels = connected_components(graph, directed=False)
-    return len(np.unique(labels[used])) == 1 and len(nonmanifold_vertices(f)) == 0
+    return face_components(f)[0] == 1 and len(nonmanifold_vertices(f)) == 0
 
 
 def sheet_guard(vertices: npt.ArrayLike, faces: npt.ArrayLike) -> SheetGuard | None:

@@ -259,30 +259,14 @@ class BandPassFilter:
 
 def conjugate_gradients(matrix: sp.csr_matrix, b: np.ndarray, x0: np.ndarray, rtol: float,
                         max_iterations: int) -> np.ndarray | None:
-    """Jacobi-preconditioned CG on the SPD ``matrix`` from ``x0``: the solution (n,) once
-    |b − A x| ≤ rtol |b|, or None if ``max_iterations`` did not reach it."""
+    """Jacobi-preconditioned CG (scipy's) on the SPD ``matrix`` from ``x0``: the solution (n,)
+    once |b − A x| ≤ rtol |b|, or None if ``max_iterations`` did not reach it (checked here on
+    the result, whatever scipy's own stopping rule)."""
     A = sp.csr_matrix(matrix)
-    inv_diag = 1.0 / A.diagonal()
-    x = np.array(x0, dtype=np.float64, copy=True)
-    r = b - A @ x
-    goal = rtol * float(np.linalg.norm(b))
-    if float(np.linalg.norm(r)) <= goal:
-        return x
-    z = inv_diag * r
-    d = z.copy()
-    rz = float(r @ z)
-    for _ in range(max_iterations):
-        ad = A @ d
-        step = rz / float(d @ ad)
-        x += step * d
-        r -= step * ad
-        if float(np.linalg.norm(r)) <= goal:
-            return x
-        z = inv_diag * r
-        rz, rz_old = float(r @ z), rz
-        d *= rz / rz_old
-        d += z
-    return None
+    x, _ = spla.cg(A, b, x0=np.array(x0, dtype=np.float64, copy=True), rtol=rtol, atol=0.0,
+                   maxiter=max_iterations, M=sp.diags(1.0 / A.diagonal()))
+    ok = float(np.linalg.norm(b - A @ x)) <= rtol * float(np.linalg.norm(b))
+    return x if ok else None
 
 
 # ------------------------------------------------------------------------------ the Λ drive

@@ -350,11 +350,10 @@ class StageProblem:
         x = np.ascontiguousarray(x, dtype=np.float64)
         sc = s.self_contact
         if sc is not None and sc.dormant and sc.guard is not None and self._x_prev is not None \
-                and sc.guard.state(x) == "back" and np.isfinite(x).all():
+                and sc.guard.state(x) == "back":
             # The step would leave the sheet's graphs, where a crossing can be made: taken
             # back to the last evaluation's positions, which passed, and the layer lists its
             # pairs there (contact_dormant.py); the velocities zeroed, as at a FIRE restart.
-            # (Positions that are not finite are the divergence test's to report.)
             sc.wake()
             x = self._x_prev.copy()
             v[:] = 0.0

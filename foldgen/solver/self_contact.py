@@ -451,8 +451,6 @@ class SelfContact:
         wakes and lists every pair at ``x``."""
         if self.dormant and self.guard is not None:
             state = self.guard.state(x)
-            if state == "back" and not np.isfinite(x).all():
-                state = "sleep"             # the divergence test's to report
             if state == "back":
                 # not a graph here (a stage's first positions, an L-BFGS point): listed here
                 self.wake()
